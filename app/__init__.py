@@ -1,0 +1,3 @@
+"""motionstyle: learn motion style synthesis from Laban Effort ratings."""
+
+__version__ = "0.1.0"

@@ -1,0 +1,4 @@
+"""Pure motion core: BVH, rotations, kinematics, DTW, interpolation, segmentation.
+
+Imports numpy and numba only; nothing from the web, database or worker layers.
+"""

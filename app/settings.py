@@ -1,0 +1,75 @@
+"""All configuration, read once from the environment (prefix ``MOTIONSTYLE_``).
+
+Nothing else in the code base reads ``os.environ``; the API receives a ``Settings`` through a
+dependency and the worker builds one in ``main()`` and passes values down.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+from pathlib import Path
+
+from pydantic import Field, field_validator
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+REPO_ROOT = Path(__file__).resolve().parent.parent
+DEFAULT_VAR_DIR = Path.cwd() / "var"
+
+
+class Settings(BaseSettings):
+    model_config = SettingsConfigDict(env_prefix="MOTIONSTYLE_", extra="ignore")
+
+    environment: str = Field("development", description="development | production | test")
+    database_url: str = Field(
+        "", description="SQLAlchemy URL; empty means SQLite at var/motionstyle.db"
+    )
+    var_dir: Path = Field(DEFAULT_VAR_DIR, description="where the embedded database lives")
+    host: str = "127.0.0.1"
+    port: int = 8000
+    frontend_dir: Path = REPO_ROOT / "frontend"
+
+    # Upload limits
+    max_upload_bytes: int = Field(20 * 1024 * 1024, gt=0)
+    max_frames: int = Field(100_000, gt=0)
+
+    # Worker
+    in_process_worker: bool = True
+    worker_poll_interval_s: float = Field(0.5, gt=0)
+    lease_s: float = Field(30.0, gt=0)
+    heartbeat_interval_s: float = Field(5.0, gt=0)
+    max_attempts: int = Field(3, ge=1)
+    retry_backoff_s: float = Field(2.0, ge=0)
+
+    # Retraining
+    retrain_interval_s: float = Field(600.0, ge=0, description="0 disables scheduled retraining")
+    retrain_every_n_labels: int = Field(0, ge=0, description="0 disables")
+    retrain_model_kind: str = "krr"
+    activate_only_if_not_worse: bool = True
+
+    # Demo corpus on first start of an empty database
+    seed_demo: bool = True
+
+    @field_validator("database_url")
+    @classmethod
+    def _normalise_url(cls, value: str) -> str:
+        value = value.strip()
+        if value.startswith("postgres://"):
+            value = "postgresql+psycopg://" + value[len("postgres://") :]
+        elif value.startswith("postgresql://"):
+            value = "postgresql+psycopg://" + value[len("postgresql://") :]
+        return value
+
+    @property
+    def resolved_database_url(self) -> str:
+        if self.database_url:
+            return self.database_url
+        return f"sqlite:///{(self.var_dir / 'motionstyle.db').resolve()}"
+
+    @property
+    def is_sqlite(self) -> bool:
+        return self.resolved_database_url.startswith("sqlite")
+
+
+@lru_cache
+def get_settings() -> Settings:
+    return Settings()
