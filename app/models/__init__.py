@@ -1,6 +1,48 @@
 """SQLAlchemy tables. Every table module is imported here so ``Base.metadata`` is complete."""
 
 from app.models.base import Base
+from app.models.blends import ALPHA_MAX, ALPHA_MIN, Blend
+from app.models.evaluations import Evaluation
+from app.models.fragments import ContentMatch, Fragment
 from app.models.jobs import Job, SchedulerLock, WorkerHeartbeat
+from app.models.labels import (
+    FACTORS,
+    Label,
+    LabelAssignment,
+    LabelEvent,
+    item_key,
+    parse_item_key,
+)
+from app.models.project import Anchor, ProjectSettings
+from app.models.skeletons import SkeletonRow
+from app.models.takes import Take
+from app.models.trained_models import TrainedModel
+from app.models.transfers import Transfer
+from app.models.users import ROLES, User
 
-__all__ = ["Base", "Job", "SchedulerLock", "WorkerHeartbeat"]
+__all__ = [
+    "ALPHA_MAX",
+    "ALPHA_MIN",
+    "FACTORS",
+    "ROLES",
+    "Anchor",
+    "Base",
+    "Blend",
+    "ContentMatch",
+    "Evaluation",
+    "Fragment",
+    "Job",
+    "Label",
+    "LabelAssignment",
+    "LabelEvent",
+    "ProjectSettings",
+    "SchedulerLock",
+    "SkeletonRow",
+    "Take",
+    "TrainedModel",
+    "Transfer",
+    "User",
+    "WorkerHeartbeat",
+    "item_key",
+    "parse_item_key",
+]

@@ -3,6 +3,8 @@
 Status life cycle: ``queued`` -> ``running`` -> ``succeeded`` | ``failed`` | ``cancelled``;
 a failed attempt with attempts left goes back to ``queued`` with a later ``scheduled_at``.
 A running job whose ``lease_expires_at`` has passed is returned to ``queued`` by the sweep.
+A parent job that spawned children waits in ``waiting`` until they finish, then goes back to
+``queued`` (see :mod:`app.services.jobs` for the parent/children protocol).
 """
 
 from __future__ import annotations
@@ -15,7 +17,8 @@ from sqlalchemy.orm import Mapped, mapped_column
 
 from app.models.base import Base, TimestampMixin, utcnow
 
-JOB_STATUSES = ("queued", "running", "succeeded", "failed", "cancelled")
+JOB_STATUSES = ("queued", "running", "waiting", "succeeded", "failed", "cancelled")
+ACTIVE_STATUSES = ("queued", "running", "waiting")
 FINISHED_STATUSES = ("succeeded", "failed", "cancelled")
 
 

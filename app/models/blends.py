@@ -1,0 +1,50 @@
+"""Blends: space-time interpolations of two content-matched fragments at one alpha."""
+
+from __future__ import annotations
+
+from datetime import datetime
+from typing import Any
+
+from sqlalchemy import (
+    JSON,
+    Boolean,
+    CheckConstraint,
+    DateTime,
+    Float,
+    ForeignKey,
+    Integer,
+    LargeBinary,
+    String,
+    UniqueConstraint,
+)
+from sqlalchemy.orm import Mapped, mapped_column
+
+from app.models.base import Base, utcnow
+
+ALPHA_MIN = -0.25
+ALPHA_MAX = 1.25
+
+
+class Blend(Base):
+    __tablename__ = "blends"
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    fragment_i_id: Mapped[int] = mapped_column(ForeignKey("fragments.id"), index=True)
+    fragment_j_id: Mapped[int] = mapped_column(ForeignKey("fragments.id"), index=True)
+    alpha: Mapped[float] = mapped_column(Float)
+    seed: Mapped[int] = mapped_column(Integer, default=0)
+    method: Mapped[str] = mapped_column(String(32), default="space_time")
+    n_frames: Mapped[int] = mapped_column(Integer)
+    motion_npz: Mapped[bytes] = mapped_column(LargeBinary, deferred=True)
+    quality: Mapped[dict[str, Any]] = mapped_column(JSON, default=dict)
+    flagged: Mapped[bool] = mapped_column(Boolean, default=False, index=True)
+    created_by_job_id: Mapped[int | None] = mapped_column(
+        ForeignKey("jobs.id", ondelete="SET NULL"), index=True
+    )
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+
+    __table_args__ = (
+        UniqueConstraint("fragment_i_id", "fragment_j_id", "alpha", "seed"),
+        CheckConstraint("alpha >= -0.25 AND alpha <= 1.25", name="alpha_range"),
+        CheckConstraint("n_frames > 0", name="n_frames_positive"),
+    )

@@ -1,0 +1,175 @@
+"""Effort labels on items (fragments or blends), their history, and labelling assignments.
+
+An *item* is a fragment or a blend; ``item_key`` is ``"f:<id>"`` or ``"b:<id>"`` and carries
+the uniqueness rules (NULL foreign keys never collide in a unique constraint):
+
+- ``labels``: one row per (annotator, item, source, is_repeat). A resubmission by the same
+  expert revises that row. ``is_repeat`` rows hold the second, hidden rating of an item the
+  expert had already labelled (test-retest); they never count as training labels.
+  Machine estimates have ``source = 'estimate'`` and no annotator.
+- ``label_events``: append-only history of every submission, revision and deletion.
+- ``label_assignments``: the item handed to an expert by ``GET /labels/next`` until they
+  submit it; marks hidden repeats so the submission is stored as the repeat rating.
+"""
+
+from __future__ import annotations
+
+from datetime import datetime
+
+from sqlalchemy import (
+    Boolean,
+    CheckConstraint,
+    DateTime,
+    Float,
+    ForeignKey,
+    Index,
+    String,
+    UniqueConstraint,
+)
+from sqlalchemy.orm import Mapped, mapped_column
+
+from app.models.base import Base, TimestampMixin, utcnow
+
+FACTORS = ("flow", "weight", "time")
+LABEL_SOURCES = ("expert", "estimate")
+ITEM_TYPES = ("fragment", "blend")
+EFFORT_MIN = -3.0
+EFFORT_MAX = 3.0
+
+_EXACTLY_ONE_ITEM = (
+    "(fragment_id IS NOT NULL AND blend_id IS NULL) "
+    "OR (fragment_id IS NULL AND blend_id IS NOT NULL)"
+)
+
+
+def item_key(item_type: str, item_id: int) -> str:
+    """``("fragment", 12) -> "f:12"``, ``("blend", 7) -> "b:7"``."""
+    if item_type == "fragment":
+        return f"f:{int(item_id)}"
+    if item_type == "blend":
+        return f"b:{int(item_id)}"
+    raise ValueError(f"item_type must be 'fragment' or 'blend', got {item_type!r}")
+
+
+def parse_item_key(key: str) -> tuple[str, int]:
+    """Inverse of :func:`item_key`."""
+    prefix, _, number = key.partition(":")
+    kind = {"f": "fragment", "b": "blend"}.get(prefix)
+    if kind is None or not number.isdigit():
+        raise ValueError(f"not an item key: {key!r}")
+    return kind, int(number)
+
+
+def _range_check(column: str) -> CheckConstraint:
+    return CheckConstraint(f"{column} >= -3 AND {column} <= 3", name=f"{column}_range")
+
+
+class _ItemMixin:
+    """The two nullable item foreign keys and the derived key."""
+
+    item_key: Mapped[str] = mapped_column(String(32), index=True)
+
+    @property
+    def item_type(self) -> str:
+        return parse_item_key(self.item_key)[0]
+
+    @property
+    def item_id(self) -> int:
+        return parse_item_key(self.item_key)[1]
+
+
+class Label(_ItemMixin, TimestampMixin, Base):
+    __tablename__ = "labels"
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    annotator_id: Mapped[int | None] = mapped_column(
+        ForeignKey("users.id", ondelete="CASCADE"), index=True
+    )
+    fragment_id: Mapped[int | None] = mapped_column(
+        ForeignKey("fragments.id", ondelete="CASCADE"), index=True
+    )
+    blend_id: Mapped[int | None] = mapped_column(
+        ForeignKey("blends.id", ondelete="CASCADE"), index=True
+    )
+    flow: Mapped[float] = mapped_column(Float)
+    weight: Mapped[float] = mapped_column(Float)
+    time: Mapped[float] = mapped_column(Float)
+    source: Mapped[str] = mapped_column(String(16), default="expert", index=True)
+    time_spent_s: Mapped[float | None] = mapped_column(Float)
+    is_repeat: Mapped[bool] = mapped_column(Boolean, default=False)
+
+    __table_args__ = (
+        UniqueConstraint("annotator_id", "item_key", "source", "is_repeat"),
+        CheckConstraint(_EXACTLY_ONE_ITEM, name="one_item"),
+        CheckConstraint("source IN ('expert', 'estimate')", name="source"),
+        CheckConstraint("source = 'estimate' OR annotator_id IS NOT NULL", name="annotated"),
+        _range_check("flow"),
+        _range_check("weight"),
+        _range_check("time"),
+    )
+
+
+class LabelEvent(_ItemMixin, Base):
+    """One submission (``submit``, ``revise``, ``repeat``) or deletion (``delete``)."""
+
+    __tablename__ = "label_events"
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    label_id: Mapped[int | None] = mapped_column(
+        ForeignKey("labels.id", ondelete="SET NULL"), index=True
+    )
+    annotator_id: Mapped[int | None] = mapped_column(
+        ForeignKey("users.id", ondelete="CASCADE"), index=True
+    )
+    fragment_id: Mapped[int | None] = mapped_column(
+        ForeignKey("fragments.id", ondelete="CASCADE")
+    )
+    blend_id: Mapped[int | None] = mapped_column(ForeignKey("blends.id", ondelete="CASCADE"))
+    kind: Mapped[str] = mapped_column(String(16))
+    flow: Mapped[float | None] = mapped_column(Float)
+    weight: Mapped[float | None] = mapped_column(Float)
+    time: Mapped[float | None] = mapped_column(Float)
+    source: Mapped[str] = mapped_column(String(16), default="expert")
+    is_repeat: Mapped[bool] = mapped_column(Boolean, default=False)
+    time_spent_s: Mapped[float | None] = mapped_column(Float)
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+
+    __table_args__ = (
+        CheckConstraint("kind IN ('submit', 'revise', 'repeat', 'delete')", name="kind"),
+        Index("ix_label_events_annotator_item", "annotator_id", "item_key"),
+    )
+
+
+class LabelAssignment(_ItemMixin, Base):
+    __tablename__ = "label_assignments"
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    annotator_id: Mapped[int] = mapped_column(
+        ForeignKey("users.id", ondelete="CASCADE"), index=True
+    )
+    fragment_id: Mapped[int | None] = mapped_column(
+        ForeignKey("fragments.id", ondelete="CASCADE")
+    )
+    blend_id: Mapped[int | None] = mapped_column(ForeignKey("blends.id", ondelete="CASCADE"))
+    is_repeat: Mapped[bool] = mapped_column(Boolean, default=False)
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    completed_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True))
+
+    __table_args__ = (
+        CheckConstraint(_EXACTLY_ONE_ITEM, name="one_item"),
+        Index("ix_label_assignments_open", "annotator_id", "completed_at"),
+    )
+
+
+__all__ = [
+    "EFFORT_MAX",
+    "EFFORT_MIN",
+    "FACTORS",
+    "ITEM_TYPES",
+    "LABEL_SOURCES",
+    "Label",
+    "LabelAssignment",
+    "LabelEvent",
+    "item_key",
+    "parse_item_key",
+]
