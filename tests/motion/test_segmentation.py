@@ -1,0 +1,234 @@
+"""Connected-word segmentation (eq. 8-11): exactness, recovery, options, validation."""
+
+from __future__ import annotations
+
+import itertools
+import tracemalloc
+
+import numpy as np
+import pytest
+
+from app.motion.errors import MotionError, ShapeError
+from app.motion.segmentation import Segmentation, segment
+
+
+def dtw_cost(A: np.ndarray, B: np.ndarray) -> float:
+    """Plain O(n m) DTW with the three steps of eq. 10 (reference implementation)."""
+    n, m = len(A), len(B)
+    d = ((A[:, None, :] - B[None, :, :]) ** 2).sum(-1)
+    acc = np.full((n, m), np.inf)
+    for i in range(n):
+        for j in range(m):
+            if i == 0 and j == 0:
+                acc[i, j] = d[0, 0]
+                continue
+            best = np.inf
+            if i > 0:
+                best = min(best, acc[i - 1, j])
+            if j > 0:
+                best = min(best, acc[i, j - 1])
+            if i > 0 and j > 0:
+                best = min(best, acc[i - 1, j - 1])
+            acc[i, j] = best + d[i, j]
+    return float(acc[-1, -1])
+
+
+def compositions(T: int, max_parts: int):
+    for k in range(1, min(T, max_parts) + 1):
+        for cuts in itertools.combinations(range(1, T), k - 1):
+            bounds = (0, *cuts, T)
+            yield [(bounds[i], bounds[i + 1]) for i in range(k)]
+
+
+def brute_force(Y, frags, *, max_parts, penalty=0.0, min_ratio=None, max_ratio=None):
+    best = np.inf
+    for parts in compositions(len(Y), max_parts):
+        total = penalty * (len(parts) - 1)
+        for a, b in parts:
+            costs = []
+            for X in frags:
+                n = len(X)
+                lo = 1 if min_ratio is None else max(1, int(np.ceil(min_ratio * n - 1e-9)))
+                hi = len(Y) if max_ratio is None else max(1, int(np.floor(max_ratio * n + 1e-9)))
+                if lo <= b - a <= hi:
+                    costs.append(dtw_cost(Y[a:b], X))
+            if not costs:
+                total = np.inf
+                break
+            total += min(costs)
+        best = min(best, total)
+    return best
+
+
+def check_consistent(seg: Segmentation, Y, frags, penalty=0.0):
+    assert seg.snippets[0].input_start == 0
+    assert seg.snippets[-1].input_end == len(Y)
+    for a, b in zip(seg.snippets, seg.snippets[1:], strict=False):
+        assert a.input_end == b.input_start
+    recomputed = 0.0
+    for s in seg.snippets:
+        c = dtw_cost(Y[s.input_start : s.input_end], frags[s.fragment])
+        assert s.cost == pytest.approx(c, rel=1e-7, abs=1e-7)
+        recomputed += c
+    recomputed += penalty * (len(seg.snippets) - 1)
+    assert seg.total_cost == pytest.approx(recomputed, rel=1e-7, abs=1e-7)
+
+
+@pytest.mark.parametrize("seed", range(25))
+def test_exact_against_brute_force_without_bounds(seed):
+    rng = np.random.default_rng(seed)
+    T = int(rng.integers(1, 8))
+    D = int(rng.integers(1, 4))
+    frags = [rng.normal(size=(int(rng.integers(1, 5)), D)) for _ in range(int(rng.integers(1, 4)))]
+    Y = rng.normal(size=(T, D))
+    penalty = float(rng.choice([0.0, 0.5, 3.0]))
+    seg = segment(Y, frags, min_ratio=None, max_ratio=None, transition_penalty=penalty)
+    check_consistent(seg, Y, frags, penalty)
+    expected = brute_force(Y, frags, max_parts=T, penalty=penalty)
+    assert seg.total_cost == pytest.approx(expected, rel=1e-9, abs=1e-9)
+
+
+@pytest.mark.parametrize("seed", range(15))
+def test_one_to_three_fragments_brute_force(seed):
+    """Inputs built from 1-3 fragments: the optimum over <= 3 snippets is never beaten."""
+    rng = np.random.default_rng(100 + seed)
+    D = 2
+    frags = [rng.normal(size=(int(rng.integers(2, 4)), D)) for _ in range(3)]
+    order = rng.integers(0, 3, size=int(rng.integers(1, 4)))
+    Y = np.concatenate([frags[k] for k in order]) + 0.05 * rng.normal(size=(1, D))
+    Y = Y[:9]
+    seg = segment(Y, frags, min_ratio=None, max_ratio=None)
+    check_consistent(seg, Y, frags)
+    assert seg.total_cost <= brute_force(Y, frags, max_parts=3) + 1e-9
+    assert seg.total_cost == pytest.approx(brute_force(Y, frags, max_parts=len(Y)), abs=1e-9)
+
+
+@pytest.mark.parametrize("seed", range(15))
+def test_length_bounds_are_respected(seed):
+    rng = np.random.default_rng(200 + seed)
+    frags = [rng.normal(size=(int(rng.integers(2, 5)), 2)) for _ in range(3)]
+    Y = rng.normal(size=(int(rng.integers(3, 9)), 2))
+    try:
+        seg = segment(Y, frags, min_ratio=0.5, max_ratio=2.0)
+    except MotionError:
+        assert brute_force(Y, frags, max_parts=len(Y), min_ratio=0.5, max_ratio=2.0) == np.inf
+        return
+    check_consistent(seg, Y, frags)
+    for s in seg.snippets:
+        n = len(frags[s.fragment])
+        assert np.ceil(0.5 * n) <= s.n_frames <= 2 * n
+    # a heuristic under bounds, but never better than the true constrained optimum
+    lower = brute_force(Y, frags, max_parts=len(Y), min_ratio=0.5, max_ratio=2.0)
+    assert seg.total_cost >= lower - 1e-9
+
+
+def smooth_fragment(rng, n, D):
+    t = np.linspace(0, 1, n)[:, None]
+    freq = rng.uniform(0.5, 2.0, size=(1, D))
+    phase = rng.uniform(0, 2 * np.pi, size=(1, D))
+    return 3.0 * np.sin(2 * np.pi * freq * t + phase) + rng.normal(size=(1, D))
+
+
+def warp(X, factor):
+    n = max(2, int(round(len(X) * factor)))
+    src = np.linspace(0, len(X) - 1, n)
+    return np.stack([np.interp(src, np.arange(len(X)), X[:, d]) for d in range(X.shape[1])], 1)
+
+
+def test_recovers_time_warped_concatenation():
+    rng = np.random.default_rng(7)
+    D = 12
+    frags = [smooth_fragment(rng, int(rng.integers(40, 80)), D) for _ in range(10)]
+    order = [3, 1, 4, 1, 5, 9, 2, 6]
+    pieces, bounds = [], [0]
+    for k in order:
+        piece = warp(frags[k], rng.choice([0.7, 0.8, 1.25, 1.3]))
+        pieces.append(piece + 0.05 * rng.normal(size=piece.shape))
+        bounds.append(bounds[-1] + len(piece))
+    Y = np.concatenate(pieces)
+    seg = segment(Y, frags)
+    assert seg.fragments == order
+    for s, a, b in zip(seg.snippets, bounds[:-1], bounds[1:], strict=True):
+        assert abs(s.input_start - a) <= 2
+        assert abs(s.input_end - b) <= 2
+
+
+def test_candidates_restrict_and_keep_original_indices():
+    rng = np.random.default_rng(3)
+    frags = [smooth_fragment(rng, 30, 4) for _ in range(6)]
+    Y = np.concatenate([frags[4], frags[2]])
+    seg = segment(Y, frags, candidates=[4, 2])
+    assert seg.fragments == [4, 2]
+    assert seg.candidates == (2, 4)
+    seg_other = segment(Y, frags, candidates=[0, 1])
+    assert set(seg_other.fragments) <= {0, 1}
+    assert seg_other.total_cost > seg.total_cost
+
+
+def test_penalty_reduces_number_of_snippets():
+    rng = np.random.default_rng(5)
+    frags = [rng.normal(size=(3, 2)) for _ in range(4)]
+    Y = rng.normal(size=(40, 2))
+    few = segment(Y, frags, min_ratio=None, max_ratio=None, transition_penalty=100.0)
+    many = segment(Y, frags, min_ratio=None, max_ratio=None)
+    assert len(few.snippets) < len(many.snippets)
+    assert few.match_cost >= many.match_cost
+
+
+def test_block_size_does_not_change_result():
+    rng = np.random.default_rng(11)
+    frags = [smooth_fragment(rng, int(rng.integers(10, 20)), 3) for _ in range(5)]
+    Y = np.concatenate([warp(frags[k], 1.1) for k in (0, 3, 2)])
+    ref = segment(Y, frags, block_rows=1)
+    for rows in (2, 7, 1000):
+        other = segment(Y, frags, block_rows=rows)
+        assert [(s.input_start, s.input_end, s.fragment) for s in other.snippets] == [
+            (s.input_start, s.input_end, s.fragment) for s in ref.snippets
+        ]
+        assert other.total_cost == pytest.approx(ref.total_cost, rel=1e-9)
+
+
+def test_working_memory_is_linear():
+    """Peak traced memory grows with T + ΣT_j, not with T * ΣT_j."""
+    rng = np.random.default_rng(0)
+    D = 8
+
+    def peak(T, n_frag):
+        frags = [rng.normal(size=(50, D)) for _ in range(n_frag)]
+        Y = rng.normal(size=(T, D))
+        segment(Y, frags, block_rows=16)  # warm-up (compilation)
+        tracemalloc.start()
+        segment(Y, frags, block_rows=16)
+        _, top = tracemalloc.get_traced_memory()
+        tracemalloc.stop()
+        return top
+
+    small = peak(400, 8)
+    big = peak(1600, 32)  # T and ΣT_j both x4: a quadratic table would be x16
+    assert big < 6 * small
+    assert big < 1600 * 32 * 50 * 8 / 4  # far below one T x ΣT_j float table
+
+
+@pytest.mark.parametrize(
+    ("Y", "frags", "kwargs", "match"),
+    [
+        (np.zeros(5), [np.zeros((2, 1))], {}, "shape"),
+        (np.zeros((0, 2)), [np.zeros((2, 2))], {}, "at least one frame"),
+        (np.zeros((5, 2)), [], {}, "at least one fragment"),
+        (np.zeros((5, 2)), [np.zeros((2, 3))], {}, "width 3"),
+        (np.zeros((5, 2)), [np.zeros((0, 2))], {}, "empty"),
+        (np.full((5, 2), np.nan), [np.zeros((2, 2))], {}, "non-finite"),
+        (np.zeros((5, 2)), [np.zeros((2, 2))], {"transition_penalty": -1.0}, "penalty"),
+        (np.zeros((5, 2)), [np.zeros((2, 2))], {"min_ratio": 3.0, "max_ratio": 2.0}, "exceeds"),
+        (np.zeros((5, 2)), [np.zeros((2, 2))], {"candidates": [3]}, "candidates"),
+        (np.zeros((5, 2)), [np.zeros((2, 2))], {"block_rows": 0}, "block_rows"),
+    ],
+)
+def test_validation(Y, frags, kwargs, match):
+    with pytest.raises(ShapeError, match=match):
+        segment(Y, frags, **kwargs)
+
+
+def test_infeasible_bounds_raise():
+    with pytest.raises(MotionError, match="length bounds"):
+        segment(np.zeros((3, 1)), [np.zeros((10, 1))], min_ratio=0.9, max_ratio=1.1)
