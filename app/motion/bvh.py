@@ -1,0 +1,472 @@
+"""BVH text <-> :class:`~app.motion.skeleton.Motion`.
+
+Reading accepts the standard layout and its common variations: any rotation order,
+any subset of the six channels on any joint (3 and 6 channels being the usual ones),
+End Sites, tabs, CRLF or CR line ends, irregular whitespace, a UTF-8 byte-order mark and
+keywords in any letter case. Position channels *replace* the joint's OFFSET (the local
+translation is the channel value; axes without a position channel keep the OFFSET
+component). Rotation channels are converted to exponential maps made continuous over time
+(:func:`app.motion.rotations.expmap_continuous`).
+
+Anything malformed raises :class:`~app.motion.errors.BVHError` naming the line; nothing
+is returned half-built.
+
+Writing (:func:`dumps`) produces the layout Blender's importer and other readers expect:
+``HIERARCHY`` / ``ROOT`` / ``JOINT`` / ``End Site`` blocks indented with tabs, then
+``MOTION``, ``Frames: N``, ``Frame Time: x`` and one line of values per frame, on the
+motion's skeleton and channel order. Rotations are written as Euler angles in degrees in
+each joint's channel order.
+"""
+
+from __future__ import annotations
+
+import logging
+import re
+from itertools import chain
+
+import numpy as np
+
+from app.motion.errors import BVHError, ShapeError
+from app.motion.rotations import (
+    euler_to_quat,
+    expmap_continuous,
+    expmap_to_matrix,
+    matrix_to_euler,
+    quat_to_expmap,
+)
+from app.motion.skeleton import CHANNEL_NAMES, Joint, Motion, Skeleton
+
+__all__ = ["parse", "dumps", "channel_values", "DEFAULT_PRECISION"]
+
+logger = logging.getLogger(__name__)
+
+DEFAULT_PRECISION = 6
+_CHANNEL_LOOKUP = {c.lower(): c for c in CHANNEL_NAMES}
+_FRAMES_RE = re.compile(r"^frames\s*:\s*(\S*)\s*$", re.IGNORECASE)
+_FRAME_TIME_RE = re.compile(r"^frame\s*time\s*:\s*(\S*)\s*$", re.IGNORECASE)
+_MAX_DEPTH = 1000
+
+
+# --------------------------------------------------------------------------- reading
+
+
+class _Tokens:
+    """Whitespace-separated tokens of the hierarchy with their 1-based line numbers."""
+
+    def __init__(self, lines: list[str], end: int) -> None:
+        toks: list[tuple[str, int]] = []
+        for n in range(end):
+            for t in lines[n].split():
+                toks.append((t, n + 1))
+        self.toks = toks
+        self.pos = 0
+        self.end_line = end
+
+    def peek(self) -> tuple[str | None, int]:
+        if self.pos < len(self.toks):
+            return self.toks[self.pos]
+        return None, self.end_line
+
+    def next(self, what: str) -> tuple[str, int]:
+        if self.pos >= len(self.toks):
+            raise BVHError(f"expected {what}, found the end of the hierarchy", self.end_line)
+        tok = self.toks[self.pos]
+        self.pos += 1
+        return tok
+
+    def keyword(self, *expected: str) -> tuple[str, int]:
+        tok, line = self.next(" or ".join(expected))
+        if tok.upper() not in expected:
+            raise BVHError(f"expected {' or '.join(expected)}, found {tok!r}", line)
+        return tok.upper(), line
+
+    def number(self, what: str) -> float:
+        tok, line = self.next(what)
+        try:
+            value = float(tok)
+        except ValueError:
+            raise BVHError(f"expected a number for {what}, found {tok!r}", line) from None
+        if not np.isfinite(value):
+            raise BVHError(f"{what} must be finite, found {tok!r}", line)
+        return value
+
+
+def _parse_hierarchy(tokens: _Tokens) -> Skeleton:
+    tokens.keyword("HIERARCHY")
+    tokens.keyword("ROOT")
+    joints: list[dict] = []
+    names: dict[str, int] = {}
+
+    def open_joint(parent: int, line: int) -> int:
+        name, nline = tokens.next("a joint name")
+        if name == "{" or name == "}":
+            raise BVHError(f"expected a joint name, found {name!r}", nline)
+        if name in names:
+            raise BVHError(f"duplicate joint name {name!r}", nline)
+        tokens.keyword("{")
+        tokens.keyword("OFFSET")
+        offset = tuple(tokens.number(f"the OFFSET of {name!r}") for _ in range(3))
+        channels: tuple[str, ...] = ()
+        tok, _ = tokens.peek()
+        if tok is not None and tok.upper() == "CHANNELS":
+            tokens.next("CHANNELS")
+            count_tok, cline = tokens.next("a channel count")
+            try:
+                count = int(count_tok)
+            except ValueError:
+                raise BVHError(
+                    f"expected a channel count for {name!r}, found {count_tok!r}", cline
+                ) from None
+            if not 0 <= count <= 6:
+                raise BVHError(f"joint {name!r} declares {count} channels (0 to 6 allowed)",
+                               cline)
+            chans = []
+            for _ in range(count):
+                ch, chline = tokens.next(f"a channel name for {name!r}")
+                canon = _CHANNEL_LOOKUP.get(ch.lower())
+                if canon is None:
+                    raise BVHError(f"unknown channel {ch!r} on joint {name!r}", chline)
+                if canon in chans:
+                    raise BVHError(f"channel {canon} repeated on joint {name!r}", chline)
+                chans.append(canon)
+            channels = tuple(chans)
+        # a joint without CHANNELS is static (tolerated: some exporters omit the line)
+        names[name] = len(joints)
+        joints.append(
+            {"name": name, "parent": parent, "offset": offset, "channels": channels,
+             "end_site": None, "line": line}
+        )
+        return len(joints) - 1
+
+    root_line = tokens.toks[tokens.pos - 1][1]
+    stack = [open_joint(-1, root_line)]
+    while stack:
+        tok, line = tokens.next("JOINT, End Site or '}'")
+        up = tok.upper()
+        if up == "}":
+            stack.pop()
+        elif up == "JOINT":
+            if len(stack) >= _MAX_DEPTH:
+                raise BVHError(f"hierarchy nested deeper than {_MAX_DEPTH} joints", line)
+            stack.append(open_joint(stack[-1], line))
+        elif up == "END":
+            tokens.keyword("SITE")
+            owner = joints[stack[-1]]
+            if owner["end_site"] is not None:
+                raise BVHError(f"joint {owner['name']!r} has a second End Site", line)
+            tokens.keyword("{")
+            tokens.keyword("OFFSET")
+            owner["end_site"] = tuple(
+                tokens.number(f"the End Site OFFSET of {owner['name']!r}") for _ in range(3)
+            )
+            tokens.keyword("}")
+        elif up in ("OFFSET", "CHANNELS"):
+            raise BVHError(
+                f"unexpected {tok} in joint {joints[stack[-1]]['name']!r} "
+                "(OFFSET and CHANNELS come first, once)", line
+            )
+        elif up == "ROOT":
+            raise BVHError("a second ROOT inside a joint (unbalanced braces?)", line)
+        else:
+            raise BVHError(f"expected JOINT, End Site or '}}', found {tok!r}", line)
+    tok, line = tokens.peek()
+    if tok is not None:
+        if tok.upper() == "ROOT":
+            raise BVHError("more than one ROOT is not supported", line)
+        raise BVHError(f"expected MOTION after the hierarchy, found {tok!r} "
+                       "(unbalanced braces?)", line)
+    try:
+        skel = Skeleton(tuple(
+            Joint(j["name"], j["parent"], j["offset"], j["channels"], j["end_site"])
+            for j in joints
+        ))
+    except ShapeError as exc:  # defensive: the grammar should have caught it
+        raise BVHError(str(exc)) from None
+    if skel.n_channels == 0:
+        raise BVHError("the hierarchy declares no channels", root_line)
+    return skel
+
+
+def _find_motion_line(lines: list[str]) -> int:
+    for n, line in enumerate(lines):
+        s = line.strip()
+        if s and s.split(None, 1)[0].upper() == "MOTION":
+            return n
+    return -1
+
+
+def _next_nonblank(lines: list[str], n: int) -> int:
+    while n < len(lines) and not lines[n].strip():
+        n += 1
+    return n
+
+
+def _parse_header(lines: list[str], motion_at: int, max_frames: int | None):
+    first = lines[motion_at].split()
+    if len(first) > 1:
+        raise BVHError(f"unexpected text after MOTION: {' '.join(first[1:])!r}", motion_at + 1)
+    n = _next_nonblank(lines, motion_at + 1)
+    if n >= len(lines):
+        raise BVHError("missing 'Frames:' after MOTION", len(lines))
+    m = _FRAMES_RE.match(lines[n].strip())
+    if not m:
+        raise BVHError(f"expected 'Frames: N', found {lines[n].strip()[:40]!r}", n + 1)
+    try:
+        n_frames = int(m.group(1))
+    except ValueError:
+        raise BVHError(f"'Frames:' needs an integer, found {m.group(1)!r}", n + 1) from None
+    if n_frames <= 0:
+        raise BVHError(f"the file has {n_frames} frames; at least one is needed", n + 1)
+    if max_frames is not None and n_frames > max_frames:
+        raise BVHError(f"{n_frames} frames is more than the limit of {max_frames}", n + 1)
+    n = _next_nonblank(lines, n + 1)
+    if n >= len(lines):
+        raise BVHError("missing 'Frame Time:' after 'Frames:'", len(lines))
+    m = _FRAME_TIME_RE.match(lines[n].strip())
+    if not m:
+        raise BVHError(f"expected 'Frame Time: x', found {lines[n].strip()[:40]!r}", n + 1)
+    try:
+        frame_time = float(m.group(1))
+    except ValueError:
+        raise BVHError(f"'Frame Time:' needs a number, found {m.group(1)!r}", n + 1) from None
+    if not np.isfinite(frame_time) or frame_time <= 0:
+        raise BVHError(f"'Frame Time:' must be finite and > 0, found {m.group(1)!r}", n + 1)
+    return n_frames, frame_time, n + 1
+
+
+def _parse_values(lines: list[str], start: int, n_frames: int, n_channels: int) -> np.ndarray:
+    split = [(n, line.split()) for n, line in enumerate(lines[start:], start) if line.strip()]
+    if len(split) < n_frames:
+        raise BVHError(
+            f"truncated motion: 'Frames:' says {n_frames} but the file ends after "
+            f"{len(split)} frame lines", max(len(lines), 1)
+        )
+    if len(split) > n_frames:
+        raise BVHError(
+            f"more frame lines than 'Frames: {n_frames}' (unexpected data after the last "
+            "frame)", split[n_frames][0] + 1
+        )
+    for k, (n, vals) in enumerate(split):
+        if len(vals) != n_channels:
+            raise BVHError(
+                f"frame {k + 1} has {len(vals)} values, expected {n_channels} (one per channel)",
+                n + 1,
+            )
+    try:
+        values = np.array(list(chain.from_iterable(v for _, v in split)), dtype=np.float64)
+    except ValueError:
+        for n, vals in split:
+            for v in vals:
+                try:
+                    float(v)
+                except ValueError:
+                    raise BVHError(f"non-numeric value {v!r} in the motion data", n + 1) from None
+        raise BVHError("non-numeric value in the motion data") from None
+    values = values.reshape(n_frames, n_channels)
+    finite = np.isfinite(values)
+    if not finite.all():
+        k, c = np.argwhere(~finite)[0]
+        raise BVHError(
+            f"non-finite value {split[k][1][c]!r} in frame {k + 1}, channel {c + 1}",
+            split[k][0] + 1,
+        )
+    return values
+
+
+def _motion_from_values(skel: Skeleton, frame_time: float, values: np.ndarray) -> Motion:
+    F, J = values.shape[0], skel.n_joints
+    trans = np.broadcast_to(skel.offsets, (F, J, 3)).copy()
+    quats = np.zeros((F, J, 4))
+    quats[..., 0] = 1.0
+    col = 0
+    for j, joint in enumerate(skel.joints):
+        rot_cols, rot_axes = [], ""
+        for ch in joint.channels:
+            axis = "XYZ".index(ch[0])
+            if ch.endswith("position"):
+                trans[:, j, axis] = values[:, col]
+            else:
+                rot_cols.append(col)
+                rot_axes += ch[0]
+            col += 1
+        if rot_cols:
+            order, angles = _full_order(rot_axes), np.zeros((F, 3))
+            angles[:, : len(rot_cols)] = values[:, rot_cols]
+            quats[:, j] = euler_to_quat(angles, order, degrees=True)
+    rot = expmap_continuous(quat_to_expmap(quats))
+    return Motion(skel, frame_time, rot, trans)
+
+
+def _full_order(axes: str) -> str:
+    """Complete 1-3 rotation axes to a 3-axis order (missing axes appended, angle 0)."""
+    return axes + "".join(a for a in "XYZ" if a not in axes)
+
+
+def parse(text: str, *, max_bytes: int | None = None, max_frames: int | None = None) -> Motion:
+    """Parse BVH text into a :class:`Motion`.
+
+    Parameters
+    ----------
+    text : str
+        The whole file's content.
+    max_bytes : int, optional
+        Refuse text larger than this many bytes (UTF-8).
+    max_frames : int, optional
+        Refuse files declaring more frames than this.
+
+    Returns
+    -------
+    Motion
+        Rotations (F, J, 3) as continuous exponential maps (radians), translations
+        (F, J, 3) local, in the file's length unit.
+
+    Raises
+    ------
+    BVHError
+        For any malformed or unsupported input, with ``.line`` set where it applies.
+
+    Examples
+    --------
+    >>> m = parse('''HIERARCHY
+    ... ROOT Hips
+    ... {
+    ...   OFFSET 0 0 0
+    ...   CHANNELS 6 Xposition Yposition Zposition Zrotation Xrotation Yrotation
+    ...   End Site
+    ...   {
+    ...     OFFSET 0 10 0
+    ...   }
+    ... }
+    ... MOTION
+    ... Frames: 2
+    ... Frame Time: 0.04
+    ... 0 90 0 0 0 90
+    ... 1 90 0 0 0 -90
+    ... ''')
+    >>> m.n_frames, m.skeleton.names, round(m.fps, 6)
+    (2, ('Hips',), 25.0)
+    >>> m.rotations[:, 0].round(4).tolist()
+    [[0.0, 1.5708, 0.0], [0.0, -1.5708, 0.0]]
+    """
+    if not isinstance(text, str):
+        raise BVHError(f"BVH text must be a str, got {type(text).__name__}")
+    if max_bytes is not None:
+        size = len(text) if text.isascii() else len(text.encode("utf-8", "surrogatepass"))
+        if size > max_bytes:
+            raise BVHError(f"the BVH text is {size} bytes, more than the limit of {max_bytes}")
+    if text.startswith("\ufeff"):
+        text = text[1:]
+    if not text.strip():
+        raise BVHError("empty BVH text")
+    if "\x00" in text:
+        raise BVHError("the BVH text contains NUL characters (binary data?)",
+                       text.count("\n", 0, text.index("\x00")) + 1)
+    lines = text.splitlines()
+    motion_at = _find_motion_line(lines)
+    tokens = _Tokens(lines, motion_at if motion_at >= 0 else len(lines))
+    skel = _parse_hierarchy(tokens)
+    if motion_at < 0:
+        raise BVHError("missing MOTION section", len(lines))
+    n_frames, frame_time, data_start = _parse_header(lines, motion_at, max_frames)
+    values = _parse_values(lines, data_start, n_frames, skel.n_channels)
+    return _motion_from_values(skel, frame_time, values)
+
+
+# --------------------------------------------------------------------------- writing
+
+
+def channel_values(motion: Motion) -> np.ndarray:
+    """The motion as BVH channel values (F, C) in the skeleton's channel order.
+
+    Positions in file units, rotations as Euler angles in degrees in each joint's
+    channel order (first and last angle in (-180, 180], middle in [-90, 90]).
+    """
+    skel = motion.skeleton
+    F = motion.n_frames
+    out = np.empty((F, skel.n_channels))
+    col = 0
+    for j, joint in enumerate(skel.joints):
+        rot_axes = joint.rotation_order
+        euler = None
+        if rot_axes:
+            R = expmap_to_matrix(motion.rotations[:, j])
+            euler = matrix_to_euler(R, _full_order(rot_axes), degrees=True)
+        r = 0
+        for ch in joint.channels:
+            axis = "XYZ".index(ch[0])
+            if ch.endswith("position"):
+                out[:, col] = motion.translations[:, j, axis]
+            else:
+                out[:, col] = euler[:, r]
+                r += 1
+            col += 1
+    return out
+
+
+def _fmt(x: float, precision: int) -> str:
+    s = f"{x:.{precision}f}"
+    if "." in s:
+        s = s.rstrip("0").rstrip(".")
+    return "0" if s in ("-0", "") else s
+
+
+def dumps(motion: Motion, *, precision: int = DEFAULT_PRECISION) -> str:
+    """Write a motion as BVH text (``\\n`` line ends, tab indentation).
+
+    Parameters
+    ----------
+    motion : Motion
+    precision : int
+        Digits after the decimal point for the frame values (degrees and file units);
+        the default 6 keeps a read-write-read round trip within 1e-6.
+
+    Returns
+    -------
+    str
+        BVH text readable by :func:`parse`, Blender's importer and other readers.
+    """
+    if not isinstance(motion, Motion):
+        raise ShapeError(f"dumps needs a Motion, got {type(motion).__name__}")
+    if not isinstance(precision, int) or not 0 <= precision <= 15:
+        raise ShapeError(f"precision must be an int in [0, 15], got {precision!r}")
+    skel = motion.skeleton
+    out: list[str] = ["HIERARCHY"]
+    children = [[] for _ in range(skel.n_joints)]
+    for i, j in enumerate(skel.joints):
+        if j.parent >= 0:
+            children[j.parent].append(i)
+    hp = max(precision, 6)
+
+    def vec(v) -> str:
+        return " ".join(_fmt(float(x), hp) for x in v)
+
+    # iterative depth-first write (the skeleton is in depth-first order already)
+    stack: list[tuple[int, int, bool]] = [(0, 0, False)]
+    while stack:
+        i, depth, closing = stack.pop()
+        ind = "\t" * depth
+        joint = skel.joints[i]
+        if closing:
+            if joint.end_site is not None:
+                out.append(f"{ind}\tEnd Site")
+                out.append(f"{ind}\t{{")
+                out.append(f"{ind}\t\tOFFSET {vec(joint.end_site)}")
+                out.append(f"{ind}\t}}")
+            out.append(f"{ind}}}")
+            continue
+        out.append(f"{ind}{'ROOT' if joint.parent < 0 else 'JOINT'} {joint.name}")
+        out.append(f"{ind}{{")
+        out.append(f"{ind}\tOFFSET {vec(joint.offset)}")
+        if joint.channels:
+            out.append(f"{ind}\tCHANNELS {len(joint.channels)} {' '.join(joint.channels)}")
+        stack.append((i, depth, True))
+        for c in reversed(children[i]):
+            stack.append((c, depth + 1, False))
+    values = channel_values(motion)
+    values = np.where(np.abs(values) < 0.5 * 10.0 ** (-precision), 0.0, values)  # no "-0.0"
+    out.append("MOTION")
+    out.append(f"Frames: {motion.n_frames}")
+    out.append(f"Frame Time: {motion.frame_time:.10g}")
+    row = " ".join([f"%.{precision}f"] * values.shape[1])
+    out.extend(row % tuple(v) for v in values.tolist())
+    return "\n".join(out) + "\n"
