@@ -1,0 +1,566 @@
+"""Content matching by dynamic time warping: the SSD of paper eq. 3-5.
+
+``SSD(X_i, X_j) = min_w sum_n d(w(n))`` with the local cost
+``d(p, q) = ||X_i(p) - X_j(q)||^2`` (eq. 3), over warping paths that start at the first
+frames and end at the last frames of both fragments (eq. 4) and move by exactly one of the
+three steps ``(p-1, q)``, ``(p-1, q-1)``, ``(p, q-1)`` (eq. 5). No window, no slope
+constraint, no step weights.
+
+Public functions
+----------------
+``local_costs(X, Y)``
+    The (Ti, Tj) matrix of squared Euclidean frame distances.
+``ssd(X, Y, *, normalise=True)``
+    The SSD value only.
+``ssd_path(X, Y, *, normalise=True)``
+    The SSD value and the optimal path, an (L, 2) int64 array of 0-based frame pairs.
+``ssd_matrix(seqs, *, normalise=True, progress=None)``
+    The symmetric (N, N) SSD matrix of N fragments, parallel over pairs.
+
+Normalisation
+-------------
+The raw eq. 3 sum grows with the fragment lengths, so a single "similar content"
+threshold would favour short fragments. With ``normalise=True`` (the default everywhere)
+the raw sum is divided by the mean fragment length ``(T_i + T_j) / 2``::
+
+    SSD_norm = SSD * 2 / (T_i + T_j)
+
+The divisor depends only on the pair, never on the path, so the minimising path is exactly
+the eq. 3 path and ``SSD_norm`` is still a minimum over eq. 4-5 paths. It reads as a mean
+squared pose difference per frame: for two equally long fragments aligned frame by frame it
+is exactly the mean of ``d(p, p)``, and every optimal path has between ``max(T_i, T_j)`` and
+``T_i + T_j - 1`` cells, so it stays within a factor of two of the mean cost per path cell.
+Pass ``normalise=False`` for the raw sum of eq. 3.
+
+Joint weighting
+---------------
+Every column of the pose arrays weighs the same: ``d`` is the plain squared Euclidean
+distance. Weighting joints (and leaving out root translation, whose absolute value says
+nothing about content) is the job of the features passed in; ``pose.content_features``
+builds those for content matching. Scale a column by ``sqrt(w)`` to give it weight ``w``.
+
+Implementation
+--------------
+The local costs are one matrix product, ``||x||^2 + ||y||^2 - 2 x y^T`` (BLAS), after
+subtracting the common mean of both fragments (the costs are translation invariant and the
+centring keeps the cancellation error small), clipped at zero. The recurrence
+``A(p, q) = d(p, q) + min(A(p-1, q), A(p-1, q-1), A(p, q-1))`` runs in a serial numba
+kernel, one row at a time: the two look-ups into the previous row are a vectorised pass,
+only the left neighbour forms the serial chain. ``ssd_matrix`` forms the products of a block
+of fragments against all later fragments with one BLAS call and then runs the recurrences of
+all pairs in the block in parallel (``numba.prange`` over pairs; each pair is serial inside).
+
+Threading layer: numba's default priority tries TBB first, whose parallel regions cost
+0.4-0.7 ms each on our machines against a few microseconds for OpenMP. Unless the
+user chose a layer (``NUMBA_THREADING_LAYER`` or ``NUMBA_THREADING_LAYER_PRIORITY``), this
+module sets ``numba.config.THREADING_LAYER_PRIORITY`` to omp, workqueue, tbb before the first
+parallel call; numba then takes the first of those that loads (workqueue always does), so a
+machine without OpenMP falls back gracefully. ``threading_layer()`` reports the layer in use.
+Every kernel is compiled with ``cache=True``; the compiled code is stored next to this file
+(``__pycache__``) and reused by later processes.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable, Sequence
+
+import numba
+import numpy as np
+from numba import njit, prange
+
+from app.motion.errors import ShapeError
+
+__all__ = ["local_costs", "ssd", "ssd_path", "ssd_matrix", "threading_layer"]
+
+logger = logging.getLogger(__name__)
+
+#: Threading layers in the order we prefer them (see the module docstring).
+PREFERRED_THREADING_LAYERS = ("omp", "workqueue", "tbb")
+_NUMBA_DEFAULT_PRIORITY = ["tbb", "omp", "workqueue"]
+#: Upper bound on the Gram block that ``ssd_matrix`` keeps in memory at once.
+GRAM_BLOCK_BYTES = 32 * 1024 * 1024
+
+
+def _prefer_fast_threading_layer() -> None:
+    """Put OpenMP first in numba's layer priority unless the user configured one."""
+    if str(numba.config.THREADING_LAYER).lower() != "default":
+        return  # an explicit NUMBA_THREADING_LAYER wins
+    if list(numba.config.THREADING_LAYER_PRIORITY) != _NUMBA_DEFAULT_PRIORITY:
+        return  # an explicit NUMBA_THREADING_LAYER_PRIORITY wins
+    numba.config.THREADING_LAYER_PRIORITY = list(PREFERRED_THREADING_LAYERS)
+
+
+_prefer_fast_threading_layer()
+
+
+def threading_layer() -> str:
+    """Name of the numba threading layer in use ("omp", "workqueue" or "tbb").
+
+    Launches numba's thread pool if no parallel kernel has run yet.
+    """
+    try:
+        return numba.threading_layer()
+    except ValueError:  # not launched yet: run a trivial parallel kernel once
+        _touch_parallel(np.zeros(2))
+        return numba.threading_layer()
+
+
+@njit(parallel=True, cache=True)
+def _touch_parallel(a):  # pragma: no cover - compiled
+    for k in prange(a.shape[0]):
+        a[k] = k
+    return a
+
+
+# --------------------------------------------------------------------------- validation
+
+
+def _as_sequence(X, name: str) -> np.ndarray:
+    """Return ``X`` as a finite, C-contiguous float64 (T, D) array or raise ShapeError."""
+    try:
+        A = np.asarray(X, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ShapeError(f"{name} must be a numeric (n_frames, n_dims) array: {exc}") from exc
+    if A.ndim != 2:
+        raise ShapeError(f"{name} must have shape (n_frames, n_dims), got {A.shape}")
+    if A.shape[0] < 1 or A.shape[1] < 1:
+        raise ShapeError(f"{name} must have at least one frame and one column, got {A.shape}")
+    if not np.isfinite(A).all():
+        bad = np.argwhere(~np.isfinite(A))[0]
+        raise ShapeError(f"{name} has a non-finite value at frame {bad[0]}, column {bad[1]}")
+    return np.ascontiguousarray(A)
+
+
+def _as_pair(X, Y) -> tuple[np.ndarray, np.ndarray]:
+    X = _as_sequence(X, "X")
+    Y = _as_sequence(Y, "Y")
+    if X.shape[1] != Y.shape[1]:
+        raise ShapeError(
+            f"X and Y must have the same number of columns, got {X.shape[1]} and {Y.shape[1]}"
+        )
+    return X, Y
+
+
+def _norm_factor(Ti: int, Tj: int, normalise: bool) -> float:
+    return 2.0 / (Ti + Tj) if normalise else 1.0
+
+
+# --------------------------------------------------------------------------- local costs
+
+
+@njit(cache=True, nogil=True)
+def _centre_pair(X, Y, Xc, Yc, sx, sy):  # pragma: no cover - compiled
+    """Write X and Y minus their common mean into Xc, Yc and the squared row norms into sx, sy."""
+    Ti, D = X.shape
+    Tj = Y.shape[0]
+    mean = np.zeros(D)
+    for p in range(Ti):
+        for d in range(D):
+            mean[d] += X[p, d]
+    for q in range(Tj):
+        for d in range(D):
+            mean[d] += Y[q, d]
+    mean /= Ti + Tj
+    for p in range(Ti):
+        s = 0.0
+        for d in range(D):
+            v = X[p, d] - mean[d]
+            Xc[p, d] = v
+            s += v * v
+        sx[p] = s
+    for q in range(Tj):
+        s = 0.0
+        for d in range(D):
+            v = Y[q, d] - mean[d]
+            Yc[q, d] = v
+            s += v * v
+        sy[q] = s
+
+
+def _centred_gram(X: np.ndarray, Y: np.ndarray):
+    """Products and squared norms of clean arrays centred on their common mean.
+
+    Returns ``G = Xc @ Yc.T`` (Ti, Tj), ``sx`` (Ti,) and ``sy`` (Tj,), with ``Xc``, ``Yc`` the
+    centred fragments, so that ``d(p, q) = sx[p] + sy[q] - 2 G[p, q]``.
+    """
+    Xc = np.empty_like(X)
+    Yc = np.empty_like(Y)
+    sx = np.empty(X.shape[0])
+    sy = np.empty(Y.shape[0])
+    _centre_pair(X, Y, Xc, Yc, sx, sy)
+    return Xc @ Yc.T, sx, sy
+
+
+def local_costs(X, Y) -> np.ndarray:
+    """Local cost matrix ``d(p, q) = ||X(p) - Y(q)||^2`` of eq. 3.
+
+    Parameters
+    ----------
+    X : array_like, shape (Ti, D)
+        First fragment, one pose vector per frame.
+    Y : array_like, shape (Tj, D)
+        Second fragment, same columns as ``X``.
+
+    Returns
+    -------
+    numpy.ndarray, shape (Ti, Tj), float64
+        Squared Euclidean distances, computed as ``||x||^2 + ||y||^2 - 2 x y^T`` with one
+        matrix product after centring both fragments on their common mean, clipped at 0.
+
+    Raises
+    ------
+    ShapeError
+        If either input is not a finite 2-D array or the widths differ.
+
+    Examples
+    --------
+    >>> local_costs([[0.0, 0.0], [1.0, 1.0]], [[1.0, 0.0]]).tolist()
+    [[1.0], [1.0]]
+    """
+    X, Y = _as_pair(X, Y)
+    G, sx, sy = _centred_gram(X, Y)
+    for p in range(G.shape[0]):
+        _costs_row(G[p], sx[p], sy, G[p])
+    return G
+
+
+# --------------------------------------------------------------------------- kernels
+#
+# The recurrence A(p, q) = d(p, q) + min(A(p-1, q), A(p-1, q-1), A(p, q-1)) is latency
+# bound along a row (each cell waits for its left neighbour). The kernels therefore advance
+# four rows at once, skewed by one column each, so four independent chains are in flight;
+# rows are 1-D contiguous views (2-D slicing inside the loops defeats vectorisation).
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _costs_row(g, s, sy, out):  # pragma: no cover - compiled
+    """out[q] = max(s + sy[q] - 2 g[q], 0); ``out`` may be ``g``."""
+    for q in range(g.shape[0]):
+        c = s + sy[q] - 2.0 * g[q]
+        out[q] = c if c > 0.0 else 0.0
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _first_row(row):  # pragma: no cover - compiled
+    """Row 0 of A: only steps in q are possible (eq. 4-5); cumulative sum in place."""
+    for q in range(1, row.shape[0]):
+        row[q] += row[q - 1]
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _one_row(prev, row):  # pragma: no cover - compiled
+    """Turn the local costs in ``row`` into A given the finished previous row ``prev``."""
+    row[0] += prev[0]
+    for q in range(1, row.shape[0]):
+        a = prev[q]
+        b = prev[q - 1]
+        m = a if a < b else b
+        c = row[q - 1]
+        row[q] += m if m < c else c
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _four_rows(r0, r1, r2, r3, r4):  # pragma: no cover - compiled
+    """Like ``_one_row`` for rows r1..r4 (local costs) below the finished row r0.
+
+    Row ``k`` works on column ``step - k + 1``, so the four left-neighbour chains are
+    independent within one step. (Written out by hand: helper calls or a split into
+    ramp and steady-state loops measured slower.)
+    """
+    Tj = r0.shape[0]
+    r1[0] += r0[0]
+    r2[0] += r1[0]
+    r3[0] += r2[0]
+    r4[0] += r3[0]
+    for step in range(1, Tj + 3):
+        q = step
+        if q < Tj:
+            a = r0[q]
+            b = r0[q - 1]
+            c = r1[q - 1]
+            m = a if a < b else b
+            r1[q] += m if m < c else c
+        q = step - 1
+        if q >= 1 and q < Tj:
+            a = r1[q]
+            b = r1[q - 1]
+            c = r2[q - 1]
+            m = a if a < b else b
+            r2[q] += m if m < c else c
+        q = step - 2
+        if q >= 1 and q < Tj:
+            a = r2[q]
+            b = r2[q - 1]
+            c = r3[q - 1]
+            m = a if a < b else b
+            r3[q] += m if m < c else c
+        q = step - 3
+        if q >= 1 and q < Tj:
+            a = r3[q]
+            b = r3[q - 1]
+            c = r4[q - 1]
+            m = a if a < b else b
+            r4[q] += m if m < c else c
+
+
+@njit(cache=True, nogil=True)
+def _accumulate_gram(G, sx, sy):  # pragma: no cover - compiled
+    """Overwrite G (Ti, Tj) with the accumulated costs A of eq. 3-5; return A[-1, -1].
+
+    On entry ``G[p, q]`` is the product of centred frames, so the local cost is
+    ``d(p, q) = max(sx[p] + sy[q] - 2 G[p, q], 0)``; ``A(0, 0) = d(0, 0)`` and
+    ``A(p, q) = d(p, q) + min(A(p-1, q), A(p-1, q-1), A(p, q-1))`` over existing cells.
+    """
+    Ti, Tj = G.shape
+    for p in range(Ti):
+        _costs_row(G[p], sx[p], sy, G[p])
+    _first_row(G[0])
+    p = 1
+    while p + 4 <= Ti:
+        _four_rows(G[p - 1], G[p], G[p + 1], G[p + 2], G[p + 3])
+        p += 4
+    while p < Ti:
+        _one_row(G[p - 1], G[p])
+        p += 1
+    return G[Ti - 1, Tj - 1]
+
+
+@njit(cache=True, nogil=True)
+def _backtrack(A):  # pragma: no cover - compiled
+    """Optimal path through accumulated costs A, from (0, 0) to (Ti-1, Tj-1).
+
+    On ties the diagonal step wins, then the step in p, then the step in q.
+    """
+    Ti, Tj = A.shape
+    out = np.empty((Ti + Tj - 1, 2), dtype=np.int64)
+    p = Ti - 1
+    q = Tj - 1
+    n = 0
+    out[n, 0] = p
+    out[n, 1] = q
+    while p > 0 or q > 0:
+        if p == 0:
+            q -= 1
+        elif q == 0:
+            p -= 1
+        else:
+            diag = A[p - 1, q - 1]
+            up = A[p - 1, q]
+            left = A[p, q - 1]
+            if diag <= up and diag <= left:
+                p -= 1
+                q -= 1
+            elif up <= left:
+                p -= 1
+            else:
+                q -= 1
+        n += 1
+        out[n, 0] = p
+        out[n, 1] = q
+    return out[: n + 1][::-1].copy()
+
+
+@njit(cache=True, nogil=True)
+def _pair_from_gram(G, sq, gi, gj, oi, oj, Ti, Tj, B):  # pragma: no cover - compiled
+    """Raw SSD of one pair from a block of the Gram matrix, keeping five rows of A.
+
+    ``G[gi + p, gj + q]`` is ``x_p . y_q`` (centred frames); ``sq[oi + p]`` and
+    ``sq[oj + q]`` are their squared norms. ``B`` is a (5, >= Tj) scratch array.
+    """
+    sy = sq[oj : oj + Tj]
+    r0 = B[0, :Tj]
+    _costs_row(G[gi, gj : gj + Tj], sq[oi], sy, r0)
+    _first_row(r0)
+    p = 1
+    while p < Ti:
+        n = 4 if p + 4 <= Ti else 1
+        for k in range(n):
+            _costs_row(G[gi + p + k, gj : gj + Tj], sq[oi + p + k], sy, B[k + 1, :Tj])
+        if n == 4:
+            _four_rows(r0, B[1, :Tj], B[2, :Tj], B[3, :Tj], B[4, :Tj])
+        else:
+            _one_row(r0, B[1, :Tj])
+        r0[:] = B[n, :Tj]
+        p += n
+    return r0[Tj - 1]
+
+
+@njit(parallel=True, cache=True)
+def _pairs_from_gram(G, sq, offsets, lengths, row0, col0, pi, pj, out):  # pragma: no cover
+    """Fill out[k] with the raw SSD of pair (pi[k], pj[k]) for every k, in parallel.
+
+    ``G`` holds the products of frames ``offsets[row0]...`` (rows) with frames
+    ``offsets[col0]...`` (columns).
+    """
+    tmax = 0
+    for k in range(lengths.shape[0]):
+        if lengths[k] > tmax:
+            tmax = lengths[k]
+    for k in prange(pi.shape[0]):
+        i = pi[k]
+        j = pj[k]
+        B = np.empty((5, tmax))
+        out[k] = _pair_from_gram(
+            G,
+            sq,
+            offsets[i] - offsets[row0],
+            offsets[j] - offsets[col0],
+            offsets[i],
+            offsets[j],
+            lengths[i],
+            lengths[j],
+            B,
+        )
+
+
+# --------------------------------------------------------------------------- public API
+
+
+def ssd(X, Y, *, normalise: bool = True) -> float:
+    """SSD of eq. 3: minimum summed squared pose difference over eq. 4-5 warping paths.
+
+    Parameters
+    ----------
+    X : array_like, shape (Ti, D)
+        First fragment (pose or content-feature vectors, one row per frame).
+    Y : array_like, shape (Tj, D)
+        Second fragment, same columns.
+    normalise : bool, default True
+        Divide by the mean length ``(Ti + Tj) / 2`` (see the module docstring); False
+        gives the raw sum of eq. 3.
+
+    Returns
+    -------
+    float
+        The SSD, in squared units of the columns (per frame when normalised).
+
+    Raises
+    ------
+    ShapeError
+        If either input is not a finite 2-D array or the widths differ.
+
+    Examples
+    --------
+    >>> ssd([[0.0], [1.0], [2.0]], [[0.0], [2.0]], normalise=False)
+    1.0
+    """
+    X, Y = _as_pair(X, Y)
+    G, sx, sy = _centred_gram(X, Y)
+    cost = float(_accumulate_gram(G, sx, sy))
+    return cost * _norm_factor(X.shape[0], Y.shape[0], normalise)
+
+
+def ssd_path(X, Y, *, normalise: bool = True) -> tuple[float, np.ndarray]:
+    """SSD of eq. 3 and the optimal warping path ``w* = (p*, q*)``.
+
+    Parameters
+    ----------
+    X : array_like, shape (Ti, D)
+        First fragment.
+    Y : array_like, shape (Tj, D)
+        Second fragment, same columns.
+    normalise : bool, default True
+        As in ``ssd``; the path does not depend on it.
+
+    Returns
+    -------
+    cost : float
+        The SSD (equal to ``ssd(X, Y, normalise=normalise)``).
+    path : numpy.ndarray, shape (L, 2), int64
+        0-based frame pairs ``(p, q)``: ``path[0] == (0, 0)``,
+        ``path[-1] == (Ti - 1, Tj - 1)`` and every step is one of (1, 0), (1, 1), (0, 1).
+        ``max(Ti, Tj) <= L <= Ti + Tj - 1``. On ties the diagonal step is preferred.
+
+    Raises
+    ------
+    ShapeError
+        If either input is not a finite 2-D array or the widths differ.
+
+    Examples
+    --------
+    >>> cost, path = ssd_path([[0.0], [1.0], [2.0]], [[0.0], [2.0]], normalise=False)
+    >>> cost, path.tolist()
+    (1.0, [[0, 0], [1, 0], [2, 1]])
+    """
+    X, Y = _as_pair(X, Y)
+    G, sx, sy = _centred_gram(X, Y)
+    cost = float(_accumulate_gram(G, sx, sy))
+    path = _backtrack(G)
+    return cost * _norm_factor(X.shape[0], Y.shape[0], normalise), path
+
+
+def ssd_matrix(
+    seqs: Sequence,
+    *,
+    normalise: bool = True,
+    progress: Callable[[int, int], None] | None = None,
+) -> np.ndarray:
+    """All-pairs SSD matrix of a set of fragments, parallel over pairs.
+
+    Parameters
+    ----------
+    seqs : sequence of array_like, each shape (T_k, D)
+        The fragments; lengths may differ, widths must agree.
+    normalise : bool, default True
+        As in ``ssd``.
+    progress : callable, optional
+        Called as ``progress(done_pairs, total_pairs)`` after each block of pairs.
+
+    Returns
+    -------
+    numpy.ndarray, shape (N, N), float64
+        Symmetric, zero diagonal; ``out[i, j]`` equals ``ssd(seqs[i], seqs[j])`` up to
+        floating-point rounding.
+
+    Raises
+    ------
+    ShapeError
+        If ``seqs`` is empty, a fragment is not a finite 2-D array, or widths differ.
+    """
+    arrays = [_as_sequence(s, f"seqs[{k}]") for k, s in enumerate(seqs)]
+    N = len(arrays)
+    if N == 0:
+        raise ShapeError("seqs must contain at least one fragment")
+    width = arrays[0].shape[1]
+    for k, A in enumerate(arrays):
+        if A.shape[1] != width:
+            raise ShapeError(f"seqs[{k}] has {A.shape[1]} columns but seqs[0] has {width}")
+    out = np.zeros((N, N))
+    total = N * (N - 1) // 2
+    if total == 0:
+        return out
+    lengths = np.array([A.shape[0] for A in arrays], dtype=np.int64)
+    offsets = np.zeros(N + 1, dtype=np.int64)
+    np.cumsum(lengths, out=offsets[1:])
+    Xall = np.concatenate(arrays, axis=0)
+    Xall -= Xall.mean(axis=0)
+    sq = np.einsum("ij,ij->i", Xall, Xall)
+    done = 0
+    i0 = 0
+    while i0 < N - 1:
+        # grow the block of row fragments while its Gram block fits the budget
+        cols = int(offsets[N] - offsets[i0])
+        i1 = i0 + 1
+        while i1 < N - 1 and (offsets[i1 + 1] - offsets[i0]) * cols * 8 <= GRAM_BLOCK_BYTES:
+            i1 += 1
+        G = Xall[offsets[i0] : offsets[i1]] @ Xall[offsets[i0] :].T
+        pi_list = []
+        pj_list = []
+        for i in range(i0, i1):
+            js = np.arange(i + 1, N, dtype=np.int64)
+            pi_list.append(np.full(js.shape, i, dtype=np.int64))
+            pj_list.append(js)
+        pi = np.concatenate(pi_list)
+        pj = np.concatenate(pj_list)
+        vals = np.empty(pi.shape[0])
+        _pairs_from_gram(G, sq, offsets, lengths, i0, i0, pi, pj, vals)
+        out[pi, pj] = vals
+        done += pi.shape[0]
+        if progress is not None:
+            progress(done, total)
+        i0 = i1
+    out = out + out.T
+    if normalise:
+        out *= 2.0 / (lengths[:, None] + lengths[None, :])
+    return out
