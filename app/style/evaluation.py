@@ -1,0 +1,277 @@
+"""The evaluation protocol of sec. 8 (Table 1).
+
+Labelled blends are split at random into a training and a test set many times (500 runs
+of 85 / 20 in the paper). In every run each method is fitted on the training rows only —
+hyperparameters are tuned by K-fold CV *inside* that fit, so test rows never influence
+them — and scored by the mean squared error per Effort factor on the test rows. The
+report gives the mean and standard deviation of those MSEs over runs.
+
+Runs are independent, so they are spread over ``n_jobs`` processes (joblib); the split
+indices are drawn up front from ``seed``, and results are sorted by run, so a report is
+identical for a given seed whatever ``n_jobs`` is.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import platform
+import time
+from collections.abc import Sequence
+
+import numpy as np
+from joblib import Parallel, delayed
+
+from app.motion.errors import ShapeError
+from app.style.models import (
+    MODEL_KINDS,
+    MODEL_LABELS,
+    TrainingDataError,
+    hyperparameters,
+    make_model,
+    single_threaded_blas,
+)
+
+__all__ = [
+    "FACTORS",
+    "DEFAULT_SPLITS",
+    "DEFAULT_TEST_SIZE",
+    "random_splits",
+    "run_split",
+    "evaluate_protocol",
+    "report_to_json",
+    "report_to_markdown",
+]
+
+log = logging.getLogger(__name__)
+
+FACTORS = ("flow", "weight", "time")
+DEFAULT_SPLITS = 500
+DEFAULT_TEST_SIZE = 20
+
+
+def _check_data(Z, E) -> tuple[np.ndarray, np.ndarray]:
+    Z = np.asarray(Z, dtype=np.float64)
+    E = np.asarray(E, dtype=np.float64)
+    if Z.ndim != 2 or E.shape != (Z.shape[0], 3):
+        raise ShapeError(f"Z must be (n, d) and E (n, 3) for the same n, got {Z.shape}, {E.shape}")
+    if not (np.all(np.isfinite(Z)) and np.all(np.isfinite(E))):
+        raise ShapeError("Z and E must be finite")
+    return Z, E
+
+
+def _n_test(n: int, test_size: float | int) -> int:
+    if isinstance(test_size, float) and not float(test_size).is_integer():
+        if not 0.0 < test_size < 1.0:
+            raise ShapeError(f"a test fraction must lie in (0, 1), got {test_size}")
+        k = int(round(test_size * n))
+    else:
+        k = int(test_size)
+    if not 1 <= k <= n - 2:
+        raise ShapeError(f"test size {test_size!r} leaves no room for training on {n} examples")
+    return k
+
+
+def random_splits(
+    n: int, n_splits: int = DEFAULT_SPLITS, test_size: float | int = DEFAULT_TEST_SIZE, seed=0
+) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Random (train, test) index pairs, deterministic for ``seed``.
+
+    Parameters
+    ----------
+    n : int
+        Number of labelled examples.
+    n_splits : int
+        Number of runs.
+    test_size : int or float
+        Test rows per run (int), or a fraction of ``n`` (float in (0, 1)).
+    seed : int
+
+    Returns
+    -------
+    list of (train (n - t,), test (t,)) sorted int64 arrays
+    """
+    if n_splits < 1:
+        raise ShapeError(f"n_splits must be >= 1, got {n_splits}")
+    k = _n_test(n, test_size)
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(n_splits):
+        perm = rng.permutation(n)
+        out.append((np.sort(perm[k:]), np.sort(perm[:k])))
+    return out
+
+
+@single_threaded_blas
+def run_split(Z, E, train, test, methods: Sequence[str], model_params: dict | None = None):
+    """Fit every method on ``train`` rows and score it on ``test`` rows.
+
+    Only ``Z[train]`` and ``E[train]`` reach ``fit`` (tuning included); ``Z[test]`` reaches
+    ``predict`` only.
+
+    Returns
+    -------
+    dict
+        ``{method: {"mse": (3,) list, "hyperparameters": dict}}``
+    """
+    params = model_params or {}
+    out = {}
+    for kind in methods:
+        model = make_model(kind, **params.get(kind, {}))
+        model.fit(Z[train], E[train])
+        err = model.predict(Z[test]) - E[test]
+        out[kind] = {"mse": (err**2).mean(0).tolist(), "hyperparameters": hyperparameters(model)}
+    return out
+
+
+def _run_batch(Z, E, batch, methods, model_params):
+    return [(r, run_split(Z, E, tr, te, methods, model_params)) for r, tr, te in batch]
+
+
+def evaluate_protocol(
+    Z,
+    E,
+    *,
+    methods: Sequence[str] = MODEL_KINDS,
+    n_splits: int = DEFAULT_SPLITS,
+    test_size: float | int = DEFAULT_TEST_SIZE,
+    seed: int = 0,
+    n_jobs: int = 1,
+    model_params: dict | None = None,
+    cv: int = 10,
+) -> dict:
+    """Run the Table 1 protocol.
+
+    Parameters
+    ----------
+    Z : (n, 2k + 7) array_like
+        z vectors of the labelled blends (:func:`app.style.features.build_z`).
+    E : (n, 3) array_like
+        Their Effort labels (flow, weight, time).
+    methods : sequence of {"linear", "ridge", "krr", "svr"}
+    n_splits : int
+        Number of random splits (500 in the paper).
+    test_size : int or float
+        Test rows per split, or a fraction.
+    seed : int
+        Seed of the splits (and of the CV fold shuffles, through ``random_state``).
+    n_jobs : int
+        Worker processes (joblib; -1 = all cores).
+    model_params : dict, optional
+        Per-method constructor overrides, e.g. ``{"krr": {"endpoints": True}}``.
+    cv : int
+        Folds of the tuning inside each training split.
+
+    Returns
+    -------
+    dict
+        ``{"settings": {...}, "methods": {kind: {factor: {"mse_mean", "mse_std"}, "mean":
+        {...}, "hyperparameters": {name: [[value, count], ...]}}}, "per_split": {kind:
+        (n_splits, 3) list}, "elapsed_s": float}``
+    """
+    Z, E = _check_data(Z, E)
+    unknown = [m for m in methods if m not in MODEL_KINDS]
+    if unknown:
+        raise ValueError(f"unknown methods {unknown}; expected a subset of {MODEL_KINDS}")
+    splits = random_splits(len(Z), n_splits, test_size, seed)
+    n_train = len(splits[0][0])
+    if n_train < cv:
+        raise TrainingDataError(
+            f"each training split has {n_train} examples, fewer than the {cv} CV folds"
+        )
+    params = {}
+    for kind in methods:
+        p = dict((model_params or {}).get(kind, {}))
+        if kind != "linear":
+            p.setdefault("cv", cv)
+            p.setdefault("random_state", seed)
+        params[kind] = p
+    t0 = time.perf_counter()
+    jobs = [(r, tr, te) for r, (tr, te) in enumerate(splits)]
+    n_workers = 1 if n_jobs in (0, 1) else n_jobs
+    if n_workers == 1:
+        results = _run_batch(Z, E, jobs, methods, params)
+    else:
+        n_batches = max(1, min(len(jobs), 4 * (n_workers if n_workers > 0 else 2)))
+        batches = [jobs[b::n_batches] for b in range(n_batches)]
+        parts = Parallel(n_jobs=n_workers)(
+            delayed(_run_batch)(Z, E, b, methods, params) for b in batches
+        )
+        results = [r for part in parts for r in part]
+    results.sort(key=lambda t: t[0])
+    elapsed = time.perf_counter() - t0
+    report: dict = {
+        "settings": {
+            "n_examples": int(len(Z)),
+            "n_features": int(Z.shape[1]),
+            "n_splits": int(n_splits),
+            "test_size": test_size,
+            "n_test": int(len(splits[0][1])),
+            "seed": int(seed),
+            "cv": int(cv),
+            "methods": list(methods),
+            "model_params": params,
+            "n_jobs": n_jobs,
+        },
+        "methods": {},
+        "per_split": {},
+        "elapsed_s": elapsed,
+        "python": platform.python_version(),
+    }
+    for kind in methods:
+        M = np.array([res[kind]["mse"] for _, res in results])  # (n_splits, 3)
+        entry = {
+            f: {"mse_mean": float(M[:, i].mean()), "mse_std": float(M[:, i].std())}
+            for i, f in enumerate(FACTORS)
+        }
+        entry["mean"] = {"mse_mean": float(M.mean()), "mse_std": float(M.mean(1).std())}
+        entry["label"] = MODEL_LABELS[kind]
+        entry["hyperparameters"] = _tally([res[kind]["hyperparameters"] for _, res in results])
+        report["methods"][kind] = entry
+        report["per_split"][kind] = M.tolist()
+    log.info("evaluated %d splits x %d methods in %.1f s", n_splits, len(methods), elapsed)
+    return report
+
+
+def _tally(hps: list[dict]) -> dict:
+    """How often each chosen hyperparameter value occurred, per name and factor."""
+    out: dict = {}
+    for name in sorted({k for h in hps for k in h if k not in ("endpoints", "cv")}):
+        per_factor = []
+        for f in range(len(FACTORS)):
+            vals, counts = np.unique([h[name][f] for h in hps if name in h], return_counts=True)
+            per_factor.append([[float(v), int(c)] for v, c in zip(vals, counts, strict=True)])
+        out[name] = dict(zip(FACTORS, per_factor, strict=True))
+    return out
+
+
+def report_to_json(report: dict, *, per_split: bool = False) -> str:
+    """The report as indented JSON (without the per-split MSEs unless asked)."""
+    data = dict(report)
+    if not per_split:
+        data.pop("per_split", None)
+    return json.dumps(data, indent=2, sort_keys=False)
+
+
+def report_to_markdown(report: dict, *, methods: Sequence[str] | None = None) -> str:
+    """Table 1 layout: one column per method, one row per factor, ``mean ± std``."""
+    kinds = list(methods or report["methods"].keys())
+    head = "| Function approximation method | " + " | ".join(
+        report["methods"][k]["label"] for k in kinds
+    )
+    lines = [head + " |", "|---|" + "---:|" * len(kinds)]
+    for f in (*FACTORS, "mean"):
+        title = f"{f.capitalize()} MSE" if f != "mean" else "Mean MSE"
+        cells = [
+            f"{report['methods'][k][f]['mse_mean']:.3f} ± {report['methods'][k][f]['mse_std']:.3f}"
+            for k in kinds
+        ]
+        lines.append(f"| {title} | " + " | ".join(cells) + " |")
+    s = report["settings"]
+    lines.append("")
+    lines.append(
+        f"{s['n_splits']} random splits of {s['n_examples']} labelled blends "
+        f"({s['n_examples'] - s['n_test']} train / {s['n_test']} test), "
+        f"{s['cv']}-fold tuning inside each training split, seed {s['seed']}."
+    )
+    return "\n".join(lines) + "\n"
