@@ -21,7 +21,8 @@ from the end, so working memory is O(T + ΣT_j) (plus one block of local costs o
 ``block_rows`` × ΣT_j floats); no T × ΣT_j table is ever built.
 
 Local costs ``d(p, q) = ||Y_p - X_q||²`` are computed ``block_rows`` input frames at a
-time with one BLAS matrix product against the stacked fragments (expanding the square).
+time with one BLAS matrix product against the stacked fragments (expanding the square
+after subtracting the fragments' common mean, clipped at zero).
 
 Glossary: ``T`` input frames, ``D`` feature width, ``S = ΣT_j`` stacked fragment frames.
 """
@@ -220,7 +221,11 @@ def segment(
     else:
         max_len = np.maximum(1, np.floor(max_ratio * lens + 1e-9)).astype(np.int64)
 
-    Xs = np.ascontiguousarray(np.concatenate(frags, axis=0))
+    Xs = np.concatenate(frags, axis=0)
+    # costs are translation invariant; centring keeps the expanded square's cancellation small
+    mu = Xs.mean(axis=0)
+    Xs = np.ascontiguousarray(Xs - mu)
+    Yc = np.ascontiguousarray(Yc - mu)
     xx = np.einsum("ij,ij->i", Xs, Xs)
     S = Xs.shape[0]
     acc = np.empty(S, dtype=np.float64)

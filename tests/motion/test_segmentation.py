@@ -232,3 +232,49 @@ def test_validation(Y, frags, kwargs, match):
 def test_infeasible_bounds_raise():
     with pytest.raises(MotionError, match="length bounds"):
         segment(np.zeros((3, 1)), [np.zeros((10, 1))], min_ratio=0.9, max_ratio=1.1)
+
+
+BANDAI_STYLES = (
+    "normal", "happy", "sad", "angry", "proud", "not-confident",
+    "masculinity", "feminine", "childish", "old", "tired", "active",
+)
+
+
+@pytest.fixture(scope="module")
+def bandai_features(bandai_dir):
+    from app.motion import bvh, pose
+
+    out = {}
+    for style in BANDAI_STYLES:
+        for content in ("bow", "bye", "guide"):
+            text = (bandai_dir / f"dataset-1_{content}_{style}_001.bvh").read_text()
+            out[content, style] = pose.content_features(pose.encode(bvh.parse(text)))
+    return out
+
+
+@pytest.mark.realdata
+@pytest.mark.parametrize(
+    ("held_out", "order"),
+    [
+        ("active", ("bow", "bye", "guide")),
+        ("childish", ("bow", "bye", "guide")),
+        ("childish", ("guide", "bow", "bye", "bow")),
+    ],
+)
+def test_recovers_bandai_clips_of_a_held_out_style(bandai_features, held_out, order):
+    """Whole clips of one style, matched against the 11 other styles' clips.
+
+    Raw joint-angle features do not recover every held-out style this well: with
+    bow/bye/guide in order, 4 of the 12 styles are labelled exactly (several others get
+    the right boundaries but a wrong content label, e.g. a tired bow matched to a guide).
+    """
+    keys = [k for k in bandai_features if k[1] != held_out]
+    db = [bandai_features[k] for k in keys]
+    pieces = [bandai_features[c, held_out] for c in order]
+    Y = np.concatenate(pieces)
+    bounds = np.cumsum([0] + [len(p) for p in pieces])
+    seg = segment(Y, db)
+    assert [keys[s.fragment][0] for s in seg.snippets] == list(order)
+    for s, a, b in zip(seg.snippets, bounds[:-1], bounds[1:], strict=True):
+        assert abs(s.input_start - a) <= 2
+        assert abs(s.input_end - b) <= 2
