@@ -42,6 +42,13 @@ class Settings(BaseSettings):
 
     # Retraining
     retrain_interval_s: float = Field(600.0, ge=0, description="0 disables scheduled retraining")
+    retrain_cron: str = Field(
+        "", description="five-field cron expression (UTC); when set it replaces the interval"
+    )
+    worker_concurrency: int = Field(1, ge=1, description="worker processes of `motionstyle worker`")
+    worker_shutdown_grace_s: float = Field(
+        30.0, ge=0, description="on SIGTERM, wait this long for the current job, then release it"
+    )
     retrain_every_n_labels: int = Field(0, ge=0, description="0 disables")
     retrain_model_kind: str = "krr"
     activate_only_if_not_worse: bool = True

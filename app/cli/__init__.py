@@ -13,7 +13,9 @@ import sys
 
 from app import __version__
 
-COMMAND_MODULES: list[str] = []
+COMMAND_MODULES: list[str] = [
+    "app.cli.worker_cmd",
+]
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,0 +1,83 @@
+"""Run N worker processes (``motionstyle worker --concurrency N``).
+
+Processes, not threads: task functions are CPU-bound NumPy/numba work that holds the GIL for
+long stretches, and a process that crashes or is killed loses only its own job (which its
+lease returns to the queue). Each process builds its own engine from the database URL, exactly
+as a worker on another machine would; nothing but the database is shared. More machines:
+start ``motionstyle worker`` on each with the same ``MOTIONSTYLE_DATABASE_URL``.
+
+SIGTERM / SIGINT to the supervisor are forwarded to every process; each finishes its current
+job (or releases it after ``worker_shutdown_grace_s``) and exits.
+"""
+
+from __future__ import annotations
+
+import logging
+import multiprocessing
+import signal
+from collections.abc import Mapping
+from typing import Any
+
+from app.settings import Settings
+from worker.loop import run_worker_process
+
+logger = logging.getLogger("worker")
+
+
+def settings_values(settings: Settings) -> dict[str, Any]:
+    """Settings as picklable keyword arguments (without the database URL)."""
+    return settings.model_dump(exclude={"database_url"})
+
+
+def run_workers(
+    settings: Settings,
+    *,
+    concurrency: int = 1,
+    once: bool = False,
+    tasks: Mapping[str, str] | None = None,
+) -> int:
+    """Run ``concurrency`` workers until they stop; returns 0, or 1 if a process failed."""
+    if concurrency < 1:
+        raise ValueError(f"concurrency must be >= 1, got {concurrency}")
+    url = settings.resolved_database_url
+    if concurrency == 1:
+        run_worker_process(
+            url,
+            settings_values(settings),
+            tasks=tasks,
+            once=once,
+            grace_s=settings.worker_shutdown_grace_s,
+        )
+        return 0
+    ctx = multiprocessing.get_context("spawn")
+    procs = [
+        ctx.Process(
+            target=run_worker_process,
+            args=(url, settings_values(settings)),
+            kwargs={"tasks": tasks, "once": once, "grace_s": settings.worker_shutdown_grace_s},
+            name=f"motionstyle-worker-{i}",
+        )
+        for i in range(concurrency)
+    ]
+    for p in procs:
+        p.start()
+    logger.info("started %d worker processes: %s", len(procs), [p.pid for p in procs])
+
+    def forward(signum: int, _frame: Any) -> None:
+        logger.info("signal %d: stopping %d worker processes", signum, len(procs))
+        for p in procs:
+            if p.is_alive() and p.pid is not None:
+                p.terminate()  # SIGTERM: graceful stop in the child
+
+    previous = {s: signal.signal(s, forward) for s in (signal.SIGTERM, signal.SIGINT)}
+    try:
+        for p in procs:
+            p.join()
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+    failed = [p.name for p in procs if p.exitcode not in (0, -signal.SIGTERM)]
+    if failed:
+        logger.error("worker processes exited with an error: %s", failed)
+        return 1
+    return 0

@@ -1,0 +1,327 @@
+"""Scheduled retraining: at most one ``models.train`` job per period, however many workers run.
+
+Every worker calls :meth:`RetrainScheduler.tick` between jobs. A *period* is
+``floor(unix_time / retrain_interval_s)``, or, when ``settings.retrain_cron`` is set (five
+fields, e.g. ``"*/10 * * * *"``, UTC), the minute of the latest cron match. The first worker to
+insert the ``scheduler_ticks`` row ``("retrain", period)`` owns the period; the others' insert
+fails on the primary key and they do nothing. The owner enqueues a retrain only when the
+training labels changed since the active model (or since a newer candidate that was trained
+but not activated, so a rejected candidate is not retrained on the same labels every period)
+and no retrain is queued or running already. The row is kept either way, with the job id or
+NULL, as the record of that decision.
+
+Independently, every ``retrain_every_n_labels`` new label submissions (``label_events`` of kind
+``submit``, which only grows) enqueue one retrain, deduplicated by the idempotency key
+``models.train:labels:<count // N>``.
+
+Whether the new model becomes active is decided by the training service, not here.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from datetime import UTC, datetime, timedelta
+
+from sqlalchemy import func, select
+from sqlalchemy.exc import IntegrityError
+from sqlalchemy.orm import Session, sessionmaker
+
+from app.errors import InvalidInput
+from app.models.base import utcnow
+from app.models.jobs import ACTIVE_STATUSES, Job, SchedulerLock
+from app.models.labels import Label, LabelEvent
+from app.models.trained_models import TrainedModel
+from app.services.jobs import enqueue_job
+from app.settings import Settings
+
+logger = logging.getLogger("worker.scheduler")
+
+RETRAIN_TASK = "models.train"
+RETRAIN_LOCK = "retrain"
+RETRAIN_PRIORITY = 0  # background work; interactive jobs use higher priorities
+SCHEDULER_TICK_INTERVAL_S = 5.0
+CRON_LOOKBACK_MINUTES = 24 * 60
+
+
+# --------------------------------------------------------------------------- cron
+
+
+_CRON_FIELDS = (
+    ("minute", 0, 59),
+    ("hour", 0, 23),
+    ("day", 1, 31),
+    ("month", 1, 12),
+    ("weekday", 0, 6),
+)
+
+
+@dataclass(frozen=True)
+class CronSchedule:
+    """A five-field cron expression (minute hour day month weekday; weekday 0 = Sunday, 7 too).
+
+    Supports ``*``, numbers, ranges ``a-b``, lists ``a,b`` and steps ``*/n`` / ``a-b/n``. As in
+    cron, when both day and weekday are restricted a time matches either.
+    """
+
+    expression: str
+    minutes: frozenset[int]
+    hours: frozenset[int]
+    days: frozenset[int]
+    months: frozenset[int]
+    weekdays: frozenset[int]
+    day_any: bool
+    weekday_any: bool
+
+    @classmethod
+    def parse(cls, expression: str) -> CronSchedule:
+        parts = expression.split()
+        if len(parts) != 5:
+            raise InvalidInput(
+                f"cron expression {expression!r} must have 5 fields "
+                f"(minute hour day month weekday), got {len(parts)}"
+            )
+        sets = []
+        for text, (name, lo, hi) in zip(parts, _CRON_FIELDS, strict=True):
+            sets.append(_parse_field(text, name, lo, hi + (1 if name == "weekday" else 0)))
+        weekdays = frozenset(d % 7 for d in sets[4])
+        return cls(
+            expression=expression,
+            minutes=sets[0],
+            hours=sets[1],
+            days=sets[2],
+            months=sets[3],
+            weekdays=weekdays,
+            day_any=parts[2] == "*",
+            weekday_any=parts[4] == "*",
+        )
+
+    def matches(self, when: datetime) -> bool:
+        """Whether the minute of ``when`` (UTC) matches."""
+        if when.minute not in self.minutes or when.hour not in self.hours:
+            return False
+        if when.month not in self.months:
+            return False
+        day_ok = when.day in self.days
+        weekday_ok = (when.isoweekday() % 7) in self.weekdays
+        if self.day_any or self.weekday_any:
+            return day_ok and weekday_ok
+        return day_ok or weekday_ok
+
+    def latest_at_or_before(
+        self, when: datetime, *, lookback_minutes: int = CRON_LOOKBACK_MINUTES
+    ) -> datetime | None:
+        """The latest matching minute <= ``when`` within the look-back window, or None."""
+        t = when.astimezone(UTC).replace(second=0, microsecond=0)
+        for _ in range(lookback_minutes + 1):
+            if self.matches(t):
+                return t
+            t -= timedelta(minutes=1)
+        return None
+
+
+def _parse_field(text: str, name: str, lo: int, hi: int) -> frozenset[int]:
+    values: set[int] = set()
+    for item in text.split(","):
+        base, _, step_text = item.partition("/")
+        step = 1
+        if step_text:
+            if not step_text.isdigit() or int(step_text) < 1:
+                raise InvalidInput(f"cron {name} field {text!r}: bad step {step_text!r}")
+            step = int(step_text)
+        if base == "*":
+            start, stop = lo, hi
+        elif "-" in base:
+            a, _, b = base.partition("-")
+            if not (a.isdigit() and b.isdigit()):
+                raise InvalidInput(f"cron {name} field {text!r}: bad range {base!r}")
+            start, stop = int(a), int(b)
+        elif base.isdigit():
+            start = int(base)
+            stop = start if not step_text else hi
+        else:
+            raise InvalidInput(f"cron {name} field {text!r}: cannot read {base!r}")
+        if start < lo or stop > hi or start > stop:
+            raise InvalidInput(f"cron {name} field {text!r}: values must lie in {lo}..{hi}")
+        values.update(range(start, stop + 1, step))
+    return frozenset(values)
+
+
+# --------------------------------------------------------------------------- label state
+
+
+def training_label_state(session: Session) -> tuple[set[int], datetime | None]:
+    """Ids of the labels that train a model (expert, not repeats) and their latest change."""
+    cond = (Label.source == "expert", Label.is_repeat.is_(False))
+    ids = set(session.scalars(select(Label.id).where(*cond)))
+    latest = session.scalar(select(func.max(Label.updated_at)).where(*cond))
+    return ids, _aware(latest)
+
+
+def labels_changed_since_model(session: Session) -> bool:
+    """True when the training labels differ from those of the active (or newer) model.
+
+    No model yet: true as soon as one training label exists.
+    """
+    ids, latest = training_label_state(session)
+    active = session.scalar(
+        select(TrainedModel).where(TrainedModel.active.is_(True)).order_by(TrainedModel.id.desc())
+    )
+    newest = session.scalar(select(TrainedModel).order_by(TrainedModel.id.desc()))
+    reference = [m for m in (active, newest) if m is not None]
+    if not reference:
+        return bool(ids)
+    for model in reference:
+        same_ids = set(model.training_label_ids or []) == ids
+        created = _aware(model.created_at)
+        unchanged_since = latest is None or created is None or latest <= created
+        if same_ids and unchanged_since:
+            return False
+    return True
+
+
+def _aware(value: datetime | None) -> datetime | None:
+    if value is None:
+        return None
+    return value if value.tzinfo is not None else value.replace(tzinfo=UTC)
+
+
+# --------------------------------------------------------------------------- scheduler
+
+
+class RetrainScheduler:
+    """Enqueue scheduled and label-count retrains; call :meth:`tick` often from every worker.
+
+    Parameters
+    ----------
+    session_factory : sessionmaker
+    settings : Settings
+        ``retrain_interval_s`` (0 disables), ``retrain_cron`` (overrides the interval when
+        set), ``retrain_every_n_labels`` (0 disables), ``retrain_model_kind``.
+    min_interval_s : float
+        :meth:`tick` does nothing when called again sooner (pass 0 in tests).
+    """
+
+    def __init__(
+        self,
+        session_factory: sessionmaker[Session],
+        settings: Settings,
+        *,
+        min_interval_s: float = SCHEDULER_TICK_INTERVAL_S,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        self.session_factory = session_factory
+        self.settings = settings
+        cron = settings.retrain_cron
+        self.cron = CronSchedule.parse(cron) if cron.strip() else None
+        self.min_interval_s = min_interval_s
+        self._clock = clock
+        self._last_tick: float | None = None
+
+    def period(self, now: datetime) -> int | None:
+        """The schedule period containing ``now``, or None when scheduling is disabled."""
+        if self.cron is not None:
+            match = self.cron.latest_at_or_before(now)
+            return None if match is None else int(match.timestamp() // 60)
+        interval = self.settings.retrain_interval_s
+        if interval <= 0:
+            return None
+        return int(now.timestamp() // interval)
+
+    def tick(self, now: datetime | None = None) -> list[Job]:
+        """Run both triggers once (throttled); return the jobs enqueued by this call."""
+        mono = self._clock()
+        if self._last_tick is not None and mono - self._last_tick < self.min_interval_s:
+            return []
+        self._last_tick = mono
+        now = now or utcnow()
+        jobs = []
+        scheduled = self.tick_schedule(now)
+        if scheduled is not None:
+            jobs.append(scheduled)
+        by_labels = self.tick_label_count()
+        if by_labels is not None:
+            jobs.append(by_labels)
+        return jobs
+
+    def tick_schedule(self, now: datetime) -> Job | None:
+        """Claim the current period; when won and labels changed, enqueue one retrain."""
+        period = self.period(now)
+        if period is None:
+            return None
+        with self.session_factory() as session:
+            exists = session.get(SchedulerLock, (RETRAIN_LOCK, period))
+            if exists is not None:
+                return None
+            lock = SchedulerLock(name=RETRAIN_LOCK, period=period, job_id=None, created_at=now)
+            session.add(lock)
+            try:
+                session.flush()
+            except IntegrityError:
+                session.rollback()  # another worker owns this period
+                return None
+            job = None
+            if _retrain_in_flight(session):
+                reason = "a retrain is already queued or running"
+            elif not labels_changed_since_model(session):
+                reason = "labels unchanged since the active model"
+            else:
+                job = enqueue_job(
+                    session,
+                    RETRAIN_TASK,
+                    {"kind": self.settings.retrain_model_kind, "reason": "schedule"},
+                    priority=RETRAIN_PRIORITY,
+                    idempotency_key=f"{RETRAIN_TASK}:schedule:{period}",
+                    settings=self.settings,
+                )
+                lock.job_id = job.id
+                reason = f"enqueued job {job.id}"
+            try:
+                session.commit()
+            except IntegrityError:
+                session.rollback()
+                return None
+        logger.info("retrain schedule period %d: %s", period, reason)
+        return job
+
+    def tick_label_count(self) -> Job | None:
+        """Every ``retrain_every_n_labels`` submissions, enqueue one retrain (idempotent)."""
+        n = self.settings.retrain_every_n_labels
+        if n <= 0:
+            return None
+        with self.session_factory() as session:
+            submitted = session.scalar(
+                select(func.count()).select_from(LabelEvent).where(LabelEvent.kind == "submit")
+            )
+            bucket = int(submitted or 0) // n
+            if bucket < 1:
+                return None
+            key = f"{RETRAIN_TASK}:labels:{bucket}"
+            if session.scalar(select(Job.id).where(Job.idempotency_key == key)) is not None:
+                return None
+            job = enqueue_job(
+                session,
+                RETRAIN_TASK,
+                {"kind": self.settings.retrain_model_kind, "reason": f"{bucket * n} labels"},
+                priority=RETRAIN_PRIORITY,
+                idempotency_key=key,
+                settings=self.settings,
+            )
+            try:
+                session.commit()
+            except IntegrityError:
+                session.rollback()
+                return None
+        logger.info("retrain after %d new labels: enqueued job %d", bucket * n, job.id)
+        return job
+
+
+def _retrain_in_flight(session: Session) -> bool:
+    return (
+        session.scalar(
+            select(Job.id).where(Job.kind == RETRAIN_TASK, Job.status.in_(ACTIVE_STATUSES)).limit(1)
+        )
+        is not None
+    )
