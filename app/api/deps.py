@@ -1,0 +1,92 @@
+"""Request dependencies: the session, the settings and the calling user."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterator
+from typing import Annotated
+
+from fastapi import Depends, Path, Query, Request
+from fastapi.security import APIKeyCookie, HTTPAuthorizationCredentials, HTTPBearer
+from sqlalchemy.orm import Session
+
+from app.db import session_scope
+from app.errors import Forbidden, Unauthorized
+from app.models.users import User
+from app.services import users as users_service
+from app.settings import Settings
+
+SESSION_COOKIE = "motionstyle_session"
+
+_bearer = HTTPBearer(auto_error=False, description="API token")
+_cookie = APIKeyCookie(name=SESSION_COOKIE, auto_error=False, description="browser login")
+
+
+def get_session(request: Request) -> Iterator[Session]:
+    """One session per request, always closed."""
+    yield from session_scope(request.app.state.session_factory)
+
+
+def get_app_settings(request: Request) -> Settings:
+    return request.app.state.settings
+
+
+SessionDep = Annotated[Session, Depends(get_session)]
+SettingsDep = Annotated[Settings, Depends(get_app_settings)]
+
+
+def get_current_user(
+    session: SessionDep,
+    bearer: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)],
+    cookie: Annotated[str | None, Depends(_cookie)],
+) -> User:
+    """The user owning the Bearer token, else the session cookie; 401 otherwise."""
+    token = bearer.credentials if bearer is not None else cookie
+    if not token:
+        raise Unauthorized(
+            "authentication required: send 'Authorization: Bearer <token>' or log in"
+        )
+    return users_service.authenticate(session, token)
+
+
+CurrentUser = Annotated[User, Depends(get_current_user)]
+
+
+def require_roles(*roles: str) -> Callable[[User], User]:
+    """Dependency factory: the current user, if their role is one of ``roles``; else 403."""
+    allowed = tuple(roles)
+
+    def _check(user: CurrentUser) -> User:
+        if user.role not in allowed:
+            raise Forbidden(
+                f"this action needs the role {' or '.join(allowed)}; "
+                f"user {user.name!r} has the role {user.role}"
+            )
+        return user
+
+    return _check
+
+
+AdminUser = Annotated[User, Depends(require_roles("admin"))]
+ExpertUser = Annotated[User, Depends(require_roles("expert", "admin"))]
+ClientUser = Annotated[User, Depends(require_roles("client", "admin"))]
+
+MAX_LIMIT = 500
+MAX_OFFSET = 10**9
+MAX_ID = 2**31 - 1
+
+IdPath = Annotated[int, Path(ge=1, le=MAX_ID, description="row id")]
+
+
+class Page:
+    """``?limit=50&offset=0`` with ``limit <= 500``."""
+
+    def __init__(
+        self,
+        limit: Annotated[int, Query(ge=1, le=MAX_LIMIT, description="page size")] = 50,
+        offset: Annotated[int, Query(ge=0, le=MAX_OFFSET, description="items to skip")] = 0,
+    ) -> None:
+        self.limit = limit
+        self.offset = offset
+
+
+PageDep = Annotated[Page, Depends(Page)]

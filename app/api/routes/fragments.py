@@ -1,0 +1,64 @@
+"""Fragments: list, read, motion, BVH, delete."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+from fastapi import APIRouter, Query, Response, status
+
+from app.api.deps import AdminUser, CurrentUser, IdPath, PageDep, SessionDep
+from app.schemas.common import ERROR_RESPONSES, DbId
+from app.schemas.fragments import FragmentList, FragmentRead
+from app.schemas.takes import MotionView
+from app.services import fragments as fragments_service
+from app.services.motion_views import item_bvh, item_motion_view
+
+router = APIRouter(prefix="/fragments", tags=["fragments"], responses=ERROR_RESPONSES)
+
+
+@router.get("", response_model=FragmentList)
+def list_fragments(
+    session: SessionDep,
+    _user: CurrentUser,
+    page: PageDep,
+    take_id: Annotated[DbId | None, Query()] = None,
+    action: Annotated[str | None, Query(max_length=128)] = None,
+    cluster: Annotated[int | None, Query(ge=-1, le=2**31 - 1)] = None,
+):
+    items, total = fragments_service.list_fragments(
+        session, take_id=take_id, action=action, cluster=cluster,
+        limit=page.limit, offset=page.offset,
+    )
+    return {"items": items, "total": total}
+
+
+@router.get("/{fragment_id}", response_model=FragmentRead)
+def get_fragment(fragment_id: IdPath, session: SessionDep, _user: CurrentUser):
+    return fragments_service.get_fragment(session, fragment_id)
+
+
+@router.get(
+    "/{fragment_id}/motion", response_model=MotionView, response_model_exclude_none=True
+)
+def get_fragment_motion(fragment_id: IdPath, session: SessionDep, _user: CurrentUser):
+    return item_motion_view(session, "fragment", fragment_id)
+
+
+@router.get(
+    "/{fragment_id}/bvh",
+    response_class=Response,
+    responses={200: {"content": {"text/plain": {}}, "description": "the fragment as BVH"}},
+)
+def get_fragment_bvh(fragment_id: IdPath, session: SessionDep, _user: CurrentUser) -> Response:
+    text = item_bvh(session, "fragment", fragment_id)
+    return Response(
+        content=text,
+        media_type="text/plain",
+        headers={"Content-Disposition": f'attachment; filename="fragment-{fragment_id}.bvh"'},
+    )
+
+
+@router.delete("/{fragment_id}", status_code=status.HTTP_204_NO_CONTENT)
+def delete_fragment(fragment_id: IdPath, session: SessionDep, _admin: AdminUser) -> Response:
+    fragments_service.delete_fragment(session, fragment_id)
+    return Response(status_code=status.HTTP_204_NO_CONTENT)

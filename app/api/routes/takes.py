@@ -1,0 +1,117 @@
+"""Takes: BVH upload (multipart, size and frame limits), list, read, BVH and motion."""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal
+
+from fastapi import APIRouter, Depends, File, Form, Query, Response, UploadFile, status
+
+from app.api.deps import CurrentUser, IdPath, PageDep, SessionDep, SettingsDep, require_roles
+from app.errors import PayloadTooLarge
+from app.models.users import User
+from app.schemas.common import ERROR_RESPONSES, DbId
+from app.schemas.fragments import FragmentCreate, FragmentRead
+from app.schemas.takes import MotionView, TakeList, TakeRead
+from app.services import fragments as fragments_service
+from app.services import takes as takes_service
+from app.services.motion_views import motion_view
+
+router = APIRouter(prefix="/takes", tags=["takes"], responses=ERROR_RESPONSES)
+Uploader = Annotated[User, Depends(require_roles("admin", "client"))]
+Admin = Annotated[User, Depends(require_roles("admin"))]
+READ_CHUNK_BYTES = 1 << 20
+
+
+def read_capped(upload: UploadFile, max_bytes: int) -> bytes:
+    """Read an upload in chunks, refusing more than ``max_bytes``."""
+    chunks, size = [], 0
+    while chunk := upload.file.read(READ_CHUNK_BYTES):
+        size += len(chunk)
+        if size > max_bytes:
+            raise PayloadTooLarge(f"the file is larger than the limit of {max_bytes} bytes")
+        chunks.append(chunk)
+    return b"".join(chunks)
+
+
+@router.post(
+    "",
+    response_model=TakeRead,
+    status_code=status.HTTP_201_CREATED,
+    responses={413: {"description": "file too large"}},
+)
+def upload_take(
+    session: SessionDep,
+    settings: SettingsDep,
+    user: Uploader,
+    file: Annotated[UploadFile, File(description="a BVH file")],
+    name: Annotated[str | None, Form(max_length=255)] = None,
+    performer: Annotated[str, Form(max_length=255)] = "",
+    description: Annotated[str, Form(max_length=10_000)] = "",
+):
+    data = read_capped(file, settings.max_upload_bytes)
+    return takes_service.create_take(
+        session,
+        data,
+        filename=file.filename,
+        name=name,
+        performer=performer,
+        description=description,
+        created_by_id=user.id,
+        max_bytes=settings.max_upload_bytes,
+        max_frames=settings.max_frames,
+    )
+
+
+@router.get("", response_model=TakeList)
+def list_takes(
+    session: SessionDep,
+    _user: CurrentUser,
+    page: PageDep,
+    skeleton_id: Annotated[DbId | None, Query()] = None,
+    performer: Annotated[str | None, Query(max_length=255)] = None,
+    source: Annotated[Literal["upload", "demo", "transfer"] | None, Query()] = None,
+    q: Annotated[str | None, Query(max_length=255, description="text search")] = None,
+):
+    items, total = takes_service.list_takes(
+        session,
+        skeleton_id=skeleton_id,
+        performer=performer,
+        source=source,
+        q=q,
+        limit=page.limit,
+        offset=page.offset,
+    )
+    return {"items": items, "total": total}
+
+
+@router.get("/{take_id}", response_model=TakeRead)
+def get_take(take_id: IdPath, session: SessionDep, _user: CurrentUser):
+    return takes_service.get_take(session, take_id)
+
+
+@router.get(
+    "/{take_id}/bvh",
+    response_class=Response,
+    responses={200: {"content": {"text/plain": {}}, "description": "the original BVH file"}},
+)
+def get_take_bvh(take_id: IdPath, session: SessionDep, _user: CurrentUser) -> Response:
+    filename, data = takes_service.get_take_bvh(session, take_id)
+    return Response(
+        content=data,
+        media_type="text/plain",
+        headers={"Content-Disposition": f'attachment; filename="{filename}"'},
+    )
+
+
+@router.get("/{take_id}/motion", response_model=MotionView, response_model_exclude_none=True)
+def get_take_motion(take_id: IdPath, session: SessionDep, _user: CurrentUser):
+    return motion_view(takes_service.load_take_motion(session, take_id))
+
+
+@router.post(
+    "/{take_id}/fragments", response_model=FragmentRead, status_code=status.HTTP_201_CREATED
+)
+def create_fragment(take_id: IdPath, body: FragmentCreate, session: SessionDep, _admin: Admin):
+    return fragments_service.create_fragment(
+        session, take_id, action=body.action, start=body.start, end=body.end, whole=body.whole
+    )

@@ -1,0 +1,96 @@
+"""Fragments: frame ranges of takes, with an action name and a content cluster."""
+
+from __future__ import annotations
+
+from sqlalchemy import func, or_, select
+from sqlalchemy.orm import Session
+
+from app.errors import Conflict, InvalidInput, NotFound
+from app.models.blends import Blend
+from app.models.fragments import Fragment
+from app.motion.skeleton import Motion
+from app.services.skeletons import motion_from_npz
+from app.services.takes import get_take
+
+
+def create_fragment(
+    session: Session,
+    take_id: int,
+    *,
+    action: str,
+    start: int | None = None,
+    end: int | None = None,
+    whole: bool = False,
+) -> Fragment:
+    """Define frames ``[start, end)`` of a take (or the whole take) as a fragment."""
+    take = get_take(session, take_id)
+    action = action.strip()
+    if not action:
+        raise InvalidInput("action must not be empty")
+    if whole:
+        if start is not None or end is not None:
+            raise InvalidInput("give either whole=true or start and end, not both")
+        start, end = 0, take.n_frames
+    if start is None or end is None:
+        raise InvalidInput("start and end are required unless whole=true")
+    if not 0 <= start < end <= take.n_frames:
+        raise InvalidInput(
+            f"frame range [{start}, {end}) is not inside take {take.id} "
+            f"(0 <= start < end <= {take.n_frames})"
+        )
+    fragment = Fragment(take_id=take.id, start=start, end=end, action=action)
+    session.add(fragment)
+    session.commit()
+    return fragment
+
+
+def get_fragment(session: Session, fragment_id: int) -> Fragment:
+    fragment = session.get(Fragment, fragment_id)
+    if fragment is None:
+        raise NotFound(f"fragment {fragment_id} does not exist")
+    return fragment
+
+
+def list_fragments(
+    session: Session,
+    *,
+    take_id: int | None = None,
+    action: str | None = None,
+    cluster: int | None = None,
+    limit: int = 50,
+    offset: int = 0,
+) -> tuple[list[Fragment], int]:
+    query = select(Fragment)
+    if take_id is not None:
+        query = query.where(Fragment.take_id == take_id)
+    if action is not None:
+        query = query.where(Fragment.action == action)
+    if cluster is not None:
+        query = query.where(Fragment.cluster == cluster)
+    total = session.scalar(select(func.count()).select_from(query.subquery())) or 0
+    items = session.scalars(query.order_by(Fragment.id).limit(limit).offset(offset)).all()
+    return list(items), int(total)
+
+
+def delete_fragment(session: Session, fragment_id: int) -> None:
+    """Delete a fragment (with its labels); :class:`Conflict` while blends use it."""
+    fragment = get_fragment(session, fragment_id)
+    used = session.scalar(
+        select(func.count())
+        .select_from(Blend)
+        .where(or_(Blend.fragment_i_id == fragment.id, Blend.fragment_j_id == fragment.id))
+    )
+    if used:
+        raise Conflict(
+            f"fragment {fragment.id} is used by {used} blend(s); delete them first",
+            code="fragment_in_use",
+        )
+    session.delete(fragment)
+    session.commit()
+
+
+def load_fragment_motion(session: Session, fragment_id: int) -> Motion:
+    """The fragment's frames, sliced from its take's motion."""
+    fragment = get_fragment(session, fragment_id)
+    take = get_take(session, fragment.take_id)
+    return motion_from_npz(take.motion_npz).slice(fragment.start, fragment.end)

@@ -1,0 +1,95 @@
+"""Motion of any labelling item (fragment or blend) for the viewer, and as BVH.
+
+``motion_view(motion)`` builds the ``MotionView`` JSON of docs/api.md: the joint tree, world
+joint positions (forward kinematics, file units, rounded) as one flat list, and, where the
+legs can be found, the foot joints and per-frame foot contacts.
+"""
+
+from __future__ import annotations
+
+import logging
+from typing import Any
+
+import numpy as np
+from sqlalchemy.orm import Session
+
+from app.errors import InvalidInput, NotFound
+from app.models.blends import Blend
+from app.motion import bvh
+from app.motion.kinematics import forward_kinematics
+from app.motion.skeleton import Motion
+from app.services.fragments import load_fragment_motion
+from app.services.skeletons import motion_from_npz
+
+logger = logging.getLogger(__name__)
+POSITION_DECIMALS = 3
+ITEM_TYPES = ("fragment", "blend")
+
+
+def load_blend_motion(session: Session, blend_id: int) -> Motion:
+    blend = session.get(Blend, blend_id)
+    if blend is None:
+        raise NotFound(f"blend {blend_id} does not exist")
+    return motion_from_npz(blend.motion_npz)
+
+
+def load_item_motion(session: Session, item_type: str, item_id: int) -> Motion:
+    """The motion of a fragment (sliced from its take) or a blend (stored arrays)."""
+    if item_type == "fragment":
+        return load_fragment_motion(session, item_id)
+    if item_type == "blend":
+        return load_blend_motion(session, item_id)
+    raise InvalidInput(f"item_type must be one of {', '.join(ITEM_TYPES)}, got {item_type!r}")
+
+
+def item_bvh(session: Session, item_type: str, item_id: int) -> str:
+    """BVH text of an item's motion (``bvh.dumps``)."""
+    return bvh.dumps(load_item_motion(session, item_type, item_id))
+
+
+def foot_joints(motion: Motion) -> dict[str, int] | None:
+    """``{"left": ankle index, "right": ankle index}`` when both legs are found."""
+    from app.motion.ik import find_leg_chains
+
+    legs = {leg.side: leg.ankle for leg in find_leg_chains(motion.skeleton)}
+    if "L" in legs and "R" in legs:
+        return {"left": int(legs["L"]), "right": int(legs["R"])}
+    return None
+
+
+def foot_contacts(positions: np.ndarray, feet: dict[str, int], fps: float) -> dict[str, list]:
+    """Per-frame contact flags (0/1) for each foot, from the core's contact detector."""
+    from app.motion import quality
+
+    out: dict[str, list] = {}
+    for side, joint in feet.items():
+        flags = quality.foot_contacts(positions[:, joint, :], fps=fps)
+        out[side] = [int(bool(v)) for v in np.asarray(flags).reshape(-1)]
+    return out
+
+
+def motion_view(motion: Motion, *, decimals: int = POSITION_DECIMALS) -> dict[str, Any]:
+    """The compact viewer JSON: ``{fps, n_frames, n_joints, joints, positions, ...}``.
+
+    ``positions`` is ``n_frames * n_joints * 3`` floats (world, file units), frame-major.
+    """
+    positions = forward_kinematics(motion)  # (F, J, 3)
+    view: dict[str, Any] = {
+        "fps": float(motion.fps),
+        "n_frames": int(motion.n_frames),
+        "n_joints": int(motion.n_joints),
+        "joints": [{"name": j.name, "parent": int(j.parent)} for j in motion.skeleton.joints],
+        "positions": np.round(positions, decimals).reshape(-1).tolist(),
+    }
+    feet = foot_joints(motion)
+    if feet is not None:
+        view["foot_joints"] = feet
+        try:
+            view["contacts"] = foot_contacts(positions, feet, motion.fps)
+        except (ImportError, AttributeError, TypeError, ValueError) as exc:
+            logger.debug("no foot contacts for the view: %s", exc)
+    return view
+
+
+def item_motion_view(session: Session, item_type: str, item_id: int) -> dict[str, Any]:
+    return motion_view(load_item_motion(session, item_type, item_id))

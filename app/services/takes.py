@@ -1,0 +1,191 @@
+"""Takes: upload (parse, keep the original bytes), list, read, motion and BVH."""
+
+from __future__ import annotations
+
+import hashlib
+from pathlib import PurePath
+
+from sqlalchemy import func, or_, select
+from sqlalchemy.orm import Session
+
+from app.errors import InvalidInput, NotFound, PayloadTooLarge
+from app.models.takes import TAKE_SOURCES, Take
+from app.motion import bvh
+from app.motion.skeleton import Motion
+from app.services.skeletons import get_or_create_skeleton, motion_from_npz, motion_to_npz
+
+MAX_NAME_CHARS = 255
+
+
+def decode_bvh_bytes(data: bytes) -> str:
+    """BVH bytes as text: UTF-8 (with or without a byte-order mark), else Latin-1."""
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError:
+        return data.decode("latin-1")
+
+
+def _default_name(filename: str | None) -> str:
+    if filename:
+        stem = PurePath(filename.replace("\\", "/")).stem.strip()
+        if stem:
+            return stem[:MAX_NAME_CHARS]
+    return "take"
+
+
+def _new_take(
+    session: Session,
+    motion: Motion,
+    original: bytes,
+    *,
+    name: str,
+    performer: str,
+    description: str,
+    source: str,
+    created_by_id: int | None,
+) -> Take:
+    if source not in TAKE_SOURCES:
+        raise InvalidInput(f"source must be one of {', '.join(TAKE_SOURCES)}, got {source!r}")
+    skeleton = get_or_create_skeleton(session, motion.skeleton)
+    take = Take(
+        name=name[:MAX_NAME_CHARS],
+        performer=performer[:MAX_NAME_CHARS],
+        description=description,
+        fps=motion.fps,
+        frame_time=motion.frame_time,
+        n_frames=motion.n_frames,
+        skeleton_id=skeleton.id,
+        source=source,
+        original_bvh=original,
+        motion_npz=motion_to_npz(motion),
+        content_hash=hashlib.sha256(original).hexdigest(),
+        created_by_id=created_by_id,
+    )
+    session.add(take)
+    session.flush()
+    return take
+
+
+def create_take(
+    session: Session,
+    data: bytes,
+    *,
+    filename: str | None = None,
+    name: str | None = None,
+    performer: str = "",
+    description: str = "",
+    source: str = "upload",
+    created_by_id: int | None = None,
+    max_bytes: int | None = None,
+    max_frames: int | None = None,
+) -> Take:
+    """Parse an uploaded BVH file and store it (original bytes kept byte-for-byte).
+
+    Raises
+    ------
+    PayloadTooLarge
+        ``data`` is longer than ``max_bytes``.
+    app.motion.errors.BVHError
+        The file is not valid BVH (the message names the line), or it has more than
+        ``max_frames`` frames. Nothing is written.
+    """
+    if max_bytes is not None and len(data) > max_bytes:
+        raise PayloadTooLarge(f"the file has {len(data)} bytes; the limit is {max_bytes}")
+    if not data.strip():
+        raise InvalidInput("the file is empty", code="invalid_motion")
+    motion = bvh.parse(decode_bvh_bytes(data), max_bytes=max_bytes, max_frames=max_frames)
+    take = _new_take(
+        session,
+        motion,
+        data,
+        name=(name or "").strip() or _default_name(filename),
+        performer=performer.strip(),
+        description=description,
+        source=source,
+        created_by_id=created_by_id,
+    )
+    session.commit()
+    return take
+
+
+def add_take_from_motion(
+    session: Session,
+    motion: Motion,
+    *,
+    name: str,
+    performer: str = "",
+    description: str = "",
+    source: str = "transfer",
+    created_by_id: int | None = None,
+) -> Take:
+    """Store a generated motion as a take (its BVH text is ``bvh.dumps(motion)``).
+
+    Adds and flushes; the caller's use case commits.
+    """
+    original = bvh.dumps(motion).encode("utf-8")
+    return _new_take(
+        session,
+        motion,
+        original,
+        name=name,
+        performer=performer,
+        description=description,
+        source=source,
+        created_by_id=created_by_id,
+    )
+
+
+def get_take(session: Session, take_id: int) -> Take:
+    take = session.get(Take, take_id)
+    if take is None:
+        raise NotFound(f"take {take_id} does not exist")
+    return take
+
+
+def list_takes(
+    session: Session,
+    *,
+    skeleton_id: int | None = None,
+    performer: str | None = None,
+    source: str | None = None,
+    q: str | None = None,
+    limit: int = 50,
+    offset: int = 0,
+) -> tuple[list[Take], int]:
+    """Takes filtered by skeleton, performer (exact), source and ``q`` (a substring of the
+    name, performer or description, case-insensitive), newest id last."""
+    query = select(Take)
+    if skeleton_id is not None:
+        query = query.where(Take.skeleton_id == skeleton_id)
+    if performer is not None:
+        query = query.where(Take.performer == performer)
+    if source is not None:
+        query = query.where(Take.source == source)
+    if q:
+        pattern = f"%{q.lower()}%"
+        query = query.where(
+            or_(
+                func.lower(Take.name).like(pattern),
+                func.lower(Take.performer).like(pattern),
+                func.lower(Take.description).like(pattern),
+            )
+        )
+    total = session.scalar(select(func.count()).select_from(query.subquery())) or 0
+    items = session.scalars(query.order_by(Take.id).limit(limit).offset(offset)).all()
+    return list(items), int(total)
+
+
+def load_take_motion(session: Session, take_id: int) -> Motion:
+    """The take's parsed motion, decoded from the database."""
+    take = get_take(session, take_id)
+    return motion_from_npz(take.motion_npz)
+
+
+def get_take_bvh(session: Session, take_id: int) -> tuple[str, bytes]:
+    """``(file name, original bytes)`` of a take."""
+    take = get_take(session, take_id)
+    return f"{_safe_filename(take.name) or f'take-{take.id}'}.bvh", take.original_bvh
+
+
+def _safe_filename(name: str) -> str:
+    return "".join(c if c.isalnum() or c in "-_." else "_" for c in name)[:100]
