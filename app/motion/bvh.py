@@ -141,6 +141,11 @@ def _parse_hierarchy(tokens: _Tokens) -> Skeleton:
     root_line = tokens.toks[tokens.pos - 1][1]
     stack = [open_joint(-1, root_line)]
     while stack:
+        if tokens.peek()[0] is None:
+            raise BVHError(
+                f"joint {joints[stack[-1]]['name']!r} (line {joints[stack[-1]]['line']}) is not "
+                f"closed before the end of the hierarchy: unbalanced braces", tokens.end_line
+            )
         tok, line = tokens.next("JOINT, End Site or '}'")
         up = tok.upper()
         if up == "}":
@@ -173,8 +178,9 @@ def _parse_hierarchy(tokens: _Tokens) -> Skeleton:
     if tok is not None:
         if tok.upper() == "ROOT":
             raise BVHError("more than one ROOT is not supported", line)
-        raise BVHError(f"expected MOTION after the hierarchy, found {tok!r} "
-                       "(unbalanced braces?)", line)
+        if tok == "}":
+            raise BVHError("unbalanced braces: '}' after the root joint was closed", line)
+        raise BVHError(f"expected MOTION after the hierarchy, found {tok!r}", line)
     try:
         skel = Skeleton(tuple(
             Joint(j["name"], j["parent"], j["offset"], j["channels"], j["end_site"])
@@ -290,16 +296,28 @@ def _motion_from_values(skel: Skeleton, frame_time: float, values: np.ndarray) -
                 rot_axes += ch[0]
             col += 1
         if rot_cols:
-            order, angles = _full_order(rot_axes), np.zeros((F, 3))
-            angles[:, : len(rot_cols)] = values[:, rot_cols]
+            order, slots = _full_order(rot_axes)
+            angles = np.zeros((F, 3))
+            angles[:, slots] = values[:, rot_cols]
             quats[:, j] = euler_to_quat(angles, order, degrees=True)
     rot = expmap_continuous(quat_to_expmap(quats))
     return Motion(skel, frame_time, rot, trans)
 
 
-def _full_order(axes: str) -> str:
-    """Complete 1-3 rotation axes to a 3-axis order (missing axes appended, angle 0)."""
-    return axes + "".join(a for a in "XYZ" if a not in axes)
+def _full_order(axes: str) -> tuple[str, list[int]]:
+    """A 3-axis Euler order for 1-3 rotation channels, and where their angles go in it.
+
+    Missing axes get angle 0 and are placed so the decomposition of a representable
+    rotation gives them back as 0: one channel goes first (``X`` -> ``XYZ``, slots [0]);
+    two channels go first and last around the missing axis (``ZX`` -> ``ZYX``, slots
+    [0, 2]), where a middle angle of 0 is the unique solution.
+    """
+    missing = "".join(a for a in "XYZ" if a not in axes)
+    if len(axes) == 3:
+        return axes, [0, 1, 2]
+    if len(axes) == 2:
+        return axes[0] + missing + axes[1], [0, 2]
+    return axes + missing, [0]
 
 
 def parse(text: str, *, max_bytes: int | None = None, max_frames: int | None = None) -> Motion:
@@ -379,7 +397,10 @@ def channel_values(motion: Motion) -> np.ndarray:
     """The motion as BVH channel values (F, C) in the skeleton's channel order.
 
     Positions in file units, rotations as Euler angles in degrees in each joint's
-    channel order (first and last angle in (-180, 180], middle in [-90, 90]).
+    channel order (first and last angle in (-180, 180], middle in [-90, 90]). A joint
+    with fewer than three rotation channels gets the angles of a decomposition whose
+    missing axes are 0; exact when its channels can express the rotation (as in any
+    parsed file), otherwise the missing part is dropped.
     """
     skel = motion.skeleton
     F = motion.n_frames
@@ -389,8 +410,9 @@ def channel_values(motion: Motion) -> np.ndarray:
         rot_axes = joint.rotation_order
         euler = None
         if rot_axes:
+            order, slots = _full_order(rot_axes)
             R = expmap_to_matrix(motion.rotations[:, j])
-            euler = matrix_to_euler(R, _full_order(rot_axes), degrees=True)
+            euler = matrix_to_euler(R, order, degrees=True)[:, slots]
         r = 0
         for ch in joint.channels:
             axis = "XYZ".index(ch[0])
@@ -403,11 +425,10 @@ def channel_values(motion: Motion) -> np.ndarray:
     return out
 
 
-def _fmt(x: float, precision: int) -> str:
-    s = f"{x:.{precision}f}"
-    if "." in s:
-        s = s.rstrip("0").rstrip(".")
-    return "0" if s in ("-0", "") else s
+def _fmt(x: float) -> str:
+    """Shortest positional text that reads back as exactly ``x`` (no exponent)."""
+    s = np.format_float_positional(x + 0.0, trim="-")  # + 0.0 turns -0.0 into 0.0
+    return "0" if s == "-0" else s
 
 
 def dumps(motion: Motion, *, precision: int = DEFAULT_PRECISION) -> str:
@@ -418,7 +439,8 @@ def dumps(motion: Motion, *, precision: int = DEFAULT_PRECISION) -> str:
     motion : Motion
     precision : int
         Digits after the decimal point for the frame values (degrees and file units);
-        the default 6 keeps a read-write-read round trip within 1e-6.
+        the default 6 keeps a read-write-read round trip within 1e-6. OFFSETs and the
+        frame time are written exactly (shortest round-trip form).
 
     Returns
     -------
@@ -435,10 +457,8 @@ def dumps(motion: Motion, *, precision: int = DEFAULT_PRECISION) -> str:
     for i, j in enumerate(skel.joints):
         if j.parent >= 0:
             children[j.parent].append(i)
-    hp = max(precision, 6)
-
     def vec(v) -> str:
-        return " ".join(_fmt(float(x), hp) for x in v)
+        return " ".join(_fmt(float(x)) for x in v)
 
     # iterative depth-first write (the skeleton is in depth-first order already)
     stack: list[tuple[int, int, bool]] = [(0, 0, False)]
@@ -466,7 +486,7 @@ def dumps(motion: Motion, *, precision: int = DEFAULT_PRECISION) -> str:
     values = np.where(np.abs(values) < 0.5 * 10.0 ** (-precision), 0.0, values)  # no "-0.0"
     out.append("MOTION")
     out.append(f"Frames: {motion.n_frames}")
-    out.append(f"Frame Time: {motion.frame_time:.10g}")
+    out.append(f"Frame Time: {_fmt(motion.frame_time)}")
     row = " ".join([f"%.{precision}f"] * values.shape[1])
     out.extend(row % tuple(v) for v in values.tolist())
     return "\n".join(out) + "\n"

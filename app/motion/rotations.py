@@ -49,7 +49,7 @@ __all__ = [
 EULER_ORDERS = ("XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX")
 _AXIS = {"X": 0, "Y": 1, "Z": 2}
 # Below this value of cos(middle angle) a Tait-Bryan decomposition is treated as gimbal
-# locked: the third angle is set to 0 and the first absorbs the whole rotation.
+# locked: the third angle is set to 0 and the first absorbs the rest of the rotation.
 _GIMBAL_COS = 1e-10
 
 
@@ -118,14 +118,15 @@ def matrix_to_euler(R, order: str, *, degrees: bool = False) -> np.ndarray:
     s = 1.0 if (j - i) % 3 == 1 else -1.0
     sin_b = np.clip(s * R[..., i, k], -1.0, 1.0)
     cos_b = np.hypot(R[..., i, i], R[..., i, j])
-    b = np.arctan2(sin_b, cos_b)
-    a = np.arctan2(-s * R[..., j, k], R[..., k, k])
+    b = np.arctan2(sin_b, cos_b)  # well conditioned everywhere, also near +-90 degrees
     c = np.arctan2(-s * R[..., i, j], R[..., i, i])
-    lock = cos_b < _GIMBAL_COS
-    if np.any(lock):
-        # R = R_i(a) R_j(b) with c = 0: column j is R_i(a) e_j = cos a e_j + s sin a e_k
-        a = np.where(lock, np.arctan2(s * R[..., k, j], R[..., j, j]), a)
-        c = np.where(lock, 0.0, c)
+    # at gimbal lock only a + c (or a - c) is defined: take c = 0
+    c = np.where(cos_b < _GIMBAL_COS, 0.0, c)
+    # Solve the first angle from what is left, M = R @ R_k(-c) @ R_j(-b) = R_i(a): near
+    # gimbal lock this absorbs the error of c, so the angles reproduce R to rounding.
+    M = R @ axis_angle_matrix(k, -c) @ axis_angle_matrix(j, -b)
+    # R_i(a) e_j = cos(a) e_j + s sin(a) e_k
+    a = np.arctan2(s * M[..., k, j], M[..., j, j])
     out = np.stack([a, b, c], axis=-1)
     return np.rad2deg(out) if degrees else out
 
