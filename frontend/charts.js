@@ -1,0 +1,113 @@
+// Small SVG charts drawn from the API's JSON: grouped bars with error bars (Table 1) and
+// line curves (Figure 1: predicted Flow / Weight / Time against α).
+
+const NS = "http://www.w3.org/2000/svg";
+const PALETTE = ["#3b7dd8", "#e07b39", "#2fbf71", "#9b59b6", "#c0392b", "#7f8c8d"];
+
+function svg(tag, attrs = {}, text) {
+  const el = document.createElementNS(NS, tag);
+  for (const [k, v] of Object.entries(attrs)) el.setAttribute(k, String(v));
+  if (text !== undefined) el.textContent = text;
+  return el;
+}
+
+function niceMax(v) {
+  if (!(v > 0)) return 1;
+  const p = 10 ** Math.floor(Math.log10(v));
+  for (const m of [1, 2, 2.5, 5, 10]) if (m * p >= v) return m * p;
+  return 10 * p;
+}
+
+function legend(root, names, x, y) {
+  names.forEach((name, i) => {
+    root.append(svg("rect", { x: x + i * 110, y, width: 12, height: 12, fill: PALETTE[i % PALETTE.length] }));
+    root.append(svg("text", { x: x + i * 110 + 16, y: y + 11, "font-size": 12 }, name));
+  });
+}
+
+/**
+ * Grouped bar chart.
+ * @param {{groups: string[], series: string[], value: (g, s) => number|null, error?: (g, s) => number|null,
+ *          title: string, yLabel?: string}} spec
+ * @returns {SVGSVGElement}
+ */
+export function barChart({ groups, series, value, error = () => null, title, yLabel = "" }) {
+  const W = 640, H = 300, L = 56, R = 12, T = 36, B = 44;
+  const root = svg("svg", { viewBox: `0 0 ${W} ${H}`, role: "img", "aria-label": title, class: "chart" });
+  root.append(svg("title", {}, title));
+  let top = 0;
+  for (const g of groups) for (const s of series) top = Math.max(top, (value(g, s) || 0) + (error(g, s) || 0));
+  const ymax = niceMax(top);
+  const y = (v) => T + (H - T - B) * (1 - v / ymax);
+  for (let k = 0; k <= 4; k++) {
+    const v = (ymax * k) / 4;
+    root.append(svg("line", { x1: L, x2: W - R, y1: y(v), y2: y(v), stroke: "#e1e4ea" }));
+    root.append(svg("text", { x: L - 6, y: y(v) + 4, "text-anchor": "end", "font-size": 11 }, v.toPrecision(2)));
+  }
+  if (yLabel) {
+    root.append(svg("text", { x: 14, y: (T + H - B) / 2, transform: `rotate(-90 14 ${(T + H - B) / 2})`,
+      "text-anchor": "middle", "font-size": 12 }, yLabel));
+  }
+  const gw = (W - L - R) / groups.length;
+  const bw = (gw * 0.8) / series.length;
+  groups.forEach((g, gi) => {
+    const x0 = L + gi * gw + gw * 0.1;
+    root.append(svg("text", { x: L + gi * gw + gw / 2, y: H - B + 18, "text-anchor": "middle", "font-size": 12 }, g));
+    series.forEach((s, si) => {
+      const v = value(g, s);
+      if (v === null || v === undefined || Number.isNaN(v)) return;
+      const x = x0 + si * bw;
+      const rect = svg("rect", { x, y: y(v), width: bw - 2, height: y(0) - y(v),
+        fill: PALETTE[si % PALETTE.length], class: "bar", "data-group": g, "data-series": s });
+      rect.append(svg("title", {}, `${s}, ${g}: ${v.toFixed(3)}`));
+      root.append(rect);
+      const e = error(g, s);
+      if (e) {
+        const cx = x + (bw - 2) / 2;
+        root.append(svg("line", { x1: cx, x2: cx, y1: y(v + e), y2: y(Math.max(v - e, 0)), stroke: "#333" }));
+      }
+    });
+  });
+  legend(root, series, L, 10);
+  return root;
+}
+
+/**
+ * Line chart of several series over a shared x.
+ * @param {{x: number[], series: {name: string, values: number[]}[], title: string,
+ *          xLabel?: string, yRange?: [number, number]}} spec
+ */
+export function lineChart({ x, series, title, xLabel = "", yRange = [-3, 3] }) {
+  const W = 640, H = 300, L = 48, R = 12, T = 36, B = 44;
+  const root = svg("svg", { viewBox: `0 0 ${W} ${H}`, role: "img", "aria-label": title, class: "chart" });
+  root.append(svg("title", {}, title));
+  const [xmin, xmax] = [Math.min(...x), Math.max(...x)];
+  const [ymin, ymax] = yRange;
+  const px = (v) => L + ((W - L - R) * (v - xmin)) / Math.max(xmax - xmin, 1e-9);
+  const py = (v) => T + ((H - T - B) * (ymax - v)) / (ymax - ymin);
+  for (let k = 0; k <= 6; k++) {
+    const v = ymin + ((ymax - ymin) * k) / 6;
+    root.append(svg("line", { x1: L, x2: W - R, y1: py(v), y2: py(v), stroke: v === 0 ? "#aab" : "#e1e4ea" }));
+    root.append(svg("text", { x: L - 6, y: py(v) + 4, "text-anchor": "end", "font-size": 11 }, v.toFixed(1)));
+  }
+  const ticks = 6;
+  for (let k = 0; k <= ticks; k++) {
+    const v = xmin + ((xmax - xmin) * k) / ticks;
+    root.append(svg("text", { x: px(v), y: H - B + 16, "text-anchor": "middle", "font-size": 11 }, v.toFixed(2)));
+  }
+  for (const edge of [0, 1]) {
+    if (edge >= xmin && edge <= xmax) {
+      root.append(svg("line", { x1: px(edge), x2: px(edge), y1: T, y2: H - B, stroke: "#ccd", "stroke-dasharray": "4 3" }));
+    }
+  }
+  if (xLabel) root.append(svg("text", { x: (L + W - R) / 2, y: H - 6, "text-anchor": "middle", "font-size": 12 }, xLabel));
+  series.forEach((s, i) => {
+    const pts = s.values.map((v, k) => `${px(x[k]).toFixed(1)},${py(Math.max(ymin, Math.min(ymax, v))).toFixed(1)}`);
+    const line = svg("polyline", { points: pts.join(" "), fill: "none", stroke: PALETTE[i % PALETTE.length],
+      "stroke-width": 2, class: "curve", "data-series": s.name });
+    line.append(svg("title", {}, s.name));
+    root.append(line);
+  });
+  legend(root, series.map((s) => s.name), L, 10);
+  return root;
+}

@@ -1,0 +1,94 @@
+// Compare view (admin): seed A | blend | seed B playing in sync, the blend's α and quality, and
+// choosing reference clips (anchors) for the labelling page.
+
+import { get, put } from "../api.js";
+import { FACTORS } from "../effort.js";
+import { errorArea, fmt, guarded, h, replace } from "../ui.js";
+import { Player, SkeletonView } from "../viewer.js";
+
+export const title = "Compare";
+
+export async function mount(root, ctx) {
+  const errors = errorArea();
+  const stage = h("div", { class: "stage triple" });
+  const controls = h("div", { class: "controls" });
+  const info = h("div", { class: "blend-info", "aria-live": "polite" });
+  const tableBox = h("div", { class: "table-box" });
+  const flaggedOnly = h("input", { type: "checkbox", id: "compare-flagged", onChange: () => loadList() });
+  const views = [
+    new SkeletonView(stage, { title: "Seed A" }),
+    new SkeletonView(stage, { title: "Blend" }),
+    new SkeletonView(stage, { title: "Seed B" }),
+  ];
+  const player = new Player(controls, { label: "Comparison", loop: true });
+  views.forEach((v) => player.add(v));
+  let currentBlend = null;
+
+  const anchorClip = h("select", { id: "anchor-clip" },
+    h("option", { value: "blend" }, "the blend"), h("option", { value: "a" }, "seed A"),
+    h("option", { value: "b" }, "seed B"));
+  const anchorPole = h("select", { id: "anchor-pole" },
+    FACTORS.flatMap((f) => [f.neg, f.pos].map((p) =>
+      h("option", { value: `${f.key}:${p.pole}` }, `${f.name}: ${p.name}`))));
+  const anchorMsg = h("span", { class: "muted", role: "status" });
+  const anchorForm = h("form", { class: "row", "aria-label": "Choose a reference clip" },
+    h("label", { for: "anchor-clip" }, "Use "), anchorClip,
+    h("label", { for: "anchor-pole" }, " as the reference for "), anchorPole,
+    h("button", { type: "submit" }, "Set anchor"), anchorMsg);
+  anchorForm.addEventListener("submit", async (e) => {
+    e.preventDefault();
+    if (!currentBlend) return;
+    const [factor, pole] = anchorPole.value.split(":");
+    const which = anchorClip.value;
+    const item = which === "blend" ? { item_type: "blend", item_id: currentBlend.id }
+      : { item_type: "fragment", item_id: which === "a" ? currentBlend.fragment_i : currentBlend.fragment_j };
+    const saved = await guarded(errors, () => put("/anchors", { factor, pole, ...item }));
+    if (saved) anchorMsg.textContent = `Anchor set: ${factor} ${pole} → ${item.item_type} #${item.item_id}.`;
+  });
+
+  async function open(blend) {
+    currentBlend = blend;
+    replace(info, h("p", {}, `Blend #${blend.id}: fragments #${blend.fragment_i} and #${blend.fragment_j}, `,
+      `α = ${fmt(blend.alpha)}, ${blend.n_frames} frames, method ${blend.method}`, blend.flagged ? " — flagged" : ""),
+      blend.quality ? h("p", { class: "muted" }, "Quality: " + Object.entries(blend.quality)
+        .map(([k, v]) => `${k} ${typeof v === "number" ? fmt(v, 3) : JSON.stringify(v)}`).join(", ")) : null);
+    const motions = await guarded(errors, () => Promise.all([
+      get(`/fragments/${blend.fragment_i}/motion`),
+      get(`/blends/${blend.id}/motion`),
+      get(`/fragments/${blend.fragment_j}/motion`),
+    ]));
+    if (!motions) return;
+    motions.forEach((m, i) => views[i].setMotion(m));
+    player.reset();
+    root.querySelector(".compare-page").dataset.blend = String(blend.id);
+  }
+
+  async function loadList() {
+    const list = await guarded(errors, () => get("/blends", { limit: 200, flagged: flaggedOnly.checked ? true : undefined }));
+    if (!list) return;
+    if (!list.items.length) {
+      replace(tableBox, h("p", { class: "muted" }, "No blends yet: generate some on the Corpus page."));
+      return;
+    }
+    replace(tableBox, h("table", {},
+      h("caption", {}, `Blends (${list.total})`),
+      h("thead", {}, h("tr", {}, ["id", "seed A", "seed B", "α", "frames", "flagged", ""].map((c) => h("th", { scope: "col" }, c)))),
+      h("tbody", {}, list.items.map((b) => h("tr", {},
+        h("td", {}, b.id), h("td", {}, b.fragment_i), h("td", {}, b.fragment_j), h("td", {}, fmt(b.alpha)),
+        h("td", {}, b.n_frames), h("td", {}, b.flagged ? "yes" : ""),
+        h("td", {}, h("button", { type: "button", "aria-label": `Compare blend ${b.id}`, onClick: () => open(b) }, "Compare")))))));
+    if (!currentBlend) open(list.items[0]);
+  }
+
+  root.append(h("div", { class: "compare-page" },
+    h("h1", {}, "Compare: seed A | blend | seed B"),
+    stage, controls, info, anchorForm, errors.el,
+    h("div", { class: "row" }, flaggedOnly, h("label", { for: "compare-flagged" }, " flagged only")),
+    tableBox));
+  await loadList();
+
+  return () => {
+    player.dispose();
+    views.forEach((v) => v.dispose());
+  };
+}

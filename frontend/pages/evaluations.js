@@ -1,0 +1,84 @@
+// The Table 1 report (mean squared error of each method on each factor) as a table and a bar
+// chart drawn from the JSON, plus "run evaluation" for admins.
+
+import { API_ROOT, get, idempotencyKey, post } from "../api.js";
+import { barChart } from "../charts.js";
+import { fmt, guarded, h, jobProgress, replace } from "../ui.js";
+
+const FACTOR_ORDER = ["flow", "weight", "time"];
+const cap = (s) => s.charAt(0).toUpperCase() + s.slice(1);
+
+function factorsOf(methods) {
+  const keys = new Set();
+  for (const m of Object.values(methods)) for (const k of Object.keys(m || {})) keys.add(k);
+  return [...FACTOR_ORDER.filter((k) => keys.has(k)), ...[...keys].filter((k) => !FACTOR_ORDER.includes(k))];
+}
+
+function reportView(ev) {
+  const methods = (ev.report && ev.report.methods) || {};
+  const names = Object.keys(methods);
+  if (!names.length) return h("p", { class: "muted" }, `Evaluation #${ev.id} has no report yet (${ev.status}).`);
+  const factors = factorsOf(methods);
+  const cell = (m, f) => (methods[m] && methods[m][f]) || {};
+  return h("div", {},
+    h("table", { class: "table1" },
+      h("caption", {}, `Table 1, evaluation #${ev.id}: test mean squared error (mean ± std over splits)`),
+      h("thead", {}, h("tr", {}, h("th", { scope: "col" }, "method"), factors.map((f) => h("th", { scope: "col" }, cap(f))))),
+      h("tbody", {}, names.map((m) => h("tr", {}, h("th", { scope: "row" }, m),
+        factors.map((f) => h("td", {}, `${fmt(cell(m, f).mse_mean, 3)} ± ${fmt(cell(m, f).mse_std, 3)}`)))))),
+    barChart({
+      groups: factors.map(cap), series: names, title: `Table 1 bar chart, evaluation #${ev.id}`, yLabel: "MSE",
+      value: (g, s) => cell(s, g.toLowerCase()).mse_mean ?? null,
+      error: (g, s) => cell(s, g.toLowerCase()).mse_std ?? null,
+    }),
+    h("p", {}, h("a", { href: `${API_ROOT}/evaluations/${ev.id}/chart.png`, target: "_blank", rel: "noopener" },
+      "The server's chart (PNG)")));
+}
+
+/** The evaluation card: choose an evaluation, see its report; admins can run one. */
+export function evaluationSection(errors, isAdmin) {
+  const select = h("select", { id: "eval-select", onChange: () => show(select.value) });
+  const box = h("div", { class: "chart-box" });
+  const slot = h("div");
+
+  async function show(id) {
+    if (!id) return;
+    const ev = await guarded(errors, () => get(`/evaluations/${id}`));
+    if (ev) replace(box, reportView(ev));
+  }
+
+  async function load(selectId) {
+    const list = await guarded(errors, () => get("/evaluations", { limit: 100 }));
+    if (!list) return;
+    if (!list.items.length) {
+      replace(select);
+      replace(box, h("p", { class: "muted" }, "No evaluations yet."));
+      return;
+    }
+    replace(select, list.items.map((ev) => h("option", { value: ev.id }, `#${ev.id} ${ev.status} ${ev.created_at || ""}`)));
+    select.value = String(selectId ?? list.items[0].id);
+    show(select.value);
+  }
+
+  const splits = h("input", { id: "eval-splits", type: "number", min: 1, step: 1, value: 500 });
+  const testSize = h("input", { id: "eval-test", type: "number", min: 1, step: 1, value: 20 });
+  const form = h("form", { class: "row admin-action", "aria-label": "Run an evaluation" },
+    h("label", { for: "eval-splits" }, "Splits "), splits,
+    h("label", { for: "eval-test" }, " test size "), testSize,
+    h("button", { type: "submit" }, "Run evaluation"), slot);
+  form.addEventListener("submit", async (e) => {
+    e.preventDefault();
+    const job = await guarded(errors, () => post("/evaluations",
+      { splits: Number(splits.value), test_size: Number(testSize.value), seed: 0 },
+      { headers: { "Idempotency-Key": idempotencyKey() } }));
+    if (!job) return;
+    const progress = jobProgress(job, { label: "Evaluation" });
+    replace(slot, progress.el);
+    const done = await progress.done.catch((err) => errors.show(err));
+    if (done) load(done.result && done.result.evaluation_id);
+  });
+
+  load();
+  return h("section", { class: "card" }, h("h2", {}, "Table 1: method comparison"),
+    isAdmin ? form : null, h("div", { class: "row" }, h("label", { for: "eval-select" }, "Evaluation "), select), box);
+}

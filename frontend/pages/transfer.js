@@ -1,0 +1,170 @@
+// Style transfer: choose or upload an input take, set the target Effort (constant, or keyframes
+// on the timeline), run, follow the job, then play input and result in sync with the per-snippet
+// report on the timeline, and download the result BVH.
+
+import { API_ROOT, get, idempotencyKey, post, upload } from "../api.js";
+import { EffortSliders } from "../effort.js";
+import { drawMarkers, drawSegments } from "../timeline.js";
+import { errorArea, fmt, guarded, h, jobProgress, replace } from "../ui.js";
+import { Player, SkeletonView } from "../viewer.js";
+import { reportTable, snippetSegments } from "./transfer-report.js";
+
+export const title = "Transfer";
+
+export async function mount(root) {
+  const errors = errorArea();
+  const stage = h("div", { class: "stage double" });
+  const controls = h("div", { class: "controls" });
+  const inputView = new SkeletonView(stage, { title: "Input" });
+  const resultView = new SkeletonView(stage, { title: "Result" });
+  const player = new Player(controls, { label: "Input and result", loop: true });
+  player.add(inputView);
+  player.add(resultView);
+  const takeSelect = h("select", { id: "transfer-take", onChange: () => chooseTake(Number(takeSelect.value)) });
+  const fileInput = h("input", { id: "transfer-file", type: "file", accept: ".bvh" });
+  const sliders = new EffortSliders(h("div"), { idPrefix: "transfer", step: 0.5 });
+  const jobSlot = h("div");
+  const resultBox = h("div", { class: "result-box", "aria-live": "polite" });
+  const historyBox = h("div", { class: "table-box" });
+  const keyframeList = h("ol", { class: "keyframes" });
+  let take = null;
+  let keyframes = [];
+
+  const modeConstant = h("input", { type: "radio", name: "transfer-mode", id: "mode-constant", value: "constant",
+    checked: true, onChange: () => renderMode() });
+  const modeKeys = h("input", { type: "radio", name: "transfer-mode", id: "mode-keys", value: "keyframes",
+    onChange: () => renderMode() });
+  const addKeyBtn = h("button", { type: "button", id: "transfer-add-key", onClick: () => addKeyframe(),
+    title: "Add a keyframe with the slider values at the current frame of the timeline" }, "Add keyframe here");
+  const keyBox = h("div", { class: "keyframe-box", hidden: true }, addKeyBtn, keyframeList);
+
+  function renderMode() {
+    keyBox.hidden = !modeKeys.checked;
+    drawMarkers(player, modeKeys.checked ? keyframes.map((k) => ({
+      frame: Math.round(k.time_s * player.fps), title: `${k.time_s.toFixed(2)} s` })) : []);
+  }
+
+  function addKeyframe() {
+    if (!take) return errors.show("Choose an input take first.");
+    const time_s = Math.round((player.frame / inputView.fps) * 100) / 100;
+    keyframes = [...keyframes.filter((k) => k.time_s !== time_s), { time_s, ...sliders.values }]
+      .sort((a, b) => a.time_s - b.time_s);
+    renderKeyframes();
+  }
+
+  function renderKeyframes() {
+    replace(keyframeList, keyframes.map((k, i) => h("li", {},
+      `${k.time_s.toFixed(2)} s: Flow ${fmt(k.flow, 1)}, Weight ${fmt(k.weight, 1)}, Time ${fmt(k.time, 1)} `,
+      h("button", { type: "button", "aria-label": `Remove keyframe at ${k.time_s} s`,
+        onClick: () => { keyframes.splice(i, 1); renderKeyframes(); } }, "Remove"))));
+    renderMode();
+  }
+
+  async function chooseTake(id) {
+    take = await guarded(errors, () => get(`/takes/${id}`));
+    if (!take) return;
+    const motion = await guarded(errors, () => get(`/takes/${id}/motion`));
+    if (!motion) return;
+    inputView.setMotion(motion);
+    resultView.setMotion(null);
+    replace(resultBox);
+    drawSegments(player, []);
+    keyframes = [];
+    renderKeyframes();
+    player.reset();
+  }
+
+  async function loadTakes(selectId) {
+    const list = await guarded(errors, () => get("/takes", { limit: 500 }));
+    if (!list) return;
+    const inputs = list.items.filter((t) => t.source !== "transfer");
+    replace(takeSelect, h("option", { value: "" }, "— choose a take —"),
+      inputs.map((t) => h("option", { value: t.id }, `#${t.id} ${t.name} (${t.n_frames} frames)`)));
+    if (selectId) {
+      takeSelect.value = String(selectId);
+      await chooseTake(selectId);
+    }
+  }
+
+  fileInput.addEventListener("change", async () => {
+    const file = fileInput.files[0];
+    if (!file) return;
+    const form = new FormData();
+    form.append("file", file);
+    form.append("name", file.name.replace(/\.bvh$/i, ""));
+    const made = await guarded(errors, () => upload("/takes", form));
+    fileInput.value = "";
+    if (made) await loadTakes(made.id);
+  });
+
+  async function showTransfer(transfer) {
+    const result = transfer.result_take_id
+      ? await guarded(errors, () => get(`/takes/${transfer.result_take_id}/motion`)) : null;
+    if (transfer.take_id && (!take || take.id !== transfer.take_id)) {
+      takeSelect.value = String(transfer.take_id);
+      take = await guarded(errors, () => get(`/takes/${transfer.take_id}`));
+      const motion = await guarded(errors, () => get(`/takes/${transfer.take_id}/motion`));
+      if (motion) inputView.setMotion(motion);
+    }
+    resultView.setMotion(result || null);
+    player.reset();
+    drawSegments(player, snippetSegments(transfer, inputView.nFrames, player.nFrames));
+    const done = transfer.status === "succeeded" && transfer.result_take_id;
+    replace(resultBox,
+      h("h2", {}, `Transfer #${transfer.id}: ${transfer.status}`),
+      done ? h("a", { class: "button primary", id: "transfer-download", href: `${API_ROOT}/transfers/${transfer.id}/bvh`,
+        download: `transfer-${transfer.id}.bvh` }, "Download the result BVH") : null,
+      reportTable(transfer));
+    root.querySelector(".transfer-page").dataset.transfer = String(transfer.id);
+  }
+
+  async function run() {
+    if (!take) return errors.show("Choose or upload an input take first.");
+    const body = modeKeys.checked
+      ? { take_id: take.id, keyframes }
+      : { take_id: take.id, target: sliders.values };
+    if (modeKeys.checked && !keyframes.length) return errors.show("Add at least one keyframe.");
+    const answer = await guarded(errors, () => post("/transfers", body,
+      { headers: { "Idempotency-Key": idempotencyKey() } }));
+    if (!answer) return;
+    const progress = jobProgress(answer.job, { label: "Transfer" });
+    replace(jobSlot, progress.el);
+    const ok = await progress.done.catch((err) => errors.show(err));
+    const transfer = await guarded(errors, () => get(`/transfers/${answer.transfer.id}`));
+    if (transfer) await showTransfer(transfer);
+    if (ok) loadHistory();
+  }
+
+  async function loadHistory() {
+    const list = await guarded(errors, () => get("/transfers", { limit: 50 }));
+    if (!list) return;
+    replace(historyBox, list.items.length ? h("table", {},
+      h("caption", {}, `Earlier transfers (${list.total})`),
+      h("thead", {}, h("tr", {}, ["id", "input take", "status", "created", ""].map((c) => h("th", { scope: "col" }, c)))),
+      h("tbody", {}, list.items.map((t) => h("tr", {},
+        h("td", {}, t.id), h("td", {}, t.take_id), h("td", {}, t.status), h("td", {}, t.created_at || ""),
+        h("td", {}, h("button", { type: "button", "aria-label": `Open transfer ${t.id}`, onClick: () => showTransfer(t) }, "Open"))))))
+      : h("p", { class: "muted" }, "No transfers yet."));
+  }
+
+  const runBtn = h("button", { type: "button", class: "primary", id: "transfer-run", onClick: () => run() }, "Run transfer");
+  root.append(h("div", { class: "transfer-page" },
+    h("section", { class: "main-col", "aria-label": "Input and result" }, stage, controls, resultBox),
+    h("aside", { class: "panel", "aria-label": "Transfer settings" },
+      h("h1", {}, "Style transfer"),
+      h("div", { class: "row" }, h("label", { for: "transfer-take" }, "Input take "), takeSelect),
+      h("div", { class: "row" }, h("label", { for: "transfer-file" }, "or upload a BVH "), fileInput),
+      h("fieldset", { class: "mode" }, h("legend", {}, "Target"),
+        modeConstant, h("label", { for: "mode-constant" }, " one style for the whole take "),
+        modeKeys, h("label", { for: "mode-keys" }, " keyframes on the timeline")),
+      sliders.el, keyBox,
+      h("div", { class: "actions" }, runBtn), jobSlot, errors.el, historyBox)));
+  await loadTakes();
+  await loadHistory();
+
+  return () => {
+    player.dispose();
+    inputView.dispose();
+    resultView.dispose();
+  };
+}
