@@ -246,41 +246,37 @@ class LinearInterpolationBaseline(RegressorMixin, BaseEstimator):
     same weights to the styles is the only form for which the baseline is right at both
     endpoints (a blend at alpha=0 *is* X_i and has Effort e_i), so that is the form used here.
 
-    It has no parameters; ``fit`` only validates the input and records its width.
-    ``predict`` reads e_i, e_j and alpha from the fixed tail of z
-    (columns ``[-7:-4]``, ``[-4:-1]`` and ``-1``).
+    It has no parameters; ``fit`` only validates the input and records its width. With o
+    target columns (3 for Effort), ``predict`` reads e_i, e_j and alpha from the fixed
+    tail of z: columns ``[-2o-1 : -o-1]``, ``[-o-1 : -1]`` and ``-1`` (for o = 3 that is
+    ``[-7:-4]``, ``[-4:-1]``, ``-1``, the layout of :func:`app.style.features.build_z`).
     """
 
-    @single_threaded_blas
     def fit(self, X, y):
-        """Validate ``X`` (n, d >= 7) and ``y`` (n, 3); returns ``self``."""
+        """Validate ``X`` (n, d >= 2o + 1) and ``y`` (n, o); returns ``self``."""
         X, y = validate_data(self, X, y, multi_output=True, y_numeric=True, dtype=np.float64)
-        if X.shape[1] < N_TAIL:
+        o = 1 if y.ndim == 1 else y.shape[1]
+        if X.shape[1] < 2 * o + 1:
             raise ValueError(
-                f"the linear-interpolation baseline needs z vectors [c_i, c_j, e_i, e_j, alpha] "
-                f"with at least {N_TAIL} columns, got {X.shape[1]}"
+                f"the linear-interpolation baseline needs z vectors ending in [e_i, e_j, alpha] "
+                f"({2 * o + 1} columns for {o} targets), got n_features = {X.shape[1]}"
             )
-        Y = _as_2d_targets(y)
-        if Y.shape[1] != N_FACTORS:
-            raise ValueError(
-                f"the linear-interpolation baseline predicts the 3 Effort factors; "
-                f"y must have shape (n, 3), got {y.shape}"
-            )
-        self.n_outputs_ = N_FACTORS
+        self.n_outputs_ = o
+        self._y_1d = y.ndim == 1
         return self
 
-    @single_threaded_blas
     def predict(self, X):
-        """Interpolated Effort, (n, 3)."""
+        """Interpolated targets, (n, o) (or (n,) after a 1-D fit)."""
         check_is_fitted(self, "n_outputs_")
         X = validate_data(self, X, reset=False, dtype=np.float64)
+        o = self.n_outputs_
         a = X[:, -1:]
-        return (1.0 - a) * X[:, -7:-4] + a * X[:, -4:-1]
+        P = (1.0 - a) * X[:, -2 * o - 1 : -o - 1] + a * X[:, -o - 1 : -1]
+        return _restore_shape(P, self._y_1d)
 
     def __sklearn_tags__(self):
         tags = super().__sklearn_tags__()
         tags.target_tags.multi_output = True
-        tags.target_tags.single_output = False
         tags.regressor_tags.poor_score = True
         return tags
 
