@@ -51,16 +51,16 @@ import math
 import threading
 import time
 from collections.abc import Iterable, Mapping, Sequence
-from datetime import datetime
+from datetime import UTC, datetime
 from typing import Any
 
 from sqlalchemy import func, select, update
 from sqlalchemy.exc import IntegrityError, OperationalError
 from sqlalchemy.orm import Session, sessionmaker
 
-from app.errors import Conflict, InvalidInput, NotFound
+from app.errors import Conflict, Forbidden, InvalidInput, NotFound
 from app.models.base import utcnow
-from app.models.jobs import ACTIVE_STATUSES, FINISHED_STATUSES, JOB_STATUSES, Job
+from app.models.jobs import ACTIVE_STATUSES, FINISHED_STATUSES, JOB_STATUSES, Job, WorkerHeartbeat
 from app.settings import Settings
 
 __all__ = [
@@ -72,7 +72,9 @@ __all__ = [
     "cancel_job",
     "enqueue_job",
     "get_job",
+    "get_job_for_user",
     "list_jobs",
+    "list_workers",
 ]
 
 logger = logging.getLogger(__name__)
@@ -83,6 +85,11 @@ CANCEL_POLL_INTERVAL_S = 0.5
 SIDE_WRITE_BUSY_TIMEOUT_MS = 2000  # SQLite: progress writes give up rather than stall a task
 MAX_ERROR_CHARS = 10_000
 MAX_KIND_CHARS = 64
+#: Priorities: a job a user waits for goes before background work.
+PRIORITY_INTERACTIVE = 10
+PRIORITY_DEFAULT = 0
+PRIORITY_BACKGROUND = -10
+WORKER_ALIVE_HEARTBEATS = 3  # a worker is alive if seen within this many heartbeat intervals
 
 _JOBS = Job.__table__
 
@@ -207,6 +214,14 @@ def get_job(session: Session, job_id: int) -> Job:
     return job
 
 
+def get_job_for_user(session: Session, job_id: int, *, user_id: int, is_admin: bool) -> Job:
+    """Job ``job_id`` if the user created it or is an admin; else :class:`Forbidden`."""
+    job = get_job(session, job_id)
+    if not is_admin and job.created_by_id != user_id:
+        raise Forbidden(f"job {job_id} belongs to another user")
+    return job
+
+
 def list_jobs(
     session: Session,
     *,
@@ -258,6 +273,50 @@ def cancel_job(session: Session, job_id: int) -> Job:
     session.commit()
     session.refresh(job)
     return job
+
+
+def list_workers(
+    session: Session,
+    settings: Settings,
+    *,
+    now: datetime | None = None,
+    include_stopped: bool = True,
+    limit: int = 100,
+    offset: int = 0,
+) -> tuple[list[dict[str, Any]], int]:
+    """Worker heartbeats, most recently seen first, each with ``alive``.
+
+    A worker is alive when its state is not ``stopped`` and it was seen within
+    ``WORKER_ALIVE_HEARTBEATS`` heartbeat intervals.
+    """
+    now = now or utcnow()
+    window_s = WORKER_ALIVE_HEARTBEATS * settings.heartbeat_interval_s
+    conditions = [] if include_stopped else [WorkerHeartbeat.state != "stopped"]
+    total = (
+        session.scalar(select(func.count()).select_from(WorkerHeartbeat).where(*conditions)) or 0
+    )
+    rows = session.scalars(
+        select(WorkerHeartbeat)
+        .where(*conditions)
+        .order_by(WorkerHeartbeat.last_seen_at.desc(), WorkerHeartbeat.worker_id)
+        .limit(limit)
+        .offset(offset)
+    ).all()
+    items = []
+    for hb in rows:
+        seen = hb.last_seen_at if hb.last_seen_at.tzinfo else hb.last_seen_at.replace(tzinfo=UTC)
+        items.append(
+            {
+                "worker_id": hb.worker_id,
+                "hostname": hb.hostname,
+                "pid": hb.pid,
+                "state": hb.state,
+                "current_job_id": hb.current_job_id,
+                "last_seen_at": seen,
+                "alive": hb.state != "stopped" and (now - seen).total_seconds() <= window_s,
+            }
+        )
+    return items, int(total)
 
 
 def _cancel_tree(session: Session, job_ids: Sequence[int], now: datetime, *, reason: str) -> None:
