@@ -69,9 +69,7 @@ def sleep_and_mark(ctx: TaskContext, payload: dict) -> dict:
         ctx.check_cancelled()
         time.sleep(0.02)
     key = payload["key"]
-    exists = ctx.session.execute(
-        sa.select(TASK_MARKS.c.key).where(TASK_MARKS.c.key == key)
-    ).first()
+    exists = ctx.session.execute(sa.select(TASK_MARKS.c.key).where(TASK_MARKS.c.key == key)).first()
     if exists is None:
         ctx.session.execute(TASK_MARKS.insert().values(key=key, job_id=ctx.job_id))
     ctx.progress(1.0, "marked")
