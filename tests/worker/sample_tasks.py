@@ -112,3 +112,30 @@ def sum_squares(ctx: TaskContext, payload: dict) -> dict:
 
 def bad_result(ctx: TaskContext, payload: dict) -> object:
     return [1, 2, 3]
+
+
+def fake_train(ctx: TaskContext, payload: dict) -> dict:
+    """Stand-in for ``models.train``: record a model trained on the current expert labels."""
+    from app.models.labels import Label
+    from app.models.trained_models import TrainedModel
+
+    ids = sorted(
+        ctx.session.scalars(
+            sa.select(Label.id).where(Label.source == "expert", Label.is_repeat.is_(False))
+        )
+    )
+    ctx.session.execute(sa.update(TrainedModel).values(active=False))
+    model = TrainedModel(
+        kind=payload.get("kind", "krr"),
+        training_label_ids=ids,
+        n_labels=len(ids),
+        artifact=b"",
+        active=True,
+        decision={"activated": True, "reason": "test"},
+    )
+    ctx.session.add(model)
+    ctx.session.flush()
+    return {"model_id": model.id, "n_labels": len(ids)}
+
+
+SAMPLE_TASKS["models.train"] = "tests.worker.sample_tasks:fake_train"

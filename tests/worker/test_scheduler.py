@@ -1,0 +1,201 @@
+"""Scheduled retraining: one job per period across workers, only when labels changed."""
+
+from __future__ import annotations
+
+import threading
+from datetime import UTC, datetime, timedelta
+
+import pytest
+import sqlalchemy as sa
+
+from app.errors import InvalidInput
+from app.models.jobs import Job, SchedulerLock
+from app.models.labels import LabelEvent
+from tests.factories import LabelFactory
+from tests.worker.conftest import wait_until
+from worker.loop import Worker, drain
+from worker.scheduler import CronSchedule, RetrainScheduler, labels_changed_since_model
+
+T0 = datetime(2026, 12, 13, 8, 0, 0, tzinfo=UTC)
+
+
+def retrain_jobs(session_factory) -> list[Job]:
+    with session_factory() as s:
+        jobs = s.scalars(sa.select(Job).where(Job.kind == "models.train").order_by(Job.id)).all()
+        for j in jobs:
+            s.expunge(j)
+        return list(jobs)
+
+
+def tick_concurrently(session_factory, settings, now: datetime, n: int = 3) -> list:
+    """``n`` schedulers (one per worker) tick at the same instant; returns what each enqueued."""
+    barrier = threading.Barrier(n)
+    results: list = [None] * n
+
+    def run(i: int) -> None:
+        sched = RetrainScheduler(session_factory, settings, min_interval_s=0)
+        barrier.wait()
+        results[i] = sched.tick_schedule(now)
+
+    threads = [threading.Thread(target=run, args=(i,)) for i in range(n)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(30)
+    return results
+
+
+def test_cron_parser_and_matching():
+    every10 = CronSchedule.parse("*/10 * * * *")
+    assert every10.minutes == frozenset(range(0, 60, 10))
+    assert every10.matches(T0.replace(minute=20))
+    assert not every10.matches(T0.replace(minute=21))
+    assert every10.latest_at_or_before(T0.replace(minute=29, second=59)) == T0.replace(minute=20)
+
+    nightly = CronSchedule.parse("30 2 * * 1-5")  # 02:30 on weekdays
+    monday = datetime(2026, 12, 14, 2, 30, tzinfo=UTC)
+    assert nightly.matches(monday)
+    assert not nightly.matches(monday - timedelta(days=1))  # Sunday
+    assert CronSchedule.parse("0 0 * * 7").matches(datetime(2026, 12, 13, tzinfo=UTC))  # Sunday
+    assert CronSchedule.parse("5,7 1-3/2 * * *").hours == frozenset({1, 3})
+    for bad, what in (
+        ("* * * *", "5 fields"),
+        ("61 * * * *", "0..59"),
+        ("*/0 * * * *", "bad step"),
+        ("a * * * *", "cannot read"),
+    ):
+        with pytest.raises(InvalidInput, match=what):
+            CronSchedule.parse(bad)
+
+
+def test_period_from_interval_and_cron(session_factory, wsettings):
+    sched = RetrainScheduler(
+        session_factory, wsettings.model_copy(update={"retrain_interval_s": 600})
+    )
+    assert sched.period(T0) == sched.period(T0 + timedelta(minutes=9, seconds=59))
+    assert sched.period(T0 + timedelta(minutes=10)) == sched.period(T0) + 1
+    assert RetrainScheduler(session_factory, wsettings).period(T0) is None  # 0 disables
+    cron = RetrainScheduler(
+        session_factory, wsettings.model_copy(update={"retrain_cron": "*/10 * * * *"})
+    )
+    assert cron.period(T0 + timedelta(minutes=7)) == int(T0.timestamp() // 60)
+
+
+def test_one_retrain_per_period_with_three_workers_and_none_without_changes(
+    session, session_factory, wsettings, registry, marks
+):
+    settings = wsettings.model_copy(update={"retrain_interval_s": 600})
+    period = timedelta(minutes=10)
+
+    # no labels yet: the period is claimed, nothing is enqueued
+    assert tick_concurrently(session_factory, settings, T0) == [None, None, None]
+    assert retrain_jobs(session_factory) == []
+
+    LabelFactory(flow=1.0)
+    LabelFactory(weight=-1.0)
+    results = tick_concurrently(session_factory, settings, T0 + period)
+    assert sum(r is not None for r in results) == 1
+    # later ticks in the same period do nothing
+    assert (
+        tick_concurrently(session_factory, settings, T0 + period + timedelta(minutes=5))
+        == [None] * 3
+    )
+    jobs = retrain_jobs(session_factory)
+    assert len(jobs) == 1 and jobs[0].payload == {"kind": "krr", "reason": "schedule"}
+
+    # the retrain runs (a stand-in records the model); the labels are now those of the model
+    drain(session_factory, settings, tasks=registry)
+    with session_factory() as s:
+        assert not labels_changed_since_model(s)
+    assert tick_concurrently(session_factory, settings, T0 + 2 * period) == [None] * 3
+    assert len(retrain_jobs(session_factory)) == 1
+
+    # a new label: the next period retrains again, once
+    LabelFactory(time=2.0)
+    results = tick_concurrently(session_factory, settings, T0 + 3 * period)
+    assert sum(r is not None for r in results) == 1
+    assert len(retrain_jobs(session_factory)) == 2
+
+    with session_factory() as s:
+        locks = s.scalars(sa.select(SchedulerLock).order_by(SchedulerLock.period)).all()
+        assert [lock.job_id is not None for lock in locks] == [False, True, False, True]
+        assert len({lock.period for lock in locks}) == 4
+
+
+def test_no_second_retrain_while_one_is_queued(session, session_factory, wsettings, marks):
+    settings = wsettings.model_copy(update={"retrain_interval_s": 600})
+    LabelFactory()
+    sched = RetrainScheduler(session_factory, settings, min_interval_s=0)
+    assert sched.tick_schedule(T0) is not None
+    assert sched.tick_schedule(T0 + timedelta(minutes=10)) is None  # first one still queued
+    assert len(retrain_jobs(session_factory)) == 1
+
+
+def test_retrain_after_every_n_new_labels(session, session_factory, wsettings):
+    settings = wsettings.model_copy(update={"retrain_every_n_labels": 2})
+    sched = RetrainScheduler(session_factory, settings, min_interval_s=0)
+
+    def submit(n: int) -> None:
+        with session_factory() as s:
+            for i in range(n):
+                s.add(LabelEvent(item_key=f"f:{i}", kind="submit", flow=0, weight=0, time=0))
+            s.commit()
+
+    submit(1)
+    assert sched.tick_label_count() is None
+    submit(4)  # 5 submissions: bucket 2
+    job = sched.tick_label_count()
+    assert job is not None and job.idempotency_key == "models.train:labels:2"
+    assert sched.tick_label_count() is None
+    submit(1)  # 6: bucket 3
+    assert sched.tick_label_count().idempotency_key == "models.train:labels:3"
+    assert len(retrain_jobs(session_factory)) == 2
+
+
+@pytest.mark.slow
+def test_three_running_workers_enqueue_one_retrain_per_period(
+    session, session_factory, wsettings, registry, marks
+):
+    """Real workers with the schedule every second: never two retrains in one period."""
+    settings = wsettings.model_copy(update={"retrain_interval_s": 1.0})
+    LabelFactory()
+    workers = [
+        Worker(
+            session_factory,
+            settings,
+            tasks=registry,
+            scheduler=RetrainScheduler(session_factory, settings, min_interval_s=0.02),
+        )
+        for _ in range(3)
+    ]
+    threads = [threading.Thread(target=w.run_forever) for w in workers]
+    for t in threads:
+        t.start()
+    try:
+        wait_until(
+            lambda: any(j.status == "succeeded" for j in retrain_jobs(session_factory)),
+            20,
+            "the first retrain",
+        )
+        # labels are unchanged now: a few more periods pass without a retrain
+        n_locks_before = _count(session_factory, SchedulerLock)
+        wait_until(
+            lambda: _count(session_factory, SchedulerLock) >= n_locks_before + 2,
+            20,
+            "two more schedule periods",
+        )
+    finally:
+        for w in workers:
+            w.request_stop()
+        for t in threads:
+            t.join(10)
+    jobs = retrain_jobs(session_factory)
+    assert len(jobs) == 1
+    with session_factory() as s:
+        locks = s.scalars(sa.select(SchedulerLock)).all()
+    assert sum(lock.job_id is not None for lock in locks) == 1
+
+
+def _count(session_factory, model) -> int:
+    with session_factory() as s:
+        return s.scalar(sa.select(sa.func.count()).select_from(model))
