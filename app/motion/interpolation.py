@@ -1,0 +1,454 @@
+"""Resampling and space-time interpolation of motion fragments (paper sec. 5).
+
+Space-time interpolation, step by step
+--------------------------------------
+Let ``w*(n) = (p*(n), q*(n))``, ``n = 0..L-1``, be the optimal path of eq. 3
+(:func:`app.motion.dtw.ssd_path`, 0-based frames).
+
+1. **The path as a curve.** ``p*`` and ``q*`` are extended to real ``n`` by linear
+   interpolation between the samples; both are non-decreasing.
+2. **Timing of i and of j.** ``n0_k`` (``k = 0..Ti-1``) solves ``p*(n0_k) = k`` and ``n1_k``
+   (``k = 0..Tj-1``) solves ``q*(n1_k) = k``. Where the path stays on frame ``k`` of
+   ``X_i`` for several steps (a *flat run* of ``p*``: steps ``(0, 1)``, X_i pauses while
+   X_j moves on), every ``n`` of the run solves the equation; we take the **midpoint of
+   the run**. The preimage of ``k`` is the closed interval from the first to the last
+   ``n`` with ``p*(n) = k``, so the midpoint is the unique choice that is symmetric in
+   time and treats a pause at the start, middle or end alike. Consecutive midpoints
+   differ by at least one step, so both timings are strictly increasing.
+3. **Intermediate timing.** ``T_alpha = round((1 - alpha) Ti + alpha Tj)``, at least 2.
+   Both timings are read as functions of normalised time ``u`` in [0, 1] (linear between
+   their samples) and mixed, ``n_alpha(u) = (1 - alpha) n0(u) + alpha n1(u)``, at
+   ``u_k = k / (T_alpha - 1)``. For ``alpha = 0`` this is exactly ``n0``, for ``alpha = 1``
+   exactly ``n1``; for ``alpha`` in [0, 1] it is strictly increasing.
+4. **Synthesis.** ``X_alpha(k) = (1 - alpha) X_i(p*(n_alpha_k)) + alpha X_j(q*(n_alpha_k))``,
+   where ``X(t)`` at a fractional frame ``t`` is the linear interpolation of the two
+   neighbouring frames (never the nearest frame).
+
+Extrapolation (``alpha`` outside [0, 1], e.g. the paper's [-0.25, 1.25]) uses the same
+formulas, so lengths and weights extrapolate. The mixed timing can then lose
+monotonicity or leave [0, L-1]; we clip its two ends to [0, L-1], raise every step of
+``n_alpha`` to at least half the smallest step that occurs at ``alpha`` in [0, 1] (so it
+never changes an interpolation), and rescale the steps to span the clipped ends. The warp
+is therefore strictly increasing for every ``alpha`` and nothing becomes NaN.
+
+Rate columns
+------------
+Columns that hold a per-frame *increment* (the root's horizontal displacement and heading
+change in :mod:`app.motion.pose`) must not be sampled like poses: when a warp plays a
+fragment slower, each output frame covers less of the source motion. Such columns (the
+``rate_columns`` argument) are integrated over frames, the integral is sampled at the
+warped times like any pose column and differentiated again; row 0 copies row 1, as in
+:func:`app.motion.pose.encode`. With an identity warp this returns the input exactly.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from app.motion import pose
+from app.motion.dtw import ssd_path
+from app.motion.errors import MotionError, ShapeError, SkeletonMismatch
+from app.motion.skeleton import Motion
+
+__all__ = [
+    "ALPHA_LIMITS",
+    "resample",
+    "sample_frames",
+    "path_timings",
+    "space_time_warp",
+    "space_time_interpolate",
+    "blend_motions",
+    "flat_pose_vector",
+]
+
+#: Interpolation weights accepted by the functions here (the paper uses [-0.25, 1.25]).
+ALPHA_LIMITS = (-1.0, 2.0)
+#: Smallest warp step allowed when extrapolating, as a fraction of the smallest step that
+#: occurs for weights in [0, 1].
+MIN_STEP_FRACTION = 0.5
+
+
+# --------------------------------------------------------------------------- validation
+
+
+def _as_frames(X, name: str) -> np.ndarray:
+    try:
+        A = np.asarray(X, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ShapeError(f"{name} must be a numeric (n_frames, n_dims) array: {exc}") from exc
+    if A.ndim != 2 or A.shape[0] < 1 or A.shape[1] < 1:
+        raise ShapeError(f"{name} must have shape (n_frames, n_dims), got {A.shape}")
+    if not np.isfinite(A).all():
+        bad = np.argwhere(~np.isfinite(A))[0]
+        raise ShapeError(f"{name} has a non-finite value at frame {bad[0]}, column {bad[1]}")
+    return np.ascontiguousarray(A)
+
+
+def _as_alpha(alpha) -> float:
+    try:
+        a = float(alpha)
+    except (TypeError, ValueError) as exc:
+        raise MotionError(f"alpha must be a number, got {alpha!r}") from exc
+    lo, hi = ALPHA_LIMITS
+    if not np.isfinite(a) or not lo <= a <= hi:
+        raise MotionError(f"alpha must be a finite number in [{lo}, {hi}], got {alpha!r}")
+    return a
+
+
+def _as_rate_columns(rate_columns, D: int) -> np.ndarray:
+    if rate_columns is None:
+        return np.zeros(0, dtype=np.int64)
+    cols = np.arange(D)[rate_columns] if isinstance(rate_columns, slice) else rate_columns
+    cols = np.asarray(cols)
+    if cols.ndim != 1 or (cols.size and not np.issubdtype(cols.dtype, np.integer)):
+        raise ShapeError(
+            f"rate_columns must be a slice or a 1-D list of column indices, got {cols}"
+        )
+    if cols.size and (cols.min() < -D or cols.max() >= D):
+        raise ShapeError(f"rate_columns {cols.tolist()} out of range for {D} columns")
+    return np.unique(cols.astype(np.int64) % D)
+
+
+def _as_path(path, Ti: int, Tj: int) -> np.ndarray:
+    """Check a warping path against eq. 4-5 and return it as (L, 2) int64."""
+    w = np.asarray(path)
+    if w.ndim != 2 or w.shape[1] != 2 or w.shape[0] < 1:
+        raise ShapeError(f"path must have shape (L, 2), got {w.shape}")
+    if not np.issubdtype(w.dtype, np.integer):
+        if not np.all(np.isfinite(w)) or np.any(w != np.round(w)):
+            raise ShapeError("path must hold integer frame indices")
+    w = w.astype(np.int64)
+    if tuple(w[0]) != (0, 0) or tuple(w[-1]) != (Ti - 1, Tj - 1):
+        raise ShapeError(
+            f"path must run from (0, 0) to ({Ti - 1}, {Tj - 1}) (eq. 4), "
+            f"got {tuple(w[0])} to {tuple(w[-1])}"
+        )
+    steps = np.diff(w, axis=0)
+    ok = ((steps == 0) | (steps == 1)).all(axis=1) & (steps.sum(axis=1) > 0)
+    if not ok.all():
+        n = int(np.argmin(ok))
+        raise ShapeError(
+            f"path step {n} -> {n + 1} is {tuple(steps[n])}; eq. 5 allows (1, 0), (1, 1), (0, 1)"
+        )
+    return w
+
+
+# --------------------------------------------------------------------------- sampling
+
+
+def _sample(X: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """X at fractional frames t (clean inputs; t within [0, T-1]), linear between frames."""
+    T = X.shape[0]
+    if T == 1:
+        return np.repeat(X, t.shape[0], axis=0)
+    t = np.clip(t, 0.0, T - 1.0)
+    i0 = np.minimum(np.floor(t).astype(np.int64), T - 2)
+    w = (t - i0)[:, None]
+    return X[i0] * (1.0 - w) + X[i0 + 1] * w
+
+
+def _sample_with_rates(X: np.ndarray, t: np.ndarray, rates: np.ndarray) -> np.ndarray:
+    """Like ``_sample``, but columns ``rates`` are integrated, sampled and differentiated."""
+    out = _sample(X, t)
+    if rates.size == 0:
+        return out
+    integral = np.zeros((X.shape[0], rates.size))
+    np.cumsum(X[1:, rates], axis=0, out=integral[1:])
+    C = _sample(integral, t)
+    if t.shape[0] > 1:
+        out[1:, rates] = C[1:] - C[:-1]
+        out[0, rates] = out[1, rates]
+    else:
+        out[0, rates] = X[0, rates]
+    return out
+
+
+def sample_frames(X, t, *, rate_columns=None) -> np.ndarray:
+    """Sample a fragment at fractional frame times, linearly between frames.
+
+    Parameters
+    ----------
+    X : array_like, shape (T, D)
+        The fragment.
+    t : array_like, shape (K,)
+        Frame times in [0, T-1] (values outside are clipped).
+    rate_columns : slice or sequence of int, optional
+        Per-frame increment columns (see the module notes).
+
+    Returns
+    -------
+    numpy.ndarray, shape (K, D)
+
+    Examples
+    --------
+    >>> sample_frames([[0.0], [10.0]], [0.0, 0.25, 1.0]).ravel().tolist()
+    [0.0, 2.5, 10.0]
+    """
+    X = _as_frames(X, "X")
+    t = np.asarray(t, dtype=np.float64)
+    if t.ndim != 1 or t.size < 1 or not np.isfinite(t).all():
+        raise ShapeError(f"t must be a finite 1-D array of frame times, got shape {t.shape}")
+    return _sample_with_rates(X, t, _as_rate_columns(rate_columns, X.shape[1]))
+
+
+def resample(X, n_frames: int, *, rate_columns=None) -> np.ndarray:
+    """Resample a fragment to ``n_frames`` frames spread evenly over its duration.
+
+    Output frame ``k`` is the input at time ``k * (T - 1) / (n_frames - 1)``, linear
+    between frames, so the first and last frames are kept exactly.
+
+    Parameters
+    ----------
+    X : array_like, shape (T, D)
+    n_frames : int
+        At least 1 (one frame gives the first frame).
+    rate_columns : slice or sequence of int, optional
+        Per-frame increment columns, rescaled to the new frame spacing (module notes).
+
+    Returns
+    -------
+    numpy.ndarray, shape (n_frames, D)
+
+    Examples
+    --------
+    >>> resample([[0.0], [1.0], [4.0]], 5).ravel().tolist()
+    [0.0, 0.5, 1.0, 2.5, 4.0]
+    """
+    X = _as_frames(X, "X")
+    n = int(n_frames)
+    if n != n_frames or n < 1:
+        raise ShapeError(f"n_frames must be a positive integer, got {n_frames!r}")
+    T = X.shape[0]
+    t = np.linspace(0.0, T - 1.0, n) if n > 1 else np.zeros(1)
+    return _sample_with_rates(X, t, _as_rate_columns(rate_columns, X.shape[1]))
+
+
+def flat_pose_vector(P, n_frames: int, *, columns: str = "all") -> np.ndarray:
+    """Resample a pose array to ``n_frames`` and flatten it frame-major.
+
+    Parameters
+    ----------
+    P : array_like, shape (F, 3J + 4)
+        Pose array from :func:`app.motion.pose.encode` (or a blend).
+    n_frames : int
+        Common length, so vectors of different fragments line up.
+    columns : {"all", "content"}
+        As in :func:`app.motion.pose.flatten_pose`.
+
+    Returns
+    -------
+    numpy.ndarray, shape (n_frames * D',)
+        The root displacement and heading columns are resampled as rates.
+    """
+    P = _as_frames(P, "P")
+    D = P.shape[1]
+    if D < 7 or (D - 4) % 3:
+        raise ShapeError(f"pose array must have shape (F, 3J + 4), got {P.shape}")
+    J3 = D - len(pose.ROOT_FEATURES)
+    rates = [J3 + pose.ROOT_DX, J3 + pose.ROOT_DZ, J3 + pose.ROOT_DYAW]
+    return pose.flatten_pose(resample(P, n_frames, rate_columns=rates), columns=columns)
+
+
+# --------------------------------------------------------------------------- warps
+
+
+def path_timings(path) -> tuple[np.ndarray, np.ndarray]:
+    """The timings ``n0`` and ``n1`` of sec. 5 (module notes, step 2).
+
+    Parameters
+    ----------
+    path : array_like, shape (L, 2), int
+        A valid eq. 4-5 path (``path[-1] + 1`` gives the lengths Ti, Tj).
+
+    Returns
+    -------
+    n0 : numpy.ndarray, shape (Ti,)
+        ``p*(n0[k]) = k``; the midpoint of the run where the path stays on frame k of X_i.
+    n1 : numpy.ndarray, shape (Tj,)
+        ``q*(n1[k]) = k``, likewise for X_j.
+
+    Examples
+    --------
+    >>> n0, n1 = path_timings([[0, 0], [0, 1], [0, 2], [1, 3]])
+    >>> n0.tolist(), n1.tolist()
+    ([1.0, 3.0], [0.0, 1.0, 2.0, 3.0])
+    """
+    w = np.asarray(path)
+    if w.ndim != 2 or w.shape[1] != 2 or w.shape[0] < 1:
+        raise ShapeError(f"path must have shape (L, 2), got {w.shape}")
+    w = _as_path(w, int(w[-1, 0]) + 1, int(w[-1, 1]) + 1)
+    return _run_midpoints(w[:, 0]), _run_midpoints(w[:, 1])
+
+
+def _run_midpoints(p: np.ndarray) -> np.ndarray:
+    k = np.arange(p[-1] + 1)
+    first = np.searchsorted(p, k, side="left")
+    last = np.searchsorted(p, k, side="right") - 1
+    return 0.5 * (first + last)
+
+
+def _warp(w: np.ndarray, alpha: float) -> tuple[np.ndarray, np.ndarray]:
+    """Fractional frame times (s_i, s_j) of the alpha-timing, each (T_alpha,)."""
+    Ti, Tj = int(w[-1, 0]) + 1, int(w[-1, 1]) + 1
+    L = w.shape[0]
+    T_alpha = max(2, int(round((1.0 - alpha) * Ti + alpha * Tj)))
+    n0, n1 = _run_midpoints(w[:, 0]), _run_midpoints(w[:, 1])
+    u = np.linspace(0.0, 1.0, T_alpha)
+    a0 = np.interp(u * (Ti - 1), np.arange(Ti), n0)
+    a1 = np.interp(u * (Tj - 1), np.arange(Tj), n1)
+    n = (1.0 - alpha) * a0 + alpha * a1
+    if L > 1:
+        n = _keep_monotone(n, a0, a1, L)
+    else:
+        n = np.zeros(T_alpha)
+    grid = np.arange(L, dtype=np.float64)
+    return np.interp(n, grid, w[:, 0]), np.interp(n, grid, w[:, 1])
+
+
+def _keep_monotone(n: np.ndarray, a0: np.ndarray, a1: np.ndarray, L: int) -> np.ndarray:
+    """Clip the ends of the warp to [0, L-1] and keep every step positive (module notes)."""
+    steps = np.diff(n)
+    mins = [np.diff(a).min() for a in (a0, a1) if np.diff(a).min() > 0.0]
+    floor = MIN_STEP_FRACTION * min(mins) if mins else 0.0
+    start = min(max(n[0], 0.0), L - 1.0)
+    end = min(max(n[-1], 0.0), L - 1.0)
+    if start == n[0] and end == n[-1] and steps.min() >= floor and steps.min() > 0.0:
+        return n  # always the case for alpha in [0, 1]
+    if end - start <= 0.0:
+        start, end = 0.0, L - 1.0
+    steps = np.maximum(steps, floor if floor > 0.0 else 1.0)
+    cum = np.concatenate(([0.0], np.cumsum(steps)))
+    return start + (end - start) * (cum / cum[-1])
+
+
+def space_time_warp(path, alpha: float) -> tuple[np.ndarray, np.ndarray]:
+    """The intermediate time warp of sec. 5 as fractional frame times of both fragments.
+
+    Parameters
+    ----------
+    path : array_like, shape (L, 2), int
+        A valid eq. 4-5 path between fragments of Ti and Tj frames.
+    alpha : float
+        Interpolation weight (see ``ALPHA_LIMITS``).
+
+    Returns
+    -------
+    s_i, s_j : numpy.ndarray, each shape (T_alpha,)
+        ``p*(n_alpha_k)`` and ``q*(n_alpha_k)``: non-decreasing frame times in [0, Ti-1]
+        and [0, Tj-1]; ``T_alpha = max(2, round((1 - alpha) Ti + alpha Tj))``.
+    """
+    a = _as_alpha(alpha)
+    w = np.asarray(path)
+    if w.ndim != 2 or w.shape[1] != 2 or w.shape[0] < 1:
+        raise ShapeError(f"path must have shape (L, 2), got {w.shape}")
+    w = _as_path(w, int(w[-1, 0]) + 1, int(w[-1, 1]) + 1)
+    return _warp(w, a)
+
+
+def space_time_interpolate(Xi, Xj, alpha: float, path=None, *, rate_columns=None) -> np.ndarray:
+    """Space-time interpolation of two content-matching fragments (paper sec. 5).
+
+    Parameters
+    ----------
+    Xi : array_like, shape (Ti, D)
+        First fragment (weight ``1 - alpha``).
+    Xj : array_like, shape (Tj, D)
+        Second fragment (weight ``alpha``), same columns.
+    alpha : float
+        Interpolation weight; [0, 1] interpolates, values outside (the paper uses
+        [-0.25, 1.25]) extrapolate both timing and poses. Must lie in ``ALPHA_LIMITS``.
+    path : array_like, shape (L, 2), int, optional
+        The alignment ``w*``. Default: ``ssd_path(Xi, Xj)`` on all columns; pass the path
+        computed on content features when the arrays carry more (see ``blend_motions``).
+    rate_columns : slice or sequence of int, optional
+        Per-frame increment columns (module notes).
+
+    Returns
+    -------
+    numpy.ndarray, shape (T_alpha, D)
+        ``X_alpha``, with ``T_alpha = max(2, round((1 - alpha) Ti + alpha Tj))``. At
+        ``alpha = 0`` it equals ``Xi`` and at ``alpha = 1`` ``Xj`` (when those have at
+        least 2 frames).
+
+    Raises
+    ------
+    ShapeError
+        Bad arrays or a path that breaks eq. 4-5.
+    MotionError
+        ``alpha`` not a finite number within ``ALPHA_LIMITS``.
+    """
+    Xi = _as_frames(Xi, "Xi")
+    Xj = _as_frames(Xj, "Xj")
+    if Xi.shape[1] != Xj.shape[1]:
+        raise ShapeError(
+            f"Xi and Xj must have the same number of columns, got {Xi.shape[1]} and {Xj.shape[1]}"
+        )
+    a = _as_alpha(alpha)
+    rates = _as_rate_columns(rate_columns, Xi.shape[1])
+    if path is None:
+        _, w = ssd_path(Xi, Xj)
+    else:
+        w = _as_path(path, Xi.shape[0], Xj.shape[0])
+    s_i, s_j = _warp(w, a)
+    Yi = _sample_with_rates(Xi, s_i, rates)
+    Yj = _sample_with_rates(Xj, s_j, rates)
+    return (1.0 - a) * Yi + a * Yj
+
+
+def blend_motions(
+    mi: Motion,
+    mj: Motion,
+    alpha: float,
+    *,
+    path=None,
+    weights: Sequence[float] | None = None,
+) -> Motion:
+    """Space-time blend of two motions on the same skeleton.
+
+    Both motions are encoded with :func:`app.motion.pose.encode`, aligned with
+    ``ssd_path`` on :func:`app.motion.pose.content_features` (joint rotations only, so
+    where and which way the takes walk does not matter), and the whole pose array is
+    interpolated, root height and the root's displacement and heading rates included
+    (the rates as rate columns). The result is decoded on ``mi``'s skeleton, frame time
+    and start position/heading.
+
+    Parameters
+    ----------
+    mi, mj : Motion
+        The two takes; their skeleton signatures must agree.
+    alpha : float
+        Interpolation weight (see ``space_time_interpolate``).
+    path : array_like, shape (L, 2), int, optional
+        A precomputed alignment of the two motions' frames.
+    weights : sequence of float, shape (J,), optional
+        Joint weights for the alignment (``content_features``).
+
+    Returns
+    -------
+    Motion
+        ``T_alpha`` frames.
+
+    Raises
+    ------
+    SkeletonMismatch
+        If the skeletons cannot be blended.
+    """
+    for name, m in (("mi", mi), ("mj", mj)):
+        if not isinstance(m, Motion):
+            raise ShapeError(f"{name} must be a Motion, got {type(m).__name__}")
+    if mi.skeleton.signature() != mj.skeleton.signature():
+        raise SkeletonMismatch(
+            "cannot blend motions on different skeletons (joint names, parents or "
+            "channel layout differ)"
+        )
+    layout = pose.pose_layout(mi.skeleton)
+    Pi = pose.encode(mi)
+    Pj = pose.encode(mj)
+    if path is None:
+        _, path = ssd_path(pose.content_features(Pi, weights), pose.content_features(Pj, weights))
+    J3 = 3 * layout.n_joints
+    rates = [J3 + pose.ROOT_DX, J3 + pose.ROOT_DZ, J3 + pose.ROOT_DYAW]
+    P = space_time_interpolate(Pi, Pj, alpha, path, rate_columns=rates)
+    return pose.decode(P, mi)
