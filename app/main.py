@@ -53,6 +53,7 @@ ROUTE_MODULES = (
     "jobs",
     "workers",
 )
+CORE_ROUTE_MODULES = frozenset(ROUTE_MODULES[:7])  # must import; the others may be absent
 REQUEST_ID_HEADER = "x-request-id"
 MULTIPART_OVERHEAD_BYTES = 64 * 1024  # form fields and part headers around the file
 request_id_var: contextvars.ContextVar[str] = contextvars.ContextVar("request_id", default="-")
@@ -218,7 +219,14 @@ def _include_routers(app: FastAPI) -> None:
         module_name = f"app.api.routes.{name}"
         if importlib.util.find_spec(module_name) is None:
             continue
-        module = importlib.import_module(module_name)
+        if name in CORE_ROUTE_MODULES:
+            module = importlib.import_module(module_name)
+        else:
+            try:
+                module = importlib.import_module(module_name)
+            except ImportError:
+                logger.exception("the %s endpoints are unavailable: import failed", name)
+                continue
         app.include_router(module.router, prefix=API_PREFIX)
 
 

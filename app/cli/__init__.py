@@ -14,7 +14,9 @@ import sys
 from app import __version__
 
 COMMAND_MODULES: list[str] = [
+    "app.cli.service_cmds",
     "app.cli.worker_cmd",
+    "app.cli.transfer_cmd",
 ]
 
 

@@ -1,0 +1,102 @@
+"""Labelling: next item, submit/revise/undo, list, agreement."""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal
+
+from fastapi import APIRouter, Query, Response, status
+
+from app.api.deps import AdminUser, CurrentUser, ExpertUser, IdPath, PageDep, SessionDep
+from app.schemas.common import ERROR_RESPONSES, DbId, ItemType
+from app.schemas.labels import (
+    AgreementRead,
+    LabelCreate,
+    LabelList,
+    LabelRead,
+    LabelUpdate,
+    NextItemRead,
+)
+from app.services import agreement as agreement_service
+from app.services import labels as labels_service
+
+router = APIRouter(prefix="/labels", tags=["labels"], responses=ERROR_RESPONSES)
+
+
+@router.get(
+    "/next",
+    response_model=NextItemRead,
+    responses={204: {"description": "nothing left to label"}},
+)
+def next_item(
+    session: SessionDep,
+    user: ExpertUser,
+    with_estimate: Annotated[bool, Query(description="include the machine estimate")] = False,
+):
+    found = labels_service.next_item(session, user, with_estimate=with_estimate)
+    if found is None:
+        return Response(status_code=status.HTTP_204_NO_CONTENT)
+    return {
+        "item": {"item_type": found.item_type, "item_id": found.item_id},
+        "motion_url": found.motion_url,
+        "estimate": found.estimate,
+        "progress": found.progress,
+    }
+
+
+@router.post(
+    "",
+    response_model=LabelRead,
+    status_code=status.HTTP_201_CREATED,
+    responses={200: {"model": LabelRead, "description": "an earlier label was revised"}},
+)
+def submit_label(body: LabelCreate, response: Response, session: SessionDep, user: ExpertUser):
+    label, created = labels_service.submit_label(
+        session,
+        user,
+        body.item_type,
+        body.item_id,
+        {"flow": body.flow, "weight": body.weight, "time": body.time},
+        time_spent_s=body.time_spent_s,
+    )
+    if not created:
+        response.status_code = status.HTTP_200_OK
+    return label
+
+
+@router.get("", response_model=LabelList)
+def list_labels(
+    session: SessionDep,
+    user: CurrentUser,
+    page: PageDep,
+    item_type: Annotated[ItemType | None, Query()] = None,
+    item_id: Annotated[DbId | None, Query()] = None,
+    annotator_id: Annotated[DbId | None, Query()] = None,
+    source: Annotated[Literal["expert", "estimate"] | None, Query()] = None,
+):
+    items, total = labels_service.list_labels(
+        session,
+        user,
+        item_type=item_type,
+        item_id=item_id,
+        annotator_id=annotator_id,
+        source=source,
+        limit=page.limit,
+        offset=page.offset,
+    )
+    return {"items": items, "total": total}
+
+
+@router.get("/agreement", response_model=AgreementRead)
+def agreement(session: SessionDep, _admin: AdminUser):
+    return agreement_service.agreement_report(session)
+
+
+@router.put("/{label_id}", response_model=LabelRead)
+def update_label(label_id: IdPath, body: LabelUpdate, session: SessionDep, user: ExpertUser):
+    return labels_service.update_label(session, user, label_id, body.model_dump())
+
+
+@router.delete("/{label_id}", status_code=status.HTTP_204_NO_CONTENT)
+def delete_label(label_id: IdPath, session: SessionDep, user: ExpertUser) -> Response:
+    labels_service.delete_label(session, user, label_id)
+    return Response(status_code=status.HTTP_204_NO_CONTENT)
