@@ -243,25 +243,33 @@ def contact_phases(contact: np.ndarray) -> list[tuple[int, int]]:
 
 
 def _pin_targets(p: np.ndarray, contact: np.ndarray, blend: int) -> tuple[np.ndarray, np.ndarray]:
-    """Per-frame pinned positions (F, 3) and weights (F,) for one foot."""
+    """Per-frame pinned positions (F, 3) and weights (F,) for one foot.
+
+    Phase ``i`` pins the foot at ``pin_i`` (its mean position over the phase) with weight
+    ``w_i(t)``: 1 inside, a raised cosine over ``blend`` frames on each side. Where the
+    ramps of two phases overlap, the corrections ``w_i (pin_i - p)`` are averaged with
+    their weights (normalised when they sum past 1), so the target never jumps from one
+    pin to the next.
+    """
     F = len(p)
-    weight = np.zeros(F)
-    target = p.copy()
+    total_w = np.zeros(F)
+    correction = np.zeros((F, 3))
+    ramp = 0.5 * (1.0 + np.cos(np.pi * np.arange(1, blend + 1) / (blend + 1)))
     for s, e in contact_phases(contact):
         pin = p[s:e].mean(axis=0)
-        w = np.zeros(F)
-        w[s:e] = 1.0
-        for i in range(1, blend + 1):
-            ramp = 0.5 * (1.0 + np.cos(np.pi * i / (blend + 1)))
-            if s - i >= 0:
-                w[s - i] = ramp
-            if e - 1 + i < F:
-                w[e - 1 + i] = ramp
-        take = w > weight
-        weight[take] = w[take]
-        target[take] = pin
-    target = p + weight[:, None] * (target - p)
-    return target, weight
+        lo = max(0, s - blend)
+        hi = min(F, e + blend)
+        w = np.zeros(hi - lo)
+        w[s - lo : e - lo] = 1.0
+        before = ramp[: s - lo][::-1]
+        w[: s - lo] = before
+        after = ramp[: hi - e]
+        w[e - lo :] = after
+        total_w[lo:hi] += w
+        correction[lo:hi] += w[:, None] * (pin - p[lo:hi])
+    scale = np.where(total_w > 1.0, 1.0 / np.maximum(total_w, 1e-12), 1.0)
+    weight = np.minimum(total_w, 1.0)
+    return p + correction * scale[:, None], weight
 
 
 def _contacts_per_leg(

@@ -409,18 +409,64 @@ def _join_speed_ratio(speeds: np.ndarray, joins: list[int], widths: list[int]) -
     return float(at.max() / inside.max())
 
 
-def _foot_cleanup(motion: Motion) -> tuple[Motion, float, float]:
-    """Detect contacts on ``motion``, pin the feet, and measure skating before/after."""
-    from app.motion import ik, quality
+def detect_contacts(motion: Motion) -> tuple[tuple[int, ...], np.ndarray]:
+    """Foot joints and their contact flags (F, K) with `app.motion.quality`'s defaults."""
+    from app.motion import quality
 
-    contacts = quality.foot_contacts(motion)
-    before = float(quality.foot_skating(motion, contacts))
-    try:
-        fixed = ik.remove_foot_skating(motion, contacts)
-    except SkeletonMismatch as exc:
-        log.warning("foot clean-up skipped: %s", exc)
+    p = forward_kinematics(motion)
+    feet = quality.foot_joints(motion.skeleton, p)
+    scale = quality.figure_scale(motion, p, feet)
+    contacts = quality.foot_contacts(
+        p, feet, motion.fps,
+        height_tolerance=quality.HEIGHT_TOLERANCE_FRACTION * scale,
+        speed_limit=quality.SPEED_LIMIT_FRACTION_PER_S * scale,
+    )
+    return feet, contacts
+
+
+def skating_speed(motion: Motion, feet, contacts) -> float:
+    """Mean horizontal foot speed over all contact frames (units/s; 0 without contacts)."""
+    from app.motion import quality
+
+    c = np.asarray(contacts, dtype=bool)
+    if c.size == 0 or not c.any():
+        return 0.0
+    per_foot = quality.foot_skating(forward_kinematics(motion), feet, c, motion.fps)
+    n = c.sum(axis=0)
+    ok = n > 0
+    return float((per_foot[ok] * n[ok]).sum() / n[ok].sum())
+
+
+def _foot_cleanup(motion: Motion) -> tuple[Motion, float, float]:
+    """Detect contacts on ``motion``, pin the feet, and measure skating before/after.
+
+    Each leg is pinned where its ankle joint is in contact (a toe-only contact, the heel
+    lifting, is left free); legs whose ankle is not a foot joint use their other foot
+    joints' flags.
+    """
+    from app.motion import ik
+
+    feet, contacts = detect_contacts(motion)
+    before = skating_speed(motion, feet, contacts)
+    legs = ik.find_leg_chains(motion.skeleton)
+    if not legs or not len(feet):
+        log.warning("foot clean-up skipped: no legs or foot joints found")
         return motion, before, before
-    after = float(quality.foot_skating(fixed, contacts))
+    per_leg = np.zeros((motion.n_frames, len(legs)), dtype=bool)
+    parents = motion.skeleton.parents
+    for n, leg in enumerate(legs):
+        own = [k for k, j in enumerate(feet) if j == leg.ankle]
+        if not own:
+            own = []
+            for k, j in enumerate(feet):
+                while j >= 0 and j != leg.ankle:
+                    j = int(parents[j])
+                if j == leg.ankle:
+                    own.append(k)
+        if own:
+            per_leg[:, n] = contacts[:, own].any(axis=1)
+    fixed = ik.remove_foot_skating(motion, per_leg, legs=legs)
+    after = skating_speed(fixed, feet, contacts)
     return fixed, before, after
 
 
@@ -631,11 +677,7 @@ def transfer_style(
     if clean_feet:
         out, skate_before, skate_after = _foot_cleanup(out)
     else:
-        from app.motion import quality
-
-        skate_before = skate_after = float(
-            quality.foot_skating(out, quality.foot_contacts(out))
-        )
+        skate_before = skate_after = skating_speed(out, *detect_contacts(out))
     timings["clean_up"] = time.perf_counter() - t0
 
     speeds = _joint_speeds(out)
