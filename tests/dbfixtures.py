@@ -5,9 +5,9 @@
   ``postgres_admin_url``, dropped at the end), so parallel runs never collide. PostgreSQL
   cases carry the ``postgres`` marker.
 - ``engine`` / ``session_factory``: one per database and test session.
-- ``db``: the engine, with every table emptied after the test (rows are committed by the
-  code under test, also from other threads, so transactions are not rolled back).
-- ``session``: a session for arranging and asserting; factory_boy factories use it.
+- ``db`` (alias ``session``): a session for arranging and asserting, which factory_boy
+  factories use; every table is emptied after the test (rows are committed by the code
+  under test, also from other threads, so transactions are not rolled back).
 - ``app`` / ``client``: ``create_app`` on that database (no worker, no demo, no automatic
   first admin) and a ``TestClient`` that returns 500s instead of raising.
 - ``admin``, ``expert``, ``expert2``, ``client_user``: users with their tokens and headers.
@@ -89,14 +89,9 @@ def empty_all_tables(engine: sa.Engine) -> None:
 
 
 @pytest.fixture
-def db(engine: sa.Engine) -> Iterator[sa.Engine]:
-    """The engine; every table is emptied after the test."""
-    yield engine
-    empty_all_tables(engine)
-
-
-@pytest.fixture
-def session(db: sa.Engine, session_factory: sessionmaker[Session]) -> Iterator[Session]:
+def db(engine: sa.Engine, session_factory: sessionmaker[Session]) -> Iterator[Session]:
+    """A session for arranging and asserting, bound to the factories; every table is
+    emptied after the test."""
     from tests import factories
 
     s = session_factory()
@@ -107,6 +102,12 @@ def session(db: sa.Engine, session_factory: sessionmaker[Session]) -> Iterator[S
         factories.bind(None)
         s.rollback()
         s.close()
+        empty_all_tables(engine)
+
+
+@pytest.fixture
+def session(db: Session) -> Session:
+    return db
 
 
 @pytest.fixture
@@ -121,7 +122,7 @@ def test_settings(db_url: str, tmp_path) -> Settings:
 
 
 @pytest.fixture
-def app(db: sa.Engine, session_factory: sessionmaker[Session], test_settings: Settings):
+def app(db: Session, session_factory: sessionmaker[Session], test_settings: Settings):
     from app.main import create_app
 
     return create_app(test_settings, session_factory=session_factory, bootstrap_admin=False)
