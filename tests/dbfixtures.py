@@ -10,6 +10,7 @@
   under test, also from other threads, so transactions are not rolled back).
 - ``app`` / ``client``: ``create_app`` on that database (no worker, no demo, no automatic
   first admin) and a ``TestClient`` that returns 500s instead of raising.
+- ``live_server``: the app served by uvicorn on 127.0.0.1 in a thread (real concurrency).
 - ``admin``, ``expert``, ``expert2``, ``client_user``: users with their tokens and headers.
 """
 
@@ -134,6 +135,35 @@ def client(app):
 
     with TestClient(app, raise_server_exceptions=False) as c:
         yield c
+
+
+@pytest.fixture
+def live_server(app) -> Iterator[str]:
+    """``app`` served by uvicorn on 127.0.0.1 (a free port) in a thread; yields the URL."""
+    import socket
+    import threading
+    import time
+
+    import uvicorn
+
+    sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+    sock.bind(("127.0.0.1", 0))
+    port = sock.getsockname()[1]
+    server = uvicorn.Server(uvicorn.Config(app, log_level="warning", access_log=False))
+    thread = threading.Thread(target=server.run, kwargs={"sockets": [sock]}, daemon=True)
+    thread.start()
+    deadline = time.monotonic() + 20
+    while not server.started:
+        if time.monotonic() > deadline or not thread.is_alive():
+            raise RuntimeError("the test server did not start")
+        time.sleep(0.02)
+    try:
+        yield f"http://127.0.0.1:{port}"
+    finally:
+        server.should_exit = True
+        thread.join(timeout=20)
+        sock.close()
 
 
 @dataclass
