@@ -11,11 +11,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 from datetime import datetime, timedelta
 
-from app.errors import Forbidden, InvalidInput, NotFound, PayloadTooLarge, Unauthorized
+from app.errors import Conflict, Forbidden, InvalidInput, NotFound, PayloadTooLarge, Unauthorized
 
-#: Errors that say the input is wrong; running the same payload again cannot help.
+#: Errors that say the input or the state is wrong; running the same payload again cannot help
+#: (e.g. Conflict: "no model is active", "too few labelled blends").
 NON_RETRYABLE: tuple[type[BaseException], ...] = (
     InvalidInput,
+    Conflict,
     NotFound,
     Forbidden,
     Unauthorized,

@@ -4,15 +4,16 @@ Every worker calls :meth:`RetrainScheduler.tick` between jobs. A *period* is
 ``floor(unix_time / retrain_interval_s)``, or, when ``settings.retrain_cron`` is set (five
 fields, e.g. ``"*/10 * * * *"``, UTC), the minute of the latest cron match. The first worker to
 insert the ``scheduler_ticks`` row ``("retrain", period)`` owns the period; the others' insert
-fails on the primary key and they do nothing. The owner enqueues a retrain only when the
-training labels changed since the active model (or since a newer candidate that was trained
-but not activated, so a rejected candidate is not retrained on the same labels every period)
-and no retrain is queued or running already. The row is kept either way, with the job id or
-NULL, as the record of that decision.
+fails on the primary key and they do nothing. The owner enqueues a retrain (through
+:func:`app.services.training.enqueue_training`, which also refuses when too few blends are
+labelled) only when the training labels changed since the active model (or since a newer
+candidate that was trained but not activated, so a rejected candidate is not retrained on the
+same labels every period) and no retrain is queued or running already. The row is kept either
+way, with the job id or NULL, as the record of that decision.
 
 Independently, every ``retrain_every_n_labels`` new label submissions (``label_events`` of kind
 ``submit``, which only grows) enqueue one retrain, deduplicated by the idempotency key
-``models.train:labels:<count // N>``.
+``models.train:None:labels:<count // N>``.
 
 Whether the new model becomes active is decided by the training service, not here.
 """
@@ -29,19 +30,19 @@ from sqlalchemy import func, select
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session, sessionmaker
 
-from app.errors import InvalidInput
+from app.errors import Conflict, InvalidInput
 from app.models.base import utcnow
 from app.models.jobs import ACTIVE_STATUSES, Job, SchedulerLock
 from app.models.labels import Label, LabelEvent
 from app.models.trained_models import TrainedModel
-from app.services.jobs import enqueue_job
+from app.services.matching import scoped_key
+from app.services.training import enqueue_training
 from app.settings import Settings
 
 logger = logging.getLogger("worker.scheduler")
 
 RETRAIN_TASK = "models.train"
 RETRAIN_LOCK = "retrain"
-RETRAIN_PRIORITY = 0  # background work; interactive jobs use higher priorities
 SCHEDULER_TICK_INTERVAL_S = 5.0
 CRON_LOOKBACK_MINUTES = 24 * 60
 
@@ -151,35 +152,69 @@ def _parse_field(text: str, name: str, lo: int, hi: int) -> frozenset[int]:
 
 # --------------------------------------------------------------------------- label state
 
+TRAINING_SOURCES = ("expert", "estimate")
 
-def training_label_state(session: Session) -> tuple[set[int], datetime | None]:
-    """Ids of the labels that train a model (expert, not repeats) and their latest change."""
-    cond = (Label.source == "expert", Label.is_repeat.is_(False))
-    ids = set(session.scalars(select(Label.id).where(*cond)))
-    latest = session.scalar(select(func.max(Label.updated_at)).where(*cond))
-    return ids, _aware(latest)
+
+def _reference_time(session: Session, model: TrainedModel) -> datetime | None:
+    """When the model's training read its labels: its job's start, else the row's creation."""
+    started = None
+    if model.job_id is not None:
+        started = session.scalar(select(Job.started_at).where(Job.id == model.job_id))
+    return _aware(started or model.created_at)
+
+
+def labels_changed_since(session: Session, model: TrainedModel) -> bool:
+    """Whether any training label was added, revised or deleted since ``model`` was trained.
+
+    Training labels are first ratings (no hidden repeats) by experts and machine estimates.
+    A change is a label row updated after the model's training started, a label event
+    recorded after it, or a label the model was trained on that no longer exists.
+    """
+    since = _reference_time(session, model)
+    if since is None:
+        return True
+    latest_label = _aware(
+        session.scalar(
+            select(func.max(Label.updated_at)).where(
+                Label.source.in_(TRAINING_SOURCES), Label.is_repeat.is_(False)
+            )
+        )
+    )
+    if latest_label is not None and latest_label > since:
+        return True
+    latest_event = _aware(session.scalar(select(func.max(LabelEvent.created_at))))
+    if latest_event is not None and latest_event > since:
+        return True
+    used = {int(i) for i in (model.training_label_ids or [])}
+    if used:
+        present = session.scalar(select(func.count()).select_from(Label).where(Label.id.in_(used)))
+        if present != len(used):
+            return True
+    return False
 
 
 def labels_changed_since_model(session: Session) -> bool:
-    """True when the training labels differ from those of the active (or newer) model.
+    """True when labels changed since the active model and since any newer candidate.
 
-    No model yet: true as soon as one training label exists.
+    The newer candidate counts so that a model rejected by the activation rule is not
+    retrained on the same labels every period. No model yet: true once any training label
+    exists.
     """
-    ids, latest = training_label_state(session)
     active = session.scalar(
         select(TrainedModel).where(TrainedModel.active.is_(True)).order_by(TrainedModel.id.desc())
     )
     newest = session.scalar(select(TrainedModel).order_by(TrainedModel.id.desc()))
     reference = [m for m in (active, newest) if m is not None]
     if not reference:
-        return bool(ids)
-    for model in reference:
-        same_ids = set(model.training_label_ids or []) == ids
-        created = _aware(model.created_at)
-        unchanged_since = latest is None or created is None or latest <= created
-        if same_ids and unchanged_since:
-            return False
-    return True
+        return (
+            session.scalar(
+                select(Label.id)
+                .where(Label.source.in_(TRAINING_SOURCES), Label.is_repeat.is_(False))
+                .limit(1)
+            )
+            is not None
+        )
+    return all(labels_changed_since(session, m) for m in reference)
 
 
 def _aware(value: datetime | None) -> datetime | None:
@@ -268,16 +303,20 @@ class RetrainScheduler:
             elif not labels_changed_since_model(session):
                 reason = "labels unchanged since the active model"
             else:
-                job = enqueue_job(
-                    session,
-                    RETRAIN_TASK,
-                    {"kind": self.settings.retrain_model_kind, "reason": "schedule"},
-                    priority=RETRAIN_PRIORITY,
-                    idempotency_key=f"{RETRAIN_TASK}:schedule:{period}",
-                    settings=self.settings,
-                )
-                lock.job_id = job.id
-                reason = f"enqueued job {job.id}"
+                try:
+                    # commits the period's row together with the job
+                    job = enqueue_training(
+                        session,
+                        kind=self.settings.retrain_model_kind,
+                        idempotency_key=f"schedule:{period}",
+                    )
+                except Conflict as exc:  # too few labels to train on
+                    reason = f"not retrained: {exc.detail}"
+                else:
+                    lock = session.get(SchedulerLock, (RETRAIN_LOCK, period))
+                    if lock is not None:
+                        lock.job_id = job.id
+                    reason = f"enqueued job {job.id}"
             try:
                 session.commit()
             except IntegrityError:
@@ -298,21 +337,17 @@ class RetrainScheduler:
             bucket = int(submitted or 0) // n
             if bucket < 1:
                 return None
-            key = f"{RETRAIN_TASK}:labels:{bucket}"
-            if session.scalar(select(Job.id).where(Job.idempotency_key == key)) is not None:
+            key = f"labels:{bucket}"
+            if session.scalar(
+                select(Job.id).where(Job.idempotency_key == scoped_key(RETRAIN_TASK, None, key))
+            ):
                 return None
-            job = enqueue_job(
-                session,
-                RETRAIN_TASK,
-                {"kind": self.settings.retrain_model_kind, "reason": f"{bucket * n} labels"},
-                priority=RETRAIN_PRIORITY,
-                idempotency_key=key,
-                settings=self.settings,
-            )
             try:
-                session.commit()
-            except IntegrityError:
-                session.rollback()
+                job = enqueue_training(
+                    session, kind=self.settings.retrain_model_kind, idempotency_key=key
+                )
+            except Conflict as exc:
+                logger.info("retrain after %d new labels skipped: %s", bucket * n, exc.detail)
                 return None
         logger.info("retrain after %d new labels: enqueued job %d", bucket * n, job.id)
         return job

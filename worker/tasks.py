@@ -25,6 +25,10 @@ TaskTarget = Union[str, TaskFunction]  # noqa: UP007 - used at runtime in isinst
 #: The service functions the worker runs, by task name.
 BUILTIN_TASKS: dict[str, str] = {
     "matching.run": "app.services.matching:run_matching",
+    "matching.ssd_rows": "app.services.matching:run_ssd_rows",
+    "blends.generate_chunk": "app.services.blends:generate_blends_chunk",
+    "evaluations.run_splits": "app.services.evaluations:run_evaluation_splits",
+    "demo.prepare": "app.services.demo:prepare_demo",
     "blends.generate": "app.services.blends:generate_blends",
     "models.train": "app.services.training:train_model",
     "evaluations.run": "app.services.evaluations:run_evaluation",

@@ -18,12 +18,12 @@ from worker.tasks import TaskRegistry
 
 
 @pytest.fixture
-def marks(db: sa.Engine) -> Iterator[sa.Engine]:
-    """The sample tasks' own tables, created for the test and dropped after it."""
-    META.drop_all(db)
-    META.create_all(db)
-    yield db
-    META.drop_all(db)
+def marks(db, engine: sa.Engine) -> Iterator[sa.Engine]:
+    """The sample tasks' own tables (created for the test, dropped after it); the engine."""
+    META.drop_all(engine)
+    META.create_all(engine)
+    yield engine
+    META.drop_all(engine)
 
 
 @pytest.fixture

@@ -299,7 +299,7 @@ def test_lease_expiry_after_the_last_attempt_fails_the_job(session_factory, enqu
 def test_worker_heartbeat_row_and_lease_extension(
     session_factory, wsettings, registry, enqueue, load_job
 ):
-    job_id = enqueue("test.sleep_and_mark", {"sleep_s": 2.5, "key": "hb"})
+    job_id = enqueue("test.sleep_and_mark", {"sleep_s": 2.0, "key": "hb"})
     worker = Worker(session_factory, wsettings, tasks=registry, worker_id="hb-worker")
     thread = threading.Thread(target=worker.run_forever)
     thread.start()
@@ -330,3 +330,10 @@ def test_claim_skips_jobs_that_are_not_queued(session_factory, enqueue):
         s.execute(sa.update(Job).where(Job.id == job_id).values(status="waiting"))
         s.commit()
         assert claim_next(s, "w", 10) is None
+
+
+def test_every_builtin_task_resolves_to_a_function():
+    registry = TaskRegistry()
+    for name in registry.names():
+        assert callable(registry.resolve(name)), name
+    assert "transfers.run" in registry.names() and "models.train" in registry.names()

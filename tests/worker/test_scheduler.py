@@ -11,12 +11,18 @@ import sqlalchemy as sa
 from app.errors import InvalidInput
 from app.models.jobs import Job, SchedulerLock
 from app.models.labels import LabelEvent
-from tests.factories import LabelFactory
+from tests.factories import BlendFactory, LabelFactory
 from tests.worker.conftest import wait_until
 from worker.loop import Worker, drain
 from worker.scheduler import CronSchedule, RetrainScheduler, labels_changed_since_model
 
 T0 = datetime(2026, 12, 13, 8, 0, 0, tzinfo=UTC)
+
+
+def label_blends(n: int = 6) -> None:
+    """Enough labelled blends for the training service to accept a retrain."""
+    for i in range(n):
+        LabelFactory(blend=BlendFactory(), flow=i / n)
 
 
 def retrain_jobs(session_factory) -> list[Job]:
@@ -91,8 +97,7 @@ def test_one_retrain_per_period_with_three_workers_and_none_without_changes(
     assert tick_concurrently(session_factory, settings, T0) == [None, None, None]
     assert retrain_jobs(session_factory) == []
 
-    LabelFactory(flow=1.0)
-    LabelFactory(weight=-1.0)
+    label_blends()
     results = tick_concurrently(session_factory, settings, T0 + period)
     assert sum(r is not None for r in results) == 1
     # later ticks in the same period do nothing
@@ -101,7 +106,7 @@ def test_one_retrain_per_period_with_three_workers_and_none_without_changes(
         == [None] * 3
     )
     jobs = retrain_jobs(session_factory)
-    assert len(jobs) == 1 and jobs[0].payload == {"kind": "krr", "reason": "schedule"}
+    assert len(jobs) == 1 and jobs[0].payload == {"kind": "krr"}
 
     # the retrain runs (a stand-in records the model); the labels are now those of the model
     drain(session_factory, settings, tasks=registry)
@@ -124,7 +129,7 @@ def test_one_retrain_per_period_with_three_workers_and_none_without_changes(
 
 def test_no_second_retrain_while_one_is_queued(session, session_factory, wsettings, marks):
     settings = wsettings.model_copy(update={"retrain_interval_s": 600})
-    LabelFactory()
+    label_blends()
     sched = RetrainScheduler(session_factory, settings, min_interval_s=0)
     assert sched.tick_schedule(T0) is not None
     assert sched.tick_schedule(T0 + timedelta(minutes=10)) is None  # first one still queued
@@ -133,6 +138,7 @@ def test_no_second_retrain_while_one_is_queued(session, session_factory, wsettin
 
 def test_retrain_after_every_n_new_labels(session, session_factory, wsettings):
     settings = wsettings.model_copy(update={"retrain_every_n_labels": 2})
+    label_blends()
     sched = RetrainScheduler(session_factory, settings, min_interval_s=0)
 
     def submit(n: int) -> None:
@@ -145,10 +151,10 @@ def test_retrain_after_every_n_new_labels(session, session_factory, wsettings):
     assert sched.tick_label_count() is None
     submit(4)  # 5 submissions: bucket 2
     job = sched.tick_label_count()
-    assert job is not None and job.idempotency_key == "models.train:labels:2"
+    assert job is not None and job.idempotency_key == "models.train:None:labels:2"
     assert sched.tick_label_count() is None
     submit(1)  # 6: bucket 3
-    assert sched.tick_label_count().idempotency_key == "models.train:labels:3"
+    assert sched.tick_label_count().idempotency_key == "models.train:None:labels:3"
     assert len(retrain_jobs(session_factory)) == 2
 
 
@@ -158,7 +164,7 @@ def test_three_running_workers_enqueue_one_retrain_per_period(
 ):
     """Real workers with the schedule every second: never two retrains in one period."""
     settings = wsettings.model_copy(update={"retrain_interval_s": 1.0})
-    LabelFactory()
+    label_blends()
     workers = [
         Worker(
             session_factory,
