@@ -12,13 +12,28 @@ input is any symmetric (N, N) dissimilarity matrix, normally
   "same content" from "different content" for a clustering.
 
 All functions are deterministic for a given ``seed``.
+
+Content features for matching whole takes
+-----------------------------------------
+:func:`matching_features` turns pose arrays into the vectors whose SSD is clustered. It
+moves every joint into a chart shared by all fragments (exponential maps of the rotation
+relative to the joint's chordal-mean rotation over the whole set; see
+:mod:`app.motion.interpolation`), so a joint near 180 degrees cannot sit on different
+exponential-map branches in different takes. With ``standardise=True`` (the default) it
+then removes each fragment's mean pose and divides by its RMS deviation: a style shows
+strongly as a constant posture offset (hunched, arms held in) and as the amplitude of the
+movement, the content as the shape of the movement. On the Bandai corpus this raises the
+content purity of 5-group clustering of whole takes from about 0.5 (raw exponential maps)
+to about 0.7; see ``tests/motion/test_clustering.py`` for the measured figures.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from app.motion import pose
 from app.motion.errors import ShapeError
+from app.motion.interpolation import joint_charts, to_chart
 
 __all__ = [
     "cluster_by_ssd",
@@ -26,6 +41,7 @@ __all__ = [
     "content_neighbours",
     "matching_threshold",
     "silhouette",
+    "matching_features",
 ]
 
 #: Restarts of k-medoids from different k-medoids++ seeds.
@@ -285,3 +301,33 @@ def matching_threshold(D, labels) -> float:
     if within_max < between_min:
         return 0.5 * (within_max + between_min)
     return 0.5 * (float(np.median(to_medoid)) + float(np.median(between)))
+
+
+def matching_features(poses, *, weights=None, standardise: bool = True) -> list[np.ndarray]:
+    """Content features of a set of fragments for ``ssd_matrix`` (module notes).
+
+    Parameters
+    ----------
+    poses : sequence of array_like, each shape (F_k, 3J + 4)
+        Pose arrays from :func:`app.motion.pose.encode`, one skeleton.
+    weights : array_like, shape (J,), optional
+        Per-joint weights as in :func:`app.motion.pose.content_features`.
+    standardise : bool, default True
+        Remove each fragment's mean and divide by its RMS deviation from it.
+
+    Returns
+    -------
+    list of numpy.ndarray, each shape (F_k, 3J)
+    """
+    arrays = list(poses)
+    charts = joint_charts(arrays)
+    out = []
+    for P in arrays:
+        X = pose.content_features(to_chart(P, charts), weights)
+        if standardise:
+            X = X - X.mean(axis=0)
+            rms = float(np.sqrt(np.mean(np.einsum("ij,ij->i", X, X))))
+            if rms > 0.0:
+                X /= rms
+        out.append(np.ascontiguousarray(X))
+    return out

@@ -31,6 +31,17 @@ monotonicity or leave [0, L-1]; we clip its two ends to [0, L-1], raise every st
 never changes an interpolation), and rescale the steps to span the clipped ends. The warp
 is therefore strictly increasing for every ``alpha`` and nothing becomes NaN.
 
+Joint charts (blending motions)
+-------------------------------
+Exponential maps are locally linear, but only away from 180 degrees: a joint whose rest
+rotation is near 180 degrees (Bandai's upper legs) has two far-apart exponential maps for
+nearly the same rotation, and two takes may sit on different sides. Averaging those would
+swing the leg through the identity. :func:`blend_motions` therefore interpolates every
+joint in a *chart* centred on a reference rotation ``R_ref`` shared by both takes (the
+chordal mean of all their frames, :func:`joint_charts`): ``e_rel = log(R_ref^T R)``. The
+relative rotations are small, the sec. 5 formulas are applied to them unchanged, and
+``R = R_ref exp(e_rel)`` maps the result back. The chart is symmetric in the two takes.
+
 Rate columns
 ------------
 Columns that hold a per-frame *increment* (the root's horizontal displacement and heading
@@ -50,6 +61,7 @@ import numpy as np
 from app.motion import pose
 from app.motion.dtw import ssd_path
 from app.motion.errors import MotionError, ShapeError, SkeletonMismatch
+from app.motion.rotations import expmap_continuous, expmap_to_matrix, matrix_to_expmap
 from app.motion.skeleton import Motion
 
 __all__ = [
@@ -61,6 +73,9 @@ __all__ = [
     "space_time_interpolate",
     "blend_motions",
     "flat_pose_vector",
+    "joint_charts",
+    "to_chart",
+    "from_chart",
 ]
 
 #: Interpolation weights accepted by the functions here (the paper uses [-0.25, 1.25]).
@@ -397,6 +412,88 @@ def space_time_interpolate(Xi, Xj, alpha: float, path=None, *, rate_columns=None
     return (1.0 - a) * Yi + a * Yj
 
 
+# --------------------------------------------------------------------------- joint charts
+
+
+def _pose_width_joints(P: np.ndarray, name: str) -> int:
+    D = P.shape[1]
+    if D < 7 or (D - len(pose.ROOT_FEATURES)) % 3:
+        raise ShapeError(f"{name} must have shape (F, 3J + 4), got {P.shape}")
+    return (D - len(pose.ROOT_FEATURES)) // 3
+
+
+def joint_charts(poses) -> np.ndarray:
+    """Reference rotation of every joint: the chordal mean over all frames of all poses.
+
+    Parameters
+    ----------
+    poses : sequence of array_like, each shape (F_k, 3J + 4)
+        Pose arrays (:func:`app.motion.pose.encode`) on one skeleton.
+
+    Returns
+    -------
+    numpy.ndarray, shape (J, 3, 3)
+        Rotation matrices: the projection onto SO(3) of the sum of each joint's rotation
+        matrices (the rotation nearest their mean in the Frobenius norm).
+    """
+    arrays = [_as_frames(P, f"poses[{k}]") for k, P in enumerate(poses)]
+    if not arrays:
+        raise ShapeError("joint_charts needs at least one pose array")
+    J = _pose_width_joints(arrays[0], "poses[0]")
+    S = np.zeros((J, 3, 3))
+    for k, P in enumerate(arrays):
+        if _pose_width_joints(P, f"poses[{k}]") != J:
+            raise ShapeError(f"poses[{k}] has {P.shape[1]} columns, poses[0] {arrays[0].shape[1]}")
+        S += expmap_to_matrix(P[:, : 3 * J].reshape(-1, J, 3)).sum(axis=0)
+    U, _, Vt = np.linalg.svd(S)
+    U[:, :, -1] *= np.sign(np.linalg.det(U @ Vt))[:, None]
+    return U @ Vt
+
+
+def _as_charts(charts, J: int) -> np.ndarray:
+    C = np.asarray(charts, dtype=np.float64)
+    if C.shape != (J, 3, 3) or not np.isfinite(C).all():
+        raise ShapeError(f"charts must be finite rotations of shape ({J}, 3, 3), got {C.shape}")
+    return C
+
+
+def to_chart(P, charts) -> np.ndarray:
+    """Pose array with joint columns re-expressed as ``log(R_ref^T R)`` (continuous).
+
+    Parameters
+    ----------
+    P : array_like, shape (F, 3J + 4)
+    charts : array_like, shape (J, 3, 3)
+        From :func:`joint_charts`.
+
+    Returns
+    -------
+    numpy.ndarray, shape (F, 3J + 4)
+        Root columns unchanged.
+    """
+    P = _as_frames(P, "P")
+    J = _pose_width_joints(P, "P")
+    C = _as_charts(charts, J)
+    F = P.shape[0]
+    R = expmap_to_matrix(P[:, : 3 * J].reshape(F, J, 3))
+    rel = np.swapaxes(C, -1, -2)[None] @ R
+    out = P.copy()
+    out[:, : 3 * J] = expmap_continuous(matrix_to_expmap(rel)).reshape(F, 3 * J)
+    return out
+
+
+def from_chart(Q, charts) -> np.ndarray:
+    """Inverse of :func:`to_chart`: joint columns back to continuous exponential maps."""
+    Q = _as_frames(Q, "Q")
+    J = _pose_width_joints(Q, "Q")
+    C = _as_charts(charts, J)
+    F = Q.shape[0]
+    R = C[None] @ expmap_to_matrix(Q[:, : 3 * J].reshape(F, J, 3))
+    out = Q.copy()
+    out[:, : 3 * J] = expmap_continuous(matrix_to_expmap(R)).reshape(F, 3 * J)
+    return out
+
+
 def blend_motions(
     mi: Motion,
     mj: Motion,
@@ -407,9 +504,10 @@ def blend_motions(
 ) -> Motion:
     """Space-time blend of two motions on the same skeleton.
 
-    Both motions are encoded with :func:`app.motion.pose.encode`, aligned with
-    ``ssd_path`` on :func:`app.motion.pose.content_features` (joint rotations only, so
-    where and which way the takes walk does not matter), and the whole pose array is
+    Both motions are encoded with :func:`app.motion.pose.encode` and moved into their
+    common joint charts (module notes), aligned with ``ssd_path`` on
+    :func:`app.motion.pose.content_features` of the charted arrays (joint rotations only,
+    so where and which way the takes walk does not matter), and the whole pose array is
     interpolated, root height and the root's displacement and heading rates included
     (the rates as rate columns). The result is decoded on ``mi``'s skeleton, frame time
     and start position/heading.
@@ -446,9 +544,12 @@ def blend_motions(
     layout = pose.pose_layout(mi.skeleton)
     Pi = pose.encode(mi)
     Pj = pose.encode(mj)
+    charts = joint_charts([Pi, Pj])
+    Qi = to_chart(Pi, charts)
+    Qj = to_chart(Pj, charts)
     if path is None:
-        _, path = ssd_path(pose.content_features(Pi, weights), pose.content_features(Pj, weights))
+        _, path = ssd_path(pose.content_features(Qi, weights), pose.content_features(Qj, weights))
     J3 = 3 * layout.n_joints
     rates = [J3 + pose.ROOT_DX, J3 + pose.ROOT_DZ, J3 + pose.ROOT_DYAW]
-    P = space_time_interpolate(Pi, Pj, alpha, path, rate_columns=rates)
-    return pose.decode(P, mi)
+    Q = space_time_interpolate(Qi, Qj, alpha, path, rate_columns=rates)
+    return pose.decode(from_chart(Q, charts), mi)
