@@ -589,14 +589,24 @@ def transfer_style(
     J = Y.n_joints
     report_progress(0.02, "segmenting")
     t0 = time.perf_counter()
-    seg = segment(
-        feats_in,
-        database.features,
-        min_ratio=min_ratio,
-        max_ratio=max_ratio,
+    warnings: list[str] = []
+    seg_options = dict(
         transition_penalty=transition_penalty,
         candidates=database.medoids if use_medoids else None,
     )
+    try:
+        seg = segment(
+            feats_in, database.features, min_ratio=min_ratio, max_ratio=max_ratio,
+            **seg_options,
+        )
+    except MotionError as exc:
+        if min_ratio is None and max_ratio is None:
+            raise
+        msg = f"{exc}; segmented without length bounds instead"
+        warnings.append(msg)
+        log.warning(msg)
+        seg = segment(feats_in, database.features, min_ratio=None, max_ratio=None,
+                      **seg_options)
     timings["segmentation"] = time.perf_counter() - t0
     report_progress(0.2, f"segmented into {len(seg.snippets)} snippets")
 
@@ -612,7 +622,6 @@ def transfer_style(
 
     pieces: list[np.ndarray] = []
     reports: list[tuple] = []
-    warnings: list[str] = []
     t_neigh = t_search = t_synth = 0.0
     from app.motion.interpolation import space_time_interpolate
 

@@ -1,0 +1,328 @@
+"""Style transfer (sec. 7) on real Bandai clips, with the simulated annotator as the expert.
+
+The database is bow/bye/guide clips in 11 styles, labelled by a noise-free simulated
+annotator; a kernel ridge model is trained on blends of content-neighbours rated by the
+same annotator. The input concatenates the three clips in the held-out 12th style.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import joblib
+import numpy as np
+import pytest
+
+from app.motion import bvh, pose
+from app.motion.errors import ShapeError, SkeletonMismatch
+from app.motion.interpolation import blend_motions
+from app.motion.kinematics import forward_kinematics
+from app.motion.skeleton import Skeleton
+from app.style.features import build_z, fit_content_basis
+from app.style.models import make_model
+from app.style.simulated import SimulatedAnnotator
+from app.style.transfer import (
+    TransferDatabase,
+    build_database,
+    interpolate_keyframes,
+    transfer_style,
+)
+
+pytestmark = [pytest.mark.realdata, pytest.mark.slow]
+
+STYLES = (
+    "normal", "happy", "sad", "angry", "proud", "not-confident",
+    "masculinity", "feminine", "childish", "old", "tired", "active",
+)  # fmt: skip
+CONTENTS = ("bow", "bye", "guide")
+HELD_OUT = "active"
+TARGET = np.array([2.0, -1.0, -1.5])
+ANNOTATOR = SimulatedAnnotator(seed=0, noise_std=0.0)
+
+
+def load(bandai_dir, content, style):
+    return bvh.parse((bandai_dir / f"dataset-1_{content}_{style}_001.bvh").read_text())
+
+
+@pytest.fixture(scope="module")
+def setup(bandai_dir):
+    keys = [(c, s) for s in STYLES if s != HELD_OUT for c in CONTENTS]
+    motions = [load(bandai_dir, c, s) for c, s in keys]
+    ids = [f"{c}_{s}" for c, s in keys]
+    E = np.array([ANNOTATOR.rate_motion(i, m) for i, m in zip(ids, motions, strict=True)])
+    feats = [pose.content_features(pose.encode(m)) for m in motions]
+    basis = fit_content_basis(feats, 3)
+    C = basis.transform(feats)
+    db = build_database(motions, E, C, ids=ids)
+    rng = np.random.default_rng(0)
+    pairs, alphas, Eb = [], [], []
+    for n in range(150):
+        i = int(rng.integers(len(motions)))
+        j = int(rng.choice(db.neighbours(i, 5)[1:]))
+        a = float(rng.choice(np.linspace(-0.25, 1.25, 7)))
+        pairs.append((i, j))
+        alphas.append(a)
+        Eb.append(ANNOTATOR.rate_motion(f"b{n}", blend_motions(motions[i], motions[j], a)))
+    Z = build_z(C, E, np.array(pairs), np.array(alphas))
+    model = make_model("krr", cv=5, random_state=0).fit(Z, np.array(Eb))
+    pieces = [load(bandai_dir, c, HELD_OUT) for c in CONTENTS]
+    P = np.concatenate([pose.encode(m) for m in pieces])
+    Y = pose.decode(P, pieces[0])
+    bounds = np.cumsum([0] + [m.n_frames for m in pieces])
+    return {"db": db, "model": model, "Y": Y, "bounds": bounds, "basis": basis, "E": E}
+
+
+@pytest.fixture(scope="module")
+def result(setup):
+    return transfer_style(setup["Y"], setup["db"], setup["model"], TARGET)
+
+
+def test_report_covers_the_input_in_order(setup, result):
+    Y, rep = setup["Y"], result.report
+    assert rep.snippets[0].input_start == 0
+    assert rep.snippets[-1].input_end == Y.n_frames
+    for a, b in zip(rep.snippets, rep.snippets[1:], strict=False):
+        assert a.input_end == b.input_start
+        assert a.output_end == b.output_start
+    assert rep.snippets[-1].output_end == rep.output_frames == result.motion.n_frames
+    assert [s.fragment.split("_")[0] for s in rep.snippets] == list(CONTENTS)
+    assert [s.input_start for s in rep.snippets] == list(setup["bounds"][:-1])
+    db = setup["db"]
+    for s in rep.snippets:
+        assert s.pair[0] != s.pair[1]
+        assert s.fragment.split("_")[0] == s.pair[0].split("_")[0] == s.pair[1].split("_")[0]
+        assert -0.25 <= s.alpha <= 1.25
+        assert s.target == tuple(TARGET)
+        assert s.distance == pytest.approx(np.linalg.norm(np.subtract(s.predicted, TARGET)))
+        assert not s.far
+        assert s.content_ssd > 0
+    assert result.motion.skeleton.signature() == Y.skeleton.signature()
+    assert result.motion.frame_time == Y.frame_time
+    d = rep.to_dict()
+    json.dumps(d)
+    assert set(d["snippets"][0]) >= {
+        "input_start", "input_end", "fragment", "pair", "alpha", "predicted", "target"
+    }
+    assert set(d["snippets"][0]["predicted"]) == {"flow", "weight", "time"}
+    assert set(rep.timings_s) >= {"segmentation", "neighbours", "search", "synthesis",
+                                  "clean_up"}
+    assert isinstance(db, TransferDatabase)
+
+
+def test_output_effort_closer_to_target_than_input(setup, result):
+    rep = result.report
+    target_dist_in = np.linalg.norm(ANNOTATOR.rate_motion("in", setup["Y"]) - TARGET)
+    target_dist_out = np.linalg.norm(ANNOTATOR.rate_motion("out", result.motion) - TARGET)
+    assert target_dist_out < 0.6 * target_dist_in
+    # the model's own prediction for the output is closer than the matched fragments' Effort
+    db = setup["db"]
+    matched = np.array([db.effort[db.ids.index(s.fragment)] for s in rep.snippets])
+    lengths = np.array([s.input_end - s.input_start for s in rep.snippets], float)
+    input_effort = np.average(matched, axis=0, weights=lengths)
+    assert np.linalg.norm(np.subtract(rep.predicted, TARGET)) < np.linalg.norm(
+        input_effort - TARGET
+    )
+
+
+def root_steps(motion):
+    hips = motion.skeleton.index("Hips")
+    return np.linalg.norm(np.diff(forward_kinematics(motion)[:, hips], axis=0), axis=1)
+
+
+def test_joins_are_continuous(setup, result):
+    rep = result.report
+    joins = [s.output_start for s in rep.snippets[1:]]
+    steps = root_steps(result.motion)
+    inside = np.delete(steps, [j - 1 for j in joins])
+    for j in joins:
+        assert steps[j - 1] < 2.0 * inside.max()  # the root never teleports
+    assert rep.join_speed_ratio < 2.0
+    # the input itself pops at its clip boundaries; the output does not
+    p = forward_kinematics(setup["Y"])
+    v_in = np.linalg.norm(np.diff(p, axis=0), axis=-1).max(axis=1)
+    p_out = forward_kinematics(result.motion)
+    v_out = np.linalg.norm(np.diff(p_out, axis=0), axis=-1).max(axis=1)
+    for b in setup["bounds"][1:-1]:
+        assert v_in[b - 1] > 3 * v_out.max()
+    raw = transfer_style(setup["Y"], setup["db"], setup["model"], TARGET, join_frames=0,
+                         max_join_frames=0, clean_feet=False)
+    assert raw.report.join_speed_ratio > 2 * rep.join_speed_ratio
+
+
+def test_foot_skating_lower_after_cleanup(result):
+    rep = result.report
+    assert rep.foot_skating_before > 0
+    assert rep.foot_skating_after < 0.5 * rep.foot_skating_before
+
+
+def test_input_timing_keeps_the_input_frames(setup):
+    res = transfer_style(setup["Y"], setup["db"], setup["model"], TARGET, timing="input",
+                         clean_feet=False)
+    assert res.motion.n_frames == setup["Y"].n_frames
+    for s in res.report.snippets:
+        assert (s.output_start, s.output_end) == (s.input_start, s.input_end)
+
+
+def test_keyframe_targets(setup):
+    Y = setup["Y"]
+    end = Y.duration
+    kf = [(0.0, (2.0, -2.0, -2.0)), (end, (-2.0, 2.0, 2.0))]
+    calls = []
+    res = transfer_style(Y, setup["db"], setup["model"], keyframes=kf,
+                         progress=lambda f, m: calls.append((f, m)))
+    targets = np.array([s.target for s in res.report.snippets])
+    assert np.all(np.diff(targets[:, 0]) < 0) and np.all(np.diff(targets[:, 1]) > 0)
+    mids = [(s.input_start + s.input_end) / 2 * Y.frame_time for s in res.report.snippets]
+    np.testing.assert_allclose(targets, interpolate_keyframes(kf, mids))
+    fractions = [f for f, _ in calls]
+    assert fractions == sorted(fractions) and fractions[-1] == 1.0 and len(calls) >= 5
+
+
+def test_interpolate_keyframes():
+    kf = [(1.0, (0, 0, 0)), (3.0, (2, -2, 1))]
+    np.testing.assert_allclose(
+        interpolate_keyframes(kf, [0.0, 1.0, 2.0, 3.0, 9.0]),
+        [[0, 0, 0], [0, 0, 0], [1, -1, 0.5], [2, -2, 1], [2, -2, 1]],
+    )
+    with pytest.raises(ShapeError, match="empty"):
+        interpolate_keyframes([], [0.0])
+    with pytest.raises(ShapeError, match="distinct"):
+        interpolate_keyframes([(1.0, (0, 0, 0)), (1.0, (1, 1, 1))], [0.0])
+    with pytest.raises(ShapeError, match="3 finite"):
+        interpolate_keyframes([(1.0, (0, 0))], [0.0])
+
+
+def test_far_input_is_flagged(setup, caplog):
+    """A pose no database fragment resembles (arms and legs twisted by ~100 degrees)."""
+    Y = setup["Y"].slice(0, setup["bounds"][1])
+    rot = Y.rotations.copy()
+    for name in ("UpperArm_L", "UpperArm_R", "UpperLeg_L", "UpperLeg_R", "Spine"):
+        rot[:, Y.skeleton.index(name)] += (1.2, -0.9, 0.8)
+    odd = dataclasses.replace(Y, rotations=rot)
+    with caplog.at_level("WARNING", logger="app.style.transfer"):
+        res = transfer_style(odd, setup["db"], setup["model"], TARGET, clean_feet=False)
+    assert all(s.far for s in res.report.snippets)
+    assert res.report.warnings and "exceeds the matching threshold" in res.report.warnings[0]
+    assert "exceeds the matching threshold" in caplog.text
+    assert all(s.content_ssd > res.report.match_threshold for s in res.report.snippets)
+    assert res.report.to_dict()["snippets"][0]["far"] is True
+    # the unmodified clip is not flagged
+    plain = transfer_style(Y, setup["db"], setup["model"], TARGET, clean_feet=False)
+    assert not any(s.far for s in plain.report.snippets) and not plain.report.warnings
+
+
+def test_short_input_falls_back_to_unbounded_segmentation(setup):
+    Y = setup["Y"].slice(0, 20)  # shorter than half of every fragment
+    res = transfer_style(Y, setup["db"], setup["model"], TARGET, clean_feet=False)
+    assert res.report.snippets[-1].input_end == 20
+    assert any("length bounds" in w for w in res.report.warnings)
+
+
+def test_skeleton_and_frame_rate_mismatch(setup):
+    Y = setup["Y"]
+    renamed = Skeleton(
+        tuple(dataclasses.replace(j, name=f"x{i}") for i, j in enumerate(Y.skeleton.joints))
+    )
+    other = dataclasses.replace(Y, skeleton=renamed)
+    with pytest.raises(SkeletonMismatch, match="different skeleton"):
+        transfer_style(other, setup["db"], setup["model"], TARGET)
+    with pytest.raises(SkeletonMismatch, match="frame time"):
+        transfer_style(dataclasses.replace(Y, frame_time=1 / 60), setup["db"], setup["model"],
+                       TARGET)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"target": TARGET, "keyframes": [(0.0, (0, 0, 0))]}, "exactly one"),
+        ({}, "exactly one"),
+        ({"target": (1.0, 2.0)}, "3 finite"),
+        ({"target": TARGET, "k_neighbours": 1}, "k_neighbours"),
+        ({"target": TARGET, "timing": "fast"}, "timing"),
+        ({"target": TARGET, "use_medoids": True}, "medoids"),
+        ({"target": TARGET, "join_frames": 5, "max_join_frames": 2}, "join_frames"),
+    ],
+)
+def test_validation(setup, kwargs, match):
+    with pytest.raises(ShapeError, match=match):
+        transfer_style(setup["Y"], setup["db"], setup["model"], **kwargs)
+
+
+def test_build_database_validation(setup):
+    db = setup["db"]
+    with pytest.raises(ShapeError, match="at least 2"):
+        build_database(db.motions[:1], db.effort[:1], db.coefficients[:1])
+    with pytest.raises(ShapeError, match="effort"):
+        build_database(db.motions[:3], db.effort[:2], db.coefficients[:3])
+    renamed = Skeleton(
+        tuple(dataclasses.replace(j, name=f"x{i}") for i, j in enumerate(db.motions[1].skeleton
+                                                                          .joints))
+    )
+    mixed = [db.motions[0], dataclasses.replace(db.motions[1], skeleton=renamed)]
+    with pytest.raises(SkeletonMismatch, match="fragment 1"):
+        build_database(mixed, db.effort[:2], db.coefficients[:2])
+
+
+def test_medoid_segmentation(setup):
+    db = setup["db"]
+    reps = []
+    for c in CONTENTS:
+        members = [n for n, i in enumerate(db.ids) if i.startswith(c + "_")]
+        sub = db.ssd[np.ix_(members, members)]
+        reps.append(members[int(sub.sum(axis=1).argmin())])
+    db2 = dataclasses.replace(db, medoids=tuple(reps))
+    res = transfer_style(setup["Y"], db2, setup["model"], TARGET, use_medoids=True,
+                         clean_feet=False)
+    assert [s.fragment for s in res.report.snippets] == [db.ids[r] for r in reps]
+
+
+def test_cli_transfer(setup, tmp_path, capsys):
+    from app.cli import main
+
+    db = setup["db"]
+    root = tmp_path / "DATASET"
+    (root / "fragments").mkdir(parents=True)
+    keep = [n for n, i in enumerate(db.ids) if i.split("_", 1)[1] in ("happy", "sad", "proud",
+                                                                        "old", "tired")]
+    lines = ["item_id,flow,weight,time,annotator"]
+    for n in keep:
+        (root / "fragments" / f"{db.ids[n]}.bvh").write_text(bvh.dumps(db.motions[n]))
+        e = db.effort[n]
+        lines.append(f"{db.ids[n]},{e[0]:.4f},{e[1]:.4f},{e[2]:.4f},sim")
+    (root / "labels.csv").write_text("\n".join(lines) + "\n")
+    model_path = tmp_path / "model.joblib"
+    joblib.dump({"model": setup["model"], "basis": setup["basis"].to_dict()}, model_path)
+    inp = tmp_path / "in.bvh"
+    inp.write_text(bvh.dumps(setup["Y"]))
+    out = tmp_path / "out.bvh"
+    rep = tmp_path / "report.json"
+    code = main([
+        "transfer", str(inp), "--dataset", str(root), "--model", str(model_path),
+        "--flow", "2", "--weight", "-1", "--time", "-1.5", "-o", str(out), "--report", str(rep),
+    ])
+    assert code == 0
+    captured = capsys.readouterr()
+    assert "predicted Effort" in captured.out and "fragment" in captured.out
+    assert "%]" in captured.err
+    motion = bvh.parse(out.read_text())
+    report = json.loads(rep.read_text())
+    assert report["output_frames"] == motion.n_frames
+    assert [s["input_start"] for s in report["snippets"]][0] == 0
+    assert report["snippets"][-1]["input_end"] == setup["Y"].n_frames
+    for s in report["snippets"]:
+        assert len(s["pair"]) == 2 and set(s["target"]) == {"flow", "weight", "time"}
+        assert s["fragment"] in {db.ids[n] for n in keep}
+    kf = tmp_path / "kf.json"
+    kf.write_text(json.dumps([[0, [2, -1, -1]], [10, [-2, 1, 1]]]))
+    code = main([
+        "transfer", str(inp), "--dataset", str(root), "--model", str(model_path),
+        "--keyframes", str(kf), "-o", str(out), "--quiet",
+    ])
+    assert code == 0
+    code = main([
+        "transfer", str(inp), "--dataset", str(root), "--model", str(model_path),
+        "--flow", "2", "-o", str(out),
+    ])
+    assert code == 2
+    assert "--flow, --weight and --time" in capsys.readouterr().err
