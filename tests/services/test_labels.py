@@ -1,0 +1,152 @@
+"""Labelling service rules, on both databases."""
+
+from __future__ import annotations
+
+import threading
+
+import pytest
+import sqlalchemy as sa
+
+from app.errors import Forbidden, InvalidInput, NotFound
+from app.models import Label, LabelAssignment, LabelEvent, User
+from app.services import labels as svc
+from app.services.project import update_project_settings
+from tests.factories import BlendFactory, FragmentFactory, UserFactory
+
+V = {"flow": 0.5, "weight": -1.0, "time": 2.5}
+
+
+def test_out_of_range_and_missing_values(session):
+    user, frag = UserFactory(), FragmentFactory()
+    with pytest.raises(InvalidInput, match=r"flow must be in \[-3, 3\]"):
+        svc.submit_label(session, user, "fragment", frag.id, {**V, "flow": -3.5})
+    with pytest.raises(InvalidInput, match="time is required"):
+        svc.submit_label(session, user, "fragment", frag.id, {"flow": 0, "weight": 0})
+    with pytest.raises(NotFound):
+        svc.submit_label(session, user, "blend", 123456, V)
+    with pytest.raises(InvalidInput):
+        svc.submit_label(session, user, "take", frag.id, V)
+    assert session.scalar(sa.select(sa.func.count()).select_from(Label)) == 0
+
+
+def test_progress_per_cluster(session):
+    user = UserFactory()
+    a, b = FragmentFactory(cluster=0), FragmentFactory(cluster=1)
+    FragmentFactory(cluster=None)
+    BlendFactory(fragment_i=a, fragment_j=b)  # a blend counts in fragment i's cluster
+    svc.submit_label(session, user, "fragment", a.id, V)
+    p = svc.progress_for(session, user.id, svc.labelable_items(session))
+    assert (p.labelled, p.total) == (1, 4)  # 3 fragments and 1 blend
+    clusters = {c.cluster: (c.labelled, c.total) for c in p.clusters}
+    assert clusters == {0: (1, 2), 1: (0, 1)}
+
+
+def test_fresh_items_prefer_those_needing_experts(session):
+    u1, u2, u3 = UserFactory(), UserFactory(), UserFactory()
+    f1, f2 = FragmentFactory(), FragmentFactory()
+    update_project_settings(session, {"labels_per_item": 2, "repeat_share": 0.0})
+    svc.submit_label(session, u1, "fragment", f1.id, V)
+    svc.submit_label(session, u2, "fragment", f1.id, V)
+    nxt = svc.next_item(session, u3)
+    assert (nxt.item_type, nxt.item_id) == ("fragment", f2.id)  # f1 already has 2 experts
+
+
+def test_items_held_by_others_count_as_in_progress(session):
+    u1, u2 = UserFactory(), UserFactory()
+    f1, f2 = FragmentFactory(), FragmentFactory()
+    update_project_settings(session, {"labels_per_item": 1, "repeat_share": 0.0})
+    first = svc.next_item(session, u1)
+    second = svc.next_item(session, u2)
+    assert {first.item_id, second.item_id} == {f1.id, f2.id}
+
+
+def test_repeat_is_stored_separately_and_first_rating_kept(session):
+    user = UserFactory()
+    frags = [FragmentFactory() for _ in range(5)]
+    update_project_settings(session, {"labels_per_item": 1, "repeat_share": 1.0})
+    for f in frags:
+        svc.submit_label(session, user, "fragment", f.id, V)
+    nxt = svc.next_item(session, user)
+    assert nxt is not None and nxt.item_id in {f.id for f in frags[:2]}
+    assignment = session.scalar(sa.select(LabelAssignment).where(
+        LabelAssignment.completed_at.is_(None)))
+    assert assignment.is_repeat
+    label, created = svc.submit_label(session, user, "fragment", nxt.item_id, {**V, "flow": -2})
+    assert created and label.is_repeat
+    first = session.scalar(sa.select(Label).where(
+        Label.item_key == f"f:{nxt.item_id}", Label.is_repeat.is_(False)))
+    assert first.flow == 0.5
+    kinds = session.scalars(sa.select(LabelEvent.kind).order_by(LabelEvent.id)).all()
+    assert kinds == ["submit"] * 5 + ["repeat"]
+    # a later submission for the same item revises the first rating again
+    label, created = svc.submit_label(session, user, "fragment", nxt.item_id, {**V, "flow": 1})
+    assert not created and not label.is_repeat and label.flow == 1
+
+
+def test_repeat_share_zero_never_repeats(session):
+    user = UserFactory()
+    for _ in range(4):
+        FragmentFactory()
+    update_project_settings(session, {"repeat_share": 0.0})
+    served = []
+    while (nxt := svc.next_item(session, user)) is not None:
+        served.append(nxt.item_id)
+        svc.submit_label(session, user, nxt.item_type, nxt.item_id, V)
+    assert len(served) == len(set(served)) == 4
+
+
+def test_only_owner_or_admin_changes_a_label(session):
+    owner, other = UserFactory(), UserFactory()
+    admin = UserFactory(role="admin")
+    frag = FragmentFactory()
+    label, _ = svc.submit_label(session, owner, "fragment", frag.id, V)
+    with pytest.raises(Forbidden):
+        svc.update_label(session, other, label.id, V)
+    updated = svc.update_label(session, admin, label.id, {**V, "time": 0})
+    assert updated.time == 0
+    with pytest.raises(Forbidden):
+        svc.list_labels(session, other, annotator_id=owner.id)
+    items, total = svc.list_labels(session, other)
+    assert (items, total) == ([], 0)
+
+
+def test_same_expert_double_submit_concurrently_keeps_one_row(session_factory, session):
+    user = UserFactory()
+    frag = FragmentFactory()
+    uid, fid = user.id, frag.id
+    barrier = threading.Barrier(4)
+    errors: list[BaseException] = []
+
+    def work(flow: float) -> None:
+        with session_factory() as s:
+            me = s.get(User, uid)
+            barrier.wait()
+            try:
+                svc.submit_label(s, me, "fragment", fid, {**V, "flow": flow})
+            except BaseException as exc:  # noqa: BLE001 - collected and asserted below
+                errors.append(exc)
+
+    threads = [threading.Thread(target=work, args=(f,)) for f in (-1.0, 0.0, 1.0, 2.0)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert errors == []
+    session.rollback()
+    rows = session.scalars(sa.select(Label)).all()
+    assert len(rows) == 1 and rows[0].flow in {-1.0, 0.0, 1.0, 2.0}
+    assert session.scalar(sa.select(sa.func.count()).select_from(LabelEvent)) == 4
+
+
+def test_training_labels_exclude_repeats_and_estimates(session):
+    user = UserFactory()
+    frag = FragmentFactory()
+    svc.submit_label(session, user, "fragment", frag.id, V)
+    svc.upsert_estimate(session, "fragment", frag.id, V)
+    session.commit()
+    assert [lb.source for lb in svc.training_labels(session)] == ["expert"]
+    both = svc.training_labels(session, include_estimates=True)
+    assert sorted(lb.source for lb in both) == ["estimate", "expert"]
+    svc.upsert_estimate(session, "fragment", frag.id, {**V, "flow": -1})
+    session.commit()
+    assert len(svc.training_labels(session, include_estimates=True)) == 2
