@@ -1,0 +1,64 @@
+"""Style transfers: submit (job), list, read, download the result BVH."""
+
+from __future__ import annotations
+
+from typing import Annotated
+
+from fastapi import APIRouter, Query, Response, status
+
+from app.api.deps import ClientUser, IdempotencyKey, IdPath, PageDep, SessionDep
+from app.schemas.common import ERROR_RESPONSES, DbId
+from app.schemas.jobs import JobRead
+from app.schemas.transfers import TransferCreate, TransferCreated, TransferList, TransferRead
+from app.services import transfers as transfers_service
+
+router = APIRouter(prefix="/transfers", tags=["transfers"], responses=ERROR_RESPONSES)
+
+
+@router.post("", response_model=TransferCreated, status_code=status.HTTP_202_ACCEPTED)
+def create_transfer(
+    body: TransferCreate, session: SessionDep, user: ClientUser,
+    idempotency_key: IdempotencyKey = None,
+):
+    data = body.model_dump()
+    row, job = transfers_service.create_transfer(
+        session, **data, created_by_id=user.id, idempotency_key=idempotency_key
+    )
+    read = transfers_service.get_transfer(session, row.id)
+    return {"transfer": read, "job": JobRead.model_validate(job)}
+
+
+@router.get("", response_model=TransferList)
+def list_transfers(
+    session: SessionDep,
+    user: ClientUser,
+    page: PageDep,
+    take_id: Annotated[DbId | None, Query()] = None,
+):
+    return transfers_service.list_transfers(
+        session, user_id=user.id, is_admin=user.role == "admin", take_id=take_id,
+        limit=page.limit, offset=page.offset,
+    )
+
+
+@router.get("/{transfer_id}", response_model=TransferRead)
+def get_transfer(transfer_id: IdPath, session: SessionDep, user: ClientUser):
+    return transfers_service.get_transfer(
+        session, transfer_id, user_id=user.id, is_admin=user.role == "admin"
+    )
+
+
+@router.get(
+    "/{transfer_id}/bvh",
+    response_class=Response,
+    responses={200: {"content": {"text/plain": {}}, "description": "the restyled take"}},
+)
+def get_transfer_bvh(transfer_id: IdPath, session: SessionDep, user: ClientUser) -> Response:
+    filename, data = transfers_service.transfer_bvh(
+        session, transfer_id, user_id=user.id, is_admin=user.role == "admin"
+    )
+    return Response(
+        content=data,
+        media_type="text/plain",
+        headers={"Content-Disposition": f'attachment; filename="{filename}"'},
+    )

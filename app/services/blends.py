@@ -1,0 +1,338 @@
+"""Blend generation (sec. 5): space-time interpolations of content-matched fragment pairs.
+
+A generation run draws ``count`` (pair, alpha) samples from a seeded generator: pairs are
+content matches (same cluster, hence same skeleton) and alpha is uniform in
+``[alpha_min, alpha_max]`` (rounded to 1e-3). The plan depends only on the payload and the
+stored matches, so a re-run, or a child job computing one slice of it, finds the same
+samples; a blend already stored for (pair, alpha, seed) is reused, never duplicated.
+
+Each blend gets the quality metrics of the motion core and a flag when it is clearly worse
+than its two seeds (foot skating, jitter, speed outliers). With ``estimate`` in the payload
+the run also stores machine Effort estimates for the new blends (the demo corpus does).
+"""
+
+from __future__ import annotations
+
+import logging
+from typing import Any
+
+import numpy as np
+from sqlalchemy import func, or_, select
+from sqlalchemy.orm import Session
+
+from app.errors import Conflict, InvalidInput, NotFound
+from app.models import Blend, ContentMatch, Fragment, Job, Take
+from app.models.blends import ALPHA_MAX, ALPHA_MIN
+from app.motion import interpolation, quality
+from app.motion.skeleton import Motion
+from app.services.estimates import estimate_motions, store_estimate_values
+from app.services.jobs import WAIT_FOR_CHILDREN, TaskContext, enqueue_job
+from app.services.matching import scoped_key
+from app.services.motion_views import load_item_motion
+from app.services.skeletons import motion_to_npz
+
+__all__ = [
+    "ALPHA_DECIMALS",
+    "CHUNK_ITEMS",
+    "GENERATE_TASK",
+    "CHUNK_TASK",
+    "candidate_pairs",
+    "enqueue_blend_generation",
+    "generate_blends",
+    "generate_blend_items",
+    "generate_blends_chunk",
+    "get_blend",
+    "list_blends",
+    "plan_blends",
+]
+
+logger = logging.getLogger(__name__)
+
+GENERATE_TASK = "blends.generate"
+CHUNK_TASK = "blends.generate_chunk"
+ALPHA_DECIMALS = 3
+#: Above this many blends, generation is split into child jobs of this many items.
+CHUNK_ITEMS = 40
+METHOD = "space_time"
+
+
+def _check_alpha_range(alpha_min: float, alpha_max: float) -> None:
+    for name, value in (("alpha_min", alpha_min), ("alpha_max", alpha_max)):
+        if not (np.isfinite(value) and ALPHA_MIN <= value <= ALPHA_MAX):
+            raise InvalidInput(f"{name} must be in [{ALPHA_MIN}, {ALPHA_MAX}], got {value}")
+    if alpha_min > alpha_max:
+        raise InvalidInput(f"alpha_min ({alpha_min}) must not exceed alpha_max ({alpha_max})")
+
+
+def _skeleton_of(session: Session, fragment_id: int) -> int:
+    sid = session.scalar(
+        select(Take.skeleton_id).join(Fragment, Fragment.take_id == Take.id).where(
+            Fragment.id == fragment_id
+        )
+    )
+    if sid is None:
+        raise NotFound(f"fragment {fragment_id} not found")
+    return int(sid)
+
+
+def check_blendable(session: Session, fragment_i: int, fragment_j: int) -> None:
+    """404 for an unknown fragment, 409 when the two are on different skeletons."""
+    si, sj = _skeleton_of(session, fragment_i), _skeleton_of(session, fragment_j)
+    if si != sj:
+        raise Conflict(
+            f"fragments {fragment_i} and {fragment_j} are on different skeletons "
+            f"({si} and {sj}); only fragments on the same skeleton can be blended"
+        )
+    if fragment_i == fragment_j:
+        raise InvalidInput("a blend needs two different fragments")
+
+
+def candidate_pairs(session: Session, pair: tuple[int, int] | None = None) -> list[tuple[int, int]]:
+    """Content-matched fragment pairs ``(i, j)``, ``i < j``, sorted; or just ``pair``."""
+    if pair is not None:
+        i, j = sorted(int(v) for v in pair)
+        check_blendable(session, i, j)
+        return [(i, j)]
+    rows = session.execute(
+        select(ContentMatch.fragment_i_id, ContentMatch.fragment_j_id)
+        .where(ContentMatch.matched.is_(True))
+        .order_by(ContentMatch.fragment_i_id, ContentMatch.fragment_j_id)
+    ).all()
+    return [(int(i), int(j)) for i, j in rows]
+
+
+def plan_blends(
+    pairs: list[tuple[int, int]], count: int, alpha_min: float, alpha_max: float, seed: int
+) -> list[tuple[int, int, float]]:
+    """The deterministic sample list ``[(i, j, alpha), ...]`` (duplicates dropped)."""
+    if not pairs:
+        return []
+    rng = np.random.default_rng(seed)
+    which = rng.integers(len(pairs), size=count)
+    alphas = np.round(rng.uniform(alpha_min, alpha_max, size=count), ALPHA_DECIMALS)
+    seen: set[tuple[int, int, float]] = set()
+    plan = []
+    for k, a in zip(which.tolist(), alphas.tolist(), strict=True):
+        item = (pairs[k][0], pairs[k][1], float(a))
+        if item not in seen:
+            seen.add(item)
+            plan.append(item)
+    return plan
+
+
+def enqueue_blend_generation(
+    session: Session,
+    *,
+    count: int,
+    alpha_min: float = ALPHA_MIN,
+    alpha_max: float = ALPHA_MAX,
+    seed: int = 0,
+    fragment_i: int | None = None,
+    fragment_j: int | None = None,
+    estimate: bool = False,
+    created_by_id: int | None = None,
+    idempotency_key: str | None = None,
+) -> Job:
+    """Validate and queue a generation run (commits).
+
+    Raises :class:`InvalidInput` for a bad alpha range or count, :class:`NotFound` for an
+    unknown fragment, :class:`Conflict` for fragments on different skeletons or when there
+    is no content-matched pair yet (run matching first).
+    """
+    if count < 1:
+        raise InvalidInput(f"count must be >= 1, got {count}")
+    _check_alpha_range(alpha_min, alpha_max)
+    pair = None
+    if (fragment_i is None) != (fragment_j is None):
+        raise InvalidInput("give both fragment_i and fragment_j, or neither")
+    if fragment_i is not None and fragment_j is not None:
+        pair = (fragment_i, fragment_j)
+    pairs = candidate_pairs(session, pair)
+    if not pairs:
+        raise Conflict("no content-matched fragment pairs yet; run content matching first")
+    payload: dict[str, Any] = {
+        "count": int(count),
+        "alpha_min": float(alpha_min),
+        "alpha_max": float(alpha_max),
+        "seed": int(seed),
+        "estimate": bool(estimate),
+    }
+    if pair is not None:
+        payload["pair"] = sorted(pair)
+    job = enqueue_job(
+        session,
+        GENERATE_TASK,
+        payload,
+        priority=3,
+        idempotency_key=scoped_key(GENERATE_TASK, created_by_id, idempotency_key),
+        created_by_id=created_by_id,
+    )
+    session.commit()
+    return job
+
+
+def _existing_blend(session: Session, i: int, j: int, alpha: float, seed: int) -> Blend | None:
+    return session.scalar(
+        select(Blend).where(
+            Blend.fragment_i_id == i,
+            Blend.fragment_j_id == j,
+            Blend.alpha == alpha,
+            Blend.seed == seed,
+        )
+    )
+
+
+def _compute_blend(
+    session: Session,
+    i: int,
+    j: int,
+    alpha: float,
+    seed: int,
+    job_id: int | None,
+    cache: dict[int, tuple[Motion, dict]],
+) -> tuple[Blend, Motion]:
+    """A new (unsaved) blend row and its motion; reads only, so no write lock is held."""
+    for fid in (i, j):
+        if fid not in cache:
+            m = load_item_motion(session, "fragment", fid)
+            cache[fid] = (m, quality.quality_report(m))
+    (mi, qi), (mj, qj) = cache[i], cache[j]
+    motion = interpolation.blend_motions(mi, mj, alpha)
+    report = quality.quality_report(motion)
+    flagged, reasons = quality.compare_to_seeds(report, [qi, qj])
+    blend = Blend(
+        fragment_i_id=i,
+        fragment_j_id=j,
+        alpha=alpha,
+        seed=seed,
+        method=METHOD,
+        n_frames=motion.n_frames,
+        motion_npz=motion_to_npz(motion),
+        quality=_jsonable(dict(report, flag_reasons=reasons)),
+        flagged=bool(flagged),
+        created_by_job_id=job_id,
+    )
+    return blend, motion
+
+
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return _jsonable(value.tolist())
+    if isinstance(value, np.bool_ | bool):
+        return bool(value)
+    if isinstance(value, np.integer):
+        return int(value)
+    if isinstance(value, np.floating | float):
+        v = float(value)
+        return v if np.isfinite(v) else None
+    return value
+
+
+def generate_blend_items(ctx: TaskContext, payload: dict, start: int, end: int) -> dict[str, Any]:
+    """Compute (or reuse) items ``[start, end)`` of the generation plan of ``payload``.
+
+    Everything is computed before the first write, so on SQLite the write lock is held
+    only for the final inserts.
+    """
+    session = ctx.session
+    seed = int(payload["seed"])
+    pair = tuple(payload["pair"]) if payload.get("pair") else None
+    pairs = candidate_pairs(session, pair)
+    plan = plan_blends(
+        pairs, int(payload["count"]), float(payload["alpha_min"]), float(payload["alpha_max"]),
+        seed,
+    )[start:end]
+    cache: dict[int, tuple[Motion, dict]] = {}
+    rows: list[Blend] = []
+    new_rows: list[tuple[Blend, Motion]] = []
+    for k, (i, j, alpha) in enumerate(plan):
+        ctx.check_cancelled()
+        blend = _existing_blend(session, i, j, alpha, seed)
+        if blend is None:
+            blend, motion = _compute_blend(session, i, j, alpha, seed, ctx.job_id, cache)
+            new_rows.append((blend, motion))
+        rows.append(blend)
+        ctx.progress((k + 1) / max(len(plan), 1), f"blend {k + 1} of {len(plan)}")
+    values = None
+    if payload.get("estimate") and new_rows:
+        values = estimate_motions(session, [m for _, m in new_rows])
+    session.add_all([b for b, _ in new_rows])
+    session.flush()
+    if values is not None:
+        store_estimate_values(session, [("blend", b.id) for b, _ in new_rows], values)
+    return {
+        "created": len(new_rows),
+        "reused": len(rows) - len(new_rows),
+        "flagged": sum(int(b.flagged) for b in rows),
+        "blend_ids": [b.id for b in rows],
+    }
+
+
+def generate_blends(ctx: TaskContext, payload: dict) -> dict:
+    """Task ``blends.generate``: the whole plan, split into child jobs when large."""
+    if ctx.resumed:
+        parts = ctx.children_results()
+        return {
+            "created": sum(p["created"] for p in parts),
+            "reused": sum(p["reused"] for p in parts),
+            "flagged": sum(p["flagged"] for p in parts),
+            "n_blends": sum(len(p["blend_ids"]) for p in parts),
+            "chunks": len(parts),
+        }
+    count = int(payload["count"])
+    if count > CHUNK_ITEMS:
+        chunks = [
+            dict(payload, items=[k, min(k + CHUNK_ITEMS, count)])
+            for k in range(0, count, CHUNK_ITEMS)
+        ]
+        ctx.spawn_children(CHUNK_TASK, chunks)
+        ctx.progress(0.01, f"{len(chunks)} chunks queued")
+        return WAIT_FOR_CHILDREN
+    out = generate_blend_items(ctx, payload, 0, count)
+    return {
+        "created": out["created"],
+        "reused": out["reused"],
+        "flagged": out["flagged"],
+        "n_blends": len(out["blend_ids"]),
+        "chunks": 1,
+    }
+
+
+def generate_blends_chunk(ctx: TaskContext, payload: dict) -> dict:
+    """Child task ``blends.generate_chunk``: plan items ``payload["items"] = [start, end]``."""
+    start, end = (int(v) for v in payload["items"])
+    return generate_blend_items(ctx, payload, start, end)
+
+
+def get_blend(session: Session, blend_id: int) -> Blend:
+    blend = session.get(Blend, blend_id)
+    if blend is None:
+        raise NotFound(f"blend {blend_id} not found")
+    return blend
+
+
+def list_blends(
+    session: Session,
+    *,
+    fragment_id: int | None = None,
+    flagged: bool | None = None,
+    limit: int = 50,
+    offset: int = 0,
+) -> tuple[list[Blend], int]:
+    """Blends by id, filtered by a source fragment and/or the quality flag."""
+    conditions = []
+    if fragment_id is not None:
+        conditions.append(
+            or_(Blend.fragment_i_id == fragment_id, Blend.fragment_j_id == fragment_id)
+        )
+    if flagged is not None:
+        conditions.append(Blend.flagged.is_(flagged))
+    total = session.scalar(select(func.count()).select_from(Blend).where(*conditions)) or 0
+    items = session.scalars(
+        select(Blend).where(*conditions).order_by(Blend.id).limit(limit).offset(offset)
+    ).all()
+    return list(items), int(total)

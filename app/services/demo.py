@@ -1,0 +1,234 @@
+"""Seed (or rebuild) the demo corpus: 12 generated takes x 5 fragments with Effort estimates.
+
+``seed_demo_if_empty`` runs on the first start of an empty database (no takes): it stores the
+takes of :func:`app.demo.corpus.demo_corpus` (``source = "demo"``), one fragment per action,
+and a machine Effort estimate (``source = "estimate"``) for every fragment, in one
+transaction, then queues one ``demo.prepare`` job that runs content matching, generates
+blends (with estimates) and trains a first model, so training and transfer can be tried at
+once. The database part takes a few seconds; the job runs in the background worker.
+
+Seeding is idempotent: takes already stored (same BVH bytes) are not stored again, and the
+job has a fixed idempotency key per seeding round. ``reset_demo`` deletes everything derived
+from the demo takes (fragments, blends, labels, matches, transfers of demo takes, models
+trained on the demo skeleton) and seeds again.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+import time
+from typing import Any
+
+from sqlalchemy import delete, func, or_, select, text
+from sqlalchemy.orm import Session, sessionmaker
+
+from app.demo.corpus import demo_corpus
+from app.models import Blend, Fragment, Job, Take, TrainedModel, Transfer
+from app.services import blends as blends_service
+from app.services.estimates import estimate_motions, store_estimate_values
+from app.services.jobs import TaskContext, enqueue_job
+from app.services.matching import run_matching
+from app.services.takes import add_take_from_motion
+from app.services.training import train_model
+from app.settings import Settings
+
+__all__ = [
+    "DEMO_BLENDS",
+    "DEMO_CLUSTERS",
+    "PREPARE_TASK",
+    "prepare_demo",
+    "reset_demo",
+    "seed_demo",
+    "seed_demo_if_empty",
+]
+
+logger = logging.getLogger(__name__)
+
+PREPARE_TASK = "demo.prepare"
+DEMO_CLUSTERS = 5
+DEMO_BLENDS = 120
+DEMO_SEED = 2006
+DEMO_MODEL_KIND = "krr"
+_ADVISORY_LOCK = 0x6D736465  # "msde"
+
+
+def _lock(session: Session) -> None:
+    """Serialise concurrent seeding on PostgreSQL (SQLite serialises writers itself)."""
+    if session.get_bind().dialect.name == "postgresql":
+        session.execute(text("SELECT pg_advisory_xact_lock(:k)"), {"k": _ADVISORY_LOCK})
+
+
+def _demo_round(session: Session) -> int:
+    """How many demo preparation jobs exist: the next round's idempotency key suffix."""
+    return int(
+        session.scalar(select(func.count()).select_from(Job).where(Job.kind == PREPARE_TASK)) or 0
+    )
+
+
+def seed_demo(
+    session: Session,
+    *,
+    n_performers: int | None = None,
+    blends: int = DEMO_BLENDS,
+    enqueue: bool = True,
+) -> dict[str, Any]:
+    """Store the demo corpus (skipping takes already present), queue its preparation; commits.
+
+    Returns ``{"takes", "fragments", "estimates", "job_id", "skipped"}``.
+    """
+    t0 = time.perf_counter()
+    _lock(session)
+    corpus = demo_corpus() if n_performers is None else demo_corpus(n_performers=n_performers)
+    created_takes = created_frags = skipped = 0
+    new_fragments: list[tuple[int, Any]] = []
+    for item in corpus:
+        digest = hashlib.sha256(item.bvh_text.encode("utf-8")).hexdigest()
+        exists = session.scalar(
+            select(Take.id).where(Take.content_hash == digest, Take.source == "demo").limit(1)
+        )
+        if exists is not None:
+            skipped += 1
+            continue
+        take = add_take_from_motion(
+            session,
+            item.motion,
+            name=item.name,
+            performer=item.performer,
+            description=item.description,
+            source="demo",
+        )
+        created_takes += 1
+        for start, end, action in item.fragments:
+            frag = Fragment(take_id=take.id, start=start, end=end, action=action)
+            session.add(frag)
+            session.flush()
+            new_fragments.append((frag.id, item.motion.slice(start, end)))
+            created_frags += 1
+    labels = store_estimate_values(
+        session, [("fragment", f) for f, _ in new_fragments],
+        estimate_motions(session, [m for _, m in new_fragments]),
+    )
+    job_id = None
+    if enqueue and created_takes:
+        job = enqueue_job(
+            session,
+            PREPARE_TASK,
+            {"n_clusters": DEMO_CLUSTERS, "blends": int(blends), "seed": DEMO_SEED},
+            priority=4,
+            idempotency_key=f"{PREPARE_TASK}:{_demo_round(session)}",
+        )
+        job_id = job.id
+    session.commit()
+    logger.info(
+        "demo corpus: %d takes, %d fragments, %d estimates stored in %.1f s (job %s)",
+        created_takes, created_frags, len(labels), time.perf_counter() - t0, job_id,
+    )
+    return {
+        "takes": created_takes,
+        "fragments": created_frags,
+        "estimates": len(labels),
+        "job_id": job_id,
+        "skipped": skipped,
+    }
+
+
+def seed_demo_if_empty(
+    session_factory: sessionmaker[Session], settings: Settings
+) -> dict[str, Any] | None:
+    """Seed the demo corpus when the database has no takes at all; else do nothing."""
+    if not settings.seed_demo:
+        return None
+    with session_factory() as session:
+        if session.scalar(select(func.count()).select_from(Take)):
+            return None
+        return seed_demo(session)
+
+
+def _delete_demo(session: Session) -> dict[str, int]:
+    demo_takes = select(Take.id).where(Take.source == "demo")
+    frag_ids = list(session.scalars(select(Fragment.id).where(Fragment.take_id.in_(demo_takes))))
+    skeleton_ids = set(session.scalars(select(Take.skeleton_id).where(Take.source == "demo")))
+    transfers = session.execute(
+        select(Transfer.id, Transfer.result_take_id).where(Transfer.input_take_id.in_(demo_takes))
+    ).all()
+    result_takes = [r for _, r in transfers if r is not None]
+    n_blends = session.execute(
+        delete(Blend).where(
+            or_(Blend.fragment_i_id.in_(frag_ids), Blend.fragment_j_id.in_(frag_ids))
+        )
+    ).rowcount
+    session.execute(delete(Transfer).where(Transfer.id.in_([t for t, _ in transfers])))
+    n_models = 0
+    for row in session.scalars(select(TrainedModel)):
+        if (row.hyperparameters or {}).get("skeleton_id") in skeleton_ids:
+            session.delete(row)
+            n_models += 1
+    session.execute(delete(Fragment).where(Fragment.id.in_(frag_ids)))
+    n_takes = session.execute(
+        delete(Take).where(or_(Take.source == "demo", Take.id.in_(result_takes)))
+    ).rowcount
+    session.flush()
+    return {"takes": n_takes, "fragments": len(frag_ids), "blends": n_blends, "models": n_models}
+
+
+def reset_demo(
+    session_factory: sessionmaker[Session],
+    settings: Settings,
+    *,
+    n_performers: int | None = None,
+    blends: int = DEMO_BLENDS,
+) -> dict[str, Any]:
+    """Delete the demo corpus and everything derived from it, then seed it again."""
+    with session_factory() as session:
+        _lock(session)
+        removed = _delete_demo(session)
+        session.commit()
+        seeded = seed_demo(session, n_performers=n_performers, blends=blends)
+    return {"removed": removed, "seeded": seeded}
+
+
+class _Stage:
+    """A view of a TaskContext whose progress maps [0, 1] into [lo, hi] of the job."""
+
+    def __init__(self, ctx: TaskContext, lo: float, hi: float, name: str) -> None:
+        self._ctx, self._lo, self._hi, self._name = ctx, lo, hi, name
+
+    def __getattr__(self, item: str) -> Any:
+        return getattr(self._ctx, item)
+
+    def progress(self, fraction: float, message: str = "", **kwargs: Any) -> bool:
+        value = self._lo + (self._hi - self._lo) * min(max(float(fraction), 0.0), 1.0)
+        return self._ctx.progress(value, f"{self._name}: {message}", **kwargs)
+
+
+def prepare_demo(ctx: TaskContext, payload: dict) -> dict:
+    """Task ``demo.prepare``: matching, blends with estimates, a first model.
+
+    Each stage is one of the ordinary service tasks run in this job (matching with 60
+    fragments and a few hundred blends stay below their fan-out thresholds' need, so no
+    child jobs are spawned); a re-run reuses the stored blends and rewrites the model row.
+    """
+    matching = run_matching(
+        _Stage(ctx, 0.0, 0.3, "matching"), {"n_clusters": payload["n_clusters"]}
+    )
+    ctx.session.commit()  # each stage is idempotent; committing frees SQLite's write lock
+    gen_payload = {
+        "count": int(payload["blends"]),
+        "alpha_min": -0.25,
+        "alpha_max": 1.25,
+        "seed": int(payload["seed"]),
+        "estimate": True,
+    }
+    made = blends_service.generate_blend_items(
+        _Stage(ctx, 0.3, 0.8, "blends"), gen_payload, 0, gen_payload["count"]
+    )
+    ctx.session.commit()
+    trained = train_model(_Stage(ctx, 0.8, 1.0, "training"), {"kind": DEMO_MODEL_KIND})
+    return {
+        "clusters": matching["n_clusters"],
+        "blends": len(made["blend_ids"]),
+        "flagged": made["flagged"],
+        "model_id": trained["model_id"],
+        "cv_scores": trained["cv_scores"],
+    }

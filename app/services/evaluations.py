@@ -1,0 +1,282 @@
+"""Evaluations: the Table 1 protocol on the stored labels (sec. 8).
+
+The data are the training rows of :func:`app.services.training.training_set` (labelled
+blends whose sources are labelled). Every method (linear baseline, ridge, kernel ridge, SVR)
+is fitted on the training rows of each random split and scored by the per-factor MSE on its
+test rows (:mod:`app.style.evaluation`). The report, its Markdown table and a bar chart PNG
+are stored on the evaluation row.
+
+Large evaluations (more than ``CHUNK_SPLITS`` splits) run as child jobs
+(``evaluations.run_splits``), each scoring a slice of the same seeded split list; the parent
+assembles the report in the layout of :func:`app.style.evaluation.evaluate_protocol`.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from typing import Any
+
+import numpy as np
+from sqlalchemy import func, select
+from sqlalchemy.orm import Session
+
+from app.errors import Conflict, InvalidInput, NotFound
+from app.models import Evaluation, Job
+from app.services.jobs import WAIT_FOR_CHILDREN, TaskContext, enqueue_job
+from app.services.matching import scoped_key
+from app.services.training import CV_FOLDS, training_set
+from app.style import evaluation as protocol
+from app.style.models import MODEL_KINDS, MODEL_LABELS
+
+__all__ = [
+    "CHUNK_SPLITS",
+    "EVALUATION_TASK",
+    "SPLITS_TASK",
+    "create_evaluation",
+    "evaluation_chart",
+    "get_evaluation",
+    "list_evaluations",
+    "run_evaluation",
+    "run_evaluation_splits",
+]
+
+logger = logging.getLogger(__name__)
+
+EVALUATION_TASK = "evaluations.run"
+SPLITS_TASK = "evaluations.run_splits"
+CHUNK_SPLITS = 50
+FACTORS = protocol.FACTORS
+
+
+def _settings(payload: dict[str, Any], n: int) -> dict[str, Any]:
+    test_size = int(payload["test_size"])
+    if not 1 <= test_size <= n - 2:
+        raise Conflict(
+            f"test_size {test_size} leaves no room for training on {n} labelled blends "
+            f"(need 1 <= test_size <= {n - 2})"
+        )
+    cv = min(CV_FOLDS, n - test_size)
+    if cv < 2:
+        raise Conflict(f"{n} labelled blends are too few for test_size {test_size}")
+    return {
+        "splits": int(payload["splits"]),
+        "test_size": test_size,
+        "seed": int(payload["seed"]),
+        "cv": cv,
+        "methods": list(MODEL_KINDS),
+        "model_params": {k: ({} if k == "linear" else {"endpoints": True}) for k in MODEL_KINDS},
+    }
+
+
+def create_evaluation(
+    session: Session,
+    *,
+    splits: int,
+    test_size: int,
+    seed: int = 0,
+    created_by_id: int | None = None,
+    idempotency_key: str | None = None,
+) -> tuple[Evaluation, Job]:
+    """Insert the evaluation row and its job in one transaction; returns both.
+
+    Raises :class:`Conflict` when the labelled data cannot support the protocol.
+    """
+    if splits < 1:
+        raise InvalidInput(f"splits must be >= 1, got {splits}")
+    payload = {"splits": splits, "test_size": test_size, "seed": seed}
+    idempotency_key = scoped_key(EVALUATION_TASK, created_by_id, idempotency_key)
+    if idempotency_key is not None:
+        existing = session.scalar(select(Job).where(Job.idempotency_key == idempotency_key))
+        if existing is not None:
+            row = session.scalar(select(Evaluation).where(Evaluation.job_id == existing.id))
+            if row is not None:
+                return row, existing
+    data = training_set(session)
+    settings = _settings(payload, len(data.E))
+    row = Evaluation(settings=settings, status="queued", created_by_id=created_by_id)
+    session.add(row)
+    session.flush()
+    job = enqueue_job(
+        session,
+        EVALUATION_TASK,
+        {"evaluation_id": row.id, **payload},
+        priority=1,
+        idempotency_key=idempotency_key,
+        created_by_id=created_by_id,
+    )
+    row.job_id = job.id
+    session.commit()
+    return row, job
+
+
+def _load(ctx: TaskContext, payload: dict) -> tuple[Evaluation, np.ndarray, np.ndarray, dict]:
+    row = ctx.session.get(Evaluation, int(payload["evaluation_id"]))
+    if row is None:
+        raise NotFound(f"evaluation {payload['evaluation_id']} not found")
+    data = training_set(ctx.session)
+    settings = _settings(payload, len(data.E))
+    return row, data.Z, data.E, settings
+
+
+def run_evaluation_splits(ctx: TaskContext, payload: dict) -> dict:
+    """Child task: score splits ``payload["range"] = [s0, s1]`` of the seeded split list."""
+    _row, Z, E, st = _load(ctx, payload)
+    s0, s1 = (int(v) for v in payload["range"])
+    splits = protocol.random_splits(len(E), st["splits"], st["test_size"], st["seed"])[s0:s1]
+    params = {
+        k: (dict(p, cv=st["cv"], random_state=st["seed"]) if k != "linear" else {})
+        for k, p in st["model_params"].items()
+    }
+    out = []
+    for n, (tr, te) in enumerate(splits):
+        ctx.check_cancelled()
+        res = protocol.run_split(Z, E, tr, te, st["methods"], params)
+        out.append({k: res[k]["mse"] for k in st["methods"]})
+        ctx.progress((n + 1) / max(len(splits), 1), f"split {s0 + n + 1}")
+    return {"range": [s0, s1], "mse": out}
+
+
+def _assemble(st: dict, n: int, n_features: int, per_split: list[dict], elapsed: float) -> dict:
+    """A report in :func:`app.style.evaluation.evaluate_protocol`'s layout from split MSEs."""
+    report: dict[str, Any] = {
+        "settings": {
+            "n_examples": n,
+            "n_features": n_features,
+            "n_splits": st["splits"],
+            "test_size": st["test_size"],
+            "n_test": st["test_size"],
+            "seed": st["seed"],
+            "cv": st["cv"],
+            "methods": st["methods"],
+            "model_params": st["model_params"],
+            "n_jobs": "child jobs",
+        },
+        "methods": {},
+        "per_split": {},
+        "elapsed_s": elapsed,
+    }
+    for kind in st["methods"]:
+        M = np.array([s[kind] for s in per_split])
+        entry: dict[str, Any] = {
+            f: {"mse_mean": float(M[:, i].mean()), "mse_std": float(M[:, i].std())}
+            for i, f in enumerate(FACTORS)
+        }
+        entry["mean"] = {"mse_mean": float(M.mean()), "mse_std": float(M.mean(1).std())}
+        entry["label"] = MODEL_LABELS[kind]
+        report["methods"][kind] = entry
+        report["per_split"][kind] = M.tolist()
+    return report
+
+
+def _store(ctx: TaskContext, row: Evaluation, report: dict) -> dict:
+    from app.style.plots import table1_chart_png
+
+    report.pop("per_split", None)
+    row.report = _finite(report)
+    row.markdown = protocol.report_to_markdown(report)
+    row.chart_png = table1_chart_png(report)
+    row.status = "succeeded"
+    ctx.session.flush()
+    ctx.progress(1.0, "report stored")
+    return {
+        "evaluation_id": row.id,
+        "mean_mse": {k: v["mean"]["mse_mean"] for k, v in report["methods"].items()},
+    }
+
+
+def _finite(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {str(k): _finite(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_finite(v) for v in value]
+    if isinstance(value, float) and not np.isfinite(value):
+        return None
+    return value
+
+
+def run_evaluation(ctx: TaskContext, payload: dict) -> dict:
+    """Task ``evaluations.run``: the whole protocol, split into child jobs when large."""
+    row, Z, E, st = _load(ctx, payload)
+    if ctx.resumed:
+        parts = ctx.children_results()
+        per_split = [s for p in parts for s in p["mse"]]
+        report = _assemble(st, len(E), Z.shape[1], per_split, 0.0)
+        return _store(ctx, row, report)
+    row.status = "running"
+    if st["splits"] > CHUNK_SPLITS:
+        chunks = [
+            dict(payload, range=[s, min(s + CHUNK_SPLITS, st["splits"])])
+            for s in range(0, st["splits"], CHUNK_SPLITS)
+        ]
+        ctx.spawn_children(SPLITS_TASK, chunks)
+        return WAIT_FOR_CHILDREN
+    t0 = time.perf_counter()
+    ctx.progress(0.05, f"{st['splits']} splits of {len(E)} blends")
+    report = protocol.evaluate_protocol(
+        Z,
+        E,
+        methods=st["methods"],
+        n_splits=st["splits"],
+        test_size=st["test_size"],
+        seed=st["seed"],
+        model_params=st["model_params"],
+        cv=st["cv"],
+    )
+    logger.info("evaluation %s: %d splits in %.1f s", row.id, st["splits"],
+                time.perf_counter() - t0)
+    return _store(ctx, row, report)
+
+
+def _effective_status(session: Session, row: Evaluation) -> str:
+    if row.status in ("succeeded", "failed", "cancelled") or row.job_id is None:
+        return row.status
+    job = session.get(Job, row.job_id)
+    if job is not None and job.status in ("failed", "cancelled"):
+        return job.status
+    if job is not None and job.status in ("running", "waiting"):
+        return "running"
+    return row.status
+
+
+def _read(session: Session, row: Evaluation) -> dict[str, Any]:
+    return {
+        "id": row.id,
+        "status": _effective_status(session, row),
+        "settings": row.settings or {},
+        "report": row.report,
+        "markdown": row.markdown,
+        "job_id": row.job_id,
+        "created_at": row.created_at,
+    }
+
+
+def get_evaluation(session: Session, evaluation_id: int) -> dict[str, Any]:
+    """The evaluation as ``EvaluationRead`` data; its status follows a failed job."""
+    row = session.get(Evaluation, evaluation_id)
+    if row is None:
+        raise NotFound(f"evaluation {evaluation_id} not found")
+    return _read(session, row)
+
+
+def list_evaluations(
+    session: Session, *, status: str | None = None, limit: int = 50, offset: int = 0
+) -> dict[str, Any]:
+    """``{"items", "total"}`` newest first, optionally by stored status."""
+    conditions = [] if status is None else [Evaluation.status == status]
+    total = session.scalar(select(func.count()).select_from(Evaluation).where(*conditions))
+    items = session.scalars(
+        select(Evaluation).where(*conditions).order_by(Evaluation.id.desc())
+        .limit(limit).offset(offset)
+    ).all()
+    return {"items": [_read(session, r) for r in items], "total": int(total or 0)}
+
+
+def evaluation_chart(session: Session, evaluation_id: int) -> bytes:
+    """The stored Table 1 chart; :class:`Conflict` until the evaluation has finished."""
+    row = session.get(Evaluation, evaluation_id)
+    if row is None:
+        raise NotFound(f"evaluation {evaluation_id} not found")
+    if row.chart_png is None:
+        raise Conflict(f"evaluation {evaluation_id} has no chart yet (status {row.status})")
+    return row.chart_png

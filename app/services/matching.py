@@ -1,0 +1,286 @@
+"""Content matching (sec. 4): all-pairs DTW SSD of the fragments, then content clusters.
+
+Fragments are compared only with fragments on the same skeleton (their pose arrays have the
+same width); each skeleton's fragments are clustered separately and cluster numbers are
+made unique across skeletons. Results: one ``content_matches`` row per unordered pair, and
+``fragments.cluster`` / ``fragments.is_medoid``.
+
+Large fragment sets are split into row blocks of the SSD matrix run as child jobs
+(``matching.ssd_rows``), each writing its pairs; the parent then reads the matrix back and
+clusters. A re-run rewrites the same rows.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections import Counter, defaultdict
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from sqlalchemy import delete, func, insert, select, update
+from sqlalchemy.orm import Session
+
+from app.errors import Conflict
+from app.models import ContentMatch, Fragment, Job, Take
+from app.motion import clustering, dtw, pose
+from app.services.jobs import WAIT_FOR_CHILDREN, TaskContext, enqueue_job
+from app.services.motion_views import load_item_motion
+
+__all__ = [
+    "CHUNK_ROWS",
+    "SPLIT_ABOVE_FRAGMENTS",
+    "MATCHING_TASK",
+    "ROWS_TASK",
+    "enqueue_matching",
+    "fragment_content",
+    "list_clusters",
+    "run_matching",
+    "run_ssd_rows",
+    "scoped_key",
+]
+
+logger = logging.getLogger(__name__)
+
+MATCHING_TASK = "matching.run"
+ROWS_TASK = "matching.ssd_rows"
+#: Above this many fragments on one skeleton, the matrix is computed by child jobs.
+SPLIT_ABOVE_FRAGMENTS = 150
+#: Rows of the SSD matrix per child job.
+CHUNK_ROWS = 48
+INSERT_BATCH = 5000
+
+
+def scoped_key(kind: str, user_id: int | None, key: str | None) -> str | None:
+    """An ``Idempotency-Key`` made unique per task and user (None stays None)."""
+    return None if key is None else f"{kind}:{user_id}:{key}"
+
+
+def fragment_content(session: Session, fragments: Sequence[Fragment]) -> list[np.ndarray]:
+    """Content features (F_k, 3J) of each fragment: joint exponential maps of the pose array."""
+    out = []
+    for frag in fragments:
+        motion = load_item_motion(session, "fragment", frag.id)
+        out.append(pose.content_features(pose.encode(motion)))
+    return out
+
+
+def _groups(session: Session, fragment_ids: Sequence[int] | None = None) -> dict[int, list[int]]:
+    """Fragment ids by skeleton id, each list sorted."""
+    stmt = select(Fragment.id, Take.skeleton_id).join(Take, Take.id == Fragment.take_id)
+    if fragment_ids is not None:
+        stmt = stmt.where(Fragment.id.in_(list(fragment_ids)))
+    groups: dict[int, list[int]] = defaultdict(list)
+    for fid, sid in session.execute(stmt.order_by(Fragment.id)):
+        groups[int(sid)].append(int(fid))
+    return dict(groups)
+
+
+def enqueue_matching(
+    session: Session,
+    *,
+    n_clusters: int | None = None,
+    created_by_id: int | None = None,
+    idempotency_key: str | None = None,
+) -> Job:
+    """Queue a matching run over every fragment and commit; 409 without two fragments."""
+    n = session.scalar(select(func.count()).select_from(Fragment)) or 0
+    if n < 2:
+        raise Conflict(f"content matching needs at least 2 fragments, the database has {n}")
+    job = enqueue_job(
+        session,
+        MATCHING_TASK,
+        {"n_clusters": n_clusters},
+        priority=5,
+        idempotency_key=scoped_key(MATCHING_TASK, created_by_id, idempotency_key),
+        created_by_id=created_by_id,
+    )
+    session.commit()
+    return job
+
+
+def _fragments_by_id(session: Session, ids: Sequence[int]) -> list[Fragment]:
+    rows = {f.id: f for f in session.scalars(select(Fragment).where(Fragment.id.in_(list(ids))))}
+    return [rows[i] for i in ids if i in rows]
+
+
+def _write_pairs(session: Session, ids: Sequence[int], rows: range, D: np.ndarray) -> int:
+    """Replace the content-match rows of pairs (ids[r], ids[c]) with r in ``rows``, c > r.
+
+    ``D`` holds the distances of those rows: shape (len(rows), len(ids)).
+    """
+    row_ids = [ids[r] for r in rows]
+    if not row_ids:
+        return 0
+    session.execute(
+        delete(ContentMatch).where(
+            ContentMatch.fragment_i_id.in_(row_ids), ContentMatch.fragment_j_id.in_(list(ids))
+        )
+    )
+    batch: list[dict[str, Any]] = []
+    written = 0
+    for k, r in enumerate(rows):
+        for c in range(r + 1, len(ids)):
+            a, b = ids[r], ids[c]
+            i, j = (a, b) if a < b else (b, a)
+            batch.append({"fragment_i_id": i, "fragment_j_id": j, "ssd": float(D[k, c]),
+                          "matched": False})
+            if len(batch) >= INSERT_BATCH:
+                session.execute(insert(ContentMatch), batch)
+                written += len(batch)
+                batch = []
+    if batch:
+        session.execute(insert(ContentMatch), batch)
+        written += len(batch)
+    return written
+
+
+def _read_matrix(session: Session, ids: Sequence[int]) -> np.ndarray:
+    pos = {fid: k for k, fid in enumerate(ids)}
+    D = np.full((len(ids), len(ids)), np.nan)
+    np.fill_diagonal(D, 0.0)
+    stmt = select(ContentMatch.fragment_i_id, ContentMatch.fragment_j_id, ContentMatch.ssd).where(
+        ContentMatch.fragment_i_id.in_(list(ids)), ContentMatch.fragment_j_id.in_(list(ids))
+    )
+    for i, j, d in session.execute(stmt):
+        D[pos[i], pos[j]] = D[pos[j], pos[i]] = d
+    missing = np.argwhere(np.isnan(D))
+    if missing.size:
+        a, b = missing[0]
+        raise Conflict(
+            f"content distance of fragments {ids[a]} and {ids[b]} is missing; "
+            "a fragment was added while matching ran, run matching again"
+        )
+    return D
+
+
+def run_ssd_rows(ctx: TaskContext, payload: dict) -> dict:
+    """Child task: SSD rows ``payload["rows"] = [r0, r1]`` of the fragments ``payload["ids"]``."""
+    ids = [int(i) for i in payload["ids"]]
+    r0, r1 = (int(v) for v in payload["rows"])
+    frags = _fragments_by_id(ctx.session, ids)
+    if len(frags) != len(ids):
+        raise Conflict("a fragment was deleted while matching ran; run matching again")
+    seqs = fragment_content(ctx.session, frags)
+    D = np.zeros((r1 - r0, len(ids)))
+    for k, r in enumerate(range(r0, r1)):
+        ctx.check_cancelled()
+        for c in range(r + 1, len(ids)):
+            D[k, c] = dtw.ssd(seqs[r], seqs[c])
+        ctx.progress((k + 1) / max(r1 - r0, 1), f"row {r + 1} of {len(ids)}")
+    written = _write_pairs(ctx.session, ids, range(r0, r1), D)
+    return {"rows": [r0, r1], "pairs": written}
+
+
+def _cluster_group(
+    session: Session, ids: list[int], D: np.ndarray, n_clusters: int | None, offset: int
+) -> int:
+    """Cluster one skeleton's fragments; write clusters, medoids and matched flags."""
+    if len(ids) == 1:
+        labels = np.zeros(1, dtype=np.int64)
+    else:
+        k = None if n_clusters is None else min(int(n_clusters), len(ids))
+        labels = np.asarray(clustering.cluster_by_ssd(D, n_clusters=k), dtype=np.int64)
+    medoid_rows = {int(m) for m in clustering.medoids(D, labels)}
+    uniq = sorted(set(labels.tolist()))
+    renum = {old: offset + n for n, old in enumerate(uniq)}
+    for r, fid in enumerate(ids):
+        session.execute(
+            update(Fragment)
+            .where(Fragment.id == fid)
+            .values(cluster=renum[int(labels[r])], is_medoid=r in medoid_rows)
+        )
+    by_cluster: dict[int, list[int]] = defaultdict(list)
+    for r, fid in enumerate(ids):
+        by_cluster[int(labels[r])].append(fid)
+    session.execute(
+        update(ContentMatch)
+        .where(ContentMatch.fragment_i_id.in_(ids), ContentMatch.fragment_j_id.in_(ids))
+        .values(matched=False)
+    )
+    for members in by_cluster.values():
+        if len(members) > 1:
+            session.execute(
+                update(ContentMatch)
+                .where(
+                    ContentMatch.fragment_i_id.in_(members),
+                    ContentMatch.fragment_j_id.in_(members),
+                )
+                .values(matched=True)
+            )
+    return len(uniq)
+
+
+def run_matching(ctx: TaskContext, payload: dict) -> dict:
+    """Task ``matching.run``: all-pairs SSD + clustering of every fragment."""
+    session = ctx.session
+    n_clusters = payload.get("n_clusters")
+    if not ctx.resumed:
+        groups = _groups(session)
+        if sum(len(v) for v in groups.values()) < 2:
+            raise Conflict("content matching needs at least 2 fragments")
+        big = {sid: ids for sid, ids in groups.items() if len(ids) > SPLIT_ABOVE_FRAGMENTS}
+        if big:
+            chunks = [
+                {"ids": ids, "rows": [r, min(r + CHUNK_ROWS, len(ids))], "skeleton_id": sid}
+                for sid, ids in groups.items()
+                for r in range(0, len(ids), CHUNK_ROWS)
+            ]
+            ctx.spawn_children(ROWS_TASK, chunks)
+            ctx.progress(0.05, f"{len(chunks)} SSD blocks queued")
+            return WAIT_FOR_CHILDREN
+        # compute every matrix before the first write (SQLite: short write lock)
+        matrices = {}
+        for sid, ids in groups.items():
+            seqs = fragment_content(session, _fragments_by_id(session, ids))
+            ctx.check_cancelled()
+
+            def _progress(done: int, total: int) -> None:
+                ctx.progress(0.9 * done / max(total, 1), f"{done} of {total} pairs")
+
+            matrices[sid] = (
+                dtw.ssd_matrix(seqs, progress=_progress) if len(ids) > 1 else np.zeros((1, 1))
+            )
+        for sid, ids in groups.items():
+            _write_pairs(session, ids, range(len(ids)), matrices[sid])
+            logger.info("skeleton %s: %d fragments matched", sid, len(ids))
+        # fall through to clustering with the matrices just written
+    groups = _groups(session)
+    offset = 0
+    sizes: dict[str, int] = {}
+    for _sid, ids in sorted(groups.items()):
+        ctx.check_cancelled()
+        D = _read_matrix(session, ids)
+        offset += _cluster_group(session, ids, D, n_clusters, offset)
+    session.flush()
+    for cluster, count in session.execute(
+        select(Fragment.cluster, func.count()).group_by(Fragment.cluster)
+    ):
+        sizes[str(cluster)] = int(count)
+    ctx.progress(1.0, f"{offset} clusters")
+    return {
+        "n_fragments": sum(len(v) for v in groups.values()),
+        "n_clusters": offset,
+        "cluster_sizes": sizes,
+    }
+
+
+def list_clusters(session: Session, *, limit: int = 50, offset: int = 0) -> dict[str, Any]:
+    """Clusters with their fragments, medoid and action counts (``{"items", "total"}``)."""
+    rows = session.execute(
+        select(Fragment.id, Fragment.cluster, Fragment.action, Fragment.is_medoid)
+        .where(Fragment.cluster.is_not(None))
+        .order_by(Fragment.cluster, Fragment.id)
+    ).all()
+    clusters: dict[int, dict[str, Any]] = {}
+    for fid, cluster, action, is_medoid in rows:
+        c = clusters.setdefault(
+            int(cluster), {"cluster": int(cluster), "fragment_ids": [], "medoid_id": None,
+                           "actions": Counter()}
+        )
+        c["fragment_ids"].append(int(fid))
+        c["actions"][action] += 1
+        if is_medoid and c["medoid_id"] is None:
+            c["medoid_id"] = int(fid)
+    items = [dict(c, actions=dict(c["actions"])) for c in clusters.values()]
+    return {"items": items[offset : offset + limit], "total": len(items)}

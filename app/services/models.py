@@ -1,0 +1,148 @@
+"""Trained models: list, inspect, activate, and the Figure 1 curve of a fragment pair."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from sqlalchemy import func, select, update
+from sqlalchemy.orm import Session
+
+from app.errors import Conflict, InvalidInput, NotFound
+from app.models import Fragment, Take, TrainedModel
+from app.models.blends import ALPHA_MAX, ALPHA_MIN
+from app.services.blends import check_blendable
+from app.services.estimates import estimate_items
+from app.services.matching import fragment_content
+from app.services.training import item_efforts, load_artifact
+from app.style.features import ContentBasis, build_z
+
+__all__ = [
+    "MAX_CURVE_POINTS",
+    "activate_model",
+    "active_model",
+    "get_model",
+    "list_models",
+    "load_model_bundle",
+    "model_curve",
+]
+
+MAX_CURVE_POINTS = 1001
+FACTORS = ("flow", "weight", "time")
+
+
+def get_model(session: Session, model_id: int) -> TrainedModel:
+    row = session.get(TrainedModel, model_id)
+    if row is None:
+        raise NotFound(f"model {model_id} not found")
+    return row
+
+
+def list_models(
+    session: Session,
+    *,
+    kind: str | None = None,
+    active: bool | None = None,
+    limit: int = 50,
+    offset: int = 0,
+) -> tuple[list[TrainedModel], int]:
+    """Models newest first, optionally filtered by kind and active flag."""
+    conditions = []
+    if kind is not None:
+        conditions.append(TrainedModel.kind == kind)
+    if active is not None:
+        conditions.append(TrainedModel.active.is_(active))
+    total = session.scalar(select(func.count()).select_from(TrainedModel).where(*conditions))
+    items = session.scalars(
+        select(TrainedModel)
+        .where(*conditions)
+        .order_by(TrainedModel.id.desc())
+        .limit(limit)
+        .offset(offset)
+    ).all()
+    return list(items), int(total or 0)
+
+
+def active_model(session: Session) -> TrainedModel:
+    """The active model; :class:`Conflict` when none is (train one first)."""
+    row = session.scalar(
+        select(TrainedModel).where(TrainedModel.active.is_(True)).order_by(TrainedModel.id.desc())
+    )
+    if row is None:
+        any_model = session.scalar(select(func.count()).select_from(TrainedModel)) or 0
+        if any_model:
+            raise Conflict("no model is active; activate one with POST /models/{id}/activate")
+        raise Conflict("no style model has been trained yet; train one with POST /models/train")
+    return row
+
+
+def activate_model(session: Session, model_id: int) -> TrainedModel:
+    """Make ``model_id`` the only active model (a manual override of the policy); commits."""
+    row = get_model(session, model_id)
+    session.execute(update(TrainedModel).where(TrainedModel.id != row.id).values(active=False))
+    row.active = True
+    decision = dict(row.decision or {})
+    decision.update(activated=True, reason="activated manually")
+    row.decision = decision
+    session.commit()
+    session.refresh(row)
+    return row
+
+
+def load_model_bundle(row: TrainedModel) -> dict[str, Any]:
+    """The stored model, content basis and skeleton of a model row."""
+    bundle = load_artifact(row.artifact)
+    bundle["basis"] = ContentBasis.from_dict(bundle["basis"])
+    return bundle
+
+
+def fragment_effort(session: Session, fragment_ids: list[int]) -> np.ndarray:
+    """Effort (n, 3) of fragments: their labels (expert mean, else estimate), else estimated."""
+    efforts = item_efforts(session)
+    out = np.zeros((len(fragment_ids), 3))
+    missing = []
+    for k, fid in enumerate(fragment_ids):
+        got = efforts.get(f"f:{fid}")
+        if got is None:
+            missing.append(k)
+        else:
+            out[k] = got[0]
+    if missing:
+        out[missing] = estimate_items(session, [("fragment", fragment_ids[k]) for k in missing])
+    return out
+
+
+def model_curve(
+    session: Session, model_id: int, fragment_i: int, fragment_j: int, points: int = 31
+) -> dict[str, list[float]]:
+    """Predicted Effort of the blend of two fragments for alpha in [-0.25, 1.25] (Figure 1).
+
+    Raises :class:`NotFound` for unknown ids, :class:`Conflict` for fragments on different
+    skeletons or on another skeleton than the model's, :class:`InvalidInput` for ``points``
+    outside 2..1001.
+    """
+    if not 2 <= points <= MAX_CURVE_POINTS:
+        raise InvalidInput(f"points must be in 2..{MAX_CURVE_POINTS}, got {points}")
+    row = get_model(session, model_id)
+    check_blendable(session, fragment_i, fragment_j)
+    bundle = load_model_bundle(row)
+    sid = session.scalar(
+        select(Take.skeleton_id).join(Fragment, Fragment.take_id == Take.id).where(
+            Fragment.id == fragment_i
+        )
+    )
+    if int(sid) != int(bundle["skeleton_id"]):
+        raise Conflict(
+            f"model {model_id} was trained on skeleton {bundle['skeleton_id']}, "
+            f"fragments {fragment_i} and {fragment_j} are on skeleton {sid}"
+        )
+    frags = [session.get(Fragment, fragment_i), session.get(Fragment, fragment_j)]
+    C = bundle["basis"].transform(fragment_content(session, frags))
+    E = fragment_effort(session, [fragment_i, fragment_j])
+    alpha = np.linspace(ALPHA_MIN, ALPHA_MAX, points)
+    Z = build_z(C, E, np.zeros((points, 2), dtype=np.int64) + [0, 1], alpha)
+    pred = np.asarray(bundle["model"].predict(Z))
+    out: dict[str, list[float]] = {"alpha": [round(float(a), 6) for a in alpha]}
+    for k, f in enumerate(FACTORS):
+        out[f] = [float(v) for v in pred[:, k]]
+    return out

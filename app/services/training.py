@@ -1,0 +1,319 @@
+"""Training the style models (sec. 6) from the stored labels, and the activation policy.
+
+Training data
+-------------
+Each item's Effort is the mean of its expert labels (hidden test-retest repeats excluded);
+an item without expert labels uses its machine estimate, if any, and the model records how
+many of each it used (``decision["label_sources"]``). Rows are the labelled blends whose two
+source fragments also have an Effort, on one skeleton (the one with the most such blends):
+
+    z = [c_i, c_j, e_i, e_j, alpha]   ->   e_blend
+
+with ``c`` the PCA coefficients (:func:`app.style.features.fit_content_basis`, fitted on the
+seed fragments) of the fragments' content features. The tuned models choose their
+hyperparameters by 10-fold cross-validation inside ``fit`` and add the free endpoint rows
+(alpha = 0 -> e_i, alpha = 1 -> e_j) to every training fold.
+
+Activation
+----------
+With ``settings.activate_only_if_not_worse`` a new model becomes active only if its mean CV
+error is not worse than the active model's; otherwise (or without that setting) it always
+becomes active. The decision and its reason are stored with the model.
+"""
+
+from __future__ import annotations
+
+import io
+import logging
+from collections import Counter
+from dataclasses import dataclass, field
+from typing import Any
+
+import joblib
+import numpy as np
+import sklearn
+from sqlalchemy import func, select, update
+from sqlalchemy.orm import Session
+
+from app.errors import Conflict, InvalidInput
+from app.models import Blend, Fragment, Job, Label, Take, TrainedModel
+from app.models.trained_models import MODEL_KINDS
+from app.services.jobs import TaskContext, enqueue_job
+from app.services.labels import training_labels
+from app.services.matching import fragment_content, scoped_key
+from app.style.features import build_z, fit_content_basis
+from app.style.models import hyperparameters, make_model
+
+__all__ = [
+    "MIN_TRAINING_ROWS",
+    "TRAIN_TASK",
+    "TrainingSet",
+    "dump_artifact",
+    "enqueue_training",
+    "item_efforts",
+    "load_artifact",
+    "train_model",
+    "training_set",
+]
+
+logger = logging.getLogger(__name__)
+
+TRAIN_TASK = "models.train"
+FACTORS = ("flow", "weight", "time")
+#: Fewer labelled blends than this cannot support 10-fold-style CV meaningfully.
+MIN_TRAINING_ROWS = 6
+CV_FOLDS = 10
+N_COMPONENTS = 3
+
+
+@dataclass
+class TrainingSet:
+    """The labelled data of one skeleton, as arrays for the core."""
+
+    skeleton_id: int
+    fragment_ids: list[int]
+    E_seed: np.ndarray  # (N, 3)
+    C: np.ndarray  # (N, k)
+    blend_ids: list[int]
+    pairs: np.ndarray  # (n, 2) indices into fragment_ids
+    alpha: np.ndarray  # (n,)
+    E: np.ndarray  # (n, 3)
+    label_ids: list[int]
+    sources: dict[str, int] = field(default_factory=dict)
+    basis: Any = None
+
+    @property
+    def Z(self) -> np.ndarray:
+        return build_z(self.C, self.E_seed, self.pairs, self.alpha)
+
+
+def item_efforts(session: Session) -> dict[str, tuple[np.ndarray, str, list[int]]]:
+    """Per item key: (mean Effort (3,), "expert" | "estimate", the label ids used)."""
+    rows = [
+        (lab.id, lab.item_key, lab.source, lab.flow, lab.weight, lab.time)
+        for lab in training_labels(session, include_estimates=True)
+    ]
+    expert: dict[str, list] = {}
+    estimate: dict[str, list] = {}
+    for lid, key, source, f, w, t in rows:
+        (expert if source == "expert" else estimate).setdefault(key, []).append((lid, f, w, t))
+    out: dict[str, tuple[np.ndarray, str, list[int]]] = {}
+    for key, vals in estimate.items():
+        out[key] = (np.array(vals, dtype=np.float64)[:, 1:].mean(0), "estimate",
+                    [int(v[0]) for v in vals])
+    for key, vals in expert.items():
+        out[key] = (np.array(vals, dtype=np.float64)[:, 1:].mean(0), "expert",
+                    [int(v[0]) for v in vals])
+    return out
+
+
+def training_set(session: Session) -> TrainingSet:
+    """Assemble the training rows; :class:`Conflict` when there are too few."""
+    efforts = item_efforts(session)
+    blends = session.execute(
+        select(Blend.id, Blend.fragment_i_id, Blend.fragment_j_id, Blend.alpha, Take.skeleton_id)
+        .join(Fragment, Fragment.id == Blend.fragment_i_id)
+        .join(Take, Take.id == Fragment.take_id)
+        .order_by(Blend.id)
+    ).all()
+    usable: dict[int, list] = {}
+    for bid, fi, fj, alpha, sid in blends:
+        if f"b:{bid}" in efforts and f"f:{fi}" in efforts and f"f:{fj}" in efforts:
+            usable.setdefault(int(sid), []).append((int(bid), int(fi), int(fj), float(alpha)))
+    if not usable:
+        raise Conflict(
+            "no labelled blends whose two source fragments are labelled too; "
+            "label fragments and blends (or store estimates) before training"
+        )
+    sid, rows = max(usable.items(), key=lambda kv: (len(kv[1]), -kv[0]))
+    if len(rows) < MIN_TRAINING_ROWS:
+        raise Conflict(
+            f"only {len(rows)} usable labelled blends on skeleton {sid}; "
+            f"training needs at least {MIN_TRAINING_ROWS}"
+        )
+    frag_ids = sorted({f for _, fi, fj, _ in rows for f in (fi, fj)})
+    seed_frags = session.scalars(
+        select(Fragment)
+        .join(Take, Take.id == Fragment.take_id)
+        .where(Take.skeleton_id == sid, Fragment.id.in_([
+            int(k[2:]) for k in efforts if k.startswith("f:")
+        ]))
+        .order_by(Fragment.id)
+    ).all()
+    # the basis uses every labelled seed of the skeleton; rows index the used ones
+    all_ids = [f.id for f in seed_frags]
+    pos = {fid: k for k, fid in enumerate(all_ids)}
+    seqs = fragment_content(session, seed_frags)
+    k = max(1, min(N_COMPONENTS, len(seqs)))
+    basis = fit_content_basis(seqs, n_components=k)
+    C = basis.transform(seqs)
+    E_seed = np.array([efforts[f"f:{fid}"][0] for fid in all_ids])
+    label_ids: list[int] = []
+    sources: Counter = Counter()
+    for key in [f"b:{r[0]}" for r in rows] + [f"f:{fid}" for fid in frag_ids]:
+        _, src, ids = efforts[key]
+        label_ids.extend(ids)
+        sources[src] += 1
+    return TrainingSet(
+        skeleton_id=sid,
+        fragment_ids=all_ids,
+        E_seed=E_seed,
+        C=C,
+        blend_ids=[r[0] for r in rows],
+        pairs=np.array([[pos[r[1]], pos[r[2]]] for r in rows], dtype=np.int64),
+        alpha=np.array([r[3] for r in rows]),
+        E=np.array([efforts[f"b:{r[0]}"][0] for r in rows]),
+        label_ids=sorted(set(label_ids)),
+        sources=dict(sources),
+        basis=basis,
+    )
+
+
+def dump_artifact(obj: dict[str, Any]) -> bytes:
+    """Serialise a model bundle (joblib, compressed)."""
+    buf = io.BytesIO()
+    joblib.dump(obj, buf, compress=3)
+    return buf.getvalue()
+
+
+def load_artifact(data: bytes) -> dict[str, Any]:
+    """Inverse of :func:`dump_artifact` (artefacts are written by this service only)."""
+    return joblib.load(io.BytesIO(data))
+
+
+def _cv_scores(model: Any, kind: str, Z: np.ndarray, E: np.ndarray) -> dict[str, float]:
+    """Per-factor 10-fold CV MSE at the chosen hyperparameters (the baseline has none)."""
+    if kind == "linear":
+        mse = ((model.predict(Z) - E) ** 2).mean(0)
+    else:
+        mse = np.asarray(model.cv_mse_, dtype=np.float64)
+    scores = {f: float(v) for f, v in zip(FACTORS, mse, strict=True)}
+    scores["mean"] = float(np.mean(mse))
+    return scores
+
+
+def enqueue_training(
+    session: Session,
+    *,
+    kind: str = "krr",
+    created_by_id: int | None = None,
+    idempotency_key: str | None = None,
+    check_data: bool = True,
+) -> Job:
+    """Queue a training run (commits); 409 when the labels cannot support one yet."""
+    if kind not in MODEL_KINDS:
+        raise InvalidInput(f"kind must be one of {', '.join(MODEL_KINDS)}, got {kind!r}")
+    if check_data:
+        _check_enough_labels(session)
+    job = enqueue_job(
+        session, TRAIN_TASK, {"kind": kind}, priority=2,
+        idempotency_key=scoped_key(TRAIN_TASK, created_by_id, idempotency_key),
+        created_by_id=created_by_id,
+    )
+    session.commit()
+    return job
+
+
+def _check_enough_labels(session: Session) -> None:
+    n = session.scalar(
+        select(func.count(func.distinct(Label.item_key))).where(
+            Label.blend_id.is_not(None), Label.is_repeat.is_(False)
+        )
+    ) or 0
+    if n < MIN_TRAINING_ROWS:
+        raise Conflict(
+            f"only {n} blends are labelled; training needs at least {MIN_TRAINING_ROWS}"
+        )
+
+
+def _decide(session: Session, row: TrainedModel, activate_only_if_not_worse: bool) -> dict:
+    current = session.scalar(
+        select(TrainedModel)
+        .where(TrainedModel.active.is_(True), TrainedModel.id != row.id)
+        .order_by(TrainedModel.id.desc())
+        .with_for_update()
+    )
+    new_mean = float(row.cv_scores["mean"])
+    decision: dict[str, Any] = {
+        "policy": "activate_only_if_not_worse" if activate_only_if_not_worse else "always",
+        "cv_mean": new_mean,
+        "previous_model_id": current.id if current is not None else None,
+        "previous_cv_mean": float(current.cv_scores["mean"]) if current is not None else None,
+    }
+    if current is None:
+        activate, reason = True, "no model was active"
+    elif not activate_only_if_not_worse:
+        activate, reason = True, "the policy activates every new model"
+    elif new_mean <= float(current.cv_scores["mean"]):
+        activate, reason = True, (
+            f"CV error {new_mean:.4f} is not worse than model {current.id}'s "
+            f"{float(current.cv_scores['mean']):.4f}"
+        )
+    else:
+        activate, reason = False, (
+            f"CV error {new_mean:.4f} is worse than active model {current.id}'s "
+            f"{float(current.cv_scores['mean']):.4f}; model {current.id} stays active"
+        )
+    decision.update(activated=activate, reason=reason)
+    if activate:
+        session.execute(
+            update(TrainedModel).where(TrainedModel.id != row.id).values(active=False)
+        )
+    row.active = activate
+    return decision
+
+
+def train_model(ctx: TaskContext, payload: dict) -> dict:
+    """Task ``models.train``: fit, score, store the artefact, decide activation.
+
+    Idempotent: a re-run of the same job rewrites the model row it created.
+    """
+    session = ctx.session
+    kind = str(payload.get("kind", "krr"))
+    if kind not in MODEL_KINDS:
+        raise InvalidInput(f"unknown model kind {kind!r}")
+    ctx.progress(0.05, "assembling training data")
+    data = training_set(session)
+    Z, E = data.Z, data.E
+    ctx.check_cancelled()
+    ctx.progress(0.2, f"fitting {kind} on {len(Z)} blends")
+    params = {} if kind == "linear" else {
+        "cv": min(CV_FOLDS, len(Z)), "random_state": 0, "endpoints": True
+    }
+    model = make_model(kind, **params).fit(Z, E)
+    ctx.check_cancelled()
+    scores = _cv_scores(model, kind, Z, E)
+    bundle = {
+        "format": 1,
+        "kind": kind,
+        "model": model,
+        "basis": data.basis.to_dict(),
+        "skeleton_id": data.skeleton_id,
+        "fragment_ids": data.fragment_ids,
+    }
+    row = session.scalar(select(TrainedModel).where(TrainedModel.job_id == ctx.job_id))
+    if row is None:
+        version = (
+            session.scalar(
+                select(func.max(TrainedModel.version)).where(TrainedModel.kind == kind)
+            )
+            or 0
+        ) + 1
+        row = TrainedModel(kind=kind, version=version, job_id=ctx.job_id, active=False)
+        session.add(row)
+    row.hyperparameters = dict(hyperparameters(model), n_components=data.C.shape[1],
+                               skeleton_id=data.skeleton_id)
+    row.training_label_ids = data.label_ids
+    row.n_labels = len(data.label_ids)
+    row.cv_scores = scores
+    row.artifact = dump_artifact(bundle)
+    row.library_versions = {"numpy": np.__version__, "scikit-learn": sklearn.__version__}
+    session.flush()
+    decision = _decide(session, row, bool(ctx.settings.activate_only_if_not_worse))
+    decision["label_sources"] = data.sources
+    decision["n_rows"] = int(len(Z))
+    row.decision = decision
+    session.flush()
+    ctx.progress(1.0, decision["reason"])
+    logger.info("model %s (%s v%s): %s", row.id, kind, row.version, decision["reason"])
+    return {"model_id": row.id, "activated": decision["activated"], "cv_scores": scores}

@@ -1,0 +1,275 @@
+"""Style transfers (sec. 7): restyle a stored take towards a target Effort or keyframes.
+
+``create_transfer`` checks the request against the active model (which it pins in the job
+payload, so a retry uses the same model), inserts the ``Transfer`` row and its job in one
+transaction. ``run_transfer`` builds the transfer database from the model's labelled seed
+fragments (Effort = expert mean, else estimate; content coefficients in the model's PCA
+basis; SSDs from the stored content matches when complete), calls
+:func:`app.style.transfer.transfer_style`, stores the output as a new take
+(``source = "transfer"``) and the report on the transfer row.
+"""
+
+from __future__ import annotations
+
+import logging
+from typing import Any
+
+import numpy as np
+from sqlalchemy import func, select
+from sqlalchemy.orm import Session
+
+from app.errors import Conflict, NotFound
+from app.models import ContentMatch, Fragment, Job, Take, Transfer
+from app.services.jobs import TaskContext, enqueue_job
+from app.services.matching import fragment_content, scoped_key
+from app.services.models import active_model, fragment_effort, get_model, load_model_bundle
+from app.services.motion_views import load_item_motion
+from app.services.takes import add_take_from_motion, get_take, load_take_motion
+from app.style.transfer import build_database, transfer_style
+
+__all__ = [
+    "TRANSFER_TASK",
+    "create_transfer",
+    "get_transfer",
+    "list_transfers",
+    "run_transfer",
+    "transfer_bvh",
+]
+
+logger = logging.getLogger(__name__)
+
+TRANSFER_TASK = "transfers.run"
+TRANSFER_PRIORITY = 10  # a user is waiting for it
+FPS_TOLERANCE = 1e-3
+
+
+def create_transfer(
+    session: Session,
+    *,
+    take_id: int,
+    target: dict[str, float] | None = None,
+    keyframes: list[dict[str, float]] | None = None,
+    created_by_id: int | None = None,
+    idempotency_key: str | None = None,
+) -> tuple[Transfer, Job]:
+    """Insert a queued transfer and its job (one transaction, committed); returns both.
+
+    Raises :class:`NotFound` for an unknown take, :class:`Conflict` when no model is active
+    or the take is on another skeleton or frame rate than the model's fragments.
+    """
+    idempotency_key = scoped_key(TRANSFER_TASK, created_by_id, idempotency_key)
+    if idempotency_key is not None:
+        job = session.scalar(select(Job).where(Job.idempotency_key == idempotency_key))
+        if job is not None:
+            row = session.scalar(select(Transfer).where(Transfer.job_id == job.id))
+            if row is not None:
+                return row, job
+    take = get_take(session, take_id)
+    model = active_model(session)
+    bundle = load_model_bundle(model)
+    if int(take.skeleton_id) != int(bundle["skeleton_id"]):
+        raise Conflict(
+            f"take {take.id} is on skeleton {take.skeleton_id}, but the active model "
+            f"{model.id} was trained on skeleton {bundle['skeleton_id']}"
+        )
+    seed = session.get(Fragment, bundle["fragment_ids"][0])
+    if seed is not None:
+        seed_take = session.get(Take, seed.take_id)
+        if seed_take is not None and abs(seed_take.fps - take.fps) > FPS_TOLERANCE * take.fps:
+            raise Conflict(
+                f"take {take.id} has {take.fps:g} fps; the model's fragments have "
+                f"{seed_take.fps:g} fps"
+            )
+    row = Transfer(
+        input_take_id=take.id,
+        target=target,
+        keyframes=keyframes,
+        status="queued",
+        created_by_id=created_by_id,
+    )
+    session.add(row)
+    session.flush()
+    job = enqueue_job(
+        session,
+        TRANSFER_TASK,
+        {"transfer_id": row.id, "model_id": model.id},
+        priority=TRANSFER_PRIORITY,
+        idempotency_key=idempotency_key,
+        created_by_id=created_by_id,
+    )
+    row.job_id = job.id
+    session.commit()
+    return row, job
+
+
+def _ssd_from_matches(session: Session, ids: list[int]) -> np.ndarray | None:
+    """The stored SSD matrix of ``ids`` when every pair is present, else None."""
+    n = len(ids)
+    have = session.scalar(
+        select(func.count()).select_from(ContentMatch).where(
+            ContentMatch.fragment_i_id.in_(ids), ContentMatch.fragment_j_id.in_(ids)
+        )
+    )
+    if have != n * (n - 1) // 2:
+        return None
+    pos = {fid: k for k, fid in enumerate(ids)}
+    S = np.zeros((n, n))
+    for i, j, d in session.execute(
+        select(ContentMatch.fragment_i_id, ContentMatch.fragment_j_id, ContentMatch.ssd).where(
+            ContentMatch.fragment_i_id.in_(ids), ContentMatch.fragment_j_id.in_(ids)
+        )
+    ):
+        S[pos[i], pos[j]] = S[pos[j], pos[i]] = d
+    return S
+
+
+def run_transfer(ctx: TaskContext, payload: dict) -> dict:
+    """Task ``transfers.run``. A re-run after success returns the stored result."""
+    session = ctx.session
+    row = session.get(Transfer, int(payload["transfer_id"]))
+    if row is None:
+        raise NotFound(f"transfer {payload['transfer_id']} not found")
+    if row.status == "succeeded" and row.result_take_id is not None:
+        return {"transfer_id": row.id, "result_take_id": row.result_take_id, "reused": True}
+    row.status = "running"
+    model = get_model(session, int(payload["model_id"]))
+    bundle = load_model_bundle(model)
+    ids = [int(i) for i in bundle["fragment_ids"]]
+    frags = {f.id: f for f in session.scalars(select(Fragment).where(Fragment.id.in_(ids)))}
+    ids = [i for i in ids if i in frags]
+    if len(ids) < 2:
+        raise Conflict(f"model {model.id}'s fragments were deleted; train a new model")
+    ctx.progress(0.05, f"loading {len(ids)} database fragments")
+    motions = [load_item_motion(session, "fragment", i) for i in ids]
+    coefficients = bundle["basis"].transform(fragment_content(session, [frags[i] for i in ids]))
+    medoids = [k for k, i in enumerate(ids) if frags[i].is_medoid]
+    database = build_database(
+        motions,
+        fragment_effort(session, ids),
+        coefficients,
+        ids=ids,
+        ssd_matrix_=_ssd_from_matches(session, ids),
+        medoids=medoids or None,
+    )
+    ctx.check_cancelled()
+    Y = load_take_motion(session, row.input_take_id)
+    keyframes = None
+    target = None
+    if row.keyframes:
+        keyframes = [(k["time_s"], (k["flow"], k["weight"], k["time"])) for k in row.keyframes]
+    else:
+        target = (row.target["flow"], row.target["weight"], row.target["time"])
+
+    def _progress(fraction: float, message: str) -> None:
+        ctx.check_cancelled()
+        ctx.progress(0.1 + 0.8 * fraction, message)
+
+    result = transfer_style(
+        Y, database, bundle["model"], target, keyframes=keyframes, progress=_progress
+    )
+    take = get_take(session, row.input_take_id)
+    out = add_take_from_motion(
+        session,
+        result.motion,
+        name=f"{take.name} (transfer {row.id})",
+        performer=take.performer,
+        description=f"style transfer {row.id} of take {take.id} with model {model.id}",
+        source="transfer",
+        created_by_id=row.created_by_id,
+    )
+    report = _jsonable(result.report.to_dict())
+    report["model_id"] = model.id
+    row.result_take_id = out.id
+    row.report = report
+    row.status = "succeeded"
+    session.flush()
+    ctx.progress(1.0, f"{report['output_frames']} frames written to take {out.id}")
+    return {"transfer_id": row.id, "result_take_id": out.id, "reused": False}
+
+
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return _jsonable(value.tolist())
+    if isinstance(value, np.bool_):
+        return bool(value)
+    if isinstance(value, np.integer):
+        return int(value)
+    if isinstance(value, float | np.floating):
+        v = float(value)
+        return v if np.isfinite(v) else None
+    return value
+
+
+def _read(session: Session, row: Transfer) -> dict[str, Any]:
+    status = row.status
+    if status not in ("succeeded", "failed", "cancelled") and row.job_id is not None:
+        job = session.get(Job, row.job_id)
+        if job is not None and job.status in ("failed", "cancelled"):
+            status = job.status
+        elif job is not None and job.status == "running":
+            status = "running"
+    return {
+        "id": row.id,
+        "take_id": row.input_take_id,
+        "status": status,
+        "target": row.target,
+        "keyframes": row.keyframes,
+        "result_take_id": row.result_take_id,
+        "job_id": row.job_id,
+        "report": row.report,
+        "created_at": row.created_at,
+    }
+
+
+def _own(session: Session, transfer_id: int, user_id: int | None, is_admin: bool) -> Transfer:
+    row = session.get(Transfer, transfer_id)
+    if row is None or (not is_admin and row.created_by_id != user_id):
+        raise NotFound(f"transfer {transfer_id} not found")
+    return row
+
+
+def get_transfer(
+    session: Session, transfer_id: int, *, user_id: int | None = None, is_admin: bool = True
+) -> dict[str, Any]:
+    """``TransferRead`` data; clients see only their own transfers (others are 404)."""
+    return _read(session, _own(session, transfer_id, user_id, is_admin))
+
+
+def list_transfers(
+    session: Session,
+    *,
+    user_id: int | None = None,
+    is_admin: bool = True,
+    take_id: int | None = None,
+    status: str | None = None,
+    limit: int = 50,
+    offset: int = 0,
+) -> dict[str, Any]:
+    conditions = []
+    if not is_admin:
+        conditions.append(Transfer.created_by_id == user_id)
+    if take_id is not None:
+        conditions.append(Transfer.input_take_id == take_id)
+    if status is not None:
+        conditions.append(Transfer.status == status)
+    total = session.scalar(select(func.count()).select_from(Transfer).where(*conditions))
+    rows = session.scalars(
+        select(Transfer).where(*conditions).order_by(Transfer.id.desc()).limit(limit)
+        .offset(offset)
+    ).all()
+    return {"items": [_read(session, r) for r in rows], "total": int(total or 0)}
+
+
+def transfer_bvh(
+    session: Session, transfer_id: int, *, user_id: int | None = None, is_admin: bool = True
+) -> tuple[str, bytes]:
+    """(filename, BVH bytes) of the result; :class:`Conflict` until the transfer is done."""
+    row = _own(session, transfer_id, user_id, is_admin)
+    if row.result_take_id is None:
+        raise Conflict(f"transfer {transfer_id} has no result yet (status {row.status})")
+    take = get_take(session, row.result_take_id)
+    return f"transfer-{row.id}.bvh", take.original_bvh
