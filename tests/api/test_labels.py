@@ -142,7 +142,8 @@ def test_experts_see_and_change_only_their_own(client, expert, expert2, admin, s
     assert r.status_code == 403
     r = client.put(f"/api/v1/labels/{theirs['id']}", json=VALUES, headers=expert.headers)
     assert r.status_code == 403 and r.json()["code"] == "forbidden"
-    assert client.delete(f"/api/v1/labels/{theirs['id']}", headers=expert.headers).status_code == 403
+    r = client.delete(f"/api/v1/labels/{theirs['id']}", headers=expert.headers)
+    assert r.status_code == 403
     assert session.get(Label, theirs["id"]).flow == -1
     r = client.get(f"/api/v1/labels?item_type=fragment&item_id={frag.id}", headers=admin.headers)
     assert r.json()["total"] == 2
