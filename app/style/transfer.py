@@ -14,7 +14,8 @@ Given an input motion ``Y`` in an unknown style and a target Effort ``e_bar``:
    the blend's own timing, so the output length may differ from the input's (a slower
    style makes a longer output); ``timing="input"`` resamples each piece to its snippet's
    duration so the output lines up frame for frame with the input.
-5. **Joins**: pieces are concatenated as pose arrays (`app.motion.pose`). The pose array
+5. **Joins**: pieces are concatenated as pose arrays (`app.motion.pose`, joint columns in
+   the database's joint charts, see `TransferDatabase.charts`). The pose array
    stores the body root as per-frame displacement and heading change, so decoding the
    whole concatenation once carries the root position and heading on continuously (the
    figure never teleports or turns on the spot). Across each join the remaining jump of
@@ -47,7 +48,6 @@ from app.motion import pose as pose_mod
 from app.motion.dtw import ssd, ssd_matrix, ssd_path
 from app.motion.errors import MotionError, ShapeError, SkeletonMismatch
 from app.motion.kinematics import forward_kinematics
-from app.motion.rotations import expmap_continuous
 from app.motion.segmentation import DEFAULT_MAX_RATIO, DEFAULT_MIN_RATIO, segment
 from app.motion.skeleton import Motion
 from app.style.inversion import invert_style
@@ -95,7 +95,14 @@ class TransferDatabase:
         Fragment identifiers used in reports (default ``0..N-1``).
     ssd : (N, N) float64
         Normalised SSD matrix between fragments (`app.motion.dtw.ssd_matrix`), eq. 3.
-    poses : list of (F_i, D) pose arrays; features : list of (F_i, 3J) content features.
+    poses : list of (F_i, D) pose arrays
+        In the database's joint charts (see ``charts``).
+    features : list of (F_i, 3J) content features of ``poses``.
+    charts : (J, 3, 3) float64
+        Reference rotation of every joint over the whole database
+        (`app.motion.interpolation.joint_charts`). Matching, blending and join smoothing
+        all work on rotations relative to it, so a joint near 180 degrees (Bandai's upper
+        legs) never sits on two exponential-map branches in two fragments.
     """
 
     motions: list[Motion]
@@ -105,6 +112,7 @@ class TransferDatabase:
     ssd: np.ndarray
     poses: list[np.ndarray]
     features: list[np.ndarray]
+    charts: np.ndarray | None = None
     signature: str = ""
     medoids: tuple[int, ...] = field(default=())
     _paths: dict = field(default_factory=dict, repr=False, compare=False)
@@ -159,7 +167,9 @@ def build_database(
     ids : sequence, optional
         Fragment ids for reports.
     ssd_matrix_ : (N, N) array_like, optional
-        Precomputed normalised SSD matrix; computed from content features when omitted.
+        Precomputed normalised SSD matrix; computed when omitted from the content
+        features in the database's joint charts (the features the input is segmented
+        with, so content SSDs of input snippets and the threshold are comparable).
     medoids : sequence of int, optional
         Cluster representatives to segment against (`transfer_style(use_medoids=True)`).
 
@@ -194,7 +204,11 @@ def build_database(
     ids = list(range(N)) if ids is None else list(ids)
     if len(ids) != N:
         raise ShapeError(f"ids must have {N} entries, got {len(ids)}")
-    poses = [pose_mod.encode(m) for m in motions]
+    from app.motion.interpolation import joint_charts, to_chart
+
+    raw = [pose_mod.encode(m) for m in motions]
+    charts = joint_charts(raw)
+    poses = [to_chart(P, charts) for P in raw]
     feats = [pose_mod.content_features(P) for P in poses]
     if ssd_matrix_ is None:
         S = np.asarray(ssd_matrix(feats), dtype=np.float64)
@@ -205,7 +219,7 @@ def build_database(
     med = tuple(int(i) for i in medoids) if medoids is not None else ()
     if any(not 0 <= i < N for i in med):
         raise ShapeError(f"medoids must index fragments 0..{N - 1}")
-    return TransferDatabase(list(motions), E, C, ids, S, poses, feats, sig, med)
+    return TransferDatabase(list(motions), E, C, ids, S, poses, feats, charts, sig, med)
 
 
 @dataclass(frozen=True)
@@ -584,7 +598,9 @@ def transfer_style(
         raise ShapeError("use_medoids=True but the database has no medoids")
 
     # 1. segmentation
-    P_in = pose_mod.encode(Y)
+    from app.motion.interpolation import from_chart, space_time_interpolate, to_chart
+
+    P_in = to_chart(pose_mod.encode(Y), database.charts)
     feats_in = pose_mod.content_features(P_in)
     J = Y.n_joints
     report_progress(0.02, "segmenting")
@@ -623,7 +639,6 @@ def transfer_style(
     pieces: list[np.ndarray] = []
     reports: list[tuple] = []
     t_neigh = t_search = t_synth = 0.0
-    from app.motion.interpolation import space_time_interpolate
 
     n_snip = len(seg.snippets)
     for n, s in enumerate(seg.snippets):
@@ -668,13 +683,11 @@ def transfer_style(
     t0 = time.perf_counter()
     lengths = [len(p) for p in pieces]
     starts = np.concatenate([[0], np.cumsum(lengths)])
-    P = np.concatenate(pieces, axis=0)
-    rot = expmap_continuous(P[:, : 3 * J].reshape(-1, J, 3))
-    P[:, : 3 * J] = rot.reshape(len(P), 3 * J)
+    P = np.concatenate(pieces, axis=0)  # joint columns relative to the charts: small
     joins = [int(x) for x in starts[1:-1]]
     P, widths = _smooth_joins(P, starts, join_frames, max_join_frames, J)
     # the first frame's root velocity is unused by decode; keep the start where Y starts
-    out = pose_mod.decode(P, Y)
+    out = pose_mod.decode(from_chart(P, database.charts), Y)
     t_synth += time.perf_counter() - t0
     timings["neighbours"] = t_neigh
     timings["search"] = t_search
