@@ -45,6 +45,10 @@ _CHANNEL_LOOKUP = {c.lower(): c for c in CHANNEL_NAMES}
 _FRAMES_RE = re.compile(r"^frames\s*:\s*(\S*)\s*$", re.IGNORECASE)
 _FRAME_TIME_RE = re.compile(r"^frame\s*time\s*:\s*(\S*)\s*$", re.IGNORECASE)
 _MAX_DEPTH = 1000
+_NAME_RE = re.compile(r"^[^\s{}]+$")
+_NUMBER_RE = re.compile(  # ASCII decimal notation only (Python's float() takes more)
+    r"^[+-]?(([0-9]+\.?[0-9]*|\.[0-9]+)([eE][+-]?[0-9]+)?|nan|inf|infinity)$", re.IGNORECASE
+)
 
 
 # --------------------------------------------------------------------------- reading
@@ -82,10 +86,9 @@ class _Tokens:
 
     def number(self, what: str) -> float:
         tok, line = self.next(what)
-        try:
-            value = float(tok)
-        except ValueError:
-            raise BVHError(f"expected a number for {what}, found {tok!r}", line) from None
+        if not _NUMBER_RE.match(tok):
+            raise BVHError(f"expected a number for {what}, found {tok!r}", line)
+        value = float(tok)
         if not np.isfinite(value):
             raise BVHError(f"{what} must be finite, found {tok!r}", line)
         return value
@@ -241,42 +244,50 @@ def _parse_header(lines: list[str], motion_at: int, max_frames: int | None):
 
 
 def _parse_values(lines: list[str], start: int, n_frames: int, n_channels: int) -> np.ndarray:
-    split = [(n, line.split()) for n, line in enumerate(lines[start:], start) if line.strip()]
-    if len(split) < n_frames:
+    rows = [(n, line) for n, line in enumerate(lines[start:], start) if line.strip()]
+    if len(rows) < n_frames:
         raise BVHError(
             f"truncated motion: 'Frames:' says {n_frames} but the file ends after "
-            f"{len(split)} frame lines", max(len(lines), 1)
+            f"{len(rows)} frame lines", rows[-1][0] + 1 if rows else start
         )
-    if len(split) > n_frames:
+    if len(rows) > n_frames:
         raise BVHError(
             f"more frame lines than 'Frames: {n_frames}' (unexpected data after the last "
-            "frame)", split[n_frames][0] + 1
+            "frame)", rows[n_frames][0] + 1
         )
+    values = None
+    try:  # fast path: numpy's C reader
+        values = np.loadtxt([line for _, line in rows], dtype=np.float64, comments=None,
+                            ndmin=2)
+    except ValueError:
+        pass
+    if values is None or values.shape != (n_frames, n_channels):
+        values = _parse_values_slowly(rows, n_channels)
+    finite = np.isfinite(values)
+    if not finite.all():
+        k, c = np.argwhere(~finite)[0]
+        raise BVHError(
+            f"non-finite value {rows[k][1].split()[c]!r} in frame {k + 1}, channel {c + 1}",
+            rows[k][0] + 1,
+        )
+    return values
+
+
+def _parse_values_slowly(rows: list[tuple[int, str]], n_channels: int) -> np.ndarray:
+    """Token by token, to name the line of a problem (or read what numpy refused)."""
+    split = [(n, line.split()) for n, line in rows]
     for k, (n, vals) in enumerate(split):
         if len(vals) != n_channels:
             raise BVHError(
                 f"frame {k + 1} has {len(vals)} values, expected {n_channels} (one per channel)",
                 n + 1,
             )
-    try:
-        values = np.array(list(chain.from_iterable(v for _, v in split)), dtype=np.float64)
-    except ValueError:
-        for n, vals in split:
-            for v in vals:
-                try:
-                    float(v)
-                except ValueError:
-                    raise BVHError(f"non-numeric value {v!r} in the motion data", n + 1) from None
-        raise BVHError("non-numeric value in the motion data") from None
-    values = values.reshape(n_frames, n_channels)
-    finite = np.isfinite(values)
-    if not finite.all():
-        k, c = np.argwhere(~finite)[0]
-        raise BVHError(
-            f"non-finite value {split[k][1][c]!r} in frame {k + 1}, channel {c + 1}",
-            split[k][0] + 1,
-        )
-    return values
+    for n, vals in split:
+        for v in vals:
+            if not _NUMBER_RE.match(v):
+                raise BVHError(f"non-numeric value {v!r} in the motion data", n + 1)
+    flat = list(chain.from_iterable(v for _, v in split))
+    return np.array(flat, dtype=np.float64).reshape(len(split), n_channels)
 
 
 def _motion_from_values(skel: Skeleton, frame_time: float, values: np.ndarray) -> Motion:
@@ -379,7 +390,10 @@ def parse(text: str, *, max_bytes: int | None = None, max_frames: int | None = N
     if "\x00" in text:
         raise BVHError("the BVH text contains NUL characters (binary data?)",
                        text.count("\n", 0, text.index("\x00")) + 1)
-    lines = text.splitlines()
+    # only CR, LF and CRLF end lines (str.splitlines would also split on \v, \f, ...)
+    lines = text.replace("\r\n", "\n").replace("\r", "\n").split("\n")
+    while lines and not lines[-1].strip():
+        lines.pop()
     motion_at = _find_motion_line(lines)
     tokens = _Tokens(lines, motion_at if motion_at >= 0 else len(lines))
     skel = _parse_hierarchy(tokens)
@@ -452,6 +466,12 @@ def dumps(motion: Motion, *, precision: int = DEFAULT_PRECISION) -> str:
     if not isinstance(precision, int) or not 0 <= precision <= 15:
         raise ShapeError(f"precision must be an int in [0, 15], got {precision!r}")
     skel = motion.skeleton
+    for joint in skel.joints:
+        if not _NAME_RE.match(joint.name):
+            raise ShapeError(
+                f"joint name {joint.name!r} cannot be written to BVH (it must be one word "
+                "without braces)"
+            )
     out: list[str] = ["HIERARCHY"]
     children = [[] for _ in range(skel.n_joints)]
     for i, j in enumerate(skel.joints):
@@ -477,8 +497,9 @@ def dumps(motion: Motion, *, precision: int = DEFAULT_PRECISION) -> str:
         out.append(f"{ind}{'ROOT' if joint.parent < 0 else 'JOINT'} {joint.name}")
         out.append(f"{ind}{{")
         out.append(f"{ind}\tOFFSET {vec(joint.offset)}")
-        if joint.channels:
-            out.append(f"{ind}\tCHANNELS {len(joint.channels)} {' '.join(joint.channels)}")
+        # always a CHANNELS line (also "CHANNELS 0"): line-oriented readers such as
+        # Blender's expect it right after OFFSET
+        out.append(f"{ind}\tCHANNELS {' '.join([str(len(joint.channels)), *joint.channels])}")
         stack.append((i, depth, True))
         for c in reversed(children[i]):
             stack.append((c, depth + 1, False))

@@ -248,6 +248,21 @@ def test_malformed_input_names_line_and_problem(mutate, pattern, line):
     assert isinstance(err, MotionError) and isinstance(err, ValueError)
 
 
+@pytest.mark.parametrize("token", ["1_000", "0x10", "1,5", "\u0661", "1e", "--1", "1.2.3", "#"])
+def test_number_syntax_is_strict(token):
+    err = error_of(TINY.replace("2 91 3 10", f"2 {token} 3 10"))
+    assert err.line == 29 and f"non-numeric value {token!r}" in str(err)
+    err = error_of(TINY.replace("OFFSET 3 -2 0", f"OFFSET 3 {token} 0"))
+    assert err.line == 17 and "expected a number" in str(err)
+
+
+def test_numbers_in_any_standard_notation():
+    text = TINY.replace("2 91 3 10 0 0", "+2 9.1E1 3. 1e1 -0 .0")
+    m = bvh.parse(text)
+    np.testing.assert_array_equal(m.translations[1, 0], [2, 91, 3])
+    np.testing.assert_array_equal(m.rotations, bvh.parse(TINY).rotations)
+
+
 def test_whole_file_errors():
     assert str(error_of("")) == "empty BVH text"
     assert error_of("  \n\t\r\n").line is None
@@ -291,6 +306,41 @@ def test_writer_layout_is_standard():
     assert text.count("{") == text.count("}")
 
 
+def assert_line_oriented_layout(text: str) -> None:
+    """The line structure that line-oriented readers (Blender's importer) rely on."""
+    lines = [ln.split() for ln in text.splitlines()]
+    assert lines[0] == ["HIERARCHY"]
+    i = 1
+    while lines[i] != ["MOTION"]:
+        head = lines[i]
+        if head[0] in ("ROOT", "JOINT"):
+            assert len(head) == 2 and lines[i + 1] == ["{"]
+            assert lines[i + 2][0] == "OFFSET" and len(lines[i + 2]) == 4
+            assert lines[i + 3][0] == "CHANNELS"
+            assert len(lines[i + 3]) == 2 + int(lines[i + 3][1])
+            i += 4
+        elif head == ["End", "Site"]:
+            assert lines[i + 1] == ["{"] and lines[i + 2][0] == "OFFSET"
+            assert len(lines[i + 2]) == 4 and lines[i + 3] == ["}"]
+            i += 4
+        else:
+            assert head == ["}"], head
+            i += 1
+    assert lines[i + 1][0] == "Frames:" and len(lines[i + 1]) == 2
+    assert lines[i + 2][:2] == ["Frame", "Time:"] and len(lines[i + 2]) == 3
+    n_frames = int(lines[i + 1][1])
+    assert len(lines) == i + 3 + n_frames
+
+
+def test_writer_line_structure_for_line_oriented_readers():
+    assert_line_oriented_layout(bvh.dumps(bvh.parse(TINY)))
+    joints = [("root", -1, (0, 0, 0), ("Yrotation", "Xrotation", "Zrotation"), None),
+              ("static", 0, (0, 1, 0), (), (0, 1, 0))]
+    text = bvh.dumps(bvh.parse(build_bvh(joints, np.zeros((2, 3)))))
+    assert "\tCHANNELS 0\n" in text
+    assert_line_oriented_layout(text)
+
+
 def test_dumps_precision_and_validation():
     m = bvh.parse(TINY)
     assert "90.00 " in bvh.dumps(m, precision=2)
@@ -298,6 +348,9 @@ def test_dumps_precision_and_validation():
         bvh.dumps(m, precision=-1)
     with pytest.raises(MotionError):
         bvh.dumps("not a motion")  # type: ignore[arg-type]
+    spaced = Skeleton((Joint("left hip", -1, (0, 0, 0), ("Xrotation",)),))
+    with pytest.raises(MotionError, match="one word"):
+        bvh.dumps(Motion(spaced, 0.1, np.zeros((1, 1, 3)), np.zeros((1, 1, 3))))
 
 
 def test_dumps_of_a_constructed_motion():
@@ -328,7 +381,10 @@ def test_round_trip_every_bandai_file(bandai_dir):
     for path in files:
         first = bvh.parse(path.read_text())
         assert first.n_joints == 22 and first.fps == pytest.approx(30.0, rel=1e-5)
-        second = bvh.parse(bvh.dumps(first))
+        text = bvh.dumps(first)
+        if path.name.endswith("_bow_active_001.bvh"):
+            assert_line_oriented_layout(text)
+        second = bvh.parse(text)
         assert second.skeleton.signature() == first.skeleton.signature()
         np.testing.assert_allclose(second.skeleton.offsets, first.skeleton.offsets, atol=1e-6)
         np.testing.assert_allclose(second.translations, first.translations, atol=1e-6,
