@@ -51,6 +51,10 @@ from app.motion.skeleton import Motion, Skeleton
 
 __all__ = [
     "ROOT_FEATURES",
+    "ROOT_HEIGHT",
+    "ROOT_DX",
+    "ROOT_DZ",
+    "ROOT_DYAW",
     "PoseLayout",
     "pose_layout",
     "body_root",
@@ -64,6 +68,7 @@ __all__ = [
 ]
 
 ROOT_FEATURES = ("root_height", "root_dx", "root_dz", "root_dyaw")
+# offsets of the root features after the 3J joint columns
 ROOT_HEIGHT, ROOT_DX, ROOT_DZ, ROOT_DYAW = range(4)
 
 

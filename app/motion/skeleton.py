@@ -92,7 +92,7 @@ class Joint:
         return tuple("XYZ".index(ch[0]) for ch in self.channels if ch in POSITION_CHANNELS)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, repr=False)
 class Skeleton:
     """A tree of joints in depth-first order (``parent < index``, root first).
 
@@ -126,6 +126,10 @@ class Skeleton:
             index[j.name] = i
         object.__setattr__(self, "joints", joints)
         object.__setattr__(self, "_index", index)
+
+    def __repr__(self) -> str:
+        names = ", ".join(self.names[:6]) + (", ..." if self.n_joints > 6 else "")
+        return f"Skeleton({self.n_joints} joints: {names})"
 
     @property
     def n_joints(self) -> int:
@@ -190,7 +194,7 @@ def _frames_array(value, what: str, n_joints: int) -> np.ndarray:
     return arr
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(frozen=True, eq=False, repr=False)
 class Motion:
     """A motion on a skeleton.
 
@@ -240,6 +244,10 @@ class Motion:
         object.__setattr__(self, "frame_time", ft)
         object.__setattr__(self, "rotations", rot)
         object.__setattr__(self, "translations", tra)
+
+    def __repr__(self) -> str:
+        return (f"Motion(n_frames={self.n_frames}, n_joints={self.n_joints}, "
+                f"frame_time={self.frame_time:g})")
 
     @property
     def n_frames(self) -> int:

@@ -6,6 +6,8 @@ import dataclasses
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from app.motion import bvh, pose
 from app.motion.errors import MotionError, ShapeError, SkeletonMismatch
@@ -224,3 +226,20 @@ def test_real_take_encoding_invariant_to_placement(takes):
     P = pose.encode(m)
     Q = pose.encode(place_globally(m, 2.2, (120.0, 0.0, -75.0)))
     np.testing.assert_allclose(Q, P, atol=1e-8)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 2**32 - 1), st.floats(-np.pi, np.pi), st.integers(1, 12))
+def test_property_round_trip_and_invariance_for_random_motions(seed, yaw, F):
+    rng = np.random.default_rng(seed)
+    m = synthetic_walker(F=F, seed=seed)
+    # arbitrary body-root orientations too, including upside down
+    rot = m.rotations.copy()
+    rot[:, 1] = rng.normal(scale=2.0, size=(F, 3))
+    m = dataclasses.replace(m, rotations=rot)
+    P = pose.encode(m)
+    assert np.all(np.isfinite(P))
+    np.testing.assert_allclose(forward_kinematics(pose.decode(P, m))[:, 1:],
+                               forward_kinematics(m)[:, 1:], atol=1e-8)
+    shift = rng.normal(scale=100, size=3) * [1, 0, 1]
+    np.testing.assert_allclose(pose.encode(place_globally(m, yaw, shift)), P, atol=1e-8)

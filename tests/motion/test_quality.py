@@ -200,3 +200,15 @@ def test_compare_to_seeds_rules_and_validation():
         quality.compare_to_seeds({k: v for k, v in base.items() if k != "jerk"}, [base])
     with pytest.raises(MotionError):
         quality.quality_report("motion")  # type: ignore[arg-type]
+
+
+def test_short_motions_give_finite_reports():
+    skel = Skeleton((Joint("hips", -1, (0, 90, 0), ("Xposition", "Yposition", "Zposition")),
+                     Joint("foot_l", 0, (10, -88, 0)), Joint("foot_r", 0, (-10, -88, 0))))
+    for F in (1, 2, 3):
+        m = Motion(skel, 1 / 30, np.zeros((F, 3, 3)), np.broadcast_to(skel.offsets, (F, 3, 3)))
+        r = quality.quality_report(m)
+        json.dumps(r)
+        assert r["feet"] == ["foot_l", "foot_r"] and r["contact_fraction"] == 1.0
+        assert r["jitter"] == 0.0 and r["foot_skating"] == 0.0
+        assert all(np.isfinite(v) for v in r.values() if isinstance(v, float))
