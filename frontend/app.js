@@ -135,4 +135,6 @@ window.addEventListener("hashchange", () => {
   route();
 });
 
-loadUser().then(route);
+// A login link logs in first; otherwise ask who is logged in (401 simply means nobody).
+if (/^#\/?login=/.test(location.hash)) route();
+else loadUser().then(route);

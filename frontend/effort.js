@@ -26,17 +26,23 @@ export const FACTORS = [
   },
 ];
 
+const FINE_STEP = 0.1; // the inputs accept 0.1; mouse input snaps to the chosen step
 const clamp = (v) => Math.min(MAX, Math.max(MIN, v));
 const round1 = (v) => Math.round(v * 10) / 10;
 
 /**
  * Three labelled range sliders Flow / Weight / Time in [-3, 3].
  * @param {HTMLElement} container
- * @param {{idPrefix?: string, step?: number, onChange?: (values) => void, keys?: string[]}} opts
- *   `keys`: the shortcut keys to show next to each factor (e.g. ["1", "2", "3"]).
+ * @param {{idPrefix?: string, step?: number, onChange?: (values) => void, keys?: string[],
+ *          keyboard?: boolean}} opts
+ *   `keys`: the shortcut keys to show next to each factor (e.g. ["1", "2", "3"]);
+ *   `keyboard`: arrow keys on a focused slider move it by the step (Shift: 0.1), Home/End go
+ *   to the poles; turn off when the page handles the keys itself.
  */
 export class EffortSliders {
-  constructor(container, { idPrefix = "effort", step = 0.5, onChange = () => {}, keys = null } = {}) {
+  constructor(container, {
+    idPrefix = "effort", step = 0.5, onChange = () => {}, keys = null, keyboard = true,
+  } = {}) {
     this.step = step;
     this.onChange = onChange;
     this.selected = 0;
@@ -49,12 +55,13 @@ export class EffortSliders {
       const negTip = `${f.neg.name} (−3): ${f.neg.about}`;
       const posTip = `${f.pos.name} (+3): ${f.pos.about}`;
       const input = h("input", {
-        type: "range", id, name: f.key, min: MIN, max: MAX, step, value: 0,
+        type: "range", id, name: f.key, min: MIN, max: MAX, step: FINE_STEP, value: 0,
         title: `${f.about} ${negTip}. ${posTip}.`,
         "aria-label": `${f.name}: ${f.neg.name} (−3) to ${f.pos.name} (+3)`,
         "aria-describedby": `${id}-about`,
-        onInput: () => this._changed(f.key),
+        onInput: () => this._snap(f.key),
         onFocus: () => this.select(i),
+        onKeydown: keyboard ? (e) => this._key(e, i) : null,
       });
       const output = h("output", { for: id, class: "value" }, "0.0");
       const row = h("div", { class: "effort-row", dataset: { factor: f.key } },
@@ -88,9 +95,24 @@ export class EffortSliders {
     }
   }
 
+  /** The step (0.5 or 0.1) that dragging snaps to and the arrow keys move by. */
   setStep(step) {
     this.step = step;
-    for (const f of FACTORS) this.inputs[f.key].step = String(step);
+  }
+
+  _key(e, i) {
+    const delta = { ArrowLeft: -1, ArrowDown: -1, ArrowRight: 1, ArrowUp: 1 }[e.key];
+    const jump = { Home: MIN - MAX, End: MAX - MIN }[e.key];
+    if (!delta && !jump) return;
+    e.preventDefault();
+    this.select(i);
+    this.nudge(delta ? delta * (e.shiftKey ? FINE_STEP : this.step) : jump);
+  }
+
+  _snap(key) {
+    const input = this.inputs[key];
+    input.value = String(clamp(round1(Math.round(Number(input.value) / this.step) * this.step)));
+    this._changed(key);
   }
 
   /** Mark factor `i` (0..2) as the one the arrow keys adjust. */

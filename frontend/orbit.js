@@ -43,7 +43,7 @@ export class OrbitController {
     box.getCenter(this.target);
     const fov = THREE.MathUtils.degToRad(this.camera.fov);
     const fit = radius / Math.sin(Math.min(fov, fov * this.camera.aspect) / 2);
-    this.distance = fit * 1.05;
+    this.distance = fit * 1.0;
     this.minDistance = radius * 0.2;
     this.maxDistance = radius * 30;
     this.camera.near = Math.max(radius / 100, 0.01);

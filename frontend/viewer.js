@@ -1,5 +1,6 @@
-// The 3D motion viewer: one skeleton drawn as lit cylinders and spheres on a ground grid with a
-// soft shadow and foot-contact rings. Playback (and syncing several viewers) lives in player.js.
+// The 3D motion viewer: one skeleton drawn as lit cylinders and spheres on a ground grid with
+// soft blob shadows under the joints and foot-contact rings. Playback (and syncing several
+// viewers) lives in player.js.
 //
 // MotionView = {fps, n_frames, n_joints, joints: [{name, parent}], positions: flat [x, y, z, ...]
 // (n_frames * n_joints * 3, world coordinates in file units, +Y up), contacts?, foot_joints?}
@@ -9,11 +10,25 @@ import { OrbitController } from "./orbit.js";
 
 export { Player } from "./player.js";
 
+// Software WebGL (SwiftShader, llvmpipe) renders every pixel on the CPU: skip multisampling there.
+const SOFTWARE_GL = (() => {
+  try {
+    const gl = document.createElement("canvas").getContext("webgl2");
+    const info = gl && gl.getExtension("WEBGL_debug_renderer_info");
+    const name = info ? gl.getParameter(info.UNMASKED_RENDERER_WEBGL) : "";
+    gl?.getExtension("WEBGL_lose_context")?.loseContext();
+    return /swiftshader|llvmpipe|software/i.test(name);
+  } catch {
+    return false;
+  }
+})();
+const SHADOW_OPACITY = 0.22;
+
 const COLOURS = { left: 0x3b7dd8, right: 0xe07b39, centre: 0xb8bcc6, contact: 0x2fbf71 };
 
 function side(name) {
-  if (/left|^l_|_l$|^l[A-Z]/.test(name)) return "left";
-  if (/right|^r_|_r$|^r[A-Z]/.test(name)) return "right";
+  if (/left/i.test(name) || /(^|[_.])l($|[_.])/i.test(name) || /^l[A-Z]/.test(name)) return "left";
+  if (/right/i.test(name) || /(^|[_.])r($|[_.])/i.test(name) || /^r[A-Z]/.test(name)) return "right";
   return "centre";
 }
 
@@ -58,10 +73,8 @@ export class SkeletonView {
     const caption = document.createElement("div");
     caption.className = "viewer-title";
     caption.textContent = title;
-    this.renderer = new THREE.WebGLRenderer({ antialias: true, preserveDrawingBuffer: true });
+    this.renderer = new THREE.WebGLRenderer({ antialias: !SOFTWARE_GL, preserveDrawingBuffer: true });
     this.renderer.setPixelRatio(Math.min(window.devicePixelRatio || 1, 2));
-    this.renderer.shadowMap.enabled = true;
-    this.renderer.shadowMap.type = THREE.PCFSoftShadowMap;
     this.canvas = this.renderer.domElement;
     this.canvas.tabIndex = 0;
     this.canvas.setAttribute("role", "img");
@@ -82,8 +95,6 @@ export class SkeletonView {
     });
     this.scene.add(new THREE.HemisphereLight(0xffffff, 0x8a8f99, 1.6));
     this.sun = new THREE.DirectionalLight(0xffffff, 1.8);
-    this.sun.castShadow = true;
-    this.sun.shadow.mapSize.set(1024, 1024);
     this.scene.add(this.sun, this.sun.target);
     this.figure = new THREE.Group();
     this.scene.add(this.figure);
@@ -143,12 +154,10 @@ export class SkeletonView {
       const mat = materials[side(joint.name)];
       const sphere = new THREE.Mesh(jointGeom, mat);
       if (/head/i.test(joint.name)) sphere.scale.setScalar(3);
-      sphere.castShadow = true;
       this.figure.add(sphere);
       this.spheres.push(sphere);
       if (joint.parent >= 0) {
         const bone = new THREE.Mesh(boneGeom, mat);
-        bone.castShadow = true;
         this.figure.add(bone);
         this.bones.push({ mesh: bone, child: j, parent: joint.parent });
       }
@@ -167,14 +176,18 @@ export class SkeletonView {
     const groundY = box.min.y;
     const grid = new THREE.GridHelper(span, 16, 0x9aa1ad, 0xd5d8de);
     grid.position.set(centre.x, groundY, centre.z);
-    const ground = new THREE.Mesh(
-      new THREE.PlaneGeometry(span, span),
-      new THREE.ShadowMaterial({ opacity: 0.28 }),
-    );
-    ground.rotation.x = -Math.PI / 2;
-    ground.position.set(centre.x, groundY - span * 1e-4, centre.z);
-    ground.receiveShadow = true;
-    this.stage.add(grid, ground);
+    this.stage.add(grid);
+    // a soft blob under every joint, darker the closer the joint is to the ground
+    this.blobs = this.spheres.map(() => {
+      const blob = new THREE.Mesh(
+        new THREE.CircleGeometry(this.scale * 0.045, 20),
+        new THREE.MeshBasicMaterial({ color: 0x1d2330, transparent: true, opacity: SHADOW_OPACITY,
+          depthWrite: false }),
+      );
+      blob.rotation.x = -Math.PI / 2;
+      this.stage.add(blob);
+      return blob;
+    });
     this.rings = this.feet.map(() => {
       const ring = new THREE.Mesh(
         new THREE.RingGeometry(this.scale * 0.03, this.scale * 0.05, 24),
@@ -189,12 +202,6 @@ export class SkeletonView {
     const reach = span / 2;
     this.sun.position.set(centre.x + reach * 0.6, box.max.y + reach * 1.5, centre.z + reach * 0.8);
     this.sun.target.position.copy(centre);
-    const cam = this.sun.shadow.camera;
-    cam.left = cam.bottom = -reach;
-    cam.right = cam.top = reach;
-    cam.near = 0.1;
-    cam.far = reach * 6 + size.y;
-    cam.updateProjectionMatrix();
     this.orbit.frame(box);
   }
 
@@ -246,6 +253,13 @@ export class SkeletonView {
       mesh.quaternion.setFromUnitVectors(up, dir.divideScalar(len));
       mesh.scale.set(1, len, 1);
     }
+    this.blobs.forEach((blob, j) => {
+      const s = this.spheres[j].position;
+      const lift = Math.min(Math.max((s.y - this.groundY) / this.scale, 0), 1);
+      blob.position.set(s.x, this.groundY + this.scale * 5e-4, s.z);
+      blob.material.opacity = SHADOW_OPACITY * (1 - lift) ** 2;
+      blob.scale.setScalar(1 + lift);
+    });
     const contacts = this.motion.contacts || {};
     this.feet.forEach(([name, j], k) => {
       const on = Boolean(contacts[name] && contacts[name][f]);

@@ -1,7 +1,7 @@
 // The expert's labelling page: the next clip plays on loop; three Effort sliders; submit & next,
 // skip, undo; keyboard shortcuts; progress. Blind: nothing about the clip's origin is shown.
 
-import { del, get } from "../api.js";
+import { del, describe, get, post } from "../api.js";
 import { EffortSliders, FACTORS } from "../effort.js";
 import { LabelQueue } from "../labelqueue.js";
 import { errorArea, h, replace } from "../ui.js";
@@ -57,7 +57,9 @@ export async function mount(root, ctx) {
   let anchors = null;
   let lastProgress = null; // the server's last word, adjusted locally between answers
 
-  const sliders = new EffortSliders(h("div"), { idPrefix: "label", keys: ["1", "2", "3"] });
+  const sliders = new EffortSliders(h("div"), {
+    idPrefix: "label", keys: ["1", "2", "3"], keyboard: false,
+  });
   const stepSelect = h("select", { id: "label-step", onChange: () => sliders.setStep(Number(stepSelect.value)) },
     h("option", { value: "0.5", selected: true }, "0.5"), h("option", { value: "0.1" }, "0.1"));
   const submitBtn = h("button", { type: "button", class: "primary", id: "label-submit",
@@ -136,9 +138,7 @@ export async function mount(root, ctx) {
   }
 
   async function fetchNext() {
-    const query = { with_estimate: Boolean(estimateBox && estimateBox.checked) };
-    if (skipped.length) query.skip = skipped.map((s) => `${s.item_type}:${s.item_id}`).join(",");
-    return get("/labels/next", query);
+    return get("/labels/next", { with_estimate: Boolean(estimateBox && estimateBox.checked) });
   }
 
   async function show(next, values) {
@@ -164,7 +164,7 @@ export async function mount(root, ctx) {
         view.setMotion(null);
         player.reset();
         notice.textContent = skipped.length
-          ? "No more clips besides the ones you skipped. Reload the page to see skipped clips again."
+          ? "No more clips to label besides the ones you skipped."
           : "The queue is empty: every clip has its labels. Thank you!";
         root.querySelector(".label-page").dataset.item = "";
         timing = null;
@@ -187,6 +187,7 @@ export async function mount(root, ctx) {
     performance.clearMarks("label:submit");
     performance.mark("label:submit");
     timing = "next";
+    player.pause(); // free the main thread for the save and the next clip
     const spent = current.shownAt ? (performance.now() - current.shownAt) / 1000 : null;
     const body = { item_type: current.item.item_type, item_id: current.item.item_id, ...sliders.values };
     if (spent !== null) body.time_spent_s = Math.round(spent * 100) / 100;
@@ -209,6 +210,12 @@ export async function mount(root, ctx) {
   async function skip() {
     if (!current || busy) return;
     const was = current.item;
+    try {
+      await post("/labels/skip", { item_type: was.item_type, item_id: was.item_id });
+    } catch (err) {
+      errors.show(`Could not skip this clip: ${describe(err)}`);
+      return;
+    }
     skipped.push(was);
     await loadNext();
     if (current && sameItem(current.item, was)) {

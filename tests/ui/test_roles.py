@@ -1,0 +1,69 @@
+"""What each role sees: navigation, redirects away from forbidden pages, admin-only actions."""
+
+from __future__ import annotations
+
+import pytest
+
+pytestmark = [pytest.mark.browser, pytest.mark.slow]
+
+
+def _nav(page) -> list[str]:
+    return page.locator("#nav a").all_inner_texts()
+
+
+def test_client_does_not_see_the_labelling_page(open_as, ui_server):
+    page = open_as("client1")
+    page.wait_for_selector("main[data-page='transfer']")
+    assert _nav(page) == ["Models", "Transfer"]
+    page.goto(f"{ui_server.url}/#/label")
+    page.wait_for_selector("#app-error:not([hidden])")
+    assert "not available to the client role" in page.inner_text("#app-error")
+    assert page.get_attribute("main", "data-page") == "transfer"
+    assert page.locator("#label-submit").count() == 0
+    page.goto(f"{ui_server.url}/#/models")
+    page.wait_for_selector("main[data-page='models']")
+    page.wait_for_selector(".models-page h2")
+    assert page.locator(".admin-action").count() == 0  # read only: no train, no activate
+
+
+def test_expert_sees_no_admin_pages_or_actions(open_as, ui_server):
+    page = open_as("expert1")
+    page.wait_for_selector("main[data-page='label']")
+    assert _nav(page) == ["Label"]
+    for route in ["corpus", "compare", "models", "jobs", "transfer"]:
+        page.goto(f"{ui_server.url}/#/{route}")
+        page.wait_for_function(
+            "r => location.hash === '#/label' && document.querySelector('main').dataset.page"
+            " === 'label'", arg=route,
+        )
+        assert "not available to the expert role" in page.inner_text("#app-error")
+    assert page.locator(".admin-action").count() == 0
+    assert page.locator("text=Set anchor").count() == 0
+
+
+def test_admin_sees_every_page_and_the_admin_actions(open_as):
+    page = open_as("admin1", "models")
+    assert _nav(page) == ["Label", "Compare", "Corpus", "Models", "Transfer", "Jobs"]
+    page.wait_for_selector("text=Train now")
+    assert page.locator(".admin-action").count() >= 2  # train now, run evaluation
+
+
+def test_bad_token_and_logout(browser, ui_server):
+    ctx = browser.new_context(viewport={"width": 1280, "height": 800})
+    try:
+        page = ctx.new_page()
+        page.goto(f"{ui_server.url}/")
+        page.wait_for_selector("main[data-page='login']")
+        page.fill("#login-token", "not-a-token")
+        page.click("button[type='submit']")
+        page.wait_for_selector(".error:not([hidden])")
+        assert "not valid" in page.inner_text("form .error")
+        page.fill("#login-token", ui_server.accounts["expert1"].token)
+        page.click("button[type='submit']")
+        page.wait_for_selector("main[data-page='label']")
+        page.click("#logout")
+        page.wait_for_selector("main[data-page='login']")
+        page.goto(f"{ui_server.url}/#/label")
+        page.wait_for_selector("main[data-page='login']")  # the cookie is gone
+    finally:
+        ctx.close()

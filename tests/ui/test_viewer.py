@@ -1,0 +1,88 @@
+"""The 3D viewer draws the figure and plays at the take's frame rate."""
+
+from __future__ import annotations
+
+import io
+import re
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from tests.ui.helpers import save_artifact
+
+pytestmark = [pytest.mark.browser, pytest.mark.slow]
+
+LEFT_BLUE = (59, 125, 216)
+RIGHT_ORANGE = (224, 123, 57)
+
+
+def _canvas_image(page) -> np.ndarray:
+    """The first viewer's canvas as an (H, W, 3) int array."""
+    png = page.locator(".viewer canvas").first.screenshot()
+    return np.asarray(Image.open(io.BytesIO(png)).convert("RGB"), dtype=np.int32)
+
+
+def _share_near(img: np.ndarray, colour: tuple[int, int, int], tol: int = 60) -> float:
+    """Fraction of pixels within ``tol`` (sum of channel differences) of a lit colour."""
+    return float((np.abs(img - np.array(colour)).sum(axis=-1) < tol).mean())
+
+
+def _frame(page) -> int:
+    return int(page.eval_on_selector(".player", "el => el.dataset.frame"))
+
+
+def test_viewer_draws_the_figure_and_plays_at_the_take_frame_rate(open_as, ui_server):
+    with ui_server.api("admin") as api:
+        take = api.get(f"/takes/{ui_server.take_ids[0]}").json()
+    fps = take["fps"]
+    page = open_as("admin1", "corpus")
+    page.wait_for_selector("text=Takes (")
+    blank = _canvas_image(page)  # the viewer before any motion: background only
+    page.click(f"button[aria-label='Open take {take['name']}']")
+    page.wait_for_function("Number(document.querySelector('.viewer').dataset.draws) > 3")
+    drawn = _canvas_image(page)
+    changed = float((np.abs(drawn - blank).max(axis=-1) > 24).mean())
+    assert changed > 0.01, f"only {changed:.2%} of the canvas changed after loading a take"
+    # both sides of the body are drawn in their colours (lit, so allow a tolerance)
+    assert _share_near(drawn, LEFT_BLUE) > 0.0005
+    assert _share_near(drawn, RIGHT_ORANGE) > 0.0005
+    page.locator(".viewer").first.scroll_into_view_if_needed()
+    save_artifact(page, "viewer-corpus-take")
+
+    start_frame, t0 = _frame(page), page.evaluate("performance.now()")
+    page.wait_for_timeout(1000)
+    end_frame, t1 = _frame(page), page.evaluate("performance.now()")
+    n_frames = int(page.eval_on_selector(".scrub", "el => Number(el.max) + 1"))
+    advanced = (end_frame - start_frame) % n_frames
+    expected = fps * (t1 - t0) / 1000
+    assert 0.6 * expected < advanced < 1.4 * expected, (advanced, expected)
+    assert re.fullmatch(rf"frame \d+ / {n_frames}", page.inner_text(".frame-readout"))
+
+    # pause holds the frame; the scrub timeline seeks
+    page.click(".player .play")
+    assert page.eval_on_selector(".player", "el => el.dataset.playing") == "false"
+    held = _frame(page)
+    page.wait_for_timeout(300)
+    assert _frame(page) == held
+    page.eval_on_selector(
+        ".scrub", "el => { el.value = '42'; el.dispatchEvent(new Event('input')); }"
+    )
+    assert _frame(page) == 42
+    assert page.inner_text(".frame-readout") == f"frame 43 / {n_frames}"
+    assert page.eval_on_selector(".viewer", "el => el.dataset.frame") == "42"
+
+    # without loop, playing stops on the last frame
+    page.uncheck(".player input[type='checkbox']")
+    page.eval_on_selector(
+        ".scrub",
+        "(el, n) => { el.value = String(n - 5); el.dispatchEvent(new Event('input')); }",
+        n_frames,
+    )
+    page.select_option(".player select", "2")
+    page.click(".player .play")
+    page.wait_for_function(
+        "document.querySelector('.player').dataset.playing === 'false'", timeout=5000
+    )
+    assert _frame(page) == n_frames - 1
+    assert not page.console_errors, page.console_errors
