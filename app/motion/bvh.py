@@ -158,7 +158,10 @@ def _parse_hierarchy(tokens: _Tokens) -> Skeleton:
                 raise BVHError(f"hierarchy nested deeper than {_MAX_DEPTH} joints", line)
             stack.append(open_joint(stack[-1], line))
         elif up == "END":
-            tokens.keyword("SITE")
+            _, site_line = tokens.keyword("SITE")
+            nxt, nxt_line = tokens.peek()
+            if nxt is not None and nxt != "{" and nxt_line == site_line:
+                tokens.next("an End Site name")  # some exporters name End Sites; ignored
             owner = joints[stack[-1]]
             if owner["end_site"] is not None:
                 raise BVHError(f"joint {owner['name']!r} has a second End Site", line)

@@ -149,6 +149,8 @@ def test_layout_variations_give_identical_motion():
         TINY.replace("MOTION\n", "MOTION\n\n").replace("\n1 90", "\n\n  1 90  "),
         TINY.replace("CHANNELS", "channels").replace("Xrotation", "XROTATION"),
         "\n\n" + TINY + "\n\n\n",
+        TINY.replace("End Site", "End Site Spine_end", 1),  # named End Site (ignored)
+        TINY.replace("  {\n    OFFSET 0 10 0", "  { OFFSET 0 10 0"),  # tokens on one line
     ]
     for text in variants:
         m = bvh.parse(text)
