@@ -771,8 +771,14 @@ def drain(
     return worker.drain(max_jobs=max_jobs)
 
 
-def install_signal_handlers(worker: Worker, *, grace_s: float) -> None:
-    """SIGTERM/SIGINT: finish the current job; after ``grace_s`` or a second signal, release it."""
+def install_signal_handlers(worker: Worker, *, grace_s: float) -> dict[int, Any]:
+    """SIGTERM/SIGINT: finish the current job; after ``grace_s`` or a second signal, release it.
+
+    Returns the previous handlers (for :func:`signal.signal`) so a caller can restore them.
+    Only the main thread may install handlers; elsewhere this does nothing.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        return {}
     state = {"count": 0}
 
     def handler(signum: int, _frame: Any) -> None:
@@ -787,8 +793,7 @@ def install_signal_handlers(worker: Worker, *, grace_s: float) -> None:
             logger.info("signal %d again: releasing the current job", signum)
             worker.request_stop(release=True)
 
-    signal.signal(signal.SIGTERM, handler)
-    signal.signal(signal.SIGINT, handler)
+    return {s: signal.signal(s, handler) for s in (signal.SIGTERM, signal.SIGINT)}
 
 
 def run_worker_process(
@@ -820,8 +825,10 @@ def run_worker_process(
 
         scheduler = RetrainScheduler(factory, settings)
     worker = Worker(factory, settings, tasks=tasks, worker_id=worker_id, scheduler=scheduler)
-    install_signal_handlers(worker, grace_s=grace_s)
+    previous = install_signal_handlers(worker, grace_s=grace_s)
     try:
         return worker.drain() if once else worker.run_forever()
     finally:
+        for signum, old_handler in previous.items():
+            signal.signal(signum, old_handler)
         engine.dispose()
