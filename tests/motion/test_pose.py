@@ -236,6 +236,7 @@ def test_property_round_trip_and_invariance_for_random_motions(seed, yaw, F):
     # arbitrary body-root orientations too, including upside down
     rot = m.rotations.copy()
     rot[:, 1] = rng.normal(scale=2.0, size=(F, 3))
+    rot[:, 0] = rng.normal(scale=0.5, size=(F, 3))  # a moving top joint gets folded in
     m = dataclasses.replace(m, rotations=rot)
     P = pose.encode(m)
     assert np.all(np.isfinite(P))
