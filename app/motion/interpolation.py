@@ -10,11 +10,17 @@ Let ``w*(n) = (p*(n), q*(n))``, ``n = 0..L-1``, be the optimal path of eq. 3
 2. **Timing of i and of j.** ``n0_k`` (``k = 0..Ti-1``) solves ``p*(n0_k) = k`` and ``n1_k``
    (``k = 0..Tj-1``) solves ``q*(n1_k) = k``. Where the path stays on frame ``k`` of
    ``X_i`` for several steps (a *flat run* of ``p*``: steps ``(0, 1)``, X_i pauses while
-   X_j moves on), every ``n`` of the run solves the equation; we take the **midpoint of
-   the run**. The preimage of ``k`` is the closed interval from the first to the last
-   ``n`` with ``p*(n) = k``, so the midpoint is the unique choice that is symmetric in
-   time and treats a pause at the start, middle or end alike. Consecutive midpoints
-   differ by at least one step, so both timings are strictly increasing.
+   X_j moves on), every ``n`` of the run solves the equation. The preimage of ``k`` is
+   the closed interval from the first to the last ``n`` with ``p*(n) = k``; we take the
+   **midpoint of the run**, at the first and last frames too. It is the choice symmetric
+   in time, and it splits the jump of the timing across a run evenly between the two
+   neighbouring frames, so the warp never races through a whole run in one output frame.
+   (Taking the run's start for the first frame would keep the blend starting at frame 0
+   of both fragments, but at ``alpha = 0.5`` it plays every frame held against the other
+   fragment's first frame within one output frame: a visible jerk on real takes.) The
+   price: for ``0 < alpha < 1`` a blend starts half-way into a run held at a first frame
+   and ends half-way into one held at a last frame. Consecutive midpoints differ by at
+   least one step, so both timings are strictly increasing.
 3. **Intermediate timing.** ``T_alpha = round((1 - alpha) Ti + alpha Tj)``, at least 2.
    Both timings are read as functions of normalised time ``u`` in [0, 1] (linear between
    their samples) and mixed, ``n_alpha(u) = (1 - alpha) n0(u) + alpha n1(u)``, at
@@ -280,15 +286,15 @@ def path_timings(path) -> tuple[np.ndarray, np.ndarray]:
     Returns
     -------
     n0 : numpy.ndarray, shape (Ti,)
-        ``p*(n0[k]) = k``; the midpoint of the run where the path stays on frame k of X_i.
+        ``p*(n0[k]) = k``: the midpoint of the run where the path stays on frame k of X_i.
     n1 : numpy.ndarray, shape (Tj,)
         ``q*(n1[k]) = k``, likewise for X_j.
 
     Examples
     --------
-    >>> n0, n1 = path_timings([[0, 0], [0, 1], [0, 2], [1, 3]])
+    >>> n0, n1 = path_timings([[0, 0], [1, 0], [1, 1], [1, 2], [2, 3]])
     >>> n0.tolist(), n1.tolist()
-    ([1.0, 3.0], [0.0, 1.0, 2.0, 3.0])
+    ([0.0, 2.0, 4.0], [0.5, 2.0, 3.0, 4.0])
     """
     w = np.asarray(path)
     if w.ndim != 2 or w.shape[1] != 2 or w.shape[0] < 1:
