@@ -227,11 +227,17 @@ def test_rate_columns_follow_the_warp():
     for alpha in (0.0, 0.5, 1.0):
         Y = space_time_interpolate(Xi, Xj, alpha, w, rate_columns=[0])
         assert Y[1:, 0].sum() == pytest.approx(39 * (1 + alpha))
-    # a slower take covering the same distance: the blend covers it too, at any alpha
+    # a slower take covering the same distance: the blend covers the distance between
+    # its warped start and end times, whatever the warp
     slow = np.full((118, 1), 39.0 / 117.0)
+    ramp = np.linspace(0, 1, 40)[:, None]
+    _, w = dtw.ssd_path(ramp, np.linspace(0, 1, 118)[:, None] ** 2)
     for alpha in (0.25, 0.5, 0.75):
-        Y = space_time_interpolate(Xi, slow, alpha, rate_columns=[0])
-        assert Y[1:, 0].sum() == pytest.approx(39.0)
+        Y = space_time_interpolate(Xi, slow, alpha, w, rate_columns=[0])
+        s_i, s_j = space_time_warp(w, alpha)
+        expected = (1 - alpha) * (s_i[-1] - s_i[0]) + alpha * (s_j[-1] - s_j[0]) * 39 / 117
+        assert Y[1:, 0].sum() == pytest.approx(expected)
+        assert expected > 30
 
 
 def test_validation_errors():
