@@ -63,10 +63,10 @@ N_FACTORS = 3
 DEFAULT_RIDGE_ALPHAS = tuple(np.logspace(-3, 3, 13).tolist())
 #: RBF widths on standardised z; gamma * n_features is the scale-free quantity, so the grid
 #: is expressed per feature and divided by n_features at fit time.
-DEFAULT_GAMMAS = (0.03, 0.1, 0.3, 1.0, 3.0)
-DEFAULT_KRR_ALPHAS = tuple(np.logspace(-3, 1, 9).tolist())
-DEFAULT_SVR_CS = (1.0, 10.0)
-DEFAULT_SVR_EPSILONS = (0.1, 0.4)
+DEFAULT_GAMMAS = (0.01, 0.03, 0.1, 0.3)
+DEFAULT_KRR_ALPHAS = tuple(np.logspace(-4, 0, 9).tolist())
+DEFAULT_SVR_CS = (0.3, 3.0)
+DEFAULT_SVR_EPSILONS = (0.2, 0.5)
 
 
 _THREADPOOLS = ThreadpoolController()
@@ -129,21 +129,33 @@ def endpoint_rows(Z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     E_end : (m, 3) float64
         The matching Effort, e_i for alpha=0 and e_j for alpha=1.
     """
+    Ze, Ee, _ = _endpoint_rows_with_sources(Z)
+    return Ze, Ee
+
+
+def _endpoint_rows_with_sources(Z):
+    """Endpoint rows, their Effort, and an (m, n) bool incidence: row u comes from z_r."""
     Z = np.asarray(Z, dtype=np.float64)
     if Z.ndim != 2 or Z.shape[1] < N_TAIL:
         raise TrainingDataError(
             f"endpoint rows need z vectors with at least {N_TAIL} columns "
             f"[c_i, c_j, e_i, e_j, alpha], got shape {Z.shape}"
         )
+    n = Z.shape[0]
     z0 = Z.copy()
     z0[:, -1] = 0.0
     z1 = Z.copy()
     z1[:, -1] = 1.0
     Zs = np.vstack([z0, z1])
     Es = np.vstack([Z[:, -7:-4], Z[:, -4:-1]])
-    _, keep = np.unique(Zs, axis=0, return_index=True)
-    keep.sort()
-    return Zs[keep], Es[keep]
+    _, keep, inverse = np.unique(Zs, axis=0, return_index=True, return_inverse=True)
+    order = np.argsort(keep, kind="stable")  # keep first-appearance order
+    rank = np.empty_like(order)
+    rank[order] = np.arange(order.size)
+    incidence = np.zeros((keep.size, n), dtype=bool)
+    incidence[rank[inverse.ravel()], np.tile(np.arange(n), 2)] = True
+    kept = keep[order]
+    return Zs[kept], Es[kept], incidence
 
 
 def _as_2d_targets(y: np.ndarray) -> np.ndarray:
@@ -328,7 +340,7 @@ class TunedRidge(RegressorMixin, BaseEstimator):
     """
 
     def __init__(
-        self, alphas=DEFAULT_RIDGE_ALPHAS, cv=10, random_state=0, endpoints=False, prior="mean"
+        self, alphas=DEFAULT_RIDGE_ALPHAS, cv=10, random_state=0, endpoints=True, prior="mean"
     ):
         self.alphas = alphas
         self.cv = cv
@@ -378,34 +390,59 @@ class TunedRidge(RegressorMixin, BaseEstimator):
 
 
 def _krr_cv_mse(X, Y, folds, gammas, alphas, endpoints, prior):
-    """(n_gammas, n_alphas, n_outputs) mean validation MSE over folds (closed form)."""
-    out = np.zeros((len(gammas), len(alphas), Y.shape[1]))
+    """(n_gammas, n_alphas, n_outputs) mean validation MSE over folds, in closed form.
+
+    The scaler and the target mean are fitted once on all rows given (plus their endpoint
+    rows); then for each kernel width one eigen-decomposition ``K = V diag(w) V^T`` of the
+    whole kernel matrix gives, for every penalty ``lam`` and fold, the exact held-out
+    prediction of a model refitted without that fold: with ``G = (K + lam I)^-1`` and ``S``
+    the held-out rows (the fold and the endpoint rows derived only from it),
+    ``y_S - yhat_S = (G_SS)^-1 (G y)_S``. Only the fold's own rows are scored.
+    """
+    n = X.shape[0]
+    if endpoints:
+        Xe, Ye, inc = _endpoint_rows_with_sources(X)
+        if Y.shape[1] != N_FACTORS:
+            raise TrainingDataError(
+                f"endpoints=True needs the three Effort factors as targets, got {Y.shape[1]}"
+            )
+        Xa = np.vstack([X, Xe])
+        Ya = np.vstack([Y, Ye - _prior(Xe, prior, Y.shape[1])])
+    else:
+        Xa, Ya, inc = X, Y, np.zeros((0, n), dtype=bool)
+    mean, scale = _standardise(Xa)
+    Xs = (Xa - mean) / scale
+    Yc = Ya - Ya.mean(0)
+    held = []
     for tr, va in folds:
-        Xt, Yt = _augment(X[tr], Y[tr], endpoints, prior)
-        mean, scale = _standardise(Xt)
-        Xs = (Xt - mean) / scale
-        Xv = (X[va] - mean) / scale
-        ym = Yt.mean(0)
-        Yc = Yt - ym
-        for g, gamma in enumerate(gammas):
-            K = rbf_kernel(Xs, Xs, gamma)
-            w, V = np.linalg.eigh(K)
-            w = np.maximum(w, 0.0)
-            VtY = V.T @ Yc  # (n, o)
-            Kv = rbf_kernel(Xv, Xs, gamma) @ V  # (nv, n)
-            inv = 1.0 / (w[None, :] + alphas[:, None])  # (A, n)
-            pred = (Kv[None] * inv[:, None, :]) @ VtY + ym  # (A, nv, o)
-            out[g] += ((pred - Y[va][None]) ** 2).mean(1)
+        in_train = np.zeros(n, dtype=bool)
+        in_train[tr] = True
+        ends = n + np.flatnonzero(~inc[:, in_train].any(1))
+        held.append((np.concatenate([va, ends]), len(va)))
+    out = np.zeros((len(gammas), len(alphas), Y.shape[1]))
+    for g, gamma in enumerate(gammas):
+        w, V = np.linalg.eigh(rbf_kernel(Xs, Xs, gamma))
+        w = np.maximum(w, 0.0)
+        inv = 1.0 / (w[None, :] + alphas[:, None])  # (A, m)
+        VtY = V.T @ Yc  # (m, o)
+        for S, n_va in held:
+            VS = V[S]  # (s, m)
+            GSS = (VS[None] * inv[:, None, :]) @ VS.T  # (A, s, s)
+            GyS = (VS[None] * inv[:, None, :]) @ VtY  # (A, s, o)
+            resid = np.linalg.solve(GSS, GyS)[:, :n_va]  # (A, n_va, o)
+            out[g] += (resid**2).mean(1)
     return out / len(folds)
 
 
 class TunedKernelRidge(RegressorMixin, BaseEstimator):
     """Kernel ridge regression with a Gaussian RBF kernel on standardised z.
 
-    The kernel width and the ridge penalty are chosen per output by K-fold CV (closed
-    form: one eigen-decomposition of the fold's kernel matrix per width serves every
-    penalty). Targets are centred on the training mean before the fit, so far from the
-    data the prediction falls back to the mean Effort rather than to zero.
+    The kernel width and the ridge penalty are chosen per output by K-fold CV in closed
+    form (one eigen-decomposition per width serves every penalty and every fold; the
+    scaler is fitted once on the rows given to ``fit``, not per fold — the held-out
+    identity needs one fixed kernel matrix). Targets are centred on the training mean
+    before the fit, so far from the data the prediction falls back to the mean Effort (or
+    to the interpolation prior) rather than to zero.
 
     Parameters
     ----------
@@ -439,7 +476,7 @@ class TunedKernelRidge(RegressorMixin, BaseEstimator):
         alphas=DEFAULT_KRR_ALPHAS,
         cv=10,
         random_state=0,
-        endpoints=False,
+        endpoints=True,
         prior="mean",
     ):
         self.gammas = gammas
@@ -550,7 +587,7 @@ class TunedSVR(RegressorMixin, BaseEstimator):
         cv=10,
         random_state=0,
         endpoints=False,
-        prior="mean",
+        prior="interpolation",
     ):
         self.gammas = gammas
         self.Cs = Cs

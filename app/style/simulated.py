@@ -26,7 +26,7 @@ import numpy as np
 
 from app.style.effort import kinematic_descriptors, standardised_log_descriptors
 
-__all__ = ["SimulatedAnnotator", "simulated_effort"]
+__all__ = ["SimulatedAnnotator", "simulated_effort", "label_items"]
 
 EFFORT_LIMIT = 3.0
 
@@ -86,3 +86,14 @@ class SimulatedAnnotator:
         from app.style.effort import motion_descriptors
 
         return self.rate_descriptors(item_id, motion_descriptors(motion))
+
+
+def label_items(annotator: SimulatedAnnotator, motions: dict) -> list:
+    """Simulated labels of motions by id: ``{id: Motion}`` -> list of ``LabelRow``."""
+    from app.style.dataset import LabelRow
+
+    rows = []
+    for item_id, motion in motions.items():
+        f, w, t = annotator.rate_motion(item_id, motion)
+        rows.append(LabelRow(item_id, float(f), float(w), float(t), annotator=annotator.name))
+    return rows

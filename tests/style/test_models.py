@@ -95,31 +95,43 @@ def _folds(n, cv, seed):
     return list(KFold(cv, shuffle=True, random_state=seed).split(np.zeros((n, 1))))
 
 
-def test_krr_closed_form_cv_matches_sklearn_pipeline(blends):
+@pytest.mark.parametrize("endpoints", [False, True])
+def test_krr_closed_form_cv_matches_refitting_sklearn(blends, endpoints):
+    """The held-out identity equals refitting sklearn's KernelRidge without each fold."""
     *_, Z, Y = blends
-    model = TunedKernelRidge(gammas=(0.1, 1.0), alphas=(0.01, 0.3), cv=5, random_state=3)
+    model = TunedKernelRidge(
+        gammas=(0.1, 1.0), alphas=(0.01, 0.3), cv=5, random_state=3, endpoints=endpoints
+    )
     model.fit(Z, Y)
     d = Z.shape[1]
+    Za = np.vstack([Z, endpoint_rows(Z)[0]]) if endpoints else Z
+    sc = StandardScaler().fit(Za)  # fitted once on the rows given to fit (+ endpoint rows)
+    ym = np.vstack([Y, endpoint_rows(Z)[1]]).mean(0) if endpoints else Y.mean(0)
     for g, gamma in enumerate((0.1 / d, 1.0 / d)):
         for a, alpha in enumerate((0.01, 0.3)):
             scores = []
             for tr, va in _folds(len(Z), 5, 3):
-                sc = StandardScaler().fit(Z[tr])
-                ym = Y[tr].mean(0)
+                Xt, Yt = Z[tr], Y[tr]
+                if endpoints:  # only the fold's training rows give endpoint rows
+                    Xe, Ee = endpoint_rows(Z[tr])
+                    Xt, Yt = np.vstack([Xt, Xe]), np.vstack([Yt, Ee])
                 kr = KernelRidge(alpha=alpha, kernel="rbf", gamma=gamma)
-                kr.fit(sc.transform(Z[tr]), Y[tr] - ym)
+                kr.fit(sc.transform(Xt), Yt - ym)
                 scores.append(((kr.predict(sc.transform(Z[va])) + ym - Y[va]) ** 2).mean(0))
             np.testing.assert_allclose(
                 model.cv_results_["mse"][g, a], np.mean(scores, 0), rtol=1e-6
             )
-    # the final model is the sklearn model at the chosen point (per factor)
-    sc = StandardScaler().fit(Z)
+    # the final model is sklearn's at the chosen point (per factor)
+    Xf = np.vstack([Z, endpoint_rows(Z)[0]]) if endpoints else Z
+    Yf = np.vstack([Y, endpoint_rows(Z)[1]]) if endpoints else Y
     for o in range(3):
         kr = KernelRidge(alpha=model.alpha_[o], kernel="rbf", gamma=model.gamma_[o])
-        kr.fit(sc.transform(Z), Y[:, o] - Y[:, o].mean())
+        kr.fit(sc.transform(Xf), Yf[:, o] - ym[o])
         np.testing.assert_allclose(
-            model.predict(Z[:10])[:, o], kr.predict(sc.transform(Z[:10])) + Y[:, o].mean(),
-            rtol=1e-6, atol=1e-8,
+            model.predict(Z[:10])[:, o],
+            kr.predict(sc.transform(Z[:10])) + ym[o],
+            rtol=1e-6,
+            atol=1e-8,
         )
 
 

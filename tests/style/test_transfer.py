@@ -102,11 +102,16 @@ def test_report_covers_the_input_in_order(setup, result):
     d = rep.to_dict()
     json.dumps(d)
     assert set(d["snippets"][0]) >= {
-        "input_start", "input_end", "fragment", "pair", "alpha", "predicted", "target"
+        "input_start",
+        "input_end",
+        "fragment",
+        "pair",
+        "alpha",
+        "predicted",
+        "target",
     }
     assert set(d["snippets"][0]["predicted"]) == {"flow", "weight", "time"}
-    assert set(rep.timings_s) >= {"segmentation", "neighbours", "search", "synthesis",
-                                  "clean_up"}
+    assert set(rep.timings_s) >= {"segmentation", "neighbours", "search", "synthesis", "clean_up"}
     assert isinstance(db, TransferDatabase)
 
 
@@ -145,8 +150,15 @@ def test_joins_are_continuous(setup, result):
     v_out = np.linalg.norm(np.diff(p_out, axis=0), axis=-1).max(axis=1)
     for b in setup["bounds"][1:-1]:
         assert v_in[b - 1] > 3 * v_out.max()
-    raw = transfer_style(setup["Y"], setup["db"], setup["model"], TARGET, join_frames=0,
-                         max_join_frames=0, clean_feet=False)
+    raw = transfer_style(
+        setup["Y"],
+        setup["db"],
+        setup["model"],
+        TARGET,
+        join_frames=0,
+        max_join_frames=0,
+        clean_feet=False,
+    )
     assert raw.report.join_speed_ratio > 2 * rep.join_speed_ratio
 
 
@@ -157,8 +169,9 @@ def test_foot_skating_lower_after_cleanup(result):
 
 
 def test_input_timing_keeps_the_input_frames(setup):
-    res = transfer_style(setup["Y"], setup["db"], setup["model"], TARGET, timing="input",
-                         clean_feet=False)
+    res = transfer_style(
+        setup["Y"], setup["db"], setup["model"], TARGET, timing="input", clean_feet=False
+    )
     assert res.motion.n_frames == setup["Y"].n_frames
     for s in res.report.snippets:
         assert (s.output_start, s.output_end) == (s.input_start, s.input_end)
@@ -169,8 +182,9 @@ def test_keyframe_targets(setup):
     end = Y.duration
     kf = [(0.0, (2.0, -2.0, -2.0)), (end, (-2.0, 2.0, 2.0))]
     calls = []
-    res = transfer_style(Y, setup["db"], setup["model"], keyframes=kf,
-                         progress=lambda f, m: calls.append((f, m)))
+    res = transfer_style(
+        Y, setup["db"], setup["model"], keyframes=kf, progress=lambda f, m: calls.append((f, m))
+    )
     targets = np.array([s.target for s in res.report.snippets])
     assert np.all(np.diff(targets[:, 0]) < 0) and np.all(np.diff(targets[:, 1]) > 0)
     mids = [(s.input_start + s.input_end) / 2 * Y.frame_time for s in res.report.snippets]
@@ -228,8 +242,9 @@ def test_skeleton_and_frame_rate_mismatch(setup):
     with pytest.raises(SkeletonMismatch, match="different skeleton"):
         transfer_style(other, setup["db"], setup["model"], TARGET)
     with pytest.raises(SkeletonMismatch, match="frame time"):
-        transfer_style(dataclasses.replace(Y, frame_time=1 / 60), setup["db"], setup["model"],
-                       TARGET)
+        transfer_style(
+            dataclasses.replace(Y, frame_time=1 / 60), setup["db"], setup["model"], TARGET
+        )
 
 
 @pytest.mark.parametrize(
@@ -256,8 +271,10 @@ def test_build_database_validation(setup):
     with pytest.raises(ShapeError, match="effort"):
         build_database(db.motions[:3], db.effort[:2], db.coefficients[:3])
     renamed = Skeleton(
-        tuple(dataclasses.replace(j, name=f"x{i}") for i, j in enumerate(db.motions[1].skeleton
-                                                                          .joints))
+        tuple(
+            dataclasses.replace(j, name=f"x{i}")
+            for i, j in enumerate(db.motions[1].skeleton.joints)
+        )
     )
     mixed = [db.motions[0], dataclasses.replace(db.motions[1], skeleton=renamed)]
     with pytest.raises(SkeletonMismatch, match="fragment 1"):
@@ -272,8 +289,9 @@ def test_medoid_segmentation(setup):
         sub = db.ssd[np.ix_(members, members)]
         reps.append(members[int(sub.sum(axis=1).argmin())])
     db2 = dataclasses.replace(db, medoids=tuple(reps))
-    res = transfer_style(setup["Y"], db2, setup["model"], TARGET, use_medoids=True,
-                         clean_feet=False)
+    res = transfer_style(
+        setup["Y"], db2, setup["model"], TARGET, use_medoids=True, clean_feet=False
+    )
     assert [s.fragment for s in res.report.snippets] == [db.ids[r] for r in reps]
 
 
@@ -283,8 +301,11 @@ def test_cli_transfer(setup, tmp_path, capsys):
     db = setup["db"]
     root = tmp_path / "DATASET"
     (root / "fragments").mkdir(parents=True)
-    keep = [n for n, i in enumerate(db.ids) if i.split("_", 1)[1] in ("happy", "sad", "proud",
-                                                                        "old", "tired")]
+    keep = [
+        n
+        for n, i in enumerate(db.ids)
+        if i.split("_", 1)[1] in ("happy", "sad", "proud", "old", "tired")
+    ]
     lines = ["item_id,flow,weight,time,annotator"]
     for n in keep:
         (root / "fragments" / f"{db.ids[n]}.bvh").write_text(bvh.dumps(db.motions[n]))
@@ -297,10 +318,26 @@ def test_cli_transfer(setup, tmp_path, capsys):
     inp.write_text(bvh.dumps(setup["Y"]))
     out = tmp_path / "out.bvh"
     rep = tmp_path / "report.json"
-    code = main([
-        "transfer", str(inp), "--dataset", str(root), "--model", str(model_path),
-        "--flow", "2", "--weight", "-1", "--time", "-1.5", "-o", str(out), "--report", str(rep),
-    ])
+    code = main(
+        [
+            "transfer",
+            str(inp),
+            "--dataset",
+            str(root),
+            "--model",
+            str(model_path),
+            "--flow",
+            "2",
+            "--weight",
+            "-1",
+            "--time",
+            "-1.5",
+            "-o",
+            str(out),
+            "--report",
+            str(rep),
+        ]
+    )
     assert code == 0
     captured = capsys.readouterr()
     assert "predicted Effort" in captured.out and "fragment" in captured.out
@@ -315,14 +352,35 @@ def test_cli_transfer(setup, tmp_path, capsys):
         assert s["fragment"] in {db.ids[n] for n in keep}
     kf = tmp_path / "kf.json"
     kf.write_text(json.dumps([[0, [2, -1, -1]], [10, [-2, 1, 1]]]))
-    code = main([
-        "transfer", str(inp), "--dataset", str(root), "--model", str(model_path),
-        "--keyframes", str(kf), "-o", str(out), "--quiet",
-    ])
+    code = main(
+        [
+            "transfer",
+            str(inp),
+            "--dataset",
+            str(root),
+            "--model",
+            str(model_path),
+            "--keyframes",
+            str(kf),
+            "-o",
+            str(out),
+            "--quiet",
+        ]
+    )
     assert code == 0
-    code = main([
-        "transfer", str(inp), "--dataset", str(root), "--model", str(model_path),
-        "--flow", "2", "-o", str(out),
-    ])
+    code = main(
+        [
+            "transfer",
+            str(inp),
+            "--dataset",
+            str(root),
+            "--model",
+            str(model_path),
+            "--flow",
+            "2",
+            "-o",
+            str(out),
+        ]
+    )
     assert code == 2
     assert "--flow, --weight and --time" in capsys.readouterr().err
