@@ -284,6 +284,16 @@ def test_whole_file_errors():
         "HIERARCHY\nROOT a\n{\nOFFSET 0 0 0\n}\nMOTION\nFrames: 1\nFrame Time: 1\n\n"))
 
 
+def test_doctests():
+    import doctest
+
+    from app.motion import errors
+
+    for module in (bvh, errors):
+        result = doctest.testmod(module)
+        assert result.attempted > 0 and result.failed == 0, module.__name__
+
+
 def test_error_pickles_with_line():
     import pickle
 

@@ -84,7 +84,11 @@ def test_degrees_flag(order):
 
 @pytest.mark.parametrize("order", ORDERS)
 def test_euler_expmap_exact_every_order(order):
-    a = np.concatenate([RNG.uniform(-np.pi, np.pi, size=(200, 3)), gimbal_angles(order, 50)])
+    a = np.concatenate([
+        RNG.uniform(-np.pi, np.pi, size=(200, 3)),
+        gimbal_angles(order, 50),
+        rot.matrix_to_euler(near_pi_matrices(50), order),  # rotations of almost 180 degrees
+    ])
     e = rot.euler_to_expmap(a, order)
     np.testing.assert_allclose(rot.expmap_to_matrix(e), rot.euler_to_matrix(a, order),
                                atol=1e-12)
