@@ -1,0 +1,168 @@
+"""Connected-word segmentation benchmark (paper eq. 8-11, `app.motion.segmentation`).
+
+Synthetic, reproducible data at 66 dims (the width of Bandai content features, 22 joints
+x 3): each *content* is a smooth random curve of ~120 frames (100-140); a *style
+variant* of a content adds a constant posture offset, scales the amplitude and adds
+noise. The input (T = 3,600 frames by default) concatenates variants that are not in the
+database (a held-out style), each time-warped by a factor in [0.7, 1.3].
+
+Rows:
+
+- 60 fragments (one variant of each of 60 contents), ΣT_j ≈ 7,200;
+- 600 fragments (10 variants of each of 60 contents), ΣT_j ≈ 72,000;
+- 600 fragments matched against the 60 medoids of their content groups;
+
+each with the time (best of ``--repeats`` after a warm-up), DP cells per second and the
+accuracy: the fraction of input pieces recovered with the right content and both
+boundaries within ±2 frames. Then peak memory (tracemalloc) for growing T and ΣT_j, next
+to what one T x ΣT_j float64 table would need.
+
+Run: ``.venv/bin/python -m bench.bench_segmentation [--frames 3600] [--repeats 3]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+import tracemalloc
+
+import numpy as np
+
+from app.motion.clustering import medoids
+from app.motion.dtw import ssd_matrix
+from app.motion.segmentation import segment
+
+D = 66
+N_CONTENTS = 60
+
+
+def make_contents(rng: np.random.Generator, n: int = N_CONTENTS, dims: int = D) -> list:
+    """Smooth random curves (T_j, dims), T_j in 100..140, a few harmonics per column."""
+    out = []
+    for _ in range(n):
+        T = int(rng.integers(100, 141))
+        t = np.linspace(0.0, 1.0, T)[:, None]
+        X = np.zeros((T, dims))
+        for h in (1, 2, 3):
+            amp = rng.normal(scale=0.6 / h, size=(1, dims))
+            phase = rng.uniform(0, 2 * np.pi, size=(1, dims))
+            X += amp * np.sin(2 * np.pi * h * t + phase)
+        out.append(X + rng.normal(scale=0.3, size=(1, dims)))
+    return out
+
+
+def variant(rng: np.random.Generator, X: np.ndarray) -> np.ndarray:
+    """A style variant: posture offset, amplitude change, per-frame noise."""
+    mean = X.mean(axis=0)
+    scale = rng.uniform(0.8, 1.2)
+    offset = rng.normal(scale=0.08, size=(1, X.shape[1]))
+    return mean + scale * (X - mean) + offset + rng.normal(scale=0.02, size=X.shape)
+
+
+def warp(X: np.ndarray, factor: float) -> np.ndarray:
+    n = max(2, int(round(len(X) * factor)))
+    src = np.linspace(0.0, len(X) - 1.0, n)
+    k = np.minimum(np.floor(src).astype(int), len(X) - 2)
+    f = (src - k)[:, None]
+    return (1 - f) * X[k] + f * X[k + 1]
+
+
+def make_input(rng, contents, T: int):
+    """Held-out variants, warped, concatenated to about T frames; (Y, truth)."""
+    pieces, truth, start = [], [], 0
+    while start < T:
+        c = int(rng.integers(len(contents)))
+        piece = warp(variant(rng, contents[c]), rng.uniform(0.7, 1.3))
+        pieces.append(piece)
+        truth.append((start, start + len(piece), c))
+        start += len(piece)
+    return np.concatenate(pieces), truth
+
+
+def accuracy(seg, truth, content_of) -> float:
+    found = {(s.input_start, s.input_end): content_of[s.fragment] for s in seg.snippets}
+    ok = 0
+    for a, b, c in truth:
+        ok += any(
+            abs(s - a) <= 2 and abs(e - b) <= 2 and cc == c for (s, e), cc in found.items()
+        )
+    return ok / len(truth)
+
+
+def timed(fn, repeats: int) -> tuple[float, object]:
+    fn()  # warm-up (numba cache load, BLAS threads)
+    best, out = np.inf, None
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        out = fn()
+        best = min(best, time.perf_counter() - t0)
+    return best, out
+
+
+def peak_memory(rng, T: int, n_frag: int) -> tuple[int, int, int]:
+    frags = [rng.normal(size=(120, D)) for _ in range(n_frag)]
+    Y = rng.normal(size=(T, D))
+    segment(Y[:300], frags[:2])
+    tracemalloc.start()
+    segment(Y, frags)
+    _, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    return T, 120 * n_frag, peak
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="bench.bench_segmentation",
+                                     description=__doc__.split("\n")[0])
+    parser.add_argument("--frames", type=int, default=3600, help="input frames T")
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args(argv)
+    rng = np.random.default_rng(args.seed)
+    contents = make_contents(rng)
+    Y, truth = make_input(rng, contents, args.frames)
+    T = len(Y)
+
+    db60 = [variant(rng, X) for X in contents]
+    db600 = [variant(rng, X) for X in contents for _ in range(10)]
+    content600 = [c for c in range(N_CONTENTS) for _ in range(10)]
+    # medoid of each content group (SSD within the group only)
+    t0 = time.perf_counter()
+    med = []
+    for c in range(N_CONTENTS):
+        members = [k for k, cc in enumerate(content600) if cc == c]
+        S = ssd_matrix([db600[k] for k in members])
+        med.append(members[int(medoids(S, np.zeros(len(members), dtype=np.int64))[0])])
+    t_med = time.perf_counter() - t0
+
+    rows = []
+    for name, frags, content_of, cand in (
+        ("60 fragments", db60, list(range(N_CONTENTS)), None),
+        ("600 fragments", db600, content600, None),
+        ("600 fragments, 60 medoids", db600, content600, med),
+    ):
+        S = sum(len(f) for f in (frags if cand is None else [frags[k] for k in cand]))
+        t, seg = timed(lambda f=frags, c=cand: segment(Y, f, candidates=c), args.repeats)
+        rows.append((name, T, S, t, T * S / t / 1e6, accuracy(seg, truth, content_of),
+                     len(seg.snippets), len(truth)))
+
+    print(f"segmentation, D = {D}, T = {T} input frames ({len(truth)} pieces), "
+          f"best of {args.repeats} after warm-up")
+    print(f"{'database':<28} {'T':>6} {'ΣT_j':>7} {'time s':>8} {'Mcells/s':>9} "
+          f"{'accuracy':>9} {'snippets':>9}")
+    for name, T_, S, t, rate, acc, n_snip, n_true in rows:
+        print(f"{name:<28} {T_:>6} {S:>7} {t:>8.3f} {rate:>9.0f} {acc:>9.1%} "
+              f"{n_snip:>4}/{n_true:<4}")
+    print(f"(medoids of the 600: within-group SSD matrices in {t_med:.1f} s, not included)")
+
+    print("\npeak traced memory of one segment() call (tracemalloc), fragments of 120 frames")
+    print(f"{'T':>6} {'ΣT_j':>7} {'peak MB':>9} {'bytes/(T+ΣT_j)':>15} {'T x ΣT_j table MB':>18}")
+    for T_, n_frag in ((900, 60), (1800, 60), (3600, 60), (3600, 120), (3600, 240),
+                       (7200, 240)):
+        T_, S, peak = peak_memory(rng, T_, n_frag)
+        print(f"{T_:>6} {S:>7} {peak / 1e6:>9.2f} {peak / (T_ + S):>15.0f} "
+              f"{T_ * S * 8 / 1e6:>18.0f}")
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())

@@ -1,0 +1,139 @@
+"""End-to-end style transfer benchmark (paper sec. 7, `app.style.transfer`).
+
+Database: the 60-fragment Bandai DATASET of ``bench.bench_style`` (walk, run, bow, bye,
+guide x 12 styles, first 120 frames of each ``_001`` take), labelled by the simulated
+annotator, and a kernel ridge model trained on its labelled blends (10-fold tuning).
+Input: 60 s at 30 fps (1,800 frames) of motion the database never saw (the ``_002`` walk
+takes and the bow/bye/guide frames after the first 120 of each ``_001`` take), in many
+styles, concatenated as one pose array and decoded once, so it is one recording.
+Target: Effort (2, -1, -1.5).
+
+Prints the wall time of `transfer_style` (best of ``--repeats`` after a warm-up) with its
+breakdown (segmentation, neighbours, search, synthesis, clean-up), and the transfer's
+quality figures: snippets, join speed ratio, foot skating before/after, predicted Effort,
+and the simulated annotator's rating of the input and of the output.
+
+Run: ``.venv/bin/python -m bench.bench_transfer [--repeats 3] [--seconds 60]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from app.motion import bvh, pose
+from app.style import dataset as dsmod
+from app.style.models import make_model
+from app.style.simulated import SimulatedAnnotator
+from app.style.transfer import build_database, transfer_style
+
+REPO = Path(__file__).resolve().parent.parent
+BANDAI = REPO.parent / "shared" / "data" / "bandai-namco-1" / "data"
+TARGET = (2.0, -1.0, -1.5)
+INPUT_STYLES = (
+    "happy", "sad", "proud", "old", "angry", "childish", "tired", "feminine",
+    "masculinity", "active", "normal", "not-confident", "musical", "giant", "chimpira",
+)  # fmt: skip
+#: frames of each ``_001`` take that are in the database (bench_style's ``max_frames``)
+DB_FRAMES = 120
+
+
+def input_pieces(data_dir: Path):
+    """Motion never seen by the database, in a fixed order: the ``_002`` walk takes and the
+    frames after the first ``DB_FRAMES`` of the bow/bye/guide ``_001`` takes."""
+    for style in INPUT_STYLES:
+        walk = data_dir / f"dataset-1_walk_{style}_002.bvh"
+        if walk.is_file():
+            yield bvh.parse(walk.read_text())
+        for content in ("bow", "bye", "guide"):
+            path = data_dir / f"dataset-1_{content}_{style}_001.bvh"
+            if path.is_file():
+                m = bvh.parse(path.read_text())
+                if m.n_frames >= DB_FRAMES + 60:
+                    yield m.slice(DB_FRAMES)
+
+
+def build_input(data_dir: Path, seconds: float):
+    """A continuous recording of about ``seconds``: unseen pieces concatenated as one pose
+    array and decoded once."""
+    poses, like, n = [], None, 0
+    for m in input_pieces(data_dir):
+        like = like or m
+        poses.append(pose.encode(m))
+        n += m.n_frames
+        if n >= seconds * m.fps:
+            return pose.decode(np.concatenate(poses)[: int(round(seconds * m.fps))], like)
+    raise FileNotFoundError(f"not enough unseen takes in {data_dir} for {seconds} s")
+
+
+def build(data_dir: Path, seed: int):
+    from bench.bench_style import build_bandai_dataset
+
+    with tempfile.TemporaryDirectory() as tmp:
+        ds = build_bandai_dataset(Path(tmp) / "dataset", data_dir, seed=seed)
+        arrays = dsmod.training_arrays(ds, n_components=3)
+    model = make_model("krr", random_state=0, endpoints=True).fit(arrays.Z, arrays.E)
+    ids = arrays.fragment_ids
+    db = build_database([ds.fragments[f] for f in ids], arrays.E_seed, arrays.C, ids=ids)
+    return db, model
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="bench.bench_transfer",
+                                     description=__doc__.split("\n")[0])
+    parser.add_argument("--data", type=Path, default=BANDAI)
+    parser.add_argument("--seconds", type=float, default=60.0)
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.WARNING, format="%(asctime)s %(name)s %(message)s")
+    if not args.data.is_dir():
+        print(f"bench_transfer: corpus not found at {args.data}", file=sys.stderr)
+        return 2
+    t0 = time.perf_counter()
+    db, model = build(args.data, args.seed)
+    t_build = time.perf_counter() - t0
+    Y = build_input(args.data, args.seconds)
+    print(f"database: {db.n_fragments} fragments ({sum(m.n_frames for m in db.motions)} "
+          f"frames), model krr; built and trained in {t_build:.1f} s")
+    print(f"input: {Y.n_frames} frames ({Y.duration:.1f} s at {Y.fps:.0f} fps), target "
+          f"{TARGET}")
+
+    transfer_style(Y, db, model, TARGET)  # warm-up: numba caches, BLAS threads
+    best, result = np.inf, None
+    for _ in range(args.repeats):
+        t1 = time.perf_counter()
+        res = transfer_style(Y, db, model, TARGET)
+        elapsed = time.perf_counter() - t1
+        if elapsed < best:
+            best, result = elapsed, res
+    rep = result.report
+    print(f"\ntransfer_style: best of {args.repeats} after warm-up")
+    print(f"{'stage':<14} {'seconds':>8}")
+    for stage in ("segmentation", "neighbours", "search", "synthesis", "clean_up"):
+        print(f"{stage:<14} {rep.timings_s[stage]:>8.3f}")
+    print(f"{'total':<14} {best:>8.3f}")
+
+    ann = SimulatedAnnotator(seed=args.seed, noise_std=0.0)
+    e_in = ann.rate_motion("input", Y)
+    e_out = ann.rate_motion("output", result.motion)
+    tgt = np.asarray(TARGET)
+    print(f"\nsnippets {len(rep.snippets)}, output {rep.output_frames} frames, "
+          f"far snippets {sum(s.far for s in rep.snippets)}")
+    print(f"join speed ratio {rep.join_speed_ratio:.2f}; foot skating "
+          f"{rep.foot_skating_before:.2f} -> {rep.foot_skating_after:.2f} cm/s")
+    print(f"predicted Effort {np.round(rep.predicted, 2).tolist()}")
+    print(f"simulated rating: input {np.round(e_in, 2).tolist()} (distance to target "
+          f"{np.linalg.norm(e_in - tgt):.2f}), output {np.round(e_out, 2).tolist()} "
+          f"(distance {np.linalg.norm(e_out - tgt):.2f})")
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())
