@@ -17,6 +17,7 @@ COMMAND_MODULES: list[str] = [
     "app.cli.service_cmds",
     "app.cli.worker_cmd",
     "app.cli.transfer_cmd",
+    "app.cli.motion_cmds",
 ]
 
 
