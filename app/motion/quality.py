@@ -59,16 +59,19 @@ SPEED_LIMIT_SCALES_PER_S = 15.0  # joint speeds above this many figure scales/s 
 _FLOOR_PERCENTILE = 5.0
 _FOOT_RE = re.compile(r"(foot|ankle|toe|heel|ball)", re.IGNORECASE)
 
-# metric -> (direction, absolute slack). "higher" metrics are bad when large; the slack
-# (in the metric's unit) keeps seeds with near-zero values from flagging every blend.
+# metric -> (direction, slack). "higher" metrics are bad when large, "lower" ones when
+# small. The slack keeps seeds with near-zero values from flagging every blend; for
+# metrics with a length unit it is in figure scales (so it means the same in cm or m;
+# the values in the comments are for Bandai's scale of about 85 cm), else absolute.
 COMPARED_METRICS: dict[str, tuple[str, float]] = {
-    "foot_skating": ("higher", 2.0),  # units/s
-    "jitter": ("higher", 50.0),  # units/s^2
-    "jerk": ("higher", 2000.0),  # units/s^3
-    "max_joint_speed": ("higher", 50.0),  # units/s
-    "speed_outlier_fraction": ("higher", 0.002),
-    "contact_fraction": ("lower", 0.05),
+    "foot_skating": ("higher", 0.025),  # scales/s (about 2 cm/s)
+    "jitter": ("higher", 0.6),  # scales/s^2 (about 50 cm/s^2)
+    "jerk": ("higher", 25.0),  # scales/s^3 (about 2,100 cm/s^3)
+    "max_joint_speed": ("higher", 0.6),  # scales/s (about 50 cm/s)
+    "speed_outlier_fraction": ("higher", 0.002),  # fraction of samples
+    "contact_fraction": ("lower", 0.05),  # fraction of foot-frames
 }
+_UNITLESS = {"speed_outlier_fraction", "contact_fraction"}
 
 
 def _positions(x) -> np.ndarray:
@@ -308,7 +311,8 @@ def compare_to_seeds(
 
     For each metric of :data:`COMPARED_METRICS`, a "higher is worse" metric is flagged
     when ``blend > factor * max(seeds) + slack``, a "lower is worse" one when
-    ``blend < min(seeds) / factor - slack``; the slack is the metric's absolute tolerance.
+    ``blend < min(seeds) / factor - slack``. Slacks of metrics with a length unit are
+    multiplied by the seeds' mean figure ``scale`` (reports carry it).
 
     Parameters
     ----------
@@ -331,8 +335,13 @@ def compare_to_seeds(
         raise ShapeError("compare_to_seeds needs at least one seed report")
     if not np.isfinite(factor) or factor <= 1.0:
         raise ShapeError(f"factor must be a finite number > 1, got {factor}")
+    try:
+        scale = float(np.mean([float(r["scale"]) for r in seeds]))
+    except KeyError:
+        raise ShapeError("seed report is missing the metric 'scale'") from None
     reasons: list[str] = []
-    for key, (direction, slack) in COMPARED_METRICS.items():
+    for key, (direction, rel_slack) in COMPARED_METRICS.items():
+        slack = rel_slack if key in _UNITLESS else rel_slack * scale
         try:
             value = float(blend_report[key])
             seed_values = [float(s[key]) for s in seeds]
@@ -343,13 +352,13 @@ def compare_to_seeds(
             if value > factor * ref + slack:
                 reasons.append(
                     f"{key} {value:.4g} is more than {factor:g} x the seeds' worst {ref:.4g} "
-                    f"(+ {slack:g} slack)"
+                    f"(+ {slack:.3g} slack)"
                 )
         else:
             ref = min(seed_values)
             if value < ref / factor - slack:
                 reasons.append(
                     f"{key} {value:.4g} is less than the seeds' lowest {ref:.4g} / {factor:g} "
-                    f"(- {slack:g} slack)"
+                    f"(- {slack:.3g} slack)"
                 )
     return bool(reasons), reasons

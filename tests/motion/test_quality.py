@@ -183,7 +183,7 @@ def test_foot_fallback_by_shape_and_contacts_on_a_toy():
 
 def test_compare_to_seeds_rules_and_validation():
     base = {"foot_skating": 3.0, "jitter": 500.0, "jerk": 10000.0, "max_joint_speed": 400.0,
-            "speed_outlier_fraction": 0.0, "contact_fraction": 0.5}
+            "speed_outlier_fraction": 0.0, "contact_fraction": 0.5, "scale": 80.0}
     other = dict(base, foot_skating=5.0, contact_fraction=0.3)
     assert quality.compare_to_seeds(dict(base), [base, other]) == (False, [])
     bad = dict(base, foot_skating=12.5, contact_fraction=0.05)
@@ -196,6 +196,17 @@ def test_compare_to_seeds_rules_and_validation():
         quality.compare_to_seeds(base, [])
     with pytest.raises(MotionError):
         quality.compare_to_seeds(base, [base], factor=0.5)
+    # slacks of length metrics follow the figure scale: the same reports in metres
+    lengths = ("foot_skating", "jitter", "jerk", "max_joint_speed", "scale")
+
+    def metres(r):
+        return {k: v / 100 if k in lengths else v for k, v in r.items()}
+
+    flagged, reasons = quality.compare_to_seeds(metres(bad), [metres(base), metres(other)])
+    assert flagged and reasons[0] == (
+        "foot_skating 0.125 is more than 2 x the seeds' worst 0.05 (+ 0.02 slack)")
+    with pytest.raises(MotionError, match="scale"):
+        quality.compare_to_seeds(base, [{k: v for k, v in base.items() if k != "scale"}])
     with pytest.raises(MotionError, match="jerk"):
         quality.compare_to_seeds({k: v for k, v in base.items() if k != "jerk"}, [base])
     with pytest.raises(MotionError):
