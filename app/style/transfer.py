@@ -94,7 +94,14 @@ class TransferDatabase:
     ids : list
         Fragment identifiers used in reports (default ``0..N-1``).
     ssd : (N, N) float64
-        Normalised SSD matrix between fragments (`app.motion.dtw.ssd_matrix`), eq. 3.
+        Normalised SSD matrix (`app.motion.dtw.ssd_matrix`, eq. 3) between the
+        fragments' ``features``: the scale of the input snippets' content SSDs, used for
+        the matching threshold.
+    neighbour_ssd : (N, N) float64 or None
+        SSD matrix the content-neighbours are chosen by: by default on
+        `app.motion.clustering.matching_features` (each fragment's mean posture removed
+        and its amplitude normalised, so a style's posture offset does not hide the
+        content; about 0.7 content purity on Bandai against 0.5 for raw features).
     poses : list of (F_i, D) pose arrays
         In the database's joint charts (see ``charts``).
     features : list of (F_i, 3J) content features of ``poses``.
@@ -113,6 +120,7 @@ class TransferDatabase:
     poses: list[np.ndarray]
     features: list[np.ndarray]
     charts: np.ndarray | None = None
+    neighbour_ssd: np.ndarray | None = None
     signature: str = ""
     medoids: tuple[int, ...] = field(default=())
     _paths: dict = field(default_factory=dict, repr=False, compare=False)
@@ -122,9 +130,13 @@ class TransferDatabase:
         return len(self.motions)
 
     def neighbours(self, i: int, k: int) -> np.ndarray:
-        """The ``k`` content-neighbours of fragment ``i`` by SSD (eq. 3), ``i`` first."""
+        """The ``k`` content-neighbours of fragment ``i`` by SSD (eq. 3), ``i`` first.
+
+        Uses ``neighbour_ssd`` when set, else ``ssd``.
+        """
         k = max(1, min(int(k), self.n_fragments))
-        d = self.ssd[i].copy()
+        S = self.ssd if self.neighbour_ssd is None else self.neighbour_ssd
+        d = S[i].copy()
         d[i] = -np.inf
         return np.argsort(d, kind="stable")[:k]
 
@@ -152,6 +164,7 @@ def build_database(
     *,
     ids: Sequence | None = None,
     ssd_matrix_: np.ndarray | None = None,
+    neighbour_ssd: np.ndarray | None = None,
     medoids: Sequence[int] | None = None,
 ) -> TransferDatabase:
     """Validate fragments and precompute their pose arrays, features and SSD matrix.
@@ -170,6 +183,8 @@ def build_database(
         Precomputed normalised SSD matrix; computed when omitted from the content
         features in the database's joint charts (the features the input is segmented
         with, so content SSDs of input snippets and the threshold are comparable).
+    neighbour_ssd : (N, N) array_like, optional
+        SSD matrix to choose content-neighbours by (see `TransferDatabase`).
     medoids : sequence of int, optional
         Cluster representatives to segment against (`transfer_style(use_medoids=True)`).
 
@@ -216,10 +231,18 @@ def build_database(
         S = np.asarray(ssd_matrix_, dtype=np.float64)
         if S.shape != (N, N):
             raise ShapeError(f"ssd matrix must have shape ({N}, {N}), got {S.shape}")
+    if neighbour_ssd is None:
+        from app.motion.clustering import matching_features
+
+        NS = np.asarray(ssd_matrix(matching_features(raw)), dtype=np.float64)
+    else:
+        NS = np.asarray(neighbour_ssd, dtype=np.float64)
+        if NS.shape != (N, N):
+            raise ShapeError(f"neighbour_ssd must have shape ({N}, {N}), got {NS.shape}")
     med = tuple(int(i) for i in medoids) if medoids is not None else ()
     if any(not 0 <= i < N for i in med):
         raise ShapeError(f"medoids must index fragments 0..{N - 1}")
-    return TransferDatabase(list(motions), E, C, ids, S, poses, feats, charts, sig, med)
+    return TransferDatabase(list(motions), E, C, ids, S, poses, feats, charts, NS, sig, med)
 
 
 @dataclass(frozen=True)
@@ -303,8 +326,9 @@ def interpolate_keyframes(keyframes, times) -> np.ndarray:
     (n, 3) float64
     """
     try:
-        kf = sorted(((float(t), np.asarray(e, dtype=np.float64)) for t, e in keyframes),
-                    key=lambda x: x[0])
+        kf = sorted(
+            ((float(t), np.asarray(e, dtype=np.float64)) for t, e in keyframes), key=lambda x: x[0]
+        )
     except (TypeError, ValueError) as exc:
         raise ShapeError(
             f"keyframes must be [(time_s, (flow, weight, time)), ...]: {exc}"
@@ -351,8 +375,11 @@ def _join_width(P: np.ndarray, j: int, lo: int, hi: int, cols: np.ndarray) -> in
     jump = np.linalg.norm(P[j, cols] - P[j - 1, cols])
     around = P[max(0, j - 2 * hi) : min(len(P), j + 2 * hi), cols]
     steps = np.linalg.norm(np.diff(around, axis=0), axis=1)
-    steps = np.delete(steps, min(len(steps) - 1, j - max(0, j - 2 * hi) - 1)) if steps.size > 1 \
+    steps = (
+        np.delete(steps, min(len(steps) - 1, j - max(0, j - 2 * hi) - 1))
+        if steps.size > 1
         else steps
+    )
     ref = float(np.percentile(steps, 90)) if steps.size else 0.0
     if ref <= 0:
         return hi
@@ -431,7 +458,9 @@ def detect_contacts(motion: Motion) -> tuple[tuple[int, ...], np.ndarray]:
     feet = quality.foot_joints(motion.skeleton, p)
     scale = quality.figure_scale(motion, p, feet)
     contacts = quality.foot_contacts(
-        p, feet, motion.fps,
+        p,
+        feet,
+        motion.fps,
         height_tolerance=quality.HEIGHT_TOLERANCE_FRACTION * scale,
         speed_limit=quality.SPEED_LIMIT_FRACTION_PER_S * scale,
     )
@@ -612,7 +641,10 @@ def transfer_style(
     )
     try:
         seg = segment(
-            feats_in, database.features, min_ratio=min_ratio, max_ratio=max_ratio,
+            feats_in,
+            database.features,
+            min_ratio=min_ratio,
+            max_ratio=max_ratio,
             **seg_options,
         )
     except MotionError as exc:
@@ -621,8 +653,7 @@ def transfer_style(
         msg = f"{exc}; segmented without length bounds instead"
         warnings.append(msg)
         log.warning(msg)
-        seg = segment(feats_in, database.features, min_ratio=None, max_ratio=None,
-                      **seg_options)
+        seg = segment(feats_in, database.features, min_ratio=None, max_ratio=None, **seg_options)
     timings["segmentation"] = time.perf_counter() - t0
     report_progress(0.2, f"segmented into {len(seg.snippets)} snippets")
 
@@ -632,7 +663,8 @@ def transfer_style(
     else:
         targets = np.tile(tgt, (len(seg.snippets), 1))
     threshold = (
-        database.default_threshold(k_neighbours) if match_threshold is None
+        database.default_threshold(k_neighbours)
+        if match_threshold is None
         else float(match_threshold)
     )
 
@@ -648,15 +680,21 @@ def transfer_style(
         neigh = database.neighbours(i, k_neighbours)
         t1 = time.perf_counter()
         inv = invert_style(
-            model, targets[n], database.coefficients[neigh], database.effort[neigh],
+            model,
+            targets[n],
+            database.coefficients[neigh],
+            database.effort[neigh],
             n_alpha=n_alpha,
         )
         t2 = time.perf_counter()
         a, b = int(neigh[inv.k]), int(neigh[inv.l])
         piece = np.asarray(
             space_time_interpolate(
-                database.poses[a], database.poses[b], inv.alpha,
-                path=database.path(a, b), rate_columns=_rate_columns(J),
+                database.poses[a],
+                database.poses[b],
+                inv.alpha,
+                path=database.path(a, b),
+                rate_columns=_rate_columns(J),
             ),
             dtype=np.float64,
         )
