@@ -23,6 +23,6 @@ procrastinate is well kept and does the PostgreSQL part well (its fetch-job func
 job detection and retry objects are the model for ours), but it is PostgreSQL-only (LISTEN/
 NOTIFY, PL/pgSQL functions) and the embedded default must run on SQLite with the same code.
 It would also keep jobs in its own tables, apart from the ``jobs`` rows the API returns and
-the services enqueue in their own transactions. So the queue is ~600 lines on SQLAlchemy Core
+the services enqueue in their own transactions. So the queue is our own code on SQLAlchemy Core
 over one ``jobs`` table: the same claim, lease, sweep and retry shape, on both databases.
 """

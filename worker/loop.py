@@ -60,6 +60,7 @@ logger = logging.getLogger("worker")
 JOBS = Job.__table__
 HEARTBEATS = WorkerHeartbeat.__table__
 SWEEP_INTERVAL_S = 1.0
+HEARTBEAT_RETENTION = timedelta(days=1)  # rows of workers not seen for this long are removed
 MAX_BACKOFF_S = 300.0
 
 
@@ -420,6 +421,9 @@ class Worker:
         """Register the heartbeat row and start the heartbeat thread."""
         now = utcnow()
         with self.session_factory() as session:
+            session.execute(
+                HEARTBEATS.delete().where(HEARTBEATS.c.last_seen_at < now - HEARTBEAT_RETENTION)
+            )
             session.merge(
                 WorkerHeartbeat(
                     worker_id=self.worker_id,

@@ -82,7 +82,7 @@ logger = logging.getLogger(__name__)
 DEFAULT_MAX_ATTEMPTS = 3
 PROGRESS_MIN_INTERVAL_S = 0.5
 CANCEL_POLL_INTERVAL_S = 0.5
-SIDE_WRITE_BUSY_TIMEOUT_MS = 2000  # SQLite: progress writes give up rather than stall a task
+SIDE_WRITE_BUSY_TIMEOUT_MS = 250  # SQLite: progress writes give up rather than stall a task
 MAX_ERROR_CHARS = 10_000
 MAX_KIND_CHARS = 64
 #: Priorities: a job a user waits for goes before background work.
@@ -485,8 +485,20 @@ class TaskContext:
         ):
             self._lost = True
 
+    def _task_holds_sqlite_write_lock(self) -> bool:
+        """SQLite allows one writer: while the task's own transaction has written, another
+        connection's write could only wait for it, so progress is not written then."""
+        if not self.session.in_transaction():
+            return False
+        conn = self.session.connection()
+        if conn.dialect.name != "sqlite":
+            return False
+        return bool(getattr(conn.connection.dbapi_connection, "in_transaction", False))
+
     def _side_update(self, **values: Any) -> bool:
         """Update this job's row in a separate short transaction, guarded by ownership."""
+        if self._task_holds_sqlite_write_lock():
+            return False
         try:
             with self._factory() as side:
                 conn = side.connection()

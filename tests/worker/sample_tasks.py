@@ -40,6 +40,7 @@ SAMPLE_TASKS = {
     "test.square": "tests.worker.sample_tasks:square",
     "test.sum_squares": "tests.worker.sample_tasks:sum_squares",
     "test.bad_result": "tests.worker.sample_tasks:bad_result",
+    "test.write_then_progress": "tests.worker.sample_tasks:write_then_progress",
 }
 
 
@@ -108,6 +109,14 @@ def sum_squares(ctx: TaskContext, payload: dict) -> dict:
         return WAIT_FOR_CHILDREN
     ys = [r["y"] for r in ctx.children_results()]
     return {"ys": ys, "sum": sum(ys)}
+
+
+def write_then_progress(ctx: TaskContext, payload: dict) -> dict:
+    """Write through the task's session, then report progress several times."""
+    ctx.session.execute(TASK_MARKS.insert().values(key="written", job_id=ctx.job_id))
+    ctx.session.flush()
+    written = [ctx.progress(i / 5, f"step {i}", force=True) for i in range(5)]
+    return {"written": written}
 
 
 def bad_result(ctx: TaskContext, payload: dict) -> object:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import threading
+import time
 from datetime import UTC, timedelta
 
 import pytest
@@ -146,6 +147,21 @@ def test_task_returning_a_non_dict_fails(session_factory, wsettings, registry, e
     job = load_job(job_id)
     assert (job.status, job.error_type) == ("failed", "TypeError")
     assert "returned list, expected a dict" in job.error
+
+
+def test_progress_after_a_task_write_does_not_stall(
+    session_factory, wsettings, registry, enqueue, load_job, marks
+):
+    """On SQLite the task's write lock blocks other writers; progress is skipped, not waited."""
+    job_id = enqueue("test.write_then_progress")
+    t0 = time.perf_counter()
+    drain(session_factory, wsettings, tasks=registry)
+    assert time.perf_counter() - t0 < 4.0
+    job = load_job(job_id)
+    assert job.status == "succeeded" and job.message == "step 4"
+    expected = [False] * 5 if marks.dialect.name == "sqlite" else [True] * 5
+    assert job.result == {"written": expected}
+    assert marks_of(marks) == [("written", job_id)]
 
 
 def test_enqueue_idempotency_key_returns_the_same_job(session_factory, marks):
