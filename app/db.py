@@ -24,6 +24,9 @@ def build_engine(url: str, *, echo: bool = False) -> Engine:
             cur = dbapi_conn.cursor()
             cur.execute("PRAGMA foreign_keys=ON")
             cur.execute("PRAGMA journal_mode=WAL")
+            # in WAL mode NORMAL is crash-safe (no corruption); only the last commits
+            # before a power loss can be lost, and commits stop paying an fsync each
+            cur.execute("PRAGMA synchronous=NORMAL")
             cur.execute("PRAGMA busy_timeout=30000")
             cur.close()
 

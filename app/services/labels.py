@@ -161,9 +161,16 @@ def _spread(user_id: int, key: str) -> int:
     return int.from_bytes(digest, "big")
 
 
-def progress_for(session: Session, user_id: int, items: dict[str, int | None]) -> Progress:
+def progress_for(
+    session: Session,
+    user_id: int,
+    items: dict[str, int | None],
+    own_keys: set[str] | None = None,
+) -> Progress:
     """How many items the expert has labelled, overall and per content cluster."""
-    own = set(_own_labelled_keys(session, user_id)) & set(items)
+    if own_keys is None:
+        own_keys = set(_own_labelled_keys(session, user_id))
+    own = own_keys & set(items)
     per_cluster: dict[int, list[int]] = {}
     for key, cluster in items.items():
         if cluster is None:
@@ -207,17 +214,21 @@ def _choose_fresh(
     held: dict[str, int],
     labels_per_item: int,
 ) -> str | None:
-    best_key, best_rank = None, None
+    best_rank, tied = None, []
     for key in items:
         if key in own:
             continue
         taken = counts.get(key, 0) + held.get(key, 0)
-        needs = taken < labels_per_item
-        # needed items first; among them the most advanced; else the least labelled
-        rank = (0, -taken, _spread(user_id, key)) if needs else (1, taken, _spread(user_id, key))
+        # items still needing experts first, the most advanced of them first; then the
+        # least labelled
+        rank = (0, -taken) if taken < labels_per_item else (1, taken)
         if best_rank is None or rank < best_rank:
-            best_key, best_rank = key, rank
-    return best_key
+            best_rank, tied = rank, [key]
+        elif rank == best_rank:
+            tied.append(key)
+    if not tied:
+        return None
+    return min(tied, key=lambda k: _spread(user_id, k))
 
 
 def get_estimate(session: Session, item_type: str, item_id: int) -> dict[str, float] | None:
@@ -237,12 +248,12 @@ def next_item(session: Session, user: User, *, with_estimate: bool = False) -> N
     """The item the expert should label next (see the module rules); None when done."""
     project = get_project_settings(session)
     items = labelable_items(session)
+    own_list = _own_labelled_keys(session, user.id)
     assignment = _open_assignment(session, user.id)
     if assignment is not None and assignment.item_key not in items:
         assignment.completed_at = utcnow()  # its item was deleted or flagged
         assignment = None
     if assignment is None:
-        own_list = _own_labelled_keys(session, user.id)
         key = _choose_repeat(
             user.id, own_list, _own_repeated_keys(session, user.id), items, project.repeat_share
         )
@@ -264,7 +275,8 @@ def next_item(session: Session, user: User, *, with_estimate: bool = False) -> N
             annotator_id=user.id, is_repeat=is_repeat, **_item_columns(kind, number)
         )
         session.add(assignment)
-    session.commit()
+    if session.new or session.dirty:
+        session.commit()
     kind, number = parse_item_key(assignment.item_key)
     estimate = None
     if with_estimate and project.show_estimates:
@@ -274,7 +286,7 @@ def next_item(session: Session, user: User, *, with_estimate: bool = False) -> N
         item_id=number,
         motion_url=motion_url(kind, number),
         estimate=estimate,
-        progress=progress_for(session, user.id, items),
+        progress=progress_for(session, user.id, items, set(own_list)),
     )
 
 

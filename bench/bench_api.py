@@ -1,0 +1,251 @@
+"""Labelling API benchmark: next-item and label-submission latency and throughput.
+
+Run ``.venv/bin/python bench/bench_api.py`` (``--help`` for options). For each database
+(SQLite in a temporary directory; PostgreSQL in a uniquely named temporary database on the
+server of ``--admin-url``, dropped at the end) the script migrates an empty database, adds
+one admin, ``max(--clients)`` experts and ``--items`` fragments, starts ``uvicorn`` on
+127.0.0.1 on a free port (one process, no in-process worker, no demo), and then, for each
+client count, runs that many threads (one expert each, keep-alive HTTP) for ``--seconds``:
+each iteration is ``GET /api/v1/labels/next`` followed by ``POST /api/v1/labels`` for that
+item (a revision of a random item once the expert's queue is empty). It reports
+p50/p95/p99 latency per endpoint, requests per second and errors, and writes JSON to
+``bench/out/bench_api.json``.
+
+The clients run on the same machine as the server, so on a small or busy machine the
+figures include client overhead and contention; report them as measured.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import random
+import socket
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+REPO_ROOT = Path(__file__).resolve().parent.parent
+if str(REPO_ROOT) not in sys.path:  # run as a script from anywhere
+    sys.path.insert(0, str(REPO_ROOT))
+
+DEFAULT_ADMIN_URL = "postgresql+psycopg://postgres@127.0.0.1:5432/test"
+OUT_DIR = REPO_ROOT / "bench" / "out"
+TARGET_P95_MS = 25.0
+TARGET_CLIENTS = 10
+
+
+def _free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return int(s.getsockname()[1])
+
+
+def _seed(url: str, n_experts: int, n_items: int) -> list[str]:
+    """Migrate, add users and fragments; return the experts' tokens."""
+    from app.db import build_engine, build_session_factory
+    from app.migrate import migrate
+    from app.models import Fragment
+    from app.services.takes import create_take
+    from app.services.users import create_user
+    from tests.factories import tiny_bvh
+
+    migrate(url)
+    engine = build_engine(url)
+    try:
+        with build_session_factory(engine)() as session:
+            create_user(session, "bench-admin", "admin")
+            tokens = [
+                create_user(session, f"bench-expert{i}", "expert")[1] for i in range(n_experts)
+            ]
+            take = create_take(session, tiny_bvh(120).encode(), name="bench")
+            rng = random.Random(0)
+            for i in range(n_items):
+                start = rng.randrange(0, 100)
+                session.add(
+                    Fragment(take_id=take.id, start=start, end=start + 20, action=f"a{i % 5}",
+                             cluster=i % 5)
+                )
+            session.commit()
+    finally:
+        engine.dispose()
+    return tokens
+
+
+def _start_server(url: str, port: int, var_dir: Path) -> subprocess.Popen:
+    env = {
+        **os.environ,
+        "MOTIONSTYLE_DATABASE_URL": url,
+        "MOTIONSTYLE_IN_PROCESS_WORKER": "false",
+        "MOTIONSTYLE_SEED_DEMO": "false",
+        "MOTIONSTYLE_VAR_DIR": str(var_dir),
+        "MOTIONSTYLE_ENVIRONMENT": "test",
+    }
+    cmd = [
+        sys.executable, "-m", "uvicorn", "app.main:create_app", "--factory",
+        "--host", "127.0.0.1", "--port", str(port), "--log-level", "warning", "--no-access-log",
+    ]
+    proc = subprocess.Popen(cmd, cwd=REPO_ROOT, env=env)
+    import httpx
+
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline:
+        if proc.poll() is not None:
+            raise RuntimeError(f"the server exited with {proc.returncode}")
+        try:
+            if httpx.get(f"http://127.0.0.1:{port}/readyz", timeout=1).status_code == 200:
+                return proc
+        except httpx.HTTPError:
+            pass
+        time.sleep(0.2)
+    proc.terminate()
+    raise RuntimeError("the server did not become ready within 60 s")
+
+
+def _client_loop(base: str, token: str, stop_at: float, out: dict[str, list], errors: list,
+                 seed: int) -> None:
+    import httpx
+
+    rng = random.Random(seed)
+    headers = {"Authorization": f"Bearer {token}"}
+    labelled: list[int] = []
+    next_ms, post_ms = [], []
+    with httpx.Client(base_url=base, headers=headers, timeout=30) as http:
+        while time.monotonic() < stop_at:
+            t0 = time.perf_counter()
+            r = http.get("/api/v1/labels/next")
+            next_ms.append((time.perf_counter() - t0) * 1000)
+            if r.status_code == 200:
+                item_id = r.json()["item"]["item_id"]
+            elif r.status_code == 204 and labelled:
+                item_id = rng.choice(labelled)
+            else:
+                errors.append(f"next {r.status_code}")
+                continue
+            body = {"item_type": "fragment", "item_id": item_id,
+                    "flow": rng.uniform(-3, 3), "weight": rng.uniform(-3, 3),
+                    "time": rng.uniform(-3, 3), "time_spent_s": 1.0}
+            t0 = time.perf_counter()
+            r = http.post("/api/v1/labels", json=body)
+            post_ms.append((time.perf_counter() - t0) * 1000)
+            if r.status_code not in (200, 201):
+                errors.append(f"post {r.status_code}")
+            else:
+                labelled.append(item_id)
+    out["next"].extend(next_ms)
+    out["post"].extend(post_ms)
+
+
+def _percentiles(ms: list[float]) -> dict[str, float]:
+    if not ms:
+        return {"n": 0}
+    a = np.asarray(ms)
+    return {"n": int(a.size), "p50": float(np.percentile(a, 50)),
+            "p95": float(np.percentile(a, 95)), "p99": float(np.percentile(a, 99))}
+
+
+def _run_level(base: str, tokens: list[str], clients: int, seconds: float) -> dict[str, Any]:
+    out: dict[str, list] = {"next": [], "post": []}
+    errors: list[str] = []
+    stop_at = time.monotonic() + seconds
+    threads = [
+        threading.Thread(target=_client_loop, args=(base, tokens[i], stop_at, out, errors, i))
+        for i in range(clients)
+    ]
+    started = time.perf_counter()
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(timeout=seconds + 120)
+    wall = time.perf_counter() - started
+    n_requests = len(out["next"]) + len(out["post"])
+    return {
+        "clients": clients,
+        "seconds": wall,
+        "requests_per_s": n_requests / wall,
+        "labels_per_s": len(out["post"]) / wall,
+        "errors": len(errors),
+        "error_kinds": sorted(set(errors))[:5],
+        "next": _percentiles(out["next"]),
+        "post": _percentiles(out["post"]),
+    }
+
+
+def _bench_backend(name: str, url: str, args, var_dir: Path) -> list[dict[str, Any]]:
+    tokens = _seed(url, max(args.clients), args.items)
+    port = _free_port()
+    proc = _start_server(url, port, var_dir)
+    results = []
+    try:
+        base = f"http://127.0.0.1:{port}"
+        _run_level(base, tokens[:1], 1, min(1.0, args.seconds))  # warm-up
+        for clients in args.clients:
+            res = {"database": name, **_run_level(base, tokens, clients, args.seconds)}
+            results.append(res)
+            print(_format_row(res), flush=True)
+    finally:
+        proc.terminate()
+        try:
+            proc.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+    return results
+
+
+def _format_row(r: dict[str, Any]) -> str:
+    def f(p: dict) -> str:
+        return f"{p.get('p50', 0):6.1f} {p.get('p95', 0):6.1f} {p.get('p99', 0):6.1f}"
+
+    return (f"{r['database']:<10} {r['clients']:>3}  next {f(r['next'])}  post {f(r['post'])}"
+            f"  {r['requests_per_s']:7.1f} req/s  {r['labels_per_s']:6.1f} labels/s"
+            f"  errors {r['errors']}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--clients", type=int, nargs="+", default=[1, 10, 50])
+    parser.add_argument("--seconds", type=float, default=5.0, help="per client count")
+    parser.add_argument("--items", type=int, default=500, help="fragments to label")
+    parser.add_argument("--databases", nargs="+", default=["sqlite", "postgres"],
+                        choices=["sqlite", "postgres"])
+    parser.add_argument("--admin-url", default=DEFAULT_ADMIN_URL,
+                        help="PostgreSQL server on which a temporary database is created")
+    args = parser.parse_args(argv)
+    print("database   clients  next p50/p95/p99 ms    post p50/p95/p99 ms", flush=True)
+    results: list[dict[str, Any]] = []
+    with tempfile.TemporaryDirectory(prefix="ms-bench-") as tmp:
+        tmp_path = Path(tmp)
+        if "sqlite" in args.databases:
+            url = f"sqlite:///{tmp_path / 'bench.db'}"
+            results += _bench_backend("sqlite", url, args, tmp_path)
+        if "postgres" in args.databases:
+            from tests.dbfixtures import create_postgres_database, drop_postgres_database
+
+            url = create_postgres_database(args.admin_url)
+            try:
+                results += _bench_backend("postgres", url, args, tmp_path)
+            finally:
+                drop_postgres_database(args.admin_url, url)
+    OUT_DIR.mkdir(parents=True, exist_ok=True)
+    (OUT_DIR / "bench_api.json").write_text(json.dumps(results, indent=2))
+    ok = True
+    for r in results:
+        if r["errors"]:
+            ok = False
+        if r["clients"] == TARGET_CLIENTS:
+            worst = max(r["next"].get("p95", 0), r["post"].get("p95", 0))
+            verdict = "meets" if worst < TARGET_P95_MS else "misses"
+            print(f"{r['database']}: p95 at {TARGET_CLIENTS} clients {worst:.1f} ms "
+                  f"{verdict} the {TARGET_P95_MS:g} ms target")
+    return 0 if ok else 1
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())
