@@ -173,3 +173,21 @@ def test_remove_foot_skating_array_contacts_and_no_contacts(walk):
     bad_leg = LegChain("L", 0, 5, 9)
     with pytest.raises(SkeletonMismatch, match="parent chain"):
         remove_foot_skating(walk, np.zeros((walk.n_frames, 1), bool), legs=[bad_leg])
+
+
+@pytest.mark.realdata
+def test_close_contact_phases_do_not_pop(walk):
+    """Two phases a few frames apart pin different spots; the switch is blended."""
+    motion, _ = sliding_walk(walk)
+    legs = find_leg_chains(motion.skeleton)
+    contacts = np.zeros((motion.n_frames, len(legs)), bool)
+    contacts[10:40, 0] = True
+    contacts[43:80, 0] = True
+    fixed = remove_foot_skating(motion, contacts, blend_frames=4)
+    ankle = legs[0].ankle
+    step0 = np.linalg.norm(np.diff(forward_kinematics(motion)[:, ankle], axis=0), axis=1)
+    step1 = np.linalg.norm(np.diff(forward_kinematics(fixed)[:, ankle], axis=0), axis=1)
+    p = forward_kinematics(motion)[:, ankle]
+    jump = np.linalg.norm(p[10:40].mean(0) - p[43:80].mean(0))
+    assert step1[36:48].max() < 0.3 * jump  # an abrupt switch moves about jump / 2 at once
+    assert step1[12:38].max() < 0.2 * step0[12:38].max() + 1e-6
