@@ -10,7 +10,8 @@ Effort labels (fragments without a label are left out); the model file is a jobl
 bundle ``{"model": estimator, "basis": ContentBasis dict, ...}`` or a bare fitted
 estimator (the content basis is then refitted on the dataset's fragments, as training
 does). ``--keyframes`` takes a JSON list ``[[time_s, [flow, weight, time]], ...]`` or
-``[{"time": s, "flow": f, "weight": w, "time_effort": t}, ...]`` instead of one target.
+``[{"time_s": s, "flow": f, "weight": w, "time": t}, ...]`` (the API's keyframe objects),
+optionally wrapped as ``{"keyframes": [...]}``, instead of one target.
 """
 
 from __future__ import annotations
@@ -67,9 +68,9 @@ def parse_keyframes(text: str) -> list[tuple[float, tuple[float, float, float]]]
     for n, item in enumerate(data):
         try:
             if isinstance(item, dict):
-                t = float(item["time"] if "time_s" not in item else item["time_s"])
-                effort = item.get("effort") or [
-                    item["flow"], item["weight"], item.get("time_effort", item.get("t"))
+                t = item["time_s"]
+                effort = item["effort"] if "effort" in item else [
+                    item["flow"], item["weight"], item["time"]
                 ]
             else:
                 t, effort = item

@@ -384,3 +384,19 @@ def test_cli_transfer(setup, tmp_path, capsys):
     )
     assert code == 2
     assert "--flow, --weight and --time" in capsys.readouterr().err
+
+
+def test_parse_keyframes():
+    from app.cli.transfer_cmd import parse_keyframes
+
+    assert parse_keyframes("[[0, [1, 2, 3]], [2.5, [0, 0, 0]]]") == [
+        (0.0, (1.0, 2.0, 3.0)), (2.5, (0.0, 0.0, 0.0))
+    ]
+    text = json.dumps({"keyframes": [{"time_s": 1, "flow": 1, "weight": -1, "time": 0.5}]})
+    assert parse_keyframes(text) == [(1.0, (1.0, -1.0, 0.5))]
+    with pytest.raises(ValueError, match=r"keyframes\[0\]"):
+        parse_keyframes('[{"time_s": 1, "flow": 1}]')
+    with pytest.raises(ValueError, match="3 Effort"):
+        parse_keyframes("[[0, [1, 2]]]")
+    with pytest.raises(ValueError, match="not JSON"):
+        parse_keyframes("[")
