@@ -18,6 +18,7 @@ COMMAND_MODULES: list[str] = [
     "app.cli.worker_cmd",
     "app.cli.transfer_cmd",
     "app.cli.motion_cmds",
+    "app.cli.style_cmds",
 ]
 
 

@@ -413,12 +413,17 @@ def training_arrays(
     return TrainingArrays(Z, E, [b.blend_id for b in rows], ids, C, E_seed, pairs, alpha, basis)
 
 
-def content_clusters(seqs: Sequence[np.ndarray], n_clusters: int | None = None) -> np.ndarray:
-    """Content cluster of each fragment by the SSD criterion (sec. 4), (N,) int."""
-    from app.motion.clustering import cluster_by_ssd
+def content_clusters(motions: Sequence, n_clusters: int | None = None) -> np.ndarray:
+    """Content cluster of each motion by the SSD criterion (sec. 4), (N,) int.
+
+    Uses :func:`app.motion.clustering.matching_features` (shared joint charts, each
+    fragment standardised) and :func:`app.motion.clustering.cluster_by_ssd`.
+    """
+    from app.motion import pose
+    from app.motion.clustering import cluster_by_ssd, matching_features
     from app.motion.dtw import ssd_matrix
 
-    D = ssd_matrix(seqs)
+    D = ssd_matrix(matching_features([pose.encode(m) for m in motions]))
     return np.asarray(cluster_by_ssd(D, n_clusters=n_clusters), dtype=np.int64)
 
 
@@ -432,6 +437,8 @@ def generate_blends(
     clusters=None,
     n_clusters: int | None = None,
     prefix: str = "blend",
+    min_frames: int = 8,
+    max_attempts: int = 20,
 ) -> list[BlendRow]:
     """Draw random content-matched pairs and write their space-time blends.
 
@@ -439,6 +446,10 @@ def generate_blends(
     (``clusters``, else SSD clustering of the fragments), alpha uniformly in
     [alpha_min, alpha_max]. Each blend is written to ``blends/<id>.bvh`` and its row
     appended to blends.csv; ids continue after existing ``<prefix>NNNN`` rows.
+
+    Extrapolating two fragments of very different lengths can give a blend of only a few
+    frames (``T_alpha = (1 - alpha) T_i + alpha T_j``); a draw shorter than ``min_frames``
+    is discarded and redrawn (at most ``max_attempts`` times per blend).
 
     Raises
     ------
@@ -457,7 +468,7 @@ def generate_blends(
         raise DatasetError(f"alpha range must be increasing, got [{alpha_min}, {alpha_max}]")
     ids = ds.fragment_ids
     if clusters is None:
-        clusters = content_clusters(content_sequences([ds.fragments[f] for f in ids]), n_clusters)
+        clusters = content_clusters([ds.fragments[f] for f in ids], n_clusters)
     clusters = np.asarray(clusters)
     if clusters.shape != (len(ids),):
         raise DatasetError(f"need one cluster per fragment ({len(ids)}), got {clusters.shape}")
@@ -474,17 +485,26 @@ def generate_blends(
     (ds.root / "blends").mkdir(parents=True, exist_ok=True)
     rows = []
     for n in range(count):
-        i, j = candidates[rng.integers(len(candidates))]
-        alpha = float(rng.uniform(alpha_min, alpha_max))
         bid = f"{prefix}{start + n:04d}"
         while bid in existing:
             start += 1
             bid = f"{prefix}{start + n:04d}"
-        fi, fj = ids[i], ids[j]
-        try:
-            motion = blend_motions(ds.fragments[fi], ds.fragments[fj], alpha)
-        except SkeletonMismatch as exc:
-            raise SkeletonMismatch(f"fragments {fi!r} and {fj!r}: {exc}") from None
+        for _attempt in range(max_attempts):
+            i, j = candidates[rng.integers(len(candidates))]
+            alpha = float(rng.uniform(alpha_min, alpha_max))
+            fi, fj = ids[i], ids[j]
+            try:
+                motion = blend_motions(ds.fragments[fi], ds.fragments[fj], alpha)
+            except SkeletonMismatch as exc:
+                raise SkeletonMismatch(f"fragments {fi!r} and {fj!r}: {exc}") from None
+            if motion.n_frames >= min_frames:
+                break
+            log.info("discarding %s/%s at alpha %.3f: %d frames", fi, fj, alpha, motion.n_frames)
+        else:
+            raise DatasetError(
+                f"could not draw a blend of at least {min_frames} frames in {max_attempts} "
+                "attempts; fragments are too short or too different in length"
+            )
         ds.blend_path(bid).write_text(bvh.dumps(motion))
         rows.append(BlendRow(bid, fi, fj, alpha))
         existing.add(bid)
