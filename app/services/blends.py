@@ -289,8 +289,8 @@ def generate_blends(ctx: TaskContext, payload: dict) -> dict:
             dict(payload, items=[k, min(k + CHUNK_ITEMS, count)])
             for k in range(0, count, CHUNK_ITEMS)
         ]
+        ctx.progress(0.01, f"queueing {len(chunks)} chunks")
         ctx.spawn_children(CHUNK_TASK, chunks)
-        ctx.progress(0.01, f"{len(chunks)} chunks queued")
         return WAIT_FOR_CHILDREN
     out = generate_blend_items(ctx, payload, 0, count)
     return {

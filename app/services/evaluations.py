@@ -14,7 +14,9 @@ assembles the report in the layout of :func:`app.style.evaluation.evaluate_proto
 from __future__ import annotations
 
 import logging
+import tempfile
 import time
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -28,6 +30,7 @@ from app.services.matching import scoped_key
 from app.services.training import CV_FOLDS, training_set
 from app.style import evaluation as protocol
 from app.style.models import MODEL_KINDS, MODEL_LABELS
+from app.style.plots import plot_table1
 
 __all__ = [
     "CHUNK_SPLITS",
@@ -169,16 +172,22 @@ def _assemble(st: dict, n: int, n_features: int, per_split: list[dict], elapsed:
     return report
 
 
-def _store(ctx: TaskContext, row: Evaluation, report: dict) -> dict:
-    from app.style.plots import table1_chart_png
+def _chart_png(report: dict, evaluation_id: int) -> bytes:
+    with tempfile.TemporaryDirectory(prefix="motionstyle-chart-") as tmp:
+        path = plot_table1(
+            report, Path(tmp) / "table1.png", title=f"Evaluation {evaluation_id}: test MSE"
+        )
+        return path.read_bytes()
 
+
+def _store(ctx: TaskContext, row: Evaluation, report: dict) -> dict:
     report.pop("per_split", None)
+    chart = _chart_png(report, row.id)  # before the first write
     row.report = _finite(report)
     row.markdown = protocol.report_to_markdown(report)
-    row.chart_png = table1_chart_png(report)
+    row.chart_png = chart
     row.status = "succeeded"
     ctx.session.flush()
-    ctx.progress(1.0, "report stored")
     return {
         "evaluation_id": row.id,
         "mean_mse": {k: v["mean"]["mse_mean"] for k, v in report["methods"].items()},

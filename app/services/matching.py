@@ -226,8 +226,9 @@ def run_matching(ctx: TaskContext, payload: dict) -> dict:
                 for sid, ids in groups.items()
                 for r in range(0, len(ids), CHUNK_ROWS)
             ]
+            # progress before the first write: on SQLite a later side write would wait
+            ctx.progress(0.05, f"queueing {len(chunks)} SSD blocks")
             ctx.spawn_children(ROWS_TASK, chunks)
-            ctx.progress(0.05, f"{len(chunks)} SSD blocks queued")
             return WAIT_FOR_CHILDREN
         # compute every matrix before the first write (SQLite: short write lock)
         matrices = {}
@@ -257,7 +258,6 @@ def run_matching(ctx: TaskContext, payload: dict) -> dict:
         select(Fragment.cluster, func.count()).group_by(Fragment.cluster)
     ):
         sizes[str(cluster)] = int(count)
-    ctx.progress(1.0, f"{offset} clusters")
     return {
         "n_fragments": sum(len(v) for v in groups.values()),
         "n_clusters": offset,

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 from sqlalchemy import func, select, update
 from sqlalchemy.orm import Session
@@ -14,8 +12,9 @@ from app.models.blends import ALPHA_MAX, ALPHA_MIN
 from app.services.blends import check_blendable
 from app.services.estimates import estimate_items
 from app.services.matching import fragment_content
-from app.services.training import item_efforts, load_artifact
-from app.style.features import ContentBasis, build_z
+from app.services.training import item_efforts
+from app.style.artifacts import StyleModelArtifact, load_artifact
+from app.style.features import build_z
 
 __all__ = [
     "MAX_CURVE_POINTS",
@@ -23,7 +22,8 @@ __all__ = [
     "active_model",
     "get_model",
     "list_models",
-    "load_model_bundle",
+    "load_model_artifact",
+    "model_skeleton_id",
     "model_curve",
 ]
 
@@ -89,11 +89,14 @@ def activate_model(session: Session, model_id: int) -> TrainedModel:
     return row
 
 
-def load_model_bundle(row: TrainedModel) -> dict[str, Any]:
-    """The stored model, content basis and skeleton of a model row."""
-    bundle = load_artifact(row.artifact)
-    bundle["basis"] = ContentBasis.from_dict(bundle["basis"])
-    return bundle
+def load_model_artifact(row: TrainedModel) -> StyleModelArtifact:
+    """The stored artefact of a model row (fitted model, content basis, seed fragments)."""
+    return load_artifact(row.artifact)
+
+
+def model_skeleton_id(artifact: StyleModelArtifact) -> int:
+    """The skeleton the model's seed fragments (and so its inputs) are on."""
+    return int(artifact.settings["skeleton_id"])
 
 
 def fragment_effort(session: Session, fragment_ids: list[int]) -> np.ndarray:
@@ -125,23 +128,27 @@ def model_curve(
         raise InvalidInput(f"points must be in 2..{MAX_CURVE_POINTS}, got {points}")
     row = get_model(session, model_id)
     check_blendable(session, fragment_i, fragment_j)
-    bundle = load_model_bundle(row)
+    artifact = load_model_artifact(row)
     sid = session.scalar(
         select(Take.skeleton_id).join(Fragment, Fragment.take_id == Take.id).where(
             Fragment.id == fragment_i
         )
     )
-    if int(sid) != int(bundle["skeleton_id"]):
+    if int(sid) != model_skeleton_id(artifact):
         raise Conflict(
-            f"model {model_id} was trained on skeleton {bundle['skeleton_id']}, "
+            f"model {model_id} was trained on skeleton {model_skeleton_id(artifact)}, "
             f"fragments {fragment_i} and {fragment_j} are on skeleton {sid}"
         )
-    frags = [session.get(Fragment, fragment_i), session.get(Fragment, fragment_j)]
-    C = bundle["basis"].transform(fragment_content(session, frags))
-    E = fragment_effort(session, [fragment_i, fragment_j])
     alpha = np.linspace(ALPHA_MIN, ALPHA_MAX, points)
-    Z = build_z(C, E, np.zeros((points, 2), dtype=np.int64) + [0, 1], alpha)
-    pred = np.asarray(bundle["model"].predict(Z))
+    known = set(artifact.fragment_ids)
+    if str(fragment_i) in known and str(fragment_j) in known:
+        pred = artifact.predict_pair(str(fragment_i), str(fragment_j), alpha)
+    else:  # fragments the model was not trained with: coefficients and Effort from the DB
+        frags = [session.get(Fragment, fragment_i), session.get(Fragment, fragment_j)]
+        C = artifact.basis.transform(fragment_content(session, frags))
+        E = fragment_effort(session, [fragment_i, fragment_j])
+        Z = build_z(C, E, np.tile(np.array([[0, 1]], dtype=np.int64), (points, 1)), alpha)
+        pred = artifact.predict_z(Z)
     out: dict[str, list[float]] = {"alpha": [round(float(a), 6) for a in alpha]}
     for k, f in enumerate(FACTORS):
         out[f] = [float(v) for v in pred[:, k]]

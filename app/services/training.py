@@ -23,15 +23,12 @@ becomes active. The decision and its reason are stored with the model.
 
 from __future__ import annotations
 
-import io
 import logging
 from collections import Counter
 from dataclasses import dataclass, field
 from typing import Any
 
-import joblib
 import numpy as np
-import sklearn
 from sqlalchemy import func, select, update
 from sqlalchemy.orm import Session
 
@@ -41,17 +38,15 @@ from app.models.trained_models import MODEL_KINDS
 from app.services.jobs import TaskContext, enqueue_job
 from app.services.labels import training_labels
 from app.services.matching import fragment_content, scoped_key
+from app.style.artifacts import save_artifact, train_artifact
 from app.style.features import build_z, fit_content_basis
-from app.style.models import hyperparameters, make_model
 
 __all__ = [
     "MIN_TRAINING_ROWS",
     "TRAIN_TASK",
     "TrainingSet",
-    "dump_artifact",
     "enqueue_training",
     "item_efforts",
-    "load_artifact",
     "train_model",
     "training_set",
 ]
@@ -169,29 +164,6 @@ def training_set(session: Session) -> TrainingSet:
     )
 
 
-def dump_artifact(obj: dict[str, Any]) -> bytes:
-    """Serialise a model bundle (joblib, compressed)."""
-    buf = io.BytesIO()
-    joblib.dump(obj, buf, compress=3)
-    return buf.getvalue()
-
-
-def load_artifact(data: bytes) -> dict[str, Any]:
-    """Inverse of :func:`dump_artifact` (artefacts are written by this service only)."""
-    return joblib.load(io.BytesIO(data))
-
-
-def _cv_scores(model: Any, kind: str, Z: np.ndarray, E: np.ndarray) -> dict[str, float]:
-    """Per-factor 10-fold CV MSE at the chosen hyperparameters (the baseline has none)."""
-    if kind == "linear":
-        mse = ((model.predict(Z) - E) ** 2).mean(0)
-    else:
-        mse = np.asarray(model.cv_mse_, dtype=np.float64)
-    scores = {f: float(v) for f, v in zip(FACTORS, mse, strict=True)}
-    scores["mean"] = float(np.mean(mse))
-    return scores
-
-
 def enqueue_training(
     session: Session,
     *,
@@ -277,20 +249,22 @@ def train_model(ctx: TaskContext, payload: dict) -> dict:
     Z, E = data.Z, data.E
     ctx.check_cancelled()
     ctx.progress(0.2, f"fitting {kind} on {len(Z)} blends")
-    params = {} if kind == "linear" else {
-        "cv": min(CV_FOLDS, len(Z)), "random_state": 0, "endpoints": True
-    }
-    model = make_model(kind, **params).fit(Z, E)
+    artifact = train_artifact(
+        Z,
+        E,
+        data.blend_ids,
+        kind=kind,
+        basis=data.basis,
+        fragment_ids=data.fragment_ids,
+        C=data.C,
+        E_seed=data.E_seed,
+        cv=min(CV_FOLDS, len(Z)),
+        seed=0,
+        settings={"skeleton_id": data.skeleton_id, "label_sources": data.sources},
+        **({} if kind == "linear" else {"endpoints": True}),
+    )
     ctx.check_cancelled()
-    scores = _cv_scores(model, kind, Z, E)
-    bundle = {
-        "format": 1,
-        "kind": kind,
-        "model": model,
-        "basis": data.basis.to_dict(),
-        "skeleton_id": data.skeleton_id,
-        "fragment_ids": data.fragment_ids,
-    }
+    scores = artifact.cv_scores
     row = session.scalar(select(TrainedModel).where(TrainedModel.job_id == ctx.job_id))
     if row is None:
         version = (
@@ -301,19 +275,19 @@ def train_model(ctx: TaskContext, payload: dict) -> dict:
         ) + 1
         row = TrainedModel(kind=kind, version=version, job_id=ctx.job_id, active=False)
         session.add(row)
-    row.hyperparameters = dict(hyperparameters(model), n_components=data.C.shape[1],
-                               skeleton_id=data.skeleton_id)
+    row.hyperparameters = dict(
+        artifact.hyperparameters, n_components=data.C.shape[1], skeleton_id=data.skeleton_id
+    )
     row.training_label_ids = data.label_ids
     row.n_labels = len(data.label_ids)
     row.cv_scores = scores
-    row.artifact = dump_artifact(bundle)
-    row.library_versions = {"numpy": np.__version__, "scikit-learn": sklearn.__version__}
+    row.artifact = save_artifact(artifact)
+    row.library_versions = artifact.versions
     session.flush()
     decision = _decide(session, row, bool(ctx.settings.activate_only_if_not_worse))
     decision["label_sources"] = data.sources
     decision["n_rows"] = int(len(Z))
     row.decision = decision
     session.flush()
-    ctx.progress(1.0, decision["reason"])
     logger.info("model %s (%s v%s): %s", row.id, kind, row.version, decision["reason"])
     return {"model_id": row.id, "activated": decision["activated"], "cv_scores": scores}

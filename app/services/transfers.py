@@ -21,8 +21,13 @@ from sqlalchemy.orm import Session
 from app.errors import Conflict, NotFound
 from app.models import ContentMatch, Fragment, Job, Take, Transfer
 from app.services.jobs import TaskContext, enqueue_job
-from app.services.matching import fragment_content, scoped_key
-from app.services.models import active_model, fragment_effort, get_model, load_model_bundle
+from app.services.matching import scoped_key
+from app.services.models import (
+    active_model,
+    get_model,
+    load_model_artifact,
+    model_skeleton_id,
+)
 from app.services.motion_views import load_item_motion
 from app.services.takes import add_take_from_motion, get_take, load_take_motion
 from app.style.transfer import build_database, transfer_style
@@ -66,13 +71,13 @@ def create_transfer(
                 return row, job
     take = get_take(session, take_id)
     model = active_model(session)
-    bundle = load_model_bundle(model)
-    if int(take.skeleton_id) != int(bundle["skeleton_id"]):
+    artifact = load_model_artifact(model)
+    if int(take.skeleton_id) != model_skeleton_id(artifact):
         raise Conflict(
             f"take {take.id} is on skeleton {take.skeleton_id}, but the active model "
-            f"{model.id} was trained on skeleton {bundle['skeleton_id']}"
+            f"{model.id} was trained on skeleton {model_skeleton_id(artifact)}"
         )
-    seed = session.get(Fragment, bundle["fragment_ids"][0])
+    seed = session.get(Fragment, int(artifact.fragment_ids[0]))
     if seed is not None:
         seed_take = session.get(Take, seed.take_id)
         if seed_take is not None and abs(seed_take.fps - take.fps) > FPS_TOLERANCE * take.fps:
@@ -133,20 +138,21 @@ def run_transfer(ctx: TaskContext, payload: dict) -> dict:
         return {"transfer_id": row.id, "result_take_id": row.result_take_id, "reused": True}
     row.status = "running"
     model = get_model(session, int(payload["model_id"]))
-    bundle = load_model_bundle(model)
-    ids = [int(i) for i in bundle["fragment_ids"]]
-    frags = {f.id: f for f in session.scalars(select(Fragment).where(Fragment.id.in_(ids)))}
-    ids = [i for i in ids if i in frags]
+    artifact = load_model_artifact(model)
+    # the model's seed fragments, with the coefficients and Effort it was trained with
+    all_ids = [int(i) for i in artifact.fragment_ids]
+    frags = {f.id: f for f in session.scalars(select(Fragment).where(Fragment.id.in_(all_ids)))}
+    keep = [k for k, i in enumerate(all_ids) if i in frags]
+    ids = [all_ids[k] for k in keep]
     if len(ids) < 2:
         raise Conflict(f"model {model.id}'s fragments were deleted; train a new model")
     ctx.progress(0.05, f"loading {len(ids)} database fragments")
     motions = [load_item_motion(session, "fragment", i) for i in ids]
-    coefficients = bundle["basis"].transform(fragment_content(session, [frags[i] for i in ids]))
     medoids = [k for k, i in enumerate(ids) if frags[i].is_medoid]
     database = build_database(
         motions,
-        fragment_effort(session, ids),
-        coefficients,
+        artifact.fragment_efforts[keep],
+        artifact.fragment_coefficients[keep],
         ids=ids,
         ssd_matrix_=_ssd_from_matches(session, ids),
         medoids=medoids or None,
@@ -165,7 +171,7 @@ def run_transfer(ctx: TaskContext, payload: dict) -> dict:
         ctx.progress(0.1 + 0.8 * fraction, message)
 
     result = transfer_style(
-        Y, database, bundle["model"], target, keyframes=keyframes, progress=_progress
+        Y, database, artifact.model, target, keyframes=keyframes, progress=_progress
     )
     take = get_take(session, row.input_take_id)
     out = add_take_from_motion(
@@ -183,7 +189,6 @@ def run_transfer(ctx: TaskContext, payload: dict) -> dict:
     row.report = report
     row.status = "succeeded"
     session.flush()
-    ctx.progress(1.0, f"{report['output_frames']} frames written to take {out.id}")
     return {"transfer_id": row.id, "result_take_id": out.id, "reused": False}
 
 

@@ -1,0 +1,113 @@
+"""Blend generation: content-matched pairs, alpha range, reuse on re-run, chunks, validation."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import sqlalchemy as sa
+
+from app.errors import Conflict, InvalidInput, NotFound
+from app.models import Blend, Fragment, Job, Label
+from app.motion import bvh
+from app.services import blends, matching
+from app.services.motion_views import load_item_motion
+from tests.factories import FragmentFactory
+from tests.ml_data import assert_succeeded, count, run_jobs, seed_small
+
+
+@pytest.fixture
+def matched(session, session_factory, test_settings):
+    seed_small(session)
+    matching.enqueue_matching(session, n_clusters=5)
+    assert_succeeded(run_jobs(session_factory, test_settings))
+    return session
+
+
+def _blends(session) -> list[Blend]:
+    session.rollback()
+    session.expire_all()
+    return list(session.scalars(sa.select(Blend).order_by(Blend.id)))
+
+
+def test_generates_matched_blends_in_the_alpha_range(matched, session_factory, test_settings):
+    session = matched
+    blends.enqueue_blend_generation(session, count=12, alpha_min=-0.2, alpha_max=1.1, seed=3)
+    jobs = run_jobs(session_factory, test_settings)
+    assert_succeeded(jobs)
+    rows = _blends(session)
+    assert len(rows) == jobs[-1].result["n_blends"] == 12
+    frag = {f.id: f for f in session.scalars(sa.select(Fragment))}
+    for b in rows:
+        assert -0.2 <= b.alpha <= 1.1
+        assert frag[b.fragment_i_id].cluster == frag[b.fragment_j_id].cluster
+        assert b.fragment_i_id < b.fragment_j_id
+        assert b.method == "space_time" and b.seed == 3
+        assert {"foot_skating", "jitter", "flag_reasons"} <= set(b.quality)
+        assert b.flagged == bool(b.quality["flag_reasons"])
+        motion = load_item_motion(session, "blend", b.id)
+        assert motion.n_frames == b.n_frames
+        assert bvh.parse(bvh.dumps(motion)).n_frames == b.n_frames
+    # the blend length interpolates the sources' lengths (T = (1 - a) Ti + a Tj, roughly)
+    b = rows[0]
+    ti, tj = frag[b.fragment_i_id].n_frames, frag[b.fragment_j_id].n_frames
+    assert abs(b.n_frames - ((1 - b.alpha) * ti + b.alpha * tj)) <= 0.2 * max(ti, tj) + 2
+
+
+def test_rerun_reuses_blends(matched, session_factory, test_settings):
+    session = matched
+    blends.enqueue_blend_generation(session, count=6, seed=1)
+    run_jobs(session_factory, test_settings)
+    first = [b.id for b in _blends(session)]
+    blends.enqueue_blend_generation(session, count=6, seed=1)
+    jobs = run_jobs(session_factory, test_settings)
+    assert jobs[-1].result["created"] == 0 and jobs[-1].result["reused"] == 6
+    assert [b.id for b in _blends(session)] == first
+
+
+def test_chunked_generation_matches_the_plan(matched, session_factory, test_settings, monkeypatch):
+    session = matched
+    monkeypatch.setattr(blends, "CHUNK_ITEMS", 4)
+    parent = blends.enqueue_blend_generation(session, count=10, seed=5, estimate=True)
+    jobs = run_jobs(session_factory, test_settings)
+    assert_succeeded(jobs)
+    assert len([j for j in jobs if j.parent_id == parent.id]) == 3
+    plan = blends.plan_blends(blends.candidate_pairs(session), 10, -0.25, 1.25, 5)
+    got = {(b.fragment_i_id, b.fragment_j_id, b.alpha) for b in _blends(session)}
+    assert got == set(plan)
+    estimates = session.scalar(
+        sa.select(sa.func.count()).select_from(Label).where(
+            Label.blend_id.is_not(None), Label.source == "estimate"
+        )
+    )
+    assert estimates == len(plan)
+
+
+def test_plan_is_deterministic_and_in_range():
+    pairs = [(1, 2), (3, 4), (5, 6)]
+    a = blends.plan_blends(pairs, 50, 0.0, 0.5, 9)
+    assert a == blends.plan_blends(pairs, 50, 0.0, 0.5, 9)
+    assert a != blends.plan_blends(pairs, 50, 0.0, 0.5, 10)
+    alphas = np.array([x[2] for x in a])
+    assert alphas.min() >= 0.0 and alphas.max() <= 0.5
+    assert {(i, j) for i, j, _ in a} == set(pairs)
+
+
+def test_validation_writes_nothing(matched):
+    session = matched
+    with pytest.raises(InvalidInput, match="alpha_max"):
+        blends.enqueue_blend_generation(session, count=3, alpha_max=1.3)
+    with pytest.raises(InvalidInput, match="must not exceed"):
+        blends.enqueue_blend_generation(session, count=3, alpha_min=0.8, alpha_max=0.2)
+    with pytest.raises(NotFound):
+        blends.enqueue_blend_generation(session, count=3, fragment_i=1, fragment_j=10**6)
+    other = FragmentFactory()  # a take on the tiny factory skeleton
+    demo = session.scalar(sa.select(Fragment.id).order_by(Fragment.id))
+    with pytest.raises(Conflict, match="different skeletons"):
+        blends.enqueue_blend_generation(session, count=3, fragment_i=demo, fragment_j=other.id)
+    assert count(session, Job) == 1  # only the matching job
+
+
+def test_no_matches_yet_is_a_conflict(session):
+    seed_small(session, n_performers=2)
+    with pytest.raises(Conflict, match="run content matching first"):
+        blends.enqueue_blend_generation(session, count=3)

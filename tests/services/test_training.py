@@ -1,0 +1,141 @@
+"""Training: data assembly from labels, artefact row, activation policy, idempotency, curve."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import sqlalchemy as sa
+
+from app.errors import Conflict, InvalidInput, NotFound
+from app.models import Blend, Fragment, Job, Label, TrainedModel
+from app.services import models as models_service
+from app.services import training
+from app.services.jobs import TaskContext, enqueue_job
+from app.style.artifacts import load_artifact
+from tests.factories import FragmentFactory, LabelFactory, UserFactory
+from tests.ml_data import assert_succeeded, count, prepare_small, run_jobs, seed_small
+
+
+@pytest.fixture
+def prepared(session, session_factory, test_settings):
+    prepare_small(session, session_factory, test_settings)
+    session.rollback()
+    session.expire_all()
+    return session
+
+
+def _models(session) -> list[TrainedModel]:
+    session.rollback()
+    session.expire_all()
+    return list(session.scalars(sa.select(TrainedModel).order_by(TrainedModel.id)))
+
+
+def test_first_model_is_trained_and_activated(prepared):
+    (model,) = _models(prepared)
+    assert model.kind == "krr" and model.version == 1 and model.active
+    assert model.decision["activated"] and model.decision["reason"] == "no model was active"
+    assert model.decision["label_sources"] == {"estimate": model.decision["label_sources"]
+                                               ["estimate"]}
+    assert set(model.cv_scores) == {"flow", "weight", "time", "mean"}
+    assert model.cv_scores["mean"] == pytest.approx(
+        np.mean([model.cv_scores[f] for f in ("flow", "weight", "time")])
+    )
+    n_blends = count(prepared, Blend)
+    assert model.decision["n_rows"] == n_blends
+    artifact = load_artifact(model.artifact)
+    assert artifact.kind == "krr" and len(artifact.label_ids) == n_blends
+    assert artifact.settings["skeleton_id"] == model.hyperparameters["skeleton_id"]
+    labels = set(prepared.scalars(sa.select(Label.id)))
+    assert set(model.training_label_ids) <= labels and model.n_labels == len(labels)
+
+
+def test_expert_labels_take_precedence_over_estimates(prepared):
+    blend = prepared.scalar(sa.select(Blend).order_by(Blend.id))
+    expert = UserFactory(role="expert")
+    other = UserFactory(role="expert")
+    LabelFactory(annotator=expert, blend=blend, flow=2.0, weight=-1.0, time=0.5)
+    LabelFactory(annotator=other, blend=blend, flow=1.0, weight=-2.0, time=0.5)
+    efforts = training.item_efforts(prepared)
+    value, source, ids = efforts[f"b:{blend.id}"]
+    assert source == "expert" and len(ids) == 2
+    np.testing.assert_allclose(value, [1.5, -1.5, 0.5])
+    data = training.training_set(prepared)
+    row = data.blend_ids.index(blend.id)
+    np.testing.assert_allclose(data.E[row], [1.5, -1.5, 0.5])
+    assert data.sources["expert"] == 1
+
+
+def test_activation_policy(prepared, session_factory, test_settings):
+    first = _models(prepared)[0]
+    # make the active model look unbeatable: the next one must not replace it
+    prepared.execute(
+        sa.update(TrainedModel).where(TrainedModel.id == first.id)
+        .values(cv_scores=dict(first.cv_scores, mean=0.0))
+    )
+    prepared.commit()
+    training.enqueue_training(prepared, kind="ridge")
+    assert_succeeded(run_jobs(session_factory, test_settings))
+    first, second = _models(prepared)
+    assert first.active and not second.active
+    assert second.decision["activated"] is False
+    assert "worse than active model" in second.decision["reason"]
+    assert second.decision["previous_model_id"] == first.id
+
+    # without the policy every new model is activated
+    always = test_settings.model_copy(update={"activate_only_if_not_worse": False})
+    training.enqueue_training(prepared, kind="linear")
+    assert_succeeded(run_jobs(session_factory, always))
+    models = _models(prepared)
+    assert [m.active for m in models] == [False, False, True]
+    assert models[2].decision["policy"] == "always" and models[2].version == 1
+
+    models_service.activate_model(prepared, first.id)
+    assert [m.active for m in _models(prepared)] == [True, False, False]
+
+
+def test_rerun_of_a_job_rewrites_its_model_row(prepared, session_factory, test_settings):
+    job = enqueue_job(prepared, "models.train", {"kind": "ridge"})
+    job.status, job.worker_id, job.attempts = "running", "test", 1  # as if claimed
+    prepared.commit()
+    for _ in range(2):
+        with session_factory() as s:
+            ctx = TaskContext(session=s, settings=test_settings, job_id=job.id, kind=job.kind,
+                              payload={"kind": "ridge"}, session_factory=session_factory,
+                              worker_id="test", attempt=1)
+            training.train_model(ctx, {"kind": "ridge"})
+            s.commit()
+    assert [m.kind for m in _models(prepared)] == ["krr", "ridge"]
+
+
+def test_curve_of_a_pair(prepared):
+    model = _models(prepared)[0]
+    a, b = prepared.scalars(
+        sa.select(Fragment.id).where(Fragment.action == "wave").order_by(Fragment.id).limit(2)
+    ).all()
+    curve = models_service.model_curve(prepared, model.id, a, b, points=7)
+    assert curve["alpha"] == pytest.approx(np.linspace(-0.25, 1.25, 7).tolist())
+    for f in ("flow", "weight", "time"):
+        assert len(curve[f]) == 7 and np.all(np.isfinite(curve[f]))
+    # the model learnt the endpoints: near alpha = 0 the blend is fragment a itself
+    efforts = training.item_efforts(prepared)
+    e_a = efforts[f"f:{a}"][0]
+    at0 = np.array([curve[f][1] for f in ("flow", "weight", "time")])  # alpha = 0
+    assert np.abs(at0 - e_a).max() < 1.0
+    with pytest.raises(NotFound):
+        models_service.model_curve(prepared, 10**6, a, b)
+    with pytest.raises(InvalidInput):
+        models_service.model_curve(prepared, model.id, a, b, points=1)
+    other = FragmentFactory()
+    with pytest.raises(Conflict, match="different skeletons"):
+        models_service.model_curve(prepared, model.id, a, other.id)
+
+
+def test_not_enough_labels(session):
+    seed_small(session, n_performers=2)
+    with pytest.raises(Conflict, match="blends are labelled"):
+        training.enqueue_training(session)
+    with pytest.raises(InvalidInput):
+        training.enqueue_training(session, kind="forest", check_data=False)
+    assert count(session, Job) == 0
+    with pytest.raises(Conflict, match="no labelled blends"):
+        training.training_set(session)
