@@ -7,7 +7,6 @@ legs can be found, the foot joints and per-frame foot contacts.
 
 from __future__ import annotations
 
-import logging
 from typing import Any
 
 import numpy as np
@@ -15,13 +14,13 @@ from sqlalchemy.orm import Session
 
 from app.errors import InvalidInput, NotFound
 from app.models.blends import Blend
-from app.motion import bvh
+from app.motion import bvh, quality
+from app.motion.ik import find_leg_chains
 from app.motion.kinematics import forward_kinematics
 from app.motion.skeleton import Motion
 from app.services.fragments import load_fragment_motion
 from app.services.skeletons import motion_from_npz
 
-logger = logging.getLogger(__name__)
 POSITION_DECIMALS = 3
 ITEM_TYPES = ("fragment", "blend")
 
@@ -49,29 +48,31 @@ def item_bvh(session: Session, item_type: str, item_id: int) -> str:
 
 def foot_joints(motion: Motion) -> dict[str, int] | None:
     """``{"left": ankle index, "right": ankle index}`` when both legs are found."""
-    from app.motion.ik import find_leg_chains
-
     legs = {leg.side: leg.ankle for leg in find_leg_chains(motion.skeleton)}
     if "L" in legs and "R" in legs:
         return {"left": int(legs["L"]), "right": int(legs["R"])}
     return None
 
 
-def foot_contacts(positions: np.ndarray, feet: dict[str, int], fps: float) -> dict[str, list]:
-    """Per-frame contact flags (0/1) for each foot, from the core's contact detector."""
-    from app.motion import quality
-
-    out: dict[str, list] = {}
-    for side, joint in feet.items():
-        flags = quality.foot_contacts(positions[:, joint, :], fps=fps)
-        out[side] = [int(bool(v)) for v in np.asarray(flags).reshape(-1)]
-    return out
+def foot_contacts(motion: Motion, positions: np.ndarray, feet: dict[str, int]) -> dict[str, list]:
+    """Per-frame contact flags (0/1) of each ankle, with the core's default thresholds
+    (fractions of the figure's scale)."""
+    scale = quality.figure_scale(motion, positions, tuple(feet.values()))
+    flags = quality.foot_contacts(
+        positions,
+        list(feet.values()),
+        motion.fps,
+        height_tolerance=quality.HEIGHT_TOLERANCE_FRACTION * scale,
+        speed_limit=quality.SPEED_LIMIT_FRACTION_PER_S * scale,
+    )  # (F, 2)
+    return {side: flags[:, k].astype(int).tolist() for k, side in enumerate(feet)}
 
 
 def motion_view(motion: Motion, *, decimals: int = POSITION_DECIMALS) -> dict[str, Any]:
     """The compact viewer JSON: ``{fps, n_frames, n_joints, joints, positions, ...}``.
 
-    ``positions`` is ``n_frames * n_joints * 3`` floats (world, file units), frame-major.
+    ``positions`` is ``n_frames * n_joints * 3`` floats (world, file units), frame-major;
+    ``foot_joints`` and ``contacts`` are present when both legs are recognised.
     """
     positions = forward_kinematics(motion)  # (F, J, 3)
     view: dict[str, Any] = {
@@ -84,10 +85,7 @@ def motion_view(motion: Motion, *, decimals: int = POSITION_DECIMALS) -> dict[st
     feet = foot_joints(motion)
     if feet is not None:
         view["foot_joints"] = feet
-        try:
-            view["contacts"] = foot_contacts(positions, feet, motion.fps)
-        except (ImportError, AttributeError, TypeError, ValueError) as exc:
-            logger.debug("no foot contacts for the view: %s", exc)
+        view["contacts"] = foot_contacts(motion, positions, feet)
     return view
 
 

@@ -58,3 +58,106 @@ def test_readyz_503_when_database_unreachable(test_settings):
     engine.dispose()
     assert r.status_code == 503
     assert r.json() == {"status": "unavailable", "database": "unreachable"}
+
+
+def _embedded_settings(tmp_path, **overrides):
+    from app.settings import Settings
+
+    values = {"var_dir": tmp_path / "var", "environment": "test", "in_process_worker": False,
+              "seed_demo": False, "port": 8123}
+    return Settings(**{**values, **overrides})
+
+
+def test_embedded_start_migrates_and_prints_first_admin_link(tmp_path, caplog):
+    import re
+
+    from fastapi.testclient import TestClient
+
+    from app.main import create_app
+
+    settings = _embedded_settings(tmp_path)
+    with caplog.at_level("WARNING", logger="app.main"):
+        with TestClient(create_app(settings)) as c:
+            messages = " ".join(r.getMessage() for r in caplog.records)
+            match = re.search(r"http://127\.0\.0\.1:8123/#login=(\S+)", messages)
+            assert match, messages
+            token = match.group(1)
+            r = c.get("/api/v1/auth/me", headers={"Authorization": f"Bearer {token}"})
+            assert r.status_code == 200 and r.json()["role"] == "admin"
+    assert (tmp_path / "var" / "motionstyle.db").is_file()
+    caplog.clear()
+    with caplog.at_level("WARNING", logger="app.main"):
+        with TestClient(create_app(settings)):
+            pass  # a second start creates no second admin and prints no token
+    assert "login" not in " ".join(r.getMessage() for r in caplog.records)
+
+
+def test_demo_seed_failure_does_not_stop_the_app(tmp_path, monkeypatch, caplog):
+    from fastapi.testclient import TestClient
+
+    import app.services.demo as demo
+    from app.main import create_app
+
+    def broken(_factory, _settings):
+        raise RuntimeError("demo generator exploded")
+
+    monkeypatch.setattr(demo, "seed_demo_if_empty", broken)
+    with caplog.at_level("ERROR", logger="app.main"):
+        with TestClient(create_app(_embedded_settings(tmp_path, seed_demo=True))) as c:
+            assert c.get("/healthz").status_code == 200
+    assert any("demo corpus failed" in r.getMessage() for r in caplog.records)
+
+
+def test_in_process_worker_started_and_stopped(tmp_path, monkeypatch):
+    from fastapi.testclient import TestClient
+
+    import worker.inprocess as inprocess
+    from app.main import create_app
+
+    events = []
+
+    class FakeWorker:
+        def stop(self):
+            events.append("stop")
+
+    def fake_start(factory, settings):
+        events.append("start")
+        return FakeWorker()
+
+    monkeypatch.setattr(inprocess, "start_in_process_worker", fake_start)
+    with TestClient(create_app(_embedded_settings(tmp_path, in_process_worker=True))):
+        assert events == ["start"]
+    assert events == ["start", "stop"]
+
+
+def test_unexpected_error_is_generic_500(app, caplog):
+    from fastapi.testclient import TestClient
+
+    def boom():
+        raise RuntimeError("secret internals")
+
+    app.add_api_route("/boom", boom)
+    app.router.routes.insert(0, app.router.routes.pop())  # ahead of the static mount
+
+    with caplog.at_level("ERROR", logger="app.api.errors"):
+        with TestClient(app, raise_server_exceptions=False) as c:
+            r = c.get("/boom")
+    assert r.status_code == 500
+    assert r.json() == {"code": "internal_error", "detail": "internal server error"}
+    assert "secret" not in r.text
+    assert any(r.exc_info for r in caplog.records)
+
+
+def test_frontend_and_three_are_served_without_shadowing_api(client, app):
+    frontend = app.state.settings.frontend_dir
+    if not (frontend / "index.html").is_file():
+        import pytest
+
+        pytest.skip("no front end checked out")
+    r = client.get("/")
+    assert r.status_code == 200 and "<html" in r.text.lower()
+    if (frontend / "node_modules" / "three" / "build" / "three.module.js").is_file():
+        r = client.get("/vendor/three/three.module.js")
+        assert r.status_code == 200
+    assert client.get("/docs").status_code == 200
+    assert client.get("/api/v1/auth/me").json()["code"] == "unauthorized"

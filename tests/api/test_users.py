@@ -64,3 +64,29 @@ def test_list_limit_bounds(client, admin):
     r = client.get("/api/v1/users?offset=-1", headers=admin.headers)
     assert r.status_code == 422
     assert r.json()["detail"].startswith("query.offset")
+
+
+def test_cli_users_create_prints_token_once(tmp_path, monkeypatch, capsys):
+    from app.cli import main
+    from app.db import build_engine, build_session_factory
+    from app.services.users import authenticate
+    from app.settings import get_settings
+
+    url = f"sqlite:///{tmp_path / 'cli.db'}"
+    monkeypatch.setenv("MOTIONSTYLE_DATABASE_URL", url)
+    get_settings.cache_clear()
+    try:
+        assert main(["db", "upgrade"]) == 0
+        assert main(["users", "create", "carla", "--role", "expert"]) == 0
+        out = capsys.readouterr().out
+        token = out.split("token (shown only now): ")[1].split()[0]
+        assert "#login=" + token in out
+        engine = build_engine(url)
+        with build_session_factory(engine)() as s:
+            assert authenticate(s, token).name == "carla"
+        engine.dispose()
+        assert main(["users", "create", "carla", "--role", "expert"]) == 1
+        assert "already exists" in capsys.readouterr().err
+        assert main(["db", "downgrade", "base"]) == 0
+    finally:
+        get_settings.cache_clear()

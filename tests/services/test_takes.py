@@ -60,3 +60,15 @@ def test_bandai_take_upload_and_view(session, bandai_dir):
     view = motion_view(motion.slice(0, 5))
     assert len(view["positions"]) == 5 * 22 * 3
     assert set(view["foot_joints"]) == {"left", "right"}
+
+
+@pytest.mark.realdata
+def test_bandai_view_has_contacts(bandai_dir):
+    path = sorted(bandai_dir.rglob("*.bvh"))[0]
+    motion = bvh.parse(path.read_text()).slice(0, 60)
+    view = motion_view(motion)
+    assert set(view["contacts"]) == {"left", "right"}
+    assert len(view["contacts"]["left"]) == 60
+    assert set(view["contacts"]["left"]) <= {0, 1}
+    assert any(view["contacts"]["left"]) or any(view["contacts"]["right"])
+    assert view["joints"][view["foot_joints"]["left"]]["name"].endswith("_L")
