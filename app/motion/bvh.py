@@ -64,7 +64,7 @@ class _Tokens:
                 toks.append((t, n + 1))
         self.toks = toks
         self.pos = 0
-        self.end_line = end
+        self.end_line = max(end, 1)  # last line of the hierarchy (1-based)
 
     def peek(self) -> tuple[str | None, int]:
         if self.pos < len(self.toks):

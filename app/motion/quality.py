@@ -7,7 +7,7 @@ unit (Bandai: cm) and seconds.
   at a frame when its height is within ``height_tolerance`` of its own floor level (the
   5th percentile of its height over the clip, so the ground need not be at y = 0) and its
   horizontal speed is below ``speed_limit``. Tolerances default to fractions of the
-  figure's scale, the median height of the body root above the feet' floor.
+  figure's scale, the median height of the body root above the feet's floor.
 - **Foot skating**: mean horizontal speed (units/s) of the feet over their contact frames.
 - **Jitter**: RMS over joints and frames of the second difference of positions times
   ``fps**2`` (an acceleration, units/s^2): the high-frequency energy; ``jerk`` is the same
@@ -116,7 +116,7 @@ def foot_joints(skeleton: Skeleton, positions=None) -> tuple[int, ...]:
 
 
 def figure_scale(motion: Motion, positions=None, feet=None) -> float:
-    """Median height of the body root above the feet' floor (file units); Bandai ~ 85 cm."""
+    """Median height of the body root above the feet's floor (file units); Bandai ~ 85 cm."""
     p = forward_kinematics(motion) if positions is None else _positions(positions)
     feet = foot_joints(motion.skeleton, p) if feet is None else tuple(feet)
     floor = np.percentile(p[:, list(feet), 1], _FLOOR_PERCENTILE) if feet else np.min(p[..., 1])

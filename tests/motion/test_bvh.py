@@ -267,6 +267,7 @@ def test_numbers_in_any_standard_notation():
 
 def test_whole_file_errors():
     assert str(error_of("")) == "empty BVH text"
+    assert error_of("MOTION\n" + TINY).line == 1  # nothing before MOTION
     assert error_of("  \n\t\r\n").line is None
     err = error_of(TINY, max_bytes=100)
     assert "more than the limit of 100" in str(err) and err.line is None
