@@ -26,7 +26,7 @@ def get_session(request: Request) -> Iterator[Session]:
     yield from session_scope(request.app.state.session_factory)
 
 
-def get_app_settings(request: Request) -> Settings:
+async def get_app_settings(request: Request) -> Settings:
     return request.app.state.settings
 
 
@@ -55,7 +55,7 @@ def require_roles(*roles: str) -> Callable[[User], User]:
     """Dependency factory: the current user, if their role is one of ``roles``; else 403."""
     allowed = tuple(roles)
 
-    def _check(user: CurrentUser) -> User:
+    async def _check(user: CurrentUser) -> User:  # no I/O: stays off the thread pool
         if user.role not in allowed:
             raise Forbidden(
                 f"this action needs the role {' or '.join(allowed)}; "
