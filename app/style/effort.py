@@ -8,7 +8,7 @@ Three descriptors are computed from forward-kinematics joint positions:
 
 Positions are divided by the body size (the summed bone lengths, see :func:`body_size`) and
 differentiated in seconds, so the descriptors are comparable across performers of
-different height and across frame rates; a short Savitzky-Golay filter (about 0.2 s)
+different height and across frame rates; Savitzky-Golay derivatives over about 0.25 s
 keeps the finite differences from amplifying capture noise.
 
 The descriptors are mapped to [-3, 3] by :class:`EffortEstimator`: a per-factor linear
@@ -46,7 +46,7 @@ __all__ = [
 DESCRIPTOR_NAMES = ("jerk", "kinetic_energy", "end_effector_acceleration")
 #: The label source every estimate carries.
 ESTIMATE_SOURCE = "machine"
-SMOOTHING_WINDOW_S = 0.2
+SMOOTHING_WINDOW_S = 0.25
 EFFORT_LIMIT = 3.0
 
 # Relative segment masses by joint-name fragment (after de Leva 1996, rounded); a joint
@@ -78,7 +78,7 @@ _OTHER_MASS = 0.01
 # Default mapping: e = 3 * tanh(sign * (log d - log ref) / scale). References and scales are
 # the geometric means and log standard deviations measured on 60 Bandai clips (walk, run,
 # bow, bye, guide x 12 styles, first 4 s), so a typical corpus spreads over the scale.
-DEFAULT_REF = np.array([1.9, 6.0e-4, 0.40])
+DEFAULT_REF = np.array([1.7, 6.0e-4, 0.36])
 DEFAULT_LOG_SCALE = np.array([1.8, 2.0, 1.5])
 _DEFAULT_SIGN = np.array([-1.0, 1.0, 1.0])
 
@@ -126,18 +126,19 @@ def body_root(parents) -> int:
 
 
 def _derivatives(p: np.ndarray, fps: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Velocity, acceleration and jerk (F, J, 3) of positions sampled at ``fps``."""
+    """Velocity, acceleration and jerk (F, J, 3) of positions sampled at ``fps``.
+
+    Savitzky-Golay derivatives (cubic fits over a window of about
+    ``SMOOTHING_WINDOW_S`` seconds, at least 5 frames), so the smoothing covers the same
+    time span whatever the frame rate. Shorter motions fit one cubic over all frames.
+    """
     F = p.shape[0]
-    window = int(round(SMOOTHING_WINDOW_S * fps)) | 1
-    window = max(5, window)
-    if F >= window:
-        ps = savgol_filter(p, window, 3, axis=0, mode="interp")
-    else:
-        ps = p
-    v = np.gradient(ps, axis=0) * fps
-    a = np.gradient(v, axis=0) * fps
-    j = np.gradient(a, axis=0) * fps
-    return v, a, j
+    half = max(2, int(round(0.5 * SMOOTHING_WINDOW_S * fps)))
+    window = min(2 * half + 1, F if F % 2 else F - 1)
+    dt = 1.0 / fps
+    return tuple(
+        savgol_filter(p, window, 3, deriv=d, delta=dt, axis=0, mode="interp") for d in (1, 2, 3)
+    )
 
 
 def kinematic_descriptors(

@@ -390,7 +390,8 @@ def test_parse_keyframes():
     from app.cli.transfer_cmd import parse_keyframes
 
     assert parse_keyframes("[[0, [1, 2, 3]], [2.5, [0, 0, 0]]]") == [
-        (0.0, (1.0, 2.0, 3.0)), (2.5, (0.0, 0.0, 0.0))
+        (0.0, (1.0, 2.0, 3.0)),
+        (2.5, (0.0, 0.0, 0.0)),
     ]
     text = json.dumps({"keyframes": [{"time_s": 1, "flow": 1, "weight": -1, "time": 0.5}]})
     assert parse_keyframes(text) == [(1.0, (1.0, -1.0, 0.5))]
