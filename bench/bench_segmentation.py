@@ -31,6 +31,7 @@ import numpy as np
 from app.motion.clustering import medoids
 from app.motion.dtw import ssd_matrix
 from app.motion.segmentation import segment
+from bench.common import fmt_time, interleaved, matmul_gflops, median, print_table
 
 D = 66
 N_CONTENTS = 60
@@ -89,16 +90,6 @@ def accuracy(seg, truth, content_of) -> float:
     return ok / len(truth)
 
 
-def timed(fn, repeats: int) -> tuple[float, object]:
-    fn()  # warm-up (numba cache load, BLAS threads)
-    best, out = np.inf, None
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        out = fn()
-        best = min(best, time.perf_counter() - t0)
-    return best, out
-
-
 def peak_memory(rng, T: int, n_frag: int) -> tuple[int, int, int]:
     frags = [rng.normal(size=(120, D)) for _ in range(n_frag)]
     Y = rng.normal(size=(T, D))
@@ -134,33 +125,49 @@ def main(argv: list[str] | None = None) -> int:
         med.append(members[int(medoids(S, np.zeros(len(members), dtype=np.int64))[0])])
     t_med = time.perf_counter() - t0
 
-    rows = []
-    for name, frags, content_of, cand in (
-        ("60 fragments", db60, list(range(N_CONTENTS)), None),
-        ("600 fragments", db600, content600, None),
-        ("600 fragments, 60 medoids", db600, content600, med),
-    ):
-        S = sum(len(f) for f in (frags if cand is None else [frags[k] for k in cand]))
-        t, seg = timed(lambda f=frags, c=cand: segment(Y, f, candidates=c), args.repeats)
-        rows.append((name, T, S, t, T * S / t / 1e6, accuracy(seg, truth, content_of),
-                     len(seg.snippets), len(truth)))
+    cases = {
+        "60 fragments": (db60, list(range(N_CONTENTS)), None),
+        "600 fragments": (db600, content600, None),
+        "600 fragments, 60 medoids": (db600, content600, med),
+    }
+    results = {}
 
-    print(f"segmentation, D = {D}, T = {T} input frames ({len(truth)} pieces), "
-          f"best of {args.repeats} after warm-up")
-    print(f"{'database':<28} {'T':>6} {'ΣT_j':>7} {'time s':>8} {'Mcells/s':>9} "
-          f"{'accuracy':>9} {'snippets':>9}")
-    for name, T_, S, t, rate, acc, n_snip, n_true in rows:
-        print(f"{name:<28} {T_:>6} {S:>7} {t:>8.3f} {rate:>9.0f} {acc:>9.1%} "
-              f"{n_snip:>4}/{n_true:<4}")
+    def runner(name):
+        frags, _, cand = cases[name]
+
+        def run():
+            results[name] = segment(Y, frags, candidates=cand)
+
+        return run
+
+    samples = interleaved({name: runner(name) for name in cases}, repeats=args.repeats,
+                          inner=1)
+    rows = []
+    for name, (frags, content_of, cand) in cases.items():
+        S = sum(len(frags[k]) for k in (range(len(frags)) if cand is None else cand))
+        t = median(samples[name])
+        seg = results[name]
+        rows.append([name, T, S, fmt_time(t), f"{T * S / t / 1e6:.0f}",
+                     f"{accuracy(seg, truth, content_of):.1%}",
+                     f"{len(seg.snippets)}/{len(truth)}"])
+    print_table(
+        ["database", "T", "ΣT_j", "time", "Mcells/s", "accuracy", "snippets"], rows,
+        title=(f"segmentation, D = {D}, T = {T} input frames ({len(truth)} pieces), median "
+               f"of {args.repeats} interleaved runs after a warm-up; machine matmul "
+               f"{matmul_gflops():.0f} GFLOP/s"),
+    )
     print(f"(medoids of the 600: within-group SSD matrices in {t_med:.1f} s, not included)")
 
-    print("\npeak traced memory of one segment() call (tracemalloc), fragments of 120 frames")
-    print(f"{'T':>6} {'ΣT_j':>7} {'peak MB':>9} {'bytes/(T+ΣT_j)':>15} {'T x ΣT_j table MB':>18}")
+    mem_rows = []
     for T_, n_frag in ((900, 60), (1800, 60), (3600, 60), (3600, 120), (3600, 240),
                        (7200, 240)):
         T_, S, peak = peak_memory(rng, T_, n_frag)
-        print(f"{T_:>6} {S:>7} {peak / 1e6:>9.2f} {peak / (T_ + S):>15.0f} "
-              f"{T_ * S * 8 / 1e6:>18.0f}")
+        mem_rows.append([T_, S, f"{peak / 1e6:.2f}", f"{peak / (T_ + S):.0f}",
+                         f"{T_ * S * 8 / 1e6:.0f}"])
+    print_table(
+        ["T", "ΣT_j", "peak MB", "bytes/(T+ΣT_j)", "T x ΣT_j table MB"], mem_rows,
+        title="peak traced memory of one segment() call (tracemalloc), fragments of 120 frames",
+    )
     return 0
 
 

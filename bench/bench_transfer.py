@@ -32,6 +32,7 @@ from app.style import dataset as dsmod
 from app.style.models import make_model
 from app.style.simulated import SimulatedAnnotator
 from app.style.transfer import build_database, transfer_style
+from bench.common import fmt_time, matmul_gflops, print_table
 
 REPO = Path(__file__).resolve().parent.parent
 BANDAI = REPO.parent / "shared" / "data" / "bandai-namco-1" / "data"
@@ -114,12 +115,14 @@ def main(argv: list[str] | None = None) -> int:
         if elapsed < best:
             best, result = elapsed, res
     rep = result.report
-    print(f"\ntransfer_style: best of {args.repeats} after warm-up")
-    print(f"{'stage':<14} {'seconds':>8}")
-    for stage in ("segmentation", "neighbours", "search", "synthesis", "clean_up"):
-        print(f"{stage:<14} {rep.timings_s[stage]:>8.3f}")
-    print(f"{'total':<14} {best:>8.3f}")
-
+    print_table(
+        ["stage", "seconds"],
+        [[stage, f"{rep.timings_s[stage]:.3f}"]
+         for stage in ("segmentation", "neighbours", "search", "synthesis", "clean_up")]
+        + [["total", f"{best:.3f}"]],
+        title=(f"\ntransfer_style: best of {args.repeats} after warm-up ({fmt_time(best)}); "
+               f"machine matmul {matmul_gflops():.0f} GFLOP/s"),
+    )
     ann = SimulatedAnnotator(seed=args.seed, noise_std=0.0)
     e_in = ann.rate_motion("input", Y)
     e_out = ann.rate_motion("output", result.motion)

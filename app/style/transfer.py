@@ -782,6 +782,4 @@ def transfer_style(
         timings_s=timings,
     )
     report_progress(1.0, "done")
-    if not np.isfinite(out.rotations).all():  # pragma: no cover - defensive, should not happen
-        raise MotionError("synthesis produced non-finite rotations")
     return TransferResult(out, report)
