@@ -23,9 +23,17 @@ def seed_small(session: Session, *, n_performers: int = N_PERFORMERS) -> dict:
     return seed_demo(session, n_performers=n_performers, enqueue=False)
 
 
-def run_jobs(factory: sessionmaker[Session], settings: Settings) -> list[Job]:
-    """Drain the queue synchronously; return every job, oldest first."""
+def run_jobs(
+    factory: sessionmaker[Session], settings: Settings, session: Session | None = None
+) -> list[Job]:
+    """Drain the queue synchronously; return every job, oldest first.
+
+    ``session`` (the test's own) is rolled back and expired, so it sees the jobs' writes.
+    """
     drain(factory, settings)
+    if session is not None:
+        session.rollback()
+        session.expire_all()
     with factory() as s:
         return list(s.scalars(sa.select(Job).order_by(Job.id)))
 
