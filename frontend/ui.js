@@ -100,3 +100,10 @@ export function replace(el, ...children) {
   el.replaceChildren();
   append(el, children);
 }
+
+/** An ISO time as a short local date and time ("" for null). */
+export function shortTime(iso) {
+  if (!iso) return "";
+  const d = new Date(iso);
+  return Number.isNaN(d.getTime()) ? String(iso) : d.toLocaleString([], { dateStyle: "short", timeStyle: "medium" });
+}

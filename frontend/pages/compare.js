@@ -8,6 +8,17 @@ import { Player, SkeletonView } from "../viewer.js";
 
 export const title = "Compare";
 
+const QUALITY_KEYS = ["foot_skating", "contact_fraction", "jitter", "max_joint_speed", "speed_outlier_fraction"];
+
+/** The blend's quality measures worth a glance, and why it was flagged. */
+function qualityText(quality) {
+  const parts = QUALITY_KEYS.filter((k) => typeof quality[k] === "number")
+    .map((k) => `${k.replace(/_/g, " ")} ${fmt(quality[k], 3)}`);
+  const reasons = quality.flag_reasons || [];
+  if (reasons.length) parts.push(`flagged: ${reasons.join("; ")}`);
+  return parts.length ? `Quality: ${parts.join(", ")}` : "";
+}
+
 export async function mount(root, ctx) {
   const errors = errorArea();
   const stage = h("div", { class: "stage triple" });
@@ -50,8 +61,7 @@ export async function mount(root, ctx) {
     currentBlend = blend;
     replace(info, h("p", {}, `Blend #${blend.id}: fragments #${blend.fragment_i} and #${blend.fragment_j}, `,
       `α = ${fmt(blend.alpha)}, ${blend.n_frames} frames, method ${blend.method}`, blend.flagged ? " — flagged" : ""),
-      blend.quality ? h("p", { class: "muted" }, "Quality: " + Object.entries(blend.quality)
-        .map(([k, v]) => `${k} ${typeof v === "number" ? fmt(v, 3) : JSON.stringify(v)}`).join(", ")) : null);
+      blend.quality ? h("p", { class: "muted" }, qualityText(blend.quality)) : null);
     const motions = await guarded(errors, () => Promise.all([
       get(`/fragments/${blend.fragment_i}/motion`),
       get(`/blends/${blend.id}/motion`),

@@ -3,7 +3,7 @@
 
 import { API_ROOT, get, idempotencyKey, post } from "../api.js";
 import { barChart } from "../charts.js";
-import { fmt, guarded, h, jobProgress, replace } from "../ui.js";
+import { fmt, guarded, h, jobProgress, replace, shortTime } from "../ui.js";
 
 const FACTOR_ORDER = ["flow", "weight", "time"];
 const cap = (s) => s.charAt(0).toUpperCase() + s.slice(1);
@@ -55,7 +55,7 @@ export function evaluationSection(errors, isAdmin) {
       replace(box, h("p", { class: "muted" }, "No evaluations yet."));
       return;
     }
-    replace(select, list.items.map((ev) => h("option", { value: ev.id }, `#${ev.id} ${ev.status} ${ev.created_at || ""}`)));
+    replace(select, list.items.map((ev) => h("option", { value: ev.id }, `#${ev.id} ${ev.status} ${shortTime(ev.created_at)}`)));
     select.value = String(selectId ?? list.items[0].id);
     show(select.value);
   }
@@ -74,8 +74,11 @@ export function evaluationSection(errors, isAdmin) {
     if (!job) return;
     const progress = jobProgress(job, { label: "Evaluation" });
     replace(slot, progress.el);
-    const done = await progress.done.catch((err) => errors.show(err));
-    if (done) load(done.result && done.result.evaluation_id);
+    const done = await progress.done.catch((err) => {
+      errors.show(err);
+      return null;
+    });
+    load(done && done.result ? done.result.evaluation_id : undefined);
   });
 
   load();

@@ -2,7 +2,7 @@
 // every two seconds while the page is open.
 
 import { get, post } from "../api.js";
-import { errorArea, guarded, h, replace } from "../ui.js";
+import { errorArea, guarded, h, replace, shortTime } from "../ui.js";
 
 export const title = "Jobs";
 
@@ -34,7 +34,7 @@ export async function mount(root) {
           "aria-label": `Job ${j.id} progress` })),
         h("td", {}, `${j.attempts} / ${j.max_attempts}`),
         h("td", { class: j.error ? "error-text" : "" }, j.error ? `${j.error_type}: ${j.error}` : j.message || ""),
-        h("td", {}, j.created_at || ""),
+        h("td", {}, shortTime(j.created_at)),
         h("td", {}, ["queued", "running"].includes(j.status)
           ? h("button", { type: "button", "aria-label": `Cancel job ${j.id}`, onClick: () => cancel(j) }, "Cancel") : null)))));
   }
@@ -46,7 +46,7 @@ export async function mount(root) {
       h("thead", {}, h("tr", {}, ["worker", "host", "pid", "state", "job", "last seen", "alive"].map((c) => h("th", { scope: "col" }, c)))),
       h("tbody", {}, list.items.map((w) => h("tr", {},
         h("td", {}, w.worker_id), h("td", {}, w.hostname), h("td", {}, w.pid), h("td", {}, w.state),
-        h("td", {}, w.current_job_id ?? ""), h("td", {}, w.last_seen_at), h("td", {}, w.alive ? "yes" : "no")))));
+        h("td", {}, w.current_job_id ?? ""), h("td", {}, shortTime(w.last_seen_at)), h("td", {}, w.alive ? "yes" : "no")))));
   }
 
   async function refresh() {

@@ -10,6 +10,13 @@ export const title = "Models";
 
 const KINDS = ["krr", "svr", "ridge", "linear"];
 
+/** The training decision ({activated, reason, ...}) in words. */
+function decisionText(decision) {
+  if (!decision) return "";
+  if (typeof decision === "string") return decision;
+  return decision.reason || (decision.activated ? "activated" : "not activated");
+}
+
 export async function mount(root, ctx) {
   const isAdmin = ctx.user.role === "admin";
   const errors = errorArea();
@@ -29,7 +36,7 @@ export async function mount(root, ctx) {
       h("tbody", {}, models.map((m) => h("tr", { class: m.active ? "active" : "" },
         h("td", {}, m.id), h("td", {}, m.kind), h("td", {}, m.version), h("td", {}, m.n_labels),
         ["flow", "weight", "time", "mean"].map((k) => h("td", {}, fmt(m.cv_scores && m.cv_scores[k], 3))),
-        h("td", {}, m.active ? "active" : ""), h("td", {}, m.decision || ""),
+        h("td", {}, m.active ? "active" : ""), h("td", { class: "decision" }, decisionText(m.decision)),
         isAdmin ? h("td", {}, m.active ? null : h("button", { type: "button", class: "admin-action",
           "aria-label": `Activate model ${m.id}`, onClick: () => activate(m) }, "Activate")) : null))))
       : h("p", { class: "muted" }, "No models yet."));
@@ -82,12 +89,20 @@ export async function mount(root, ctx) {
     }));
   });
 
-  const fragments = await guarded(errors, () => get("/fragments", { limit: 500 }));
+  const [fragments, clusters] = await Promise.all([
+    guarded(errors, () => get("/fragments", { limit: 500 })),
+    get("/clusters").catch(() => null),
+  ]);
   if (fragments) {
     const opts = () => fragments.items.map((f) => h("option", { value: f.id }, `#${f.id} ${f.action}`));
     replace(fragI, opts());
     replace(fragJ, opts());
-    if (fragments.items.length > 1) fragJ.selectedIndex = 1;
+    // default pair: two fragments with the same content (the first cluster that has two)
+    const pair = clusters && clusters.items.find((c) => c.fragment_ids.length > 1);
+    if (pair) {
+      fragI.value = String(pair.fragment_ids[0]);
+      fragJ.value = String(pair.fragment_ids[1]);
+    } else if (fragments.items.length > 1) fragJ.selectedIndex = 1;
   }
 
   root.append(h("div", { class: "models-page" },

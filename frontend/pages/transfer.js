@@ -5,7 +5,7 @@
 import { API_ROOT, get, idempotencyKey, post, upload } from "../api.js";
 import { EffortSliders } from "../effort.js";
 import { drawMarkers, drawSegments } from "../timeline.js";
-import { errorArea, fmt, guarded, h, jobProgress, replace } from "../ui.js";
+import { errorArea, fmt, guarded, h, jobProgress, replace, shortTime } from "../ui.js";
 import { Player, SkeletonView } from "../viewer.js";
 import { reportTable, snippetSegments } from "./transfer-report.js";
 
@@ -127,7 +127,7 @@ export async function mount(root) {
     const answer = await guarded(errors, () => post("/transfers", body,
       { headers: { "Idempotency-Key": idempotencyKey() } }));
     if (!answer) return;
-    const progress = jobProgress(answer.job, { label: "Transfer" });
+    const progress = jobProgress(answer.job, { label: "Transfer job" });
     replace(jobSlot, progress.el);
     const ok = await progress.done.catch((err) => errors.show(err));
     const transfer = await guarded(errors, () => get(`/transfers/${answer.transfer.id}`));
@@ -140,9 +140,9 @@ export async function mount(root) {
     if (!list) return;
     replace(historyBox, list.items.length ? h("table", {},
       h("caption", {}, `Earlier transfers (${list.total})`),
-      h("thead", {}, h("tr", {}, ["id", "input take", "status", "created", ""].map((c) => h("th", { scope: "col" }, c)))),
+      h("thead", {}, h("tr", {}, ["id", "input", "status", "created", ""].map((c) => h("th", { scope: "col" }, c)))),
       h("tbody", {}, list.items.map((t) => h("tr", {},
-        h("td", {}, t.id), h("td", {}, t.take_id), h("td", {}, t.status), h("td", {}, t.created_at || ""),
+        h("td", {}, t.id), h("td", {}, `#${t.take_id}`), h("td", {}, t.status), h("td", {}, shortTime(t.created_at)),
         h("td", {}, h("button", { type: "button", "aria-label": `Open transfer ${t.id}`, onClick: () => showTransfer(t) }, "Open"))))))
       : h("p", { class: "muted" }, "No transfers yet."));
   }

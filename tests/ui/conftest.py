@@ -64,6 +64,18 @@ class UiServer:
             base_url=f"{self.url}/api/v1", headers=self.accounts[role].headers, timeout=60
         )
 
+    def wait_job(self, job: dict, timeout_s: float = 180.0) -> dict:
+        """Poll GET /jobs/{id} as admin until the job finishes; fail unless it succeeded."""
+        deadline = time.monotonic() + timeout_s
+        with self.api("admin") as api:
+            while time.monotonic() < deadline:
+                job = api.get(f"/jobs/{job['id']}").json()
+                if job["status"] in ("succeeded", "failed", "cancelled"):
+                    break
+                time.sleep(0.3)
+        assert job["status"] == "succeeded", (job, self.log_tail())
+        return job
+
     def log_tail(self, n: int = 40) -> str:
         if not self.log_path or not self.log_path.exists():
             return ""
@@ -87,7 +99,8 @@ def _create_accounts(db_url: str) -> dict[str, Account]:
     try:
         with build_session_factory(engine)() as session:
             for name, role in [("admin1", "admin"), ("expert1", "expert"),
-                               ("expert2", "expert"), ("client1", "client")]:
+                               ("expert2", "expert"), ("annotator", "expert"),
+                               ("client1", "client")]:
                 user, token = create_user(session, name, role)
                 accounts[name] = Account(user.id, name, role, token)
     finally:
@@ -209,3 +222,48 @@ def open_as(browser, ui_server):
     yield _open
     for ctx in contexts:
         ctx.close()
+
+
+N_BLENDS = 10
+
+
+def _effort(fragment_id: int) -> dict[str, float]:
+    """A deterministic, spread-out label for a seed fragment."""
+    return {
+        "flow": round(((fragment_id * 7) % 13) / 2 - 3, 1),
+        "weight": round(((fragment_id * 5) % 13) / 2 - 3, 1),
+        "time": round(((fragment_id * 3) % 13) / 2 - 3, 1),
+    }
+
+
+@pytest.fixture(scope="session")
+def trained_model(ui_server) -> dict:
+    """Test setup through the API: matching, blends, expert labels on seeds and blends, a model.
+
+    The labels of a blend interpolate its seeds' labels by α (clipped to [-3, 3]), as a
+    consistent annotator would; the browser part of the test starts after this.
+    """
+    with ui_server.api("admin") as admin, ui_server.api("annotator") as annotator:
+        ui_server.wait_job(admin.post("/matching", json={"n_clusters": None}).json())
+        job = admin.post("/blends/generate", json={"count": N_BLENDS, "alpha_min": -0.25,
+                                                   "alpha_max": 1.25, "seed": 0}).json()
+        ui_server.wait_job(job)
+        blends = admin.get("/blends", params={"limit": 500}).json()["items"]
+        assert len(blends) >= 6, blends
+        seeds = {f for b in blends for f in (b["fragment_i"], b["fragment_j"])}
+        for f in seeds:
+            body = {"item_type": "fragment", "item_id": f, **_effort(f)}
+            r = annotator.post("/labels", json=body)
+            assert r.status_code in (200, 201), r.text
+        for b in blends:
+            ei, ej, a = _effort(b["fragment_i"]), _effort(b["fragment_j"]), b["alpha"]
+            values = {k: max(-3.0, min(3.0, (1 - a) * ei[k] + a * ej[k])) for k in ei}
+            r = annotator.post("/labels", json={"item_type": "blend", "item_id": b["id"], **values})
+            assert r.status_code in (200, 201), r.text
+        job = ui_server.wait_job(admin.post("/models/train", json={"kind": "ridge"}).json())
+        models = admin.get("/models").json()["items"]
+        assert models, job
+        if not any(m["active"] for m in models):
+            r = admin.post(f"/models/{models[0]['id']}/activate")
+            assert r.status_code == 200, r.text
+        return next(m for m in admin.get("/models").json()["items"] if m["active"])

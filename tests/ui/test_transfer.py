@@ -1,0 +1,67 @@
+"""A client restyles a take from the transfer page and downloads the result."""
+
+from __future__ import annotations
+
+import pytest
+
+from tests.ui.helpers import save_artifact
+
+pytestmark = [pytest.mark.browser, pytest.mark.slow]
+
+def test_a_transfer_run_from_the_page_completes_and_offers_the_bvh(
+    open_as, ui_server, trained_model
+):
+    take_id = ui_server.take_ids[0]
+    page = open_as("client1", "transfer")
+    page.wait_for_selector(f"#transfer-take option[value='{take_id}']", state="attached")
+    page.select_option("#transfer-take", str(take_id))
+    page.wait_for_function("Number(document.querySelector('.viewer').dataset.draws) > 0")
+    page.focus("#transfer-flow")
+    page.keyboard.press("ArrowRight")  # +0.5 (the default step)
+    page.keyboard.press("ArrowRight")
+    page.focus("#transfer-weight")
+    page.keyboard.press("Shift+ArrowLeft")  # -0.1
+    page.focus("#transfer-time")
+    page.keyboard.press("End")  # the Sudden pole
+    page.click("#transfer-run")
+    page.wait_for_selector(".job-progress")
+    page.wait_for_selector("#transfer-download", timeout=180_000)
+    assert not page.console_errors, page.console_errors
+    assert not page.failed_requests, page.failed_requests
+
+    with ui_server.api("client") as api:
+        transfers = api.get("/transfers").json()["items"]
+        mine = max(transfers, key=lambda t: t["id"])
+    assert mine["status"] == "succeeded" and mine["take_id"] == take_id
+    assert mine["target"] == {"flow": 1.0, "weight": -0.1, "time": 3.0}
+    assert page.get_attribute(".transfer-page", "data-transfer") == str(mine["id"])
+
+    # input and result play side by side in sync; the snippets are drawn on the timeline
+    views = page.locator(".transfer-page .viewer")
+    assert views.count() == 2
+    page.wait_for_function(
+        "[...document.querySelectorAll('.transfer-page .viewer')]"
+        ".every(v => Number(v.dataset.draws) > 0)"
+    )
+    n_snippets = len(mine["report"]["snippets"])
+    assert n_snippets >= 1
+    assert page.locator(".track .segment").count() == n_snippets
+    assert page.locator("table.snippets tbody tr").count() == n_snippets
+    page.click(".player .play")  # pause, then compare the phases of the two views
+    frames = page.eval_on_selector_all(
+        ".transfer-page .viewer", "vs => vs.map(v => Number(v.dataset.frame))"
+    )
+    with ui_server.api("client") as api:
+        n_in = api.get(f"/takes/{take_id}").json()["n_frames"]
+        n_out = api.get(f"/takes/{mine['result_take_id']}").json()["n_frames"]
+    phases = [frames[0] / (n_in - 1), frames[1] / (n_out - 1)]
+    assert abs(phases[0] - phases[1]) < 0.02, (frames, n_in, n_out)
+    save_artifact(page, "transfer-1280x800")
+
+    with page.expect_download() as info:
+        page.click("#transfer-download")
+    download = info.value
+    text = open(download.path(), encoding="utf-8").read()
+    assert text.startswith("HIERARCHY") and "MOTION" in text
+    with ui_server.api("client") as api:
+        assert api.get(f"/transfers/{mine['id']}/bvh").text == text
