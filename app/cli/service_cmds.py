@@ -12,12 +12,25 @@ from app.settings import get_settings
 logger = logging.getLogger(__name__)
 
 
+LOG_FORMAT = "%(asctime)s %(levelname)s %(name)s request_id=%(request_id)s %(message)s"
+
+
+def _log_request_ids() -> None:
+    """Put the request id on every log line written while serving."""
+    from app.main import RequestIdFilter
+
+    for handler in logging.getLogger().handlers:
+        handler.addFilter(RequestIdFilter())
+        handler.setFormatter(logging.Formatter(LOG_FORMAT))
+
+
 def _serve(args: argparse.Namespace) -> int:
     import uvicorn
 
     from app.main import create_app
     from app.migrate import migrate
 
+    _log_request_ids()
     settings = get_settings()
     if args.host:
         settings = settings.model_copy(update={"host": args.host})

@@ -6,8 +6,8 @@ Rules
   fragments, and an estimate only when asked for *and* the project shows estimates.
 - Items are fragments and blends that are not flagged. An expert first gets items that
   still need experts (fewer than ``labels_per_item`` labels, counting items other experts
-  are holding right now), the most advanced first so items complete; then any item they
-  have not labelled. Ties are broken by a per-expert hash so experts spread out.
+  hold, for up to ``ASSIGNMENT_HOLD_S``), the most advanced first so items complete; then
+  any item they have not labelled. Ties are broken by a per-expert hash so experts spread.
 - With probability ``repeat_share`` (seeded per expert and label count, so reproducible)
   the next item is a hidden repeat of an item the expert labelled earlier (not among their
   last few). Its submission is stored as the repeat rating (``is_repeat``) for test-retest
@@ -24,6 +24,7 @@ from __future__ import annotations
 import hashlib
 import random
 from dataclasses import dataclass, field
+from datetime import timedelta
 from typing import Any
 
 from sqlalchemy import func, select
@@ -48,6 +49,7 @@ from app.models.users import User
 from app.services.project import check_item_exists, get_project_settings, motion_url
 
 RECENT_EXCLUDED_FROM_REPEATS = 3  # never repeat one of the expert's last N items
+ASSIGNMENT_HOLD_S = 1800.0  # an unsubmitted item counts as "being labelled" this long
 
 
 @dataclass
@@ -144,12 +146,14 @@ def _own_repeated_keys(session: Session, user_id: int) -> set[str]:
 
 
 def _held_by_others(session: Session, user_id: int) -> dict[str, int]:
+    since = utcnow() - timedelta(seconds=ASSIGNMENT_HOLD_S)
     rows = session.execute(
         select(LabelAssignment.item_key, func.count())
         .where(
             LabelAssignment.completed_at.is_(None),
             LabelAssignment.annotator_id != user_id,
             LabelAssignment.is_repeat.is_(False),
+            LabelAssignment.created_at >= since,
         )
         .group_by(LabelAssignment.item_key)
     )

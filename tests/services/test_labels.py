@@ -150,3 +150,19 @@ def test_training_labels_exclude_repeats_and_estimates(session):
     svc.upsert_estimate(session, "fragment", frag.id, {**V, "flow": -1})
     session.commit()
     assert len(svc.training_labels(session, include_estimates=True)) == 2
+
+
+def test_stale_assignments_stop_holding_items(session):
+    from datetime import timedelta
+
+    from app.models.base import utcnow
+
+    u1, u2 = UserFactory(), UserFactory()
+    FragmentFactory(), FragmentFactory()
+    update_project_settings(session, {"labels_per_item": 1, "repeat_share": 0.0})
+    svc.next_item(session, u1)
+    assert len(svc._held_by_others(session, u2.id)) == 1
+    row = session.scalar(sa.select(LabelAssignment))
+    row.created_at = utcnow() - timedelta(seconds=svc.ASSIGNMENT_HOLD_S + 60)
+    session.commit()
+    assert svc._held_by_others(session, u2.id) == {}

@@ -72,6 +72,9 @@ def list_labels(
     item_id: Annotated[DbId | None, Query()] = None,
     annotator_id: Annotated[DbId | None, Query()] = None,
     source: Annotated[Literal["expert", "estimate"] | None, Query()] = None,
+    include_repeats: Annotated[
+        bool, Query(description="admins: also the hidden repeat ratings")
+    ] = False,
 ):
     items, total = labels_service.list_labels(
         session,
@@ -80,6 +83,7 @@ def list_labels(
         item_id=item_id,
         annotator_id=annotator_id,
         source=source,
+        include_repeats=include_repeats,
         limit=page.limit,
         offset=page.offset,
     )
