@@ -175,10 +175,20 @@ def list_takes(
     return list(items), int(total)
 
 
-def load_take_motion(session: Session, take_id: int) -> Motion:
-    """The take's parsed motion, decoded from the database."""
+def load_take_motion(
+    session: Session, take_id: int, *, start: int | None = None, end: int | None = None
+) -> Motion:
+    """The take's parsed motion, decoded from the database; frames ``[start, end)`` of it
+    when either is given (``end`` is clipped to the take)."""
     take = get_take(session, take_id)
-    return motion_from_npz(take.motion_npz)
+    motion = motion_from_npz(take.motion_npz)
+    if start is None and end is None:
+        return motion
+    s = start or 0
+    e = motion.n_frames if end is None else min(end, motion.n_frames)
+    if not 0 <= s < e:
+        raise InvalidInput(f"frame range [{s}, {e}) is empty for the {motion.n_frames}-frame take")
+    return motion.slice(s, e)
 
 
 def get_take_bvh(session: Session, take_id: int) -> tuple[str, bytes]:

@@ -158,3 +158,15 @@ def test_motion_view_matches_forward_kinematics(client, expert):
 def test_requires_auth(client):
     assert client.get("/api/v1/takes").status_code == 401
     assert client.post("/api/v1/takes").status_code == 401
+
+
+def test_take_motion_frame_window(client, expert):
+    take = TakeFactory(frames=15)
+    full = client.get(f"/api/v1/takes/{take.id}/motion", headers=expert.headers).json()
+    r = client.get(f"/api/v1/takes/{take.id}/motion?start=3&end=7", headers=expert.headers)
+    assert r.status_code == 200 and r.json()["n_frames"] == 4
+    assert r.json()["positions"] == full["positions"][3 * 12 : 7 * 12]
+    r = client.get(f"/api/v1/takes/{take.id}/motion?start=20", headers=expert.headers)
+    assert r.status_code == 422 and r.json()["code"] == "invalid_input"
+    r = client.get(f"/api/v1/takes/{take.id}/motion?format=binary", headers=expert.headers)
+    assert r.status_code == 422

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Annotated
+from typing import Annotated, Literal
 
 from fastapi import APIRouter, Query, Response, status
 
@@ -40,7 +40,12 @@ def get_fragment(fragment_id: IdPath, session: SessionDep, _user: CurrentUser):
 @router.get(
     "/{fragment_id}/motion", response_model=MotionView, response_model_exclude_none=True
 )
-def get_fragment_motion(fragment_id: IdPath, session: SessionDep, _user: CurrentUser):
+def get_fragment_motion(
+    fragment_id: IdPath,
+    session: SessionDep,
+    _user: CurrentUser,
+    format: Annotated[Literal["json"], Query(description="only compact JSON so far")] = "json",
+):
     return item_motion_view(session, "fragment", fragment_id)
 
 

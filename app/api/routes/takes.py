@@ -104,8 +104,16 @@ def get_take_bvh(take_id: IdPath, session: SessionDep, _user: CurrentUser) -> Re
 
 
 @router.get("/{take_id}/motion", response_model=MotionView, response_model_exclude_none=True)
-def get_take_motion(take_id: IdPath, session: SessionDep, _user: CurrentUser):
-    return motion_view(takes_service.load_take_motion(session, take_id))
+def get_take_motion(
+    take_id: IdPath,
+    session: SessionDep,
+    _user: CurrentUser,
+    format: Annotated[Literal["json"], Query(description="only compact JSON so far")] = "json",
+    start: Annotated[int | None, Query(ge=0, le=10**9, description="first frame")] = None,
+    end: Annotated[int | None, Query(ge=1, le=10**9, description="end frame (exclusive)")] = None,
+):
+    """World joint positions of the take, or of frames ``[start, end)`` of it."""
+    return motion_view(takes_service.load_take_motion(session, take_id, start=start, end=end))
 
 
 @router.post(
