@@ -41,14 +41,20 @@ builds those for content matching. Scale a column by ``sqrt(w)`` to give it weig
 
 Implementation
 --------------
-The local costs are one matrix product, ``||x||^2 + ||y||^2 - 2 x y^T`` (BLAS), after
-subtracting the common mean of both fragments (the costs are translation invariant and the
-centring keeps the cancellation error small), clipped at zero. The recurrence
-``A(p, q) = d(p, q) + min(A(p-1, q), A(p-1, q-1), A(p, q-1))`` runs in a serial numba
-kernel, one row at a time: the two look-ups into the previous row are a vectorised pass,
-only the left neighbour forms the serial chain. ``ssd_matrix`` forms the products of a block
-of fragments against all later fragments with one BLAS call and then runs the recurrences of
-all pairs in the block in parallel (``numba.prange`` over pairs; each pair is serial inside).
+The local costs are a matrix product, ``||x||^2 + ||y||^2 - 2 x y^T``, after subtracting
+the common mean of both fragments (the costs are translation invariant and the centring
+keeps the cancellation error small), clipped at zero. The product is a register-blocked
+numba micro-kernel rather than a BLAS call: for fragment-sized products single-threaded
+BLAS is only about 1.5x faster, and multi-threaded BLAS on a shared 2-core machine was
+measured up to 100x *slower* (its threads wait to be scheduled, and in ``ssd_matrix`` they
+fight numba's own threads). The recurrence
+``A(p, q) = d(p, q) + min(A(p-1, q), A(p-1, q-1), A(p, q-1))`` is latency bound along a row,
+so the kernels advance four rows at once, skewed by one column, keeping four independent
+chains in flight. ``ssd_path`` keeps the whole table for the backtrack; ``ssd`` and
+``ssd_matrix`` the same table (``ssd``) or five rolling rows per pair (``ssd_matrix``, whose
+products are formed four rows at a time next to the recurrence). ``ssd_matrix`` runs all
+pairs in a few parallel regions (``numba.prange`` over pairs in a fixed shuffled order;
+each pair is serial inside).
 
 Threading layer: numba's default priority tries TBB first, whose parallel regions cost
 0.4-0.7 ms each on our machines against a few microseconds for OpenMP. Unless the
@@ -78,8 +84,10 @@ logger = logging.getLogger(__name__)
 #: Threading layers in the order we prefer them (see the module docstring).
 PREFERRED_THREADING_LAYERS = ("omp", "workqueue", "tbb")
 _NUMBA_DEFAULT_PRIORITY = ["tbb", "omp", "workqueue"]
-#: Upper bound on the Gram block that ``ssd_matrix`` keeps in memory at once.
-GRAM_BLOCK_BYTES = 32 * 1024 * 1024
+#: ``ssd_matrix`` runs its pairs in about this many parallel regions (one progress call each)
+PROGRESS_STEPS = 20
+#: ... but never fewer pairs than this per region.
+PAIRS_PER_REGION_MIN = 64
 
 
 def _prefer_fast_threading_layer() -> None:
@@ -178,18 +186,14 @@ def _centre_pair(X, Y, Xc, Yc, sx, sy):  # pragma: no cover - compiled
         sy[q] = s
 
 
-def _centred_gram(X: np.ndarray, Y: np.ndarray):
-    """Products and squared norms of clean arrays centred on their common mean.
-
-    Returns ``G = Xc @ Yc.T`` (Ti, Tj), ``sx`` (Ti,) and ``sy`` (Tj,), with ``Xc``, ``Yc`` the
-    centred fragments, so that ``d(p, q) = sx[p] + sy[q] - 2 G[p, q]``.
-    """
+def _centred(X: np.ndarray, Y: np.ndarray):
+    """Both clean fragments minus their common mean, and their squared row norms."""
     Xc = np.empty_like(X)
     Yc = np.empty_like(Y)
     sx = np.empty(X.shape[0])
     sy = np.empty(Y.shape[0])
     _centre_pair(X, Y, Xc, Yc, sx, sy)
-    return Xc @ Yc.T, sx, sy
+    return Xc, Yc, sx, sy
 
 
 def local_costs(X, Y) -> np.ndarray:
@@ -219,7 +223,9 @@ def local_costs(X, Y) -> np.ndarray:
     [[1.0], [1.0]]
     """
     X, Y = _as_pair(X, Y)
-    G, sx, sy = _centred_gram(X, Y)
+    Xc, Yc, sx, sy = _centred(X, Y)
+    G = np.empty((X.shape[0], Y.shape[0]))
+    _gram_rows(Xc, 0, X.shape[0], Yc, 0, Y.shape[0], G)
     for p in range(G.shape[0]):
         _costs_row(G[p], sx[p], sy, G[p])
     return G
@@ -361,22 +367,106 @@ def _backtrack(A):  # pragma: no cover - compiled
     return out[: n + 1][::-1].copy()
 
 
-@njit(cache=True, nogil=True)
-def _pair_from_gram(G, sq, gi, gj, oi, oj, Ti, Tj, B):  # pragma: no cover - compiled
-    """Raw SSD of one pair from a block of the Gram matrix, keeping five rows of A.
+@njit(cache=True, nogil=True, fastmath={"reassoc", "contract"})
+def _gram_rows(X, xr, n, Y, yr, m, out):  # pragma: no cover - compiled
+    """out[k, q] = X[xr + k] . Y[yr + q] for k < n, q < m.
 
-    ``G[gi + p, gj + q]`` is ``x_p . y_q`` (centred frames); ``sq[oi + p]`` and
-    ``sq[oj + q]`` are their squared norms. ``B`` is a (5, >= Tj) scratch array.
+    A 2 x 4 register-blocked micro-kernel (the sums over the columns vectorise): single
+    threaded, with no BLAS call, so it behaves the same on a loaded machine and inside a
+    parallel region.
+    """
+    D = X.shape[1]
+    k = 0
+    while k + 2 <= n:
+        x0 = X[xr + k]
+        x1 = X[xr + k + 1]
+        o0 = out[k]
+        o1 = out[k + 1]
+        q = 0
+        while q + 4 <= m:
+            y0 = Y[yr + q]
+            y1 = Y[yr + q + 1]
+            y2 = Y[yr + q + 2]
+            y3 = Y[yr + q + 3]
+            s00 = 0.0
+            s01 = 0.0
+            s02 = 0.0
+            s03 = 0.0
+            s10 = 0.0
+            s11 = 0.0
+            s12 = 0.0
+            s13 = 0.0
+            for d in range(D):
+                a = x0[d]
+                b = x1[d]
+                s00 += a * y0[d]
+                s01 += a * y1[d]
+                s02 += a * y2[d]
+                s03 += a * y3[d]
+                s10 += b * y0[d]
+                s11 += b * y1[d]
+                s12 += b * y2[d]
+                s13 += b * y3[d]
+            o0[q] = s00
+            o0[q + 1] = s01
+            o0[q + 2] = s02
+            o0[q + 3] = s03
+            o1[q] = s10
+            o1[q + 1] = s11
+            o1[q + 2] = s12
+            o1[q + 3] = s13
+            q += 4
+        while q < m:
+            y0 = Y[yr + q]
+            s00 = 0.0
+            s10 = 0.0
+            for d in range(D):
+                s00 += x0[d] * y0[d]
+                s10 += x1[d] * y0[d]
+            o0[q] = s00
+            o1[q] = s10
+            q += 1
+        k += 2
+    if k < n:
+        x0 = X[xr + k]
+        o0 = out[k]
+        for q in range(m):
+            y0 = Y[yr + q]
+            s00 = 0.0
+            for d in range(D):
+                s00 += x0[d] * y0[d]
+            o0[q] = s00
+
+
+@njit(cache=True, nogil=True)
+def _pair_table(Xc, Yc, sx, sy):  # pragma: no cover - compiled
+    """Accumulated-cost table A (Ti, Tj) of two centred fragments; see ``_accumulate_gram``."""
+    Ti = Xc.shape[0]
+    Tj = Yc.shape[0]
+    G = np.empty((Ti, Tj))
+    _gram_rows(Xc, 0, Ti, Yc, 0, Tj, G)
+    _accumulate_gram(G, sx, sy)
+    return G
+
+
+@njit(cache=True, nogil=True)
+def _pair_rolling(X, sq, oi, Ti, oj, Tj, B):  # pragma: no cover - compiled
+    """Raw SSD of frames X[oi:oi+Ti] against X[oj:oj+Tj], keeping five rows of A.
+
+    ``sq`` holds the squared norms of the rows of ``X``; ``B`` is a (5, >= Tj) scratch array.
     """
     sy = sq[oj : oj + Tj]
     r0 = B[0, :Tj]
-    _costs_row(G[gi, gj : gj + Tj], sq[oi], sy, r0)
+    _gram_rows(X, oi, 1, X, oj, Tj, B)
+    _costs_row(r0, sq[oi], sy, r0)
     _first_row(r0)
     p = 1
     while p < Ti:
         n = 4 if p + 4 <= Ti else 1
+        _gram_rows(X, oi + p, n, X, oj, Tj, B[1:])
         for k in range(n):
-            _costs_row(G[gi + p + k, gj : gj + Tj], sq[oi + p + k], sy, B[k + 1, :Tj])
+            row = B[k + 1, :Tj]
+            _costs_row(row, sq[oi + p + k], sy, row)
         if n == 4:
             _four_rows(r0, B[1, :Tj], B[2, :Tj], B[3, :Tj], B[4, :Tj])
         else:
@@ -387,12 +477,8 @@ def _pair_from_gram(G, sq, gi, gj, oi, oj, Ti, Tj, B):  # pragma: no cover - com
 
 
 @njit(parallel=True, cache=True)
-def _pairs_from_gram(G, sq, offsets, lengths, row0, col0, pi, pj, out):  # pragma: no cover
-    """Fill out[k] with the raw SSD of pair (pi[k], pj[k]) for every k, in parallel.
-
-    ``G`` holds the products of frames ``offsets[row0]...`` (rows) with frames
-    ``offsets[col0]...`` (columns).
-    """
+def _pairs_ssd(X, sq, offsets, lengths, pi, pj, out):  # pragma: no cover - compiled
+    """out[k] = raw SSD of fragments pi[k] and pj[k] (rows of X by offsets), in parallel."""
     tmax = 0
     for k in range(lengths.shape[0]):
         if lengths[k] > tmax:
@@ -401,17 +487,7 @@ def _pairs_from_gram(G, sq, offsets, lengths, row0, col0, pi, pj, out):  # pragm
         i = pi[k]
         j = pj[k]
         B = np.empty((5, tmax))
-        out[k] = _pair_from_gram(
-            G,
-            sq,
-            offsets[i] - offsets[row0],
-            offsets[j] - offsets[col0],
-            offsets[i],
-            offsets[j],
-            lengths[i],
-            lengths[j],
-            B,
-        )
+        out[k] = _pair_rolling(X, sq, offsets[i], lengths[i], offsets[j], lengths[j], B)
 
 
 # --------------------------------------------------------------------------- public API
@@ -446,8 +522,8 @@ def ssd(X, Y, *, normalise: bool = True) -> float:
     1.0
     """
     X, Y = _as_pair(X, Y)
-    G, sx, sy = _centred_gram(X, Y)
-    cost = float(_accumulate_gram(G, sx, sy))
+    A = _pair_table(*_centred(X, Y))
+    cost = float(A[-1, -1])
     return cost * _norm_factor(X.shape[0], Y.shape[0], normalise)
 
 
@@ -484,9 +560,9 @@ def ssd_path(X, Y, *, normalise: bool = True) -> tuple[float, np.ndarray]:
     (1.0, [[0, 0], [1, 0], [2, 1]])
     """
     X, Y = _as_pair(X, Y)
-    G, sx, sy = _centred_gram(X, Y)
-    cost = float(_accumulate_gram(G, sx, sy))
-    path = _backtrack(G)
+    A = _pair_table(*_centred(X, Y))
+    cost = float(A[-1, -1])
+    path = _backtrack(A)
     return cost * _norm_factor(X.shape[0], Y.shape[0], normalise), path
 
 
@@ -536,30 +612,18 @@ def ssd_matrix(
     Xall = np.concatenate(arrays, axis=0)
     Xall -= Xall.mean(axis=0)
     sq = np.einsum("ij,ij->i", Xall, Xall)
-    done = 0
-    i0 = 0
-    while i0 < N - 1:
-        # grow the block of row fragments while its Gram block fits the budget
-        cols = int(offsets[N] - offsets[i0])
-        i1 = i0 + 1
-        while i1 < N - 1 and (offsets[i1 + 1] - offsets[i0]) * cols * 8 <= GRAM_BLOCK_BYTES:
-            i1 += 1
-        G = Xall[offsets[i0] : offsets[i1]] @ Xall[offsets[i0] :].T
-        pi_list = []
-        pj_list = []
-        for i in range(i0, i1):
-            js = np.arange(i + 1, N, dtype=np.int64)
-            pi_list.append(np.full(js.shape, i, dtype=np.int64))
-            pj_list.append(js)
-        pi = np.concatenate(pi_list)
-        pj = np.concatenate(pj_list)
-        vals = np.empty(pi.shape[0])
-        _pairs_from_gram(G, sq, offsets, lengths, i0, i0, pi, pj, vals)
-        out[pi, pj] = vals
-        done += pi.shape[0]
+    pi, pj = np.triu_indices(N, 1)
+    # a fixed shuffle spreads long and short pairs evenly over the threads
+    order = np.random.default_rng(0).permutation(total)
+    pi, pj = pi[order].astype(np.int64), pj[order].astype(np.int64)
+    vals = np.empty(total)
+    chunk = max(PAIRS_PER_REGION_MIN, -(-total // PROGRESS_STEPS))
+    for start in range(0, total, chunk):
+        stop = min(start + chunk, total)
+        _pairs_ssd(Xall, sq, offsets, lengths, pi[start:stop], pj[start:stop], vals[start:stop])
         if progress is not None:
-            progress(done, total)
-        i0 = i1
+            progress(stop, total)
+    out[pi, pj] = vals
     out = out + out.T
     if normalise:
         out *= 2.0 / (lengths[:, None] + lengths[None, :])

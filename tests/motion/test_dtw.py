@@ -145,13 +145,18 @@ def test_matrix_equals_loop(normalise):
     assert calls and calls[-1] == (36, 36)
 
 
-def test_matrix_with_small_gram_blocks(monkeypatch):
-    """Many row blocks (a tiny memory budget) give the same matrix as one block."""
+def test_matrix_in_many_parallel_regions(monkeypatch):
+    """Many small parallel regions (one pair each) give the same matrix as a few."""
     rng = np.random.default_rng(7)
     seqs = [rng.normal(size=(int(rng.integers(2, 30)), 3)) for _ in range(7)]
     whole = dtw.ssd_matrix(seqs)
-    monkeypatch.setattr(dtw, "GRAM_BLOCK_BYTES", 1)
-    np.testing.assert_allclose(dtw.ssd_matrix(seqs), whole, rtol=1e-12)
+    monkeypatch.setattr(dtw, "PAIRS_PER_REGION_MIN", 1)
+    monkeypatch.setattr(dtw, "PROGRESS_STEPS", 1000)
+    calls = []
+    np.testing.assert_allclose(
+        dtw.ssd_matrix(seqs, progress=lambda d, t: calls.append(d)), whole, rtol=1e-12
+    )
+    assert calls == list(range(1, 22))
 
 
 def test_matrix_of_one_fragment_and_lists():
