@@ -44,8 +44,19 @@ def _expected_failures(est):
     return BASELINE_EXPECTED_FAILURES if isinstance(est, LinearInterpolationBaseline) else {}
 
 
+# The endpoint rows and the interpolation prior read the z layout and need the three
+# Effort targets; sklearn's checks fit on arbitrary X and y, so they run the generic form
+# (plain mean prior, no endpoint rows). The layout-specific options are tested below.
+GENERIC = {"endpoints": False, "prior": "mean"}
+
+
 @parametrize_with_checks(
-    [LinearInterpolationBaseline(), TunedRidge(cv=3), TunedKernelRidge(cv=3), TunedSVR(cv=3)],
+    [
+        LinearInterpolationBaseline(),
+        TunedRidge(cv=3, **GENERIC),
+        TunedKernelRidge(cv=3, **GENERIC),
+        TunedSVR(cv=3, **GENERIC),
+    ],
     expected_failed_checks=_expected_failures,
 )
 def test_sklearn_estimator_checks(estimator, check):
@@ -137,7 +148,7 @@ def test_krr_closed_form_cv_matches_refitting_sklearn(blends, endpoints):
 
 def test_ridge_closed_form_cv_matches_sklearn(blends):
     *_, Z, Y = blends
-    model = TunedRidge(alphas=(0.1, 10.0), cv=4, random_state=1).fit(Z, Y)
+    model = TunedRidge(alphas=(0.1, 10.0), cv=4, random_state=1, endpoints=False).fit(Z, Y)
     for a, alpha in enumerate((0.1, 10.0)):
         scores = []
         for tr, va in _folds(len(Z), 4, 1):

@@ -1,0 +1,121 @@
+import numpy as np
+import pytest
+
+from app.motion.errors import SkeletonMismatch
+from app.style import dataset as D
+from app.style.features import build_z
+from app.style.simulated import SimulatedAnnotator, label_items
+
+CONTENTS = ("walk", "bow")
+STYLES = ("normal", "happy", "sad", "angry")
+
+
+def make_dataset(root, bandai_dir, n_blends=24, frames=40, seed=0):
+    from app.motion import bvh
+
+    for c in CONTENTS:
+        for s in STYLES:
+            m = bvh.parse((bandai_dir / f"dataset-1_{c}_{s}_001.bvh").read_text())
+            D.write_fragment(root, f"{c}_{s}", m.slice(0, frames))
+    ds = D.read_dataset(root)
+    clusters = [D_ID.index(f.split("_")[0]) for f in ds.fragment_ids]
+    D.generate_blends(ds, n_blends, seed=seed, clusters=clusters)
+    ann = SimulatedAnnotator(seed=seed)
+    rows = label_items(ann, ds.fragments)
+    rows += label_items(ann, {b.blend_id: ds.load_blend(b.blend_id) for b in ds.blends})
+    D.write_labels(root, rows)
+    return D.read_dataset(root, check_blend_files=True)
+
+
+D_ID = list(CONTENTS)
+
+
+@pytest.fixture(scope="module")
+def small_dataset(tmp_path_factory, bandai_dir):
+    return make_dataset(tmp_path_factory.mktemp("ds"), bandai_dir)
+
+
+def test_blends_csv_round_trip_and_errors():
+    rows = [D.BlendRow("b1", "f1", "f2", 0.25), D.BlendRow("b2", "f2", "f1", -0.125)]
+    assert D.parse_blends_csv(D.format_blends_csv(rows)) == rows
+    with pytest.raises(D.DatasetError, match="line 1: missing column"):
+        D.parse_blends_csv("blend_id,fragment_i,alpha\n")
+    with pytest.raises(D.DatasetError, match="line 3: alpha 'x' is not a number"):
+        D.parse_blends_csv("blend_id,fragment_i,fragment_j,alpha\nb1,a,b,0.1\nb2,a,b,x\n")
+    with pytest.raises(D.DatasetError, match="line 3: blend 'b1' already defined on line 2"):
+        D.parse_blends_csv("blend_id,fragment_i,fragment_j,alpha\nb1,a,b,0.1\nb1,a,b,0.2\n")
+
+
+def test_labels_csv_round_trip_and_errors():
+    rows = [D.LabelRow("f1", 1.0, -2.0, 3.0, "ann"), D.LabelRow("b1", 0.5, 0.0, -3.0)]
+    assert D.parse_labels_csv(D.format_labels_csv(rows)) == rows
+    text = "item_id,flow,weight,time\nf1,0,0,0\nf2,0,3.5,0\n"
+    with pytest.raises(
+        D.DatasetError, match=r"labels.csv line 3: weight = 3.5 is outside \[-3, 3\]"
+    ):
+        D.parse_labels_csv(text)
+    dup = "item_id,flow,weight,time,annotator\nf1,0,0,0,a\nf1,1,1,1,a\nf1,1,1,1,b\n"
+    with pytest.raises(D.DatasetError, match="line 3: item 'f1' by annotator 'a' already"):
+        D.parse_labels_csv(dup)
+    assert len(D.parse_labels_csv(dup.replace("f1,1,1,1,a\n", ""))) == 2
+
+
+@pytest.mark.realdata
+def test_read_dataset_cross_checks(small_dataset, tmp_path):
+    ds = small_dataset
+    assert len(ds.fragments) == 8 and len(ds.blends) == 24
+    assert len(ds.labels) == 32
+    root = tmp_path / "bad"
+    (root / "fragments").mkdir(parents=True)
+    for f in ds.fragment_ids[:2]:
+        (root / "fragments" / f"{f}.bvh").write_text(
+            (ds.root / "fragments" / f"{f}.bvh").read_text()
+        )
+    a, b = ds.fragment_ids[:2]
+    (root / "blends.csv").write_text(f"blend_id,fragment_i,fragment_j,alpha\nx1,{a},ghost,0.5\n")
+    with pytest.raises(
+        D.DatasetError, match="names fragment_j 'ghost', but there is no fragments/ghost.bvh"
+    ):
+        D.read_dataset(root)
+    (root / "blends.csv").write_text(f"blend_id,fragment_i,fragment_j,alpha\nx1,{a},{b},0.5\n")
+    (root / "labels.csv").write_text("item_id,flow,weight,time\nnobody,0,0,0\n")
+    with pytest.raises(D.DatasetError, match="item 'nobody' is neither a fragment nor a blend"):
+        D.read_dataset(root)
+    (root / "labels.csv").write_text(f"item_id,flow,weight,time\nx1,0,0,0\n{a},1,1,1\n")
+    with pytest.raises(D.DatasetError, match=f"fragment '{b}' is not"):
+        D.training_arrays(D.read_dataset(root))
+    with pytest.raises(D.DatasetError, match="no fragments/ folder"):
+        D.read_dataset(tmp_path / "nowhere")
+
+
+@pytest.mark.realdata
+def test_blends_are_content_matched_and_seeded(small_dataset, tmp_path, bandai_dir):
+    for b in small_dataset.blends:
+        assert b.fragment_i != b.fragment_j
+        assert b.fragment_i.split("_")[0] == b.fragment_j.split("_")[0]
+        assert -0.25 <= b.alpha <= 1.25
+    again = make_dataset(tmp_path / "again", bandai_dir)
+    assert again.blends == small_dataset.blends
+    assert again.labels == small_dataset.labels
+
+
+@pytest.mark.realdata
+def test_training_arrays_match_build_z(small_dataset):
+    ta = D.training_arrays(small_dataset, n_components=2)
+    assert ta.Z.shape == (24, 11) and ta.E.shape == (24, 3)
+    np.testing.assert_array_equal(ta.Z, build_z(ta.C, ta.E_seed, ta.pairs, ta.alpha))
+    effort = {lab.item_id: lab.effort for lab in small_dataset.labels}
+    np.testing.assert_allclose(ta.E[0], effort[ta.label_ids[0]])
+
+
+@pytest.mark.realdata
+def test_skeletons_that_cannot_be_blended(small_dataset, tmp_path):
+    root = tmp_path / "mixed"
+    (root / "fragments").mkdir(parents=True)
+    a, b = small_dataset.fragment_ids[:2]
+    text = (small_dataset.root / "fragments" / f"{a}.bvh").read_text()
+    (root / "fragments" / "one.bvh").write_text(text)
+    (root / "fragments" / "two.bvh").write_text(text.replace("Head", "Kopf"))
+    ds = D.read_dataset(root)
+    with pytest.raises(SkeletonMismatch, match="fragments '(one|two)' and '(one|two)'"):
+        D.generate_blends(ds, 1, clusters=[0, 0])
