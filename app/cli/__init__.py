@@ -19,6 +19,7 @@ COMMAND_MODULES: list[str] = [
     "app.cli.transfer_cmd",
     "app.cli.motion_cmds",
     "app.cli.style_cmds",
+    "app.cli.demo_cmd",
 ]
 
 

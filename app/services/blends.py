@@ -42,6 +42,7 @@ __all__ = [
     "generate_blend_items",
     "generate_blends_chunk",
     "get_blend",
+    "json_ready",
     "list_blends",
     "plan_blends",
 ]
@@ -208,20 +209,21 @@ def _compute_blend(
         method=METHOD,
         n_frames=motion.n_frames,
         motion_npz=motion_to_npz(motion),
-        quality=_jsonable(dict(report, flag_reasons=reasons)),
+        quality=json_ready(dict(report, flag_reasons=reasons)),
         flagged=bool(flagged),
         created_by_job_id=job_id,
     )
     return blend, motion
 
 
-def _jsonable(value: Any) -> Any:
+def json_ready(value: Any) -> Any:
+    """Numpy scalars/arrays to plain JSON values; non-finite floats become None."""
     if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
+        return {str(k): json_ready(v) for k, v in value.items()}
     if isinstance(value, list | tuple):
-        return [_jsonable(v) for v in value]
+        return [json_ready(v) for v in value]
     if isinstance(value, np.ndarray):
-        return _jsonable(value.tolist())
+        return json_ready(value.tolist())
     if isinstance(value, np.bool_ | bool):
         return bool(value)
     if isinstance(value, np.integer):

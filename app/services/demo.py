@@ -7,7 +7,7 @@ transaction, then queues one ``demo.prepare`` job that runs content matching, ge
 blends (with estimates) and trains a first model, so training and transfer can be tried at
 once. The database part takes a few seconds; the job runs in the background worker.
 
-Seeding is idempotent: takes already stored (same BVH bytes) are not stored again, and the
+Seeding is idempotent: demo takes already stored (by name) are not stored again, and the
 job has a fixed idempotency key per seeding round. ``reset_demo`` deletes everything derived
 from the demo takes (fragments, blends, labels, matches, transfers of demo takes, models
 trained on the demo skeleton) and seeds again.
@@ -15,7 +15,6 @@ trained on the demo skeleton) and seeds again.
 
 from __future__ import annotations
 
-import hashlib
 import logging
 import time
 from typing import Any
@@ -83,9 +82,8 @@ def seed_demo(
     created_takes = created_frags = skipped = 0
     new_fragments: list[tuple[int, Any]] = []
     for item in corpus:
-        digest = hashlib.sha256(item.bvh_text.encode("utf-8")).hexdigest()
         exists = session.scalar(
-            select(Take.id).where(Take.content_hash == digest, Take.source == "demo").limit(1)
+            select(Take.id).where(Take.source == "demo", Take.name == item.name).limit(1)
         )
         if exists is not None:
             skipped += 1

@@ -20,6 +20,7 @@ from sqlalchemy.orm import Session
 
 from app.errors import Conflict, NotFound
 from app.models import ContentMatch, Fragment, Job, Take, Transfer
+from app.services.blends import json_ready
 from app.services.jobs import TaskContext, enqueue_job
 from app.services.matching import scoped_key
 from app.services.models import (
@@ -183,30 +184,13 @@ def run_transfer(ctx: TaskContext, payload: dict) -> dict:
         source="transfer",
         created_by_id=row.created_by_id,
     )
-    report = _jsonable(result.report.to_dict())
+    report = json_ready(result.report.to_dict())
     report["model_id"] = model.id
     row.result_take_id = out.id
     row.report = report
     row.status = "succeeded"
     session.flush()
     return {"transfer_id": row.id, "result_take_id": out.id, "reused": False}
-
-
-def _jsonable(value: Any) -> Any:
-    if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return _jsonable(value.tolist())
-    if isinstance(value, np.bool_):
-        return bool(value)
-    if isinstance(value, np.integer):
-        return int(value)
-    if isinstance(value, float | np.floating):
-        v = float(value)
-        return v if np.isfinite(v) else None
-    return value
 
 
 def _read(session: Session, row: Transfer) -> dict[str, Any]:

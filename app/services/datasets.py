@@ -1,0 +1,271 @@
+"""Dataset export / import as a zip of the DATASET folder format (:mod:`app.style.dataset`).
+
+::
+
+    fragments/f<id>.bvh     every fragment (its frames of the take)
+    blends/b<id>.bvh        every blend
+    blends.csv              blend_id,fragment_i,fragment_j,alpha
+    labels.csv              item_id,flow,weight,time,annotator
+    fragments.csv           fragment_id,action,take,performer (extra; optional on import)
+
+Item ids are ``f<id>`` / ``b<id>`` so fragments and blends never collide. ``annotator`` is the
+expert's user name; machine estimates carry the reserved annotator ``@estimate``; hidden
+test-retest repeats are not exported. The offline CLI reads the same folder.
+
+Import reads a zip of that layout into this database in one transaction: each fragment
+becomes a take of its own (``whole`` fragment), blends keep their alpha and stored motion
+(``method = "imported"``), labels keep their values and annotators (unknown annotators are
+created as expert accounts without a usable token; an admin rotates it to hand it out).
+Anything malformed raises :class:`InvalidInput` naming the file and line; nothing is written.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import logging
+import tempfile
+import zipfile
+from pathlib import Path, PurePosixPath
+
+from sqlalchemy import select
+from sqlalchemy.orm import Session
+
+from app.errors import InvalidInput, PayloadTooLarge
+from app.models import Blend, Fragment, Label, Take, User, item_key
+from app.models.blends import ALPHA_MAX, ALPHA_MIN
+from app.motion import bvh, quality
+from app.motion.errors import MotionError
+from app.services.blends import json_ready
+from app.services.motion_views import load_item_motion
+from app.services.skeletons import motion_to_npz
+from app.services.takes import add_take_from_motion
+from app.services.users import hash_token, new_token
+from app.style import dataset as folder
+
+__all__ = ["ESTIMATE_ANNOTATOR", "MAX_FILES", "export_dataset", "import_dataset"]
+
+logger = logging.getLogger(__name__)
+
+ESTIMATE_ANNOTATOR = "@estimate"
+FRAGMENTS_CSV = "fragments.csv"
+FRAGMENTS_HEADER = ("fragment_id", "action", "take", "performer")
+MAX_FILES = 20_000
+#: Uncompressed size allowed per byte of the upload limit (BVH text compresses ~5-10 x).
+MAX_EXPANSION = 20
+
+
+def _write_folder(session: Session, root: Path) -> dict[str, int]:
+    frags = list(session.scalars(select(Fragment).order_by(Fragment.id)))
+    (root / "fragments").mkdir(parents=True)
+    meta = io.StringIO()
+    w = csv.writer(meta, lineterminator="\n")
+    w.writerow(FRAGMENTS_HEADER)
+    takes = {t.id: t for t in session.scalars(select(Take).where(
+        Take.id.in_({f.take_id for f in frags})))}
+    for f in frags:
+        folder.write_fragment(root, f"f{f.id}", load_item_motion(session, "fragment", f.id))
+        take = takes[f.take_id]
+        w.writerow([f"f{f.id}", f.action, take.name, take.performer])
+    (root / FRAGMENTS_CSV).write_text(meta.getvalue(), encoding="utf-8")
+    blends = list(session.scalars(select(Blend).order_by(Blend.id)))
+    (root / "blends").mkdir()
+    for b in blends:
+        text = bvh.dumps(load_item_motion(session, "blend", b.id))
+        (root / "blends" / f"b{b.id}.bvh").write_text(text, encoding="utf-8")
+    folder.append_blends(root, [
+        folder.BlendRow(f"b{b.id}", f"f{b.fragment_i_id}", f"f{b.fragment_j_id}", b.alpha)
+        for b in blends
+    ])
+    names = {u.id: u.name for u in session.scalars(select(User))}
+    rows = []
+    for lab in session.scalars(
+        select(Label).where(Label.is_repeat.is_(False)).order_by(Label.id)
+    ):
+        item = f"f{lab.fragment_id}" if lab.fragment_id is not None else f"b{lab.blend_id}"
+        who = ESTIMATE_ANNOTATOR if lab.source == "estimate" else names.get(lab.annotator_id, "")
+        rows.append(folder.LabelRow(item, lab.flow, lab.weight, lab.time, annotator=who))
+    folder.write_labels(root, rows)
+    return {"fragments": len(frags), "blends": len(blends), "labels": len(rows)}
+
+
+def export_dataset(session: Session) -> tuple[bytes, dict[str, int]]:
+    """The whole corpus as zip bytes, and the counts written."""
+    with tempfile.TemporaryDirectory(prefix="motionstyle-export-") as tmp:
+        root = Path(tmp)
+        counts = _write_folder(session, root)
+        buf = io.BytesIO()
+        with zipfile.ZipFile(buf, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+            for path in sorted(root.rglob("*")):
+                if path.is_file():
+                    zf.write(path, path.relative_to(root).as_posix())
+    return buf.getvalue(), counts
+
+
+def _allowed(name: str) -> bool:
+    p = PurePosixPath(name)
+    if p.is_absolute() or ".." in p.parts or "\\" in name:
+        return False
+    if len(p.parts) == 1:
+        return p.suffix == ".csv"
+    return len(p.parts) == 2 and p.parts[0] in ("fragments", "blends") and p.suffix == ".bvh"
+
+
+def _extract(data: bytes, root: Path, max_bytes: int) -> None:
+    try:
+        zf = zipfile.ZipFile(io.BytesIO(data))
+    except zipfile.BadZipFile as exc:
+        raise InvalidInput(f"the upload is not a zip file ({exc})") from None
+    with zf:
+        members = [m for m in zf.infolist() if not m.is_dir()]
+        if len(members) > MAX_FILES:
+            raise InvalidInput(f"the zip holds {len(members)} files; the limit is {MAX_FILES}")
+        total = sum(m.file_size for m in members)
+        if total > max_bytes:
+            raise PayloadTooLarge(
+                f"the zip expands to {total} bytes; the limit is {max_bytes} bytes"
+            )
+        names = [m.filename for m in members]
+        for n in names:
+            p = PurePosixPath(n)
+            if p.is_absolute() or ".." in p.parts or "\\" in n:
+                raise InvalidInput(f"unsafe path {n!r} in the zip")
+        # a folder zipped with its top directory: strip a common first component
+        prefix = ""
+        firsts = {PurePosixPath(n).parts[0] for n in names if PurePosixPath(n).parts}
+        if len(firsts) == 1 and not any(_allowed(n) for n in names):
+            prefix = next(iter(firsts)) + "/"
+        for m in members:
+            name = m.filename[len(prefix):] if m.filename.startswith(prefix) else m.filename
+            if not _allowed(name):
+                raise InvalidInput(
+                    f"unexpected file {m.filename!r} in the zip; expected fragments/*.bvh, "
+                    "blends/*.bvh and *.csv"
+                )
+            target = root / name
+            target.parent.mkdir(parents=True, exist_ok=True)
+            with zf.open(m) as src:
+                chunk = src.read(max_bytes + 1)
+            if len(chunk) > m.file_size:  # the header lied about the size
+                raise InvalidInput(f"zip member {m.filename!r} is larger than it declares")
+            target.write_bytes(chunk)
+
+
+def _fragment_meta(root: Path) -> dict[str, dict[str, str]]:
+    path = root / FRAGMENTS_CSV
+    if not path.is_file():
+        return {}
+    rows = csv.DictReader(io.StringIO(path.read_text(encoding="utf-8")))
+    return {r["fragment_id"]: r for r in rows if r.get("fragment_id")}
+
+
+def _annotators(session: Session, names: set[str]) -> dict[str, int]:
+    out = {}
+    for name in sorted(names):
+        user = session.scalar(select(User).where(User.name == name))
+        if user is None:
+            user = User(name=name, role="expert", token_hash=hash_token(new_token()))
+            session.add(user)
+            session.flush()
+        out[name] = user.id
+    return out
+
+
+def import_dataset(
+    session: Session, data: bytes, *, created_by_id: int, max_bytes: int
+) -> dict[str, int]:
+    """Import a dataset zip (commits once); returns ``{"fragments", "blends", "labels"}``."""
+    with tempfile.TemporaryDirectory(prefix="motionstyle-import-") as tmp:
+        root = Path(tmp)
+        _extract(data, root, max_bytes * MAX_EXPANSION)
+        try:
+            ds = folder.read_dataset(root, check_blend_files=True)
+            blend_motions = {b.blend_id: ds.load_blend(b.blend_id) for b in ds.blends}
+        except MotionError as exc:
+            message = str(exc).replace(f"{root}/", "").replace(str(root), "the zip")
+            raise InvalidInput(f"dataset: {message}") from None
+        meta = _fragment_meta(root)
+    for row in ds.blends:
+        if not ALPHA_MIN <= row.alpha <= ALPHA_MAX:
+            raise InvalidInput(
+                f"blends.csv: blend {row.blend_id!r} has alpha {row.alpha:g}, outside "
+                f"[{ALPHA_MIN}, {ALPHA_MAX}]"
+            )
+        sig_i = ds.fragments[row.fragment_i].skeleton.signature()
+        if sig_i != ds.fragments[row.fragment_j].skeleton.signature():
+            raise InvalidInput(
+                f"blends.csv: blend {row.blend_id!r} joins fragments on different skeletons"
+            )
+        if blend_motions[row.blend_id].skeleton.signature() != sig_i:
+            raise InvalidInput(
+                f"blends/{row.blend_id}.bvh is not on the skeleton of its fragments"
+            )
+    # compute before writing (quality of every blend), then insert everything
+    seed_quality = {fid: quality.quality_report(m) for fid, m in ds.fragments.items()}
+    blend_quality = {}
+    for row in ds.blends:
+        report = quality.quality_report(blend_motions[row.blend_id])
+        flagged, reasons = quality.compare_to_seeds(
+            report, [seed_quality[row.fragment_i], seed_quality[row.fragment_j]]
+        )
+        blend_quality[row.blend_id] = (report, flagged, reasons)
+    frag_ids: dict[str, int] = {}
+    for fid, motion in ds.fragments.items():
+        info = meta.get(fid, {})
+        take = add_take_from_motion(
+            session,
+            motion,
+            name=(info.get("take") or f"imported {fid}")[:255],
+            performer=(info.get("performer") or "")[:255],
+            description=f"imported dataset fragment {fid}",
+            source="upload",
+            created_by_id=created_by_id,
+        )
+        frag = Fragment(
+            take_id=take.id, start=0, end=motion.n_frames,
+            action=(info.get("action") or "imported")[:128],
+        )
+        session.add(frag)
+        session.flush()
+        frag_ids[fid] = frag.id
+    blend_ids: dict[str, int] = {}
+    for seed, row in enumerate(ds.blends):
+        motion = blend_motions[row.blend_id]
+        report, flagged, reasons = blend_quality[row.blend_id]
+        blend = Blend(
+            fragment_i_id=frag_ids[row.fragment_i],
+            fragment_j_id=frag_ids[row.fragment_j],
+            alpha=float(row.alpha),
+            seed=seed,
+            method="imported",
+            n_frames=motion.n_frames,
+            motion_npz=motion_to_npz(motion),
+            quality=json_ready(dict(report, flag_reasons=reasons)),
+            flagged=bool(flagged),
+        )
+        session.add(blend)
+        session.flush()
+        blend_ids[row.blend_id] = blend.id
+    users = _annotators(
+        session, {r.annotator for r in ds.labels if r.annotator not in ("", ESTIMATE_ANNOTATOR)}
+    )
+    for lab in ds.labels:
+        kind, number = (
+            ("fragment", frag_ids[lab.item_id]) if lab.item_id in frag_ids
+            else ("blend", blend_ids[lab.item_id])
+        )
+        estimate = lab.annotator == ESTIMATE_ANNOTATOR
+        session.add(Label(
+            item_key=item_key(kind, number),
+            fragment_id=number if kind == "fragment" else None,
+            blend_id=number if kind == "blend" else None,
+            annotator_id=None if estimate else users.get(lab.annotator, created_by_id),
+            source="estimate" if estimate else "expert",
+            is_repeat=False,
+            flow=lab.flow, weight=lab.weight, time=lab.time,
+        ))
+    session.flush()
+    session.commit()
+    counts = {"fragments": len(frag_ids), "blends": len(blend_ids), "labels": len(ds.labels)}
+    logger.info("dataset imported: %s", counts)
+    return counts
