@@ -24,10 +24,10 @@ from __future__ import annotations
 import hashlib
 import random
 from dataclasses import dataclass, field
-from datetime import timedelta
+from datetime import UTC, datetime, timedelta
 from typing import Any
 
-from sqlalchemy import func, select
+from sqlalchemy import and_, case, func, literal, or_, select, union_all
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
@@ -99,65 +99,85 @@ def _item_columns(item_type: str, item_id: int) -> dict[str, Any]:
 
 
 def labelable_items(session: Session) -> dict[str, int | None]:
-    """``{item_key: content cluster or None}`` for every fragment and unflagged blend."""
-    items: dict[str, int | None] = {}
-    for fid, cluster in session.execute(select(Fragment.id, Fragment.cluster)):
-        items[f"f:{fid}"] = cluster
-    rows = session.execute(
-        select(Blend.id, Fragment.cluster)
+    """``{item_key: content cluster or None}`` for every fragment and unflagged blend
+    (a blend's cluster is its first fragment's)."""
+    fragments = select(literal("f").label("kind"), Fragment.id, Fragment.cluster)
+    blends = (
+        select(literal("b").label("kind"), Blend.id, Fragment.cluster)
         .join(Fragment, Fragment.id == Blend.fragment_i_id)
         .where(Blend.flagged.is_(False))
     )
-    for bid, cluster in rows:
-        items[f"b:{bid}"] = cluster
-    return items
+    rows = session.execute(union_all(fragments, blends)).all()
+    return {f"{kind}:{number}": cluster for kind, number, cluster in rows}
 
 
-def _expert_label_counts(session: Session) -> dict[str, int]:
+def _label_stats(session: Session, user_id: int) -> tuple[dict[str, int], list[str]]:
+    """One aggregate query: expert first-rating counts per item, and the items this
+    expert has rated, oldest first."""
+    own_id = func.max(case((Label.annotator_id == user_id, Label.id), else_=None))
     rows = session.execute(
-        select(Label.item_key, func.count())
+        select(Label.item_key, func.count(), own_id)
         .where(Label.source == "expert", Label.is_repeat.is_(False))
         .group_by(Label.item_key)
-    )
-    return {key: int(n) for key, n in rows}
+    ).all()
+    counts = {key: int(n) for key, n, _ in rows}
+    own = [key for key, _, lid in sorted((r for r in rows if r[2] is not None), key=lambda r: r[2])]
+    return counts, own
 
 
 def _own_labelled_keys(session: Session, user_id: int) -> list[str]:
     """The expert's labelled items, oldest first."""
-    rows = session.scalars(
-        select(Label.item_key)
-        .where(
-            Label.annotator_id == user_id,
-            Label.source == "expert",
-            Label.is_repeat.is_(False),
-        )
-        .order_by(Label.created_at, Label.id)
-    )
-    return list(rows)
+    return _label_stats(session, user_id)[1]
 
 
-def _own_repeated_keys(session: Session, user_id: int) -> set[str]:
-    rows = session.scalars(
-        select(LabelAssignment.item_key).where(
-            LabelAssignment.annotator_id == user_id, LabelAssignment.is_repeat.is_(True)
+@dataclass
+class _Assignments:
+    open_id: int | None = None
+    open_key: str | None = None
+    open_is_repeat: bool = False
+    held_by_others: dict[str, int] = field(default_factory=dict)
+    repeated: set[str] = field(default_factory=set)
+
+
+def _assignment_state(session: Session, user_id: int) -> _Assignments:
+    """One query over the open assignments and the expert's repeats."""
+    since = utcnow() - timedelta(seconds=ASSIGNMENT_HOLD_S)
+    rows = session.execute(
+        select(
+            LabelAssignment.id,
+            LabelAssignment.annotator_id,
+            LabelAssignment.item_key,
+            LabelAssignment.is_repeat,
+            LabelAssignment.completed_at,
+            LabelAssignment.created_at,
+        ).where(
+            or_(
+                LabelAssignment.completed_at.is_(None),
+                and_(
+                    LabelAssignment.annotator_id == user_id,
+                    LabelAssignment.is_repeat.is_(True),
+                ),
+            )
         )
-    )
-    return set(rows)
+    ).all()
+    state = _Assignments()
+    for aid, annotator, key, is_repeat, completed, created in rows:
+        if annotator == user_id:
+            if is_repeat:
+                state.repeated.add(key)
+            if completed is None and (state.open_id is None or aid > state.open_id):
+                state.open_id, state.open_key, state.open_is_repeat = aid, key, is_repeat
+        elif completed is None and not is_repeat and _as_utc(created) >= since:
+            state.held_by_others[key] = state.held_by_others.get(key, 0) + 1
+    return state
+
+
+def _as_utc(value: datetime) -> datetime:
+    return value if value.tzinfo is not None else value.replace(tzinfo=UTC)
 
 
 def _held_by_others(session: Session, user_id: int) -> dict[str, int]:
-    since = utcnow() - timedelta(seconds=ASSIGNMENT_HOLD_S)
-    rows = session.execute(
-        select(LabelAssignment.item_key, func.count())
-        .where(
-            LabelAssignment.completed_at.is_(None),
-            LabelAssignment.annotator_id != user_id,
-            LabelAssignment.is_repeat.is_(False),
-            LabelAssignment.created_at >= since,
-        )
-        .group_by(LabelAssignment.item_key)
-    )
-    return {key: int(n) for key, n in rows}
+    return _assignment_state(session, user_id).held_by_others
 
 
 def _spread(user_id: int, key: str) -> int:
@@ -184,15 +204,6 @@ def progress_for(
         counts[0] += key in own
     clusters = [ClusterProgress(c, n[0], n[1]) for c, n in sorted(per_cluster.items())]
     return Progress(labelled=len(own), total=len(items), clusters=clusters)
-
-
-def _open_assignment(session: Session, user_id: int) -> LabelAssignment | None:
-    return session.scalar(
-        select(LabelAssignment)
-        .where(LabelAssignment.annotator_id == user_id, LabelAssignment.completed_at.is_(None))
-        .order_by(LabelAssignment.id.desc())
-        .limit(1)
-    )
 
 
 def _choose_repeat(
@@ -232,7 +243,8 @@ def _choose_fresh(
             tied.append(key)
     if not tied:
         return None
-    return min(tied, key=lambda k: _spread(user_id, k))
+    # a per-expert position among the tied items spreads experts without hashing each
+    return tied[_spread(user_id, "tie") % len(tied)]
 
 
 def get_estimate(session: Session, item_type: str, item_id: int) -> dict[str, float] | None:
@@ -252,36 +264,33 @@ def next_item(session: Session, user: User, *, with_estimate: bool = False) -> N
     """The item the expert should label next (see the module rules); None when done."""
     project = get_project_settings(session)
     items = labelable_items(session)
-    own_list = _own_labelled_keys(session, user.id)
-    assignment = _open_assignment(session, user.id)
-    if assignment is not None and assignment.item_key not in items:
-        assignment.completed_at = utcnow()  # its item was deleted or flagged
-        assignment = None
-    if assignment is None:
-        key = _choose_repeat(
-            user.id, own_list, _own_repeated_keys(session, user.id), items, project.repeat_share
-        )
+    counts, own_list = _label_stats(session, user.id)
+    state = _assignment_state(session, user.id)
+    key = state.open_key
+    if key is not None and key not in items:
+        stale = session.get(LabelAssignment, state.open_id)
+        stale.completed_at = utcnow()  # its item was deleted or flagged
+        key = None
+    if key is None:
+        key = _choose_repeat(user.id, own_list, state.repeated, items, project.repeat_share)
         is_repeat = key is not None
         if key is None:
             key = _choose_fresh(
-                user.id,
-                set(own_list),
-                items,
-                _expert_label_counts(session),
-                _held_by_others(session, user.id),
+                user.id, set(own_list), items, counts, state.held_by_others,
                 project.labels_per_item,
             )
         if key is None:
             session.commit()
             return None
         kind, number = parse_item_key(key)
-        assignment = LabelAssignment(
-            annotator_id=user.id, is_repeat=is_repeat, **_item_columns(kind, number)
+        session.add(
+            LabelAssignment(
+                annotator_id=user.id, is_repeat=is_repeat, **_item_columns(kind, number)
+            )
         )
-        session.add(assignment)
     if session.new or session.dirty:
         session.commit()
-    kind, number = parse_item_key(assignment.item_key)
+    kind, number = parse_item_key(key)
     estimate = None
     if with_estimate and project.show_estimates:
         estimate = get_estimate(session, kind, number)
