@@ -63,6 +63,7 @@ def test_protocol_report_is_deterministic_and_complete(blends):
     assert r1["methods"]["krr"]["hyperparameters"]["gamma"]["flow"]
 
 
+@pytest.mark.slow
 def test_parallel_equals_serial(blends):
     *_, Z, Y = blends
     kw = dict(methods=("linear", "krr"), n_splits=4, seed=2)

@@ -7,6 +7,7 @@ from sklearn.linear_model import Ridge
 from sklearn.model_selection import KFold
 from sklearn.preprocessing import StandardScaler
 from sklearn.utils.estimator_checks import parametrize_with_checks
+from threadpoolctl import threadpool_limits
 
 from app.style.models import (
     MODEL_KINDS,
@@ -109,6 +110,11 @@ def _folds(n, cv, seed):
 @pytest.mark.parametrize("endpoints", [False, True])
 def test_krr_closed_form_cv_matches_refitting_sklearn(blends, endpoints):
     """The held-out identity equals refitting sklearn's KernelRidge without each fold."""
+    with threadpool_limits(1):  # small matrices: one BLAS thread is much faster
+        _check_krr_against_sklearn(blends, endpoints)
+
+
+def _check_krr_against_sklearn(blends, endpoints):
     *_, Z, Y = blends
     model = TunedKernelRidge(
         gammas=(0.1, 1.0), alphas=(0.01, 0.3), cv=5, random_state=3, endpoints=endpoints
