@@ -43,7 +43,7 @@ Implementation
 --------------
 The local costs are a matrix product, ``||x||^2 + ||y||^2 - 2 x y^T``, after subtracting
 the common mean of both fragments (the costs are translation invariant and the centring
-keeps the cancellation error small), clipped at zero. The product is a register-blocked
+keeps the cancellation error small), clipped at zero. The product is a 4 x 4 register-blocked
 numba micro-kernel rather than a BLAS call: for fragment-sized products single-threaded
 BLAS is only about 1.5x faster, and multi-threaded BLAS on a shared 2-core machine was
 measured up to 100x *slower* (its threads wait to be scheduled, and in ``ssd_matrix`` they
@@ -371,71 +371,98 @@ def _backtrack(A):  # pragma: no cover - compiled
 def _gram_rows(X, xr, n, Y, yr, m, out):  # pragma: no cover - compiled
     """out[k, q] = X[xr + k] . Y[yr + q] for k < n, q < m.
 
-    A 2 x 4 register-blocked micro-kernel (the sums over the columns vectorise): single
-    threaded, with no BLAS call, so it behaves the same on a loaded machine and inside a
-    parallel region.
+    A 4 x 4 register-blocked micro-kernel (16 accumulators; the sums over the columns
+    vectorise), then single rows and columns for the remainders. Single threaded, with no
+    BLAS call, so it behaves the same on a loaded machine and inside a parallel region.
     """
     D = X.shape[1]
     k = 0
-    while k + 2 <= n:
+    while k + 4 <= n:
         x0 = X[xr + k]
         x1 = X[xr + k + 1]
-        o0 = out[k]
-        o1 = out[k + 1]
+        x2 = X[xr + k + 2]
+        x3 = X[xr + k + 3]
         q = 0
         while q + 4 <= m:
             y0 = Y[yr + q]
             y1 = Y[yr + q + 1]
             y2 = Y[yr + q + 2]
             y3 = Y[yr + q + 3]
-            s00 = 0.0
-            s01 = 0.0
-            s02 = 0.0
-            s03 = 0.0
-            s10 = 0.0
-            s11 = 0.0
-            s12 = 0.0
-            s13 = 0.0
+            s00 = s01 = s02 = s03 = 0.0
+            s10 = s11 = s12 = s13 = 0.0
+            s20 = s21 = s22 = s23 = 0.0
+            s30 = s31 = s32 = s33 = 0.0
             for d in range(D):
-                a = x0[d]
-                b = x1[d]
-                s00 += a * y0[d]
-                s01 += a * y1[d]
-                s02 += a * y2[d]
-                s03 += a * y3[d]
-                s10 += b * y0[d]
-                s11 += b * y1[d]
-                s12 += b * y2[d]
-                s13 += b * y3[d]
-            o0[q] = s00
-            o0[q + 1] = s01
-            o0[q + 2] = s02
-            o0[q + 3] = s03
-            o1[q] = s10
-            o1[q + 1] = s11
-            o1[q + 2] = s12
-            o1[q + 3] = s13
+                a0 = x0[d]
+                a1 = x1[d]
+                a2 = x2[d]
+                a3 = x3[d]
+                b0 = y0[d]
+                b1 = y1[d]
+                b2 = y2[d]
+                b3 = y3[d]
+                s00 += a0 * b0
+                s01 += a0 * b1
+                s02 += a0 * b2
+                s03 += a0 * b3
+                s10 += a1 * b0
+                s11 += a1 * b1
+                s12 += a1 * b2
+                s13 += a1 * b3
+                s20 += a2 * b0
+                s21 += a2 * b1
+                s22 += a2 * b2
+                s23 += a2 * b3
+                s30 += a3 * b0
+                s31 += a3 * b1
+                s32 += a3 * b2
+                s33 += a3 * b3
+            o = out[k]
+            o[q] = s00
+            o[q + 1] = s01
+            o[q + 2] = s02
+            o[q + 3] = s03
+            o = out[k + 1]
+            o[q] = s10
+            o[q + 1] = s11
+            o[q + 2] = s12
+            o[q + 3] = s13
+            o = out[k + 2]
+            o[q] = s20
+            o[q + 1] = s21
+            o[q + 2] = s22
+            o[q + 3] = s23
+            o = out[k + 3]
+            o[q] = s30
+            o[q + 1] = s31
+            o[q + 2] = s32
+            o[q + 3] = s33
             q += 4
         while q < m:
             y0 = Y[yr + q]
-            s00 = 0.0
-            s10 = 0.0
+            s00 = s10 = s20 = s30 = 0.0
             for d in range(D):
-                s00 += x0[d] * y0[d]
-                s10 += x1[d] * y0[d]
-            o0[q] = s00
-            o1[q] = s10
+                b0 = y0[d]
+                s00 += x0[d] * b0
+                s10 += x1[d] * b0
+                s20 += x2[d] * b0
+                s30 += x3[d] * b0
+            out[k, q] = s00
+            out[k + 1, q] = s10
+            out[k + 2, q] = s20
+            out[k + 3, q] = s30
             q += 1
-        k += 2
-    if k < n:
+        k += 4
+    while k < n:
         x0 = X[xr + k]
-        o0 = out[k]
+        o = out[k]
         for q in range(m):
             y0 = Y[yr + q]
             s00 = 0.0
             for d in range(D):
                 s00 += x0[d] * y0[d]
-            o0[q] = s00
+            o[q] = s00
+        k += 1
 
 
 @njit(cache=True, nogil=True)
