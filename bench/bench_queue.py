@@ -10,6 +10,8 @@ dropped at the end. Stages:
 2. **Chunked job**: content matching (all-pairs SSD) of F fragments cut from the Bandai Namco
    takes, split by ``matching.run`` into ``matching.ssd_rows`` child jobs, wall time from the
    request to the parent's success with 1, 2 and 4 worker processes.
+   Also a **sleep stand-in** (clearly not ML work): a parent fanning out C children that
+   each sleep S seconds, which shows the queue's scale-out without competing for CPU.
 3. **Transfer**: blends with estimated Effort and a ridge model are built on those fragments,
    then a 20-second input (the first 600 frames of a 30 fps take) is restyled; the time from
    ``create_transfer`` to the job's success with one idle worker process (polling every
@@ -54,6 +56,26 @@ BANDAI_DIR = REPO_ROOT.parent / "shared" / "data" / "bandai-namco-1" / "data"
 TRANSFER_INPUT = "dataset-1_dance-short_normal_001.bvh"
 SPAWN = multiprocessing.get_context("spawn")
 WAIT_S = 600.0
+# how worker processes import this file's tasks (as a script its directory is on sys.path)
+_MODULE = __spec__.name if __spec__ is not None else Path(__file__).stem
+BENCH_TASKS = {"bench.fanout": f"{_MODULE}:fanout", "bench.sleep": f"{_MODULE}:sleep_chunk"}
+
+
+def fanout(ctx, payload: dict) -> dict:
+    """Sleep stand-in parent: ``n`` children of ``sleep_s`` seconds each."""
+    from app.services.jobs import WAIT_FOR_CHILDREN
+
+    if not ctx.resumed:
+        ctx.spawn_children(
+            "bench.sleep", [{"sleep_s": payload["sleep_s"]} for _ in range(payload["n"])]
+        )
+        return WAIT_FOR_CHILDREN
+    return {"children": len(ctx.children_results())}
+
+
+def sleep_chunk(ctx, payload: dict) -> dict:
+    time.sleep(float(payload["sleep_s"]))
+    return {"slept_s": payload["sleep_s"]}
 
 
 # --------------------------------------------------------------------------- database
@@ -124,7 +146,7 @@ def _queue_worker(url: str, values: dict, start, stop, out) -> None:
 
 def _quiet_worker(url: str, values: dict) -> None:
     logging.basicConfig(level=logging.WARNING)
-    run_worker_process(url, values, with_scheduler=False, grace_s=5.0)
+    run_worker_process(url, values, tasks=BENCH_TASKS, with_scheduler=False, grace_s=5.0)
 
 
 @contextmanager
@@ -290,6 +312,37 @@ def bench_chunked(url: str, settings: Settings, workers: list[int]) -> list[dict
     return rows
 
 
+def bench_fanout(
+    url: str, settings: Settings, workers: list[int], n_children: int, sleep_s: float
+) -> list[dict]:
+    from app.services.jobs import enqueue_job
+
+    factory = build_session_factory(build_engine(url))
+    rows = []
+    for k in workers:
+        reset_queue(factory)
+        with worker_processes(url, settings, k, factory):
+            with factory() as s:
+                job = enqueue_job(s, "bench.fanout", {"n": n_children, "sleep_s": sleep_s})
+                s.commit()
+            t0 = time.perf_counter()
+            wait_for(
+                lambda job_id=job.id: _status(factory, job_id) in ("succeeded", "failed"),
+                WAIT_S,
+                "the fan-out",
+                poll_s=0.02,
+            )
+            elapsed = time.perf_counter() - t0
+        if _status(factory, job.id) != "succeeded":
+            raise RuntimeError("the sleep fan-out failed")
+        rows.append({"workers": k, "seconds": elapsed, "chunks": n_children})
+    base = rows[0]["seconds"]
+    for row in rows:
+        row["speedup"] = base / row["seconds"]
+        row["ideal"] = n_children / -(-n_children // row["workers"])  # n / ceil(n / k)
+    return rows
+
+
 def _status(factory, job_id: int) -> str:
     with factory() as s:
         return s.scalar(sa.select(Job.status).where(Job.id == job_id))
@@ -382,6 +435,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--window", type=int, default=40, help="frames per fragment")
     parser.add_argument("--blends", type=int, default=40, help="blends for the transfer model")
     parser.add_argument("--transfers", type=int, default=2, help="timed transfer runs")
+    parser.add_argument("--children", type=int, default=8, help="sleep stand-in children")
+    parser.add_argument("--sleep", type=float, default=1.0, help="seconds per stand-in child")
     parser.add_argument("--skip", default="", help="comma list of stages to skip")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s")
@@ -401,6 +456,15 @@ def main(argv: list[str] | None = None) -> int:
                 [("workers", "workers", "d"), ("seconds", "seconds", ".2f"),
                  ("jobs/s", "jobs_per_s", ".0f"), ("claim ms median", "claim_ms_median", ".2f"),
                  ("claim ms p95", "claim_ms_p95", ".2f"), ("re-runs", "double_or_missed", "d")],
+            ))  # fmt: skip
+        if "sleep" not in skip:
+            rows = bench_fanout(url, settings, workers, args.children, args.sleep)
+            report.append(table(
+                f"Sleep stand-in (not ML work): a parent with {args.children} children "
+                f"sleeping {args.sleep:g} s each",
+                rows,
+                [("workers", "workers", "d"), ("seconds", "seconds", ".2f"),
+                 ("speed-up", "speedup", ".2f"), ("ideal", "ideal", ".2f")],
             ))  # fmt: skip
         if not {"chunked", "transfer"} <= skip:
             staged = stage_fragments(url, args.fragments, args.window)

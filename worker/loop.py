@@ -38,7 +38,7 @@ from datetime import datetime, timedelta
 from typing import Any
 
 from sqlalchemy import select, update
-from sqlalchemy.exc import OperationalError, SQLAlchemyError
+from sqlalchemy.exc import SQLAlchemyError
 from sqlalchemy.orm import Session, sessionmaker
 
 from app.models.base import utcnow
@@ -49,7 +49,7 @@ from app.services.jobs import (
     JobCancelled,
     JobReleased,
     TaskContext,
-    _cancel_tree,
+    cancel_tree,
 )
 from app.settings import Settings
 from worker.queue import (
@@ -109,8 +109,10 @@ class Heartbeat(threading.Thread):
         while not self._stop_event.wait(interval):
             try:
                 self.beat()
-            except SQLAlchemyError:
-                logger.warning("heartbeat of %s failed; retrying", self.worker.worker_id)
+            except SQLAlchemyError as exc:
+                logger.warning("heartbeat of %s failed (%s); retrying", self.worker.worker_id, exc)
+            except Exception:  # noqa: BLE001 - the thread must keep the lease alive
+                logger.exception("heartbeat of %s failed; retrying", self.worker.worker_id)
 
     def beat(self) -> None:
         """Extend the lease of the current job and record that this worker is alive."""
@@ -272,7 +274,7 @@ class Worker:
             while not self.stop_event.is_set():
                 try:
                     worked = self.run_once()
-                except OperationalError:
+                except SQLAlchemyError:
                     logger.exception("database error in worker loop; backing off")
                     worked = False
                 if not worked:
@@ -303,7 +305,7 @@ class Worker:
             if self.scheduler is not None:
                 try:
                     self.scheduler.tick()
-                except SQLAlchemyError:
+                except Exception:  # noqa: BLE001 - a scheduling fault must not stop the jobs
                     logger.exception("scheduler tick failed")
         with self.session_factory() as session:
             job = claim_next(session, self.worker_id, self.settings.lease_s)
@@ -452,7 +454,7 @@ class Worker:
                 )
             )
             if kids:
-                _cancel_tree(session, kids, now, reason=f"cancelled: parent {job.id} cancelled")
+                cancel_tree(session, kids, now, reason=f"cancelled: parent {job.id} cancelled")
             if job.parent_id is not None:
                 settle_parent(session, job.parent_id, now)
             session.commit()

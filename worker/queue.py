@@ -21,7 +21,7 @@ from sqlalchemy.orm import Session, sessionmaker
 
 from app.models.base import utcnow
 from app.models.jobs import Job
-from app.services.jobs import MAX_ERROR_CHARS, _cancel_tree
+from app.services.jobs import MAX_ERROR_CHARS, cancel_tree
 
 logger = logging.getLogger("worker")
 
@@ -263,5 +263,5 @@ def settle_parent(session: Session, parent_id: int, now: datetime) -> None:
         )
     )
     if siblings:
-        _cancel_tree(session, siblings, now, reason=f"cancelled: parent {parent_id} failed")
+        cancel_tree(session, siblings, now, reason=f"cancelled: parent {parent_id} failed")
     log.warning("parent failed: %s", detail)

@@ -4,7 +4,9 @@ Every worker calls :meth:`RetrainScheduler.tick` between jobs. A *period* is
 ``floor(unix_time / retrain_interval_s)``, or, when ``settings.retrain_cron`` is set (five
 fields, e.g. ``"*/10 * * * *"``, UTC), the minute of the latest cron match. The first worker to
 insert the ``scheduler_ticks`` row ``("retrain", period)`` owns the period; the others' insert
-fails on the primary key and they do nothing. The owner enqueues a retrain (through
+fails on the primary key and they do nothing (on PostgreSQL the ticks are also serialised by
+a transaction-level advisory lock, so two adjacent periods cannot both miss each other's
+job). The owner enqueues a retrain (through
 :func:`app.services.training.enqueue_training`, which also refuses when too few blends are
 labelled) only when the training labels changed since the active model (or since a newer
 candidate that was trained but not activated, so a rejected candidate is not retrained on the
@@ -26,7 +28,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from datetime import UTC, datetime, timedelta
 
-from sqlalchemy import func, select
+from sqlalchemy import func, select, text
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session, sessionmaker
 
@@ -44,6 +46,7 @@ logger = logging.getLogger("worker.scheduler")
 RETRAIN_TASK = "models.train"
 RETRAIN_LOCK = "retrain"
 SCHEDULER_TICK_INTERVAL_S = 5.0
+ADVISORY_KEY = 0x6D735254  # PostgreSQL advisory lock id of the retrain schedule ("msRT")
 CRON_LOOKBACK_MINUTES = 24 * 60
 
 
@@ -85,8 +88,8 @@ class CronSchedule:
                 f"(minute hour day month weekday), got {len(parts)}"
             )
         sets = []
-        for text, (name, lo, hi) in zip(parts, _CRON_FIELDS, strict=True):
-            sets.append(_parse_field(text, name, lo, hi + (1 if name == "weekday" else 0)))
+        for field, (name, lo, hi) in zip(parts, _CRON_FIELDS, strict=True):
+            sets.append(_parse_field(field, name, lo, hi + (1 if name == "weekday" else 0)))
         weekdays = frozenset(d % 7 for d in sets[4])
         return cls(
             expression=expression,
@@ -287,6 +290,10 @@ class RetrainScheduler:
         if period is None:
             return None
         with self.session_factory() as session:
+            if session.get_bind().dialect.name == "postgresql":
+                # serialise ticks across workers for this transaction, so a tick of the next
+                # period sees the job a slower tick of this period is about to commit
+                session.execute(text("SELECT pg_advisory_xact_lock(:key)"), {"key": ADVISORY_KEY})
             exists = session.get(SchedulerLock, (RETRAIN_LOCK, period))
             if exists is not None:
                 return None

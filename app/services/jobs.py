@@ -70,6 +70,7 @@ __all__ = [
     "TaskContext",
     "WAIT_FOR_CHILDREN",
     "cancel_job",
+    "cancel_tree",
     "enqueue_job",
     "get_job",
     "get_job_for_user",
@@ -269,7 +270,7 @@ def cancel_job(session: Session, job_id: int) -> Job:
         raise NotFound(f"job {job_id} not found")
     if job.status in FINISHED_STATUSES:
         raise Conflict(f"job {job_id} has already finished ({job.status})")
-    _cancel_tree(session, [job_id], now, reason=f"cancelled (job {job_id})")
+    cancel_tree(session, [job_id], now, reason=f"cancelled (job {job_id})")
     session.commit()
     session.refresh(job)
     return job
@@ -319,7 +320,7 @@ def list_workers(
     return items, int(total)
 
 
-def _cancel_tree(session: Session, job_ids: Sequence[int], now: datetime, *, reason: str) -> None:
+def cancel_tree(session: Session, job_ids: Sequence[int], now: datetime, *, reason: str) -> None:
     """Cancel ``job_ids`` and, breadth first, all their unfinished descendants (no commit)."""
     level = list(job_ids)
     while level:

@@ -33,15 +33,17 @@ def retrain_jobs(session_factory) -> list[Job]:
         return list(jobs)
 
 
-def tick_concurrently(session_factory, settings, now: datetime, n: int = 3) -> list:
-    """``n`` schedulers (one per worker) tick at the same instant; returns what each enqueued."""
+def tick_concurrently(session_factory, settings, now: datetime | list[datetime]) -> list:
+    """Schedulers (one per worker; 3, or one per time given) tick at once; what each enqueued."""
+    nows = now if isinstance(now, list) else [now] * 3
+    n = len(nows)
     barrier = threading.Barrier(n)
     results: list = [None] * n
 
     def run(i: int) -> None:
         sched = RetrainScheduler(session_factory, settings, min_interval_s=0)
         barrier.wait()
-        results[i] = sched.tick_schedule(now)
+        results[i] = sched.tick_schedule(nows[i])
 
     threads = [threading.Thread(target=run, args=(i,)) for i in range(n)]
     for t in threads:
@@ -205,3 +207,16 @@ def test_three_running_workers_enqueue_one_retrain_per_period(
 def _count(session_factory, model) -> int:
     with session_factory() as s:
         return s.scalar(sa.select(sa.func.count()).select_from(model))
+
+
+def test_adjacent_periods_ticking_together_enqueue_one_retrain(session, session_factory, wsettings):
+    """A slow tick of period p and a tick of p + 1 at the same moment: one job, not two."""
+    settings = wsettings.model_copy(update={"retrain_interval_s": 600})
+    label_blends()
+    for round_ in range(3):
+        base = T0 + timedelta(hours=round_)
+        results = tick_concurrently(session_factory, settings, [base, base + timedelta(minutes=10)])
+        assert sum(r is not None for r in results) == 1, round_
+        with session_factory() as s:
+            s.execute(sa.delete(Job))
+            s.commit()
