@@ -17,10 +17,10 @@ sweeps the input frame by frame keeping, for every fragment frame, only the best
 accumulated cost of a path ending there and the input frame where the current fragment
 occurrence started; per input frame it keeps one best fragment-end record (cost, which
 fragment, where that occurrence started). Backtracking walks these per-frame records
-from the end, so working memory is O(T + ΣT_j) (plus one block of local costs of
-``block_rows`` × ΣT_j floats); no T × ΣT_j table is ever built.
+from the end, so working memory is O(T + ΣT_j) (plus one block of local costs, at most
+about 16 MB); no T × ΣT_j table is ever built.
 
-Local costs ``d(p, q) = ||Y_p - X_q||²`` are computed ``block_rows`` input frames at a
+Local costs ``d(p, q) = ||Y_p - X_q||²`` are computed a block of input frames at a
 time with one BLAS matrix product against the stacked fragments (expanding the square
 after subtracting the fragments' common mean, clipped at zero).
 
@@ -29,6 +29,7 @@ Glossary: ``T`` input frames, ``D`` feature width, ``S = ΣT_j`` stacked fragmen
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import math
 from collections.abc import Sequence
@@ -45,7 +46,10 @@ __all__ = ["Snippet", "Segmentation", "segment", "DEFAULT_MIN_RATIO", "DEFAULT_M
 
 DEFAULT_MIN_RATIO = 0.5
 DEFAULT_MAX_RATIO = 2.0
-DEFAULT_BLOCK_ROWS = 32
+#: Local costs are computed in blocks of about this many float64 values (16 MB).
+BLOCK_VALUES = 2**21
+MIN_BLOCK_ROWS = 8
+MAX_BLOCK_ROWS = 512
 
 
 @dataclass(frozen=True)
@@ -118,7 +122,8 @@ def segment(
     max_ratio: float | None = DEFAULT_MAX_RATIO,
     transition_penalty: float = 0.0,
     candidates: Sequence[int] | np.ndarray | None = None,
-    block_rows: int = DEFAULT_BLOCK_ROWS,
+    block_rows: int | None = None,
+    blas_threads: int | None = 1,
 ) -> Segmentation:
     """Segment ``Y`` into snippets each matching one database fragment (eq. 8-11).
 
@@ -151,8 +156,17 @@ def segment(
         snippet is matched to its cluster representative rather than the closest
         individual fragment (the piecewise synthesis then searches that cluster's
         content-neighbours anyway).
-    block_rows : int
+    block_rows : int, optional
         Input frames per block of local costs (memory ``block_rows * ΣT_j`` floats).
+        Default: about ``BLOCK_VALUES / ΣT_j`` (16 MB), between 8 and 512 rows, so the
+        block memory stays bounded while the number of BLAS calls stays small.
+    blas_threads : int or None
+        BLAS threads for the local-cost products (threadpoolctl). Default 1: the DP
+        itself is serial, and on a shared or oversubscribed machine (several workers,
+        other jobs) multi-threaded BLAS on these short products spends most of its time
+        waiting for its threads (measured 3-5x slower under load). ``None`` leaves the
+        BLAS default, which is faster on an idle multi-core machine for very large
+        databases.
 
     Returns
     -------
@@ -206,8 +220,10 @@ def segment(
             raise ShapeError(f"{name} must be None or a finite number >= 0, got {value}")
     if min_ratio is not None and max_ratio is not None and min_ratio > max_ratio:
         raise ShapeError(f"min_ratio {min_ratio} exceeds max_ratio {max_ratio}")
-    if block_rows < 1:
+    if block_rows is not None and block_rows < 1:
         raise ShapeError(f"block_rows must be >= 1, got {block_rows}")
+    if blas_threads is not None and blas_threads < 1:
+        raise ShapeError(f"blas_threads must be None or >= 1, got {blas_threads}")
 
     lens = np.array([X.shape[0] for X in frags], dtype=np.int64)
     offsets = np.zeros(len(frags), dtype=np.int64)
@@ -233,18 +249,21 @@ def segment(
     end_cost = np.full(T, np.inf)
     end_frag = np.full(T, -1, dtype=np.int64)
     end_start = np.full(T, -1, dtype=np.int64)
+    if block_rows is None:
+        block_rows = int(np.clip(BLOCK_VALUES // S, MIN_BLOCK_ROWS, MAX_BLOCK_ROWS))
     rows = min(block_rows, T)
     C = np.empty((rows, S), dtype=np.float64)
-    for p0 in range(0, T, rows):
-        p1 = min(T, p0 + rows)
-        Yb = Yc[p0:p1]
-        Cb = C[: p1 - p0]
-        np.matmul(Yb, Xs.T, out=Cb)
-        yy = np.einsum("ij,ij->i", Yb, Yb)
-        _dp_block(
-            Cb, yy, xx, p0, acc, start, end_cost, end_frag, end_start,
-            offsets, lens, min_len, max_len, float(transition_penalty),
-        )
+    with _blas_limit(blas_threads):
+        for p0 in range(0, T, rows):
+            p1 = min(T, p0 + rows)
+            Yb = Yc[p0:p1]
+            Cb = C[: p1 - p0]
+            np.matmul(Yb, Xs.T, out=Cb)
+            yy = np.einsum("ij,ij->i", Yb, Yb)
+            _dp_block(
+                Cb, yy, xx, p0, acc, start, end_cost, end_frag, end_start,
+                offsets, lens, min_len, max_len, float(transition_penalty),
+            )
     if not math.isfinite(end_cost[T - 1]):
         raise MotionError(
             f"no segmentation of {T} input frames satisfies the snippet length bounds "
@@ -271,6 +290,15 @@ def segment(
         transition_penalty=float(transition_penalty),
         candidates=tuple(int(c) for c in cand),
     )
+
+
+def _blas_limit(threads: int | None):
+    """Context limiting BLAS threads (no-op for ``None``)."""
+    if threads is None:
+        return contextlib.nullcontext()
+    from threadpoolctl import threadpool_limits
+
+    return threadpool_limits(limits=int(threads), user_api="blas")
 
 
 def _as_2d(name: str, A: np.ndarray) -> np.ndarray:

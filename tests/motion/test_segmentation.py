@@ -180,7 +180,7 @@ def test_block_size_does_not_change_result():
     frags = [smooth_fragment(rng, int(rng.integers(10, 20)), 3) for _ in range(5)]
     Y = np.concatenate([warp(frags[k], 1.1) for k in (0, 3, 2)])
     ref = segment(Y, frags, block_rows=1)
-    for rows in (2, 7, 1000):
+    for rows in (2, 7, 1000, None):
         other = segment(Y, frags, block_rows=rows)
         assert [(s.input_start, s.input_end, s.fragment) for s in other.snippets] == [
             (s.input_start, s.input_end, s.fragment) for s in ref.snippets
@@ -222,6 +222,7 @@ def test_working_memory_is_linear():
         (np.zeros((5, 2)), [np.zeros((2, 2))], {"min_ratio": 3.0, "max_ratio": 2.0}, "exceeds"),
         (np.zeros((5, 2)), [np.zeros((2, 2))], {"candidates": [3]}, "candidates"),
         (np.zeros((5, 2)), [np.zeros((2, 2))], {"block_rows": 0}, "block_rows"),
+        (np.zeros((5, 2)), [np.zeros((2, 2))], {"blas_threads": 0}, "blas_threads"),
     ],
 )
 def test_validation(Y, frags, kwargs, match):
