@@ -93,7 +93,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args(argv)
-    logging.basicConfig(level=logging.WARNING, format="%(asctime)s %(name)s %(message)s")
+    # far snippets are counted in the summary; one warning per repeat would only clutter it
+    logging.basicConfig(level=logging.ERROR, format="%(asctime)s %(name)s %(message)s")
     if not args.data.is_dir():
         print(f"bench_transfer: corpus not found at {args.data}", file=sys.stderr)
         return 2
