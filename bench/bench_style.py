@@ -23,9 +23,11 @@ from pathlib import Path
 import numpy as np
 
 from app.style import dataset as dsmod
+from app.style.active import learning_curve
 from app.style.evaluation import evaluate_protocol, report_to_json, report_to_markdown
 from app.style.models import MODEL_KINDS, make_model
 from app.style.simulated import SimulatedAnnotator, label_items
+from bench.common import fmt_time, interleaved, median, print_table
 
 REPO = Path(__file__).resolve().parent.parent
 BANDAI = REPO.parent / "shared" / "data" / "bandai-namco-1" / "data"
@@ -71,17 +73,43 @@ def build_bandai_dataset(
     return dsmod.read_dataset(root)
 
 
-def time_retrain(Z, E, kinds=MODEL_KINDS, repeats: int = 3, **params) -> dict:
-    """Best-of-``repeats`` wall time (s) of one fit with 10-fold tuning, per kind."""
-    out = {}
-    for kind in kinds:
-        best = np.inf
-        for _ in range(repeats):
-            t0 = time.perf_counter()
-            make_model(kind, **({} if kind == "linear" else params)).fit(Z, E)
-            best = min(best, time.perf_counter() - t0)
-        out[kind] = best
-    return out
+def time_retrain(Z, E, kinds=MODEL_KINDS, repeats: int = 3) -> dict:
+    """Median wall time (s) of one fit with 10-fold tuning, per kind (interleaved)."""
+    samples = interleaved(
+        {k: (lambda k=k: make_model(k).fit(Z, E)) for k in kinds}, repeats=repeats, warmup=1
+    )
+    return {k: median(v) for k, v in samples.items()}
+
+
+def active_vs_random(ds, test_arrays, *, pool_size=200, seed=0, n_max=100, step=10, runs=5):
+    """Test MSE of kernel ridge against the number of labels: active vs random choice.
+
+    A pool of ``pool_size`` extra blends (new random pairs and alphas) is generated and
+    labelled by the same simulated annotator; labels are drawn from it, and the model is
+    scored on the 105 benchmark blends. Averaged over ``runs`` random initial sets.
+    """
+    pool_ds = dsmod.read_dataset(ds.root)
+    by_id = {f"{c}_{s}": k for k, c in enumerate(CONTENTS) for s in STYLES}
+    cl = np.array([by_id[f] for f in pool_ds.fragment_ids])
+    rows = dsmod.generate_blends(pool_ds, pool_size, seed=seed + 1000, clusters=cl, prefix="pool")
+    ann = SimulatedAnnotator(seed=seed)
+    labels = list(pool_ds.labels) + label_items(
+        ann, {r.blend_id: pool_ds.load_blend(r.blend_id) for r in rows}
+    )
+    dsmod.write_labels(ds.root, labels)
+    full = dsmod.training_arrays(dsmod.read_dataset(ds.root), n_components=test_arrays.C.shape[1])
+    is_pool = np.array([i.startswith("pool") for i in full.label_ids])
+    curves = {}
+    for strategy in ("active", "random"):
+        mse = []
+        for r in range(runs):
+            c = learning_curve(
+                full.Z[is_pool], full.E[is_pool], full.Z[~is_pool], full.E[~is_pool],
+                strategy=strategy, n_initial=step, step=step, n_max=n_max, seed=seed + r,
+            )  # fmt: skip
+            mse.append(c["mse"])
+        curves[strategy] = {"n_labels": c["n_labels"], "mse": np.mean(mse, 0).tolist()}
+    return curves
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -95,10 +123,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--max-frames", type=int, default=120)
     parser.add_argument("--out", type=Path, default=None, help="keep the dataset and report here")
     parser.add_argument(
-        "--compare", action="store_true", help="also compare the endpoint and prior options"
+        "--compare", type=int, default=0, metavar="SPLITS",
+        help="also compare the endpoint and prior options on SPLITS splits",
+    )  # fmt: skip
+    parser.add_argument(
+        "--active", action="store_true", help="also run the active-vs-random learning curves"
     )
     args = parser.parse_args(argv)
-    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(message)s")
+    logging.basicConfig(level=logging.WARNING, format="%(asctime)s %(name)s %(message)s")
     if not args.data.is_dir():
         print(f"bench_style: corpus not found at {args.data}", file=sys.stderr)
         return 2
@@ -109,55 +141,64 @@ def main(argv: list[str] | None = None) -> int:
         t_build = time.perf_counter() - t0
         arrays = dsmod.training_arrays(ds, n_components=args.components)
         Z, E = arrays.Z, arrays.E
-        print(
-            f"dataset: {len(ds.fragments)} fragments, {len(ds.blends)} blends, "
-            f"z width {Z.shape[1]}, built in {t_build:.1f} s"
-        )
-        print(f"label spread (std flow/weight/time): {np.round(E.std(0), 3).tolist()}")
+        print(f"dataset: {len(ds.fragments)} fragments (5 contents x 12 styles, <= "
+              f"{args.max_frames} frames), {len(ds.blends)} blends, labels by the simulated "
+              f"annotator; z width {Z.shape[1]}; built in {t_build:.1f} s")  # fmt: skip
+        print(f"label std over blends (flow/weight/time): {np.round(E.std(0), 3).tolist()}")
         report = evaluate_protocol(
             Z, E, n_splits=args.splits, test_size=args.test_size, seed=args.seed, n_jobs=args.jobs
         )
         print()
         print(report_to_markdown(report))
-        print(
-            f"protocol: {args.splits} splits x {len(MODEL_KINDS)} methods in "
-            f"{report['elapsed_s']:.1f} s with n_jobs={args.jobs}"
-        )
         retrain = time_retrain(Z, E)
-        print(
-            "one retrain (10-fold tuning, best of 3): "
-            + ", ".join(f"{k} {v:.3f} s" for k, v in retrain.items())
-        )
+        print_table(
+            ["timing", "wall"],
+            [[f"protocol: {args.splits} splits x 4 methods, n_jobs={args.jobs}",
+              fmt_time(report["elapsed_s"])]]
+            + [[f"one retrain on {len(Z)} blends, 10-fold tuning: {k}", fmt_time(v)]
+               for k, v in retrain.items()],
+            title="timings (shared machine: noisy)",
+        )  # fmt: skip
         extra = {}
         if args.compare:
-            for name, params in (
-                ("endpoints", {"endpoints": True}),
-                ("interpolation prior", {"prior": "interpolation"}),
-                ("interpolation prior + endpoints", {"prior": "interpolation", "endpoints": True}),
-            ):
-                kinds = ("ridge", "krr", "svr")
+            kinds = ("ridge", "krr", "svr")
+            variants = (
+                ("no endpoints, mean prior", {"endpoints": False, "prior": "mean"}),
+                ("endpoints, mean prior", {"endpoints": True, "prior": "mean"}),
+                ("no endpoints, interp. prior", {"endpoints": False, "prior": "interpolation"}),
+                ("endpoints, interp. prior", {"endpoints": True, "prior": "interpolation"}),
+            )  # fmt: skip
+            rows = []
+            for name, params in variants:
                 rep = evaluate_protocol(
-                    Z,
-                    E,
-                    methods=kinds,
-                    n_splits=args.splits,
-                    test_size=args.test_size,
-                    seed=args.seed,
-                    n_jobs=args.jobs,
-                    model_params={k: params for k in kinds},
-                )
+                    Z, E, methods=kinds, n_splits=args.compare, test_size=args.test_size,
+                    seed=args.seed, n_jobs=args.jobs, model_params={k: params for k in kinds},
+                )  # fmt: skip
                 extra[name] = rep
-                print(f"\nwith {name}:")
-                print(report_to_markdown(rep))
-                print(f"({rep['elapsed_s']:.1f} s)")
+                for k in kinds:
+                    m = rep["methods"][k]
+                    rows.append([k, name] + [f"{m[f]['mse_mean']:.3f}" for f in
+                                             ("flow", "weight", "time", "mean")])  # fmt: skip
+            print_table(["model", "variant", "flow", "weight", "time", "mean"], rows,
+                        title=f"options, {args.compare} splits (same splits for all)")  # fmt: skip
+        if args.active:
+            curves = active_vs_random(ds, arrays, seed=args.seed)
+            extra["active"] = curves
+            print_table(
+                ["labels", "active MSE", "random MSE"],
+                [[n, f"{a:.3f}", f"{r:.3f}"] for n, a, r in zip(
+                    curves["active"]["n_labels"], curves["active"]["mse"],
+                    curves["random"]["mse"], strict=True)],
+                title="kernel ridge test MSE vs labels (pool of 200 blends, 5 runs)",
+            )  # fmt: skip
         if args.out:
             (args.out / "report.json").write_text(report_to_json(report))
             if extra:
-                (args.out / "compare.json").write_text(
-                    json.dumps(
-                        {k: json.loads(report_to_json(v)) for k, v in extra.items()}, indent=2
-                    )
-                )
+                blob = {
+                    k: (json.loads(report_to_json(v)) if "methods" in v else v)
+                    for k, v in extra.items()
+                }
+                (args.out / "extra.json").write_text(json.dumps(blob, indent=2))
     return 0
 
 
