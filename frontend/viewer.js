@@ -202,7 +202,7 @@ export class SkeletonView {
     const reach = span / 2;
     this.sun.position.set(centre.x + reach * 0.6, box.max.y + reach * 1.5, centre.z + reach * 0.8);
     this.sun.target.position.copy(centre);
-    this.orbit.frame(box);
+    this.orbit.frame(box.clone().expandByScalar(this.scale * 0.08)); // room for the head
   }
 
   _clearFigure() {

@@ -11,10 +11,12 @@ pytestmark = [pytest.mark.browser, pytest.mark.slow]
 VIEWPORTS = [(1280, 800), (1920, 1080)]
 
 
-def _all_drawn(page, scope: str) -> None:
+def _all_drawn(page, scope: str, *, with_motion: bool = True) -> None:
+    """Wait until every viewer under ``scope`` has drawn (a motion, unless told otherwise)."""
+    check = "Number(v.dataset.frame) >= 0" if with_motion else "Number(v.dataset.draws) > 0"
     page.wait_for_function(
         "s => { const vs = [...document.querySelectorAll(s + ' .viewer')];"
-        " return vs.length > 0 && vs.every(v => Number(v.dataset.frame) >= 0); }",
+        f" return vs.length > 0 && vs.every(v => {check}); }}",
         arg=scope,
     )
 
@@ -177,7 +179,7 @@ def test_every_page_renders_without_errors_or_overflow(
             page = open_as(account, route, viewport=viewport)
         page.wait_for_load_state("networkidle")
         if page.locator(".viewer").count():
-            _all_drawn(page, "main")
+            _all_drawn(page, "main", with_motion=route in ("label", "compare"))
         width = page.evaluate("document.documentElement.scrollWidth")
         assert width <= viewport[0], f"{route} overflows horizontally at {viewport}: {width}px"
         save_artifact(page, f"page-{route}-{account or 'anon'}-{viewport[0]}x{viewport[1]}")
