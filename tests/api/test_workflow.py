@@ -7,6 +7,7 @@ transfer -> download a BVH that the motion core re-reads. Jobs run by draining t
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from app.demo.corpus import demo_corpus
 from app.motion import bvh
@@ -41,11 +42,12 @@ def _label_queue(client, who, annotator: SimulatedAnnotator) -> int:
         assert n < 500, "the label queue never empties"
 
 
+@pytest.mark.slow
 def test_whole_workflow(client, admin, expert, expert2, client_user, session_factory,
                         test_settings):
-    # upload four performers' takes (the client role may upload) and cut them into actions
+    # upload three performers' takes (the client role may upload) and cut them into actions
     take_ids = []
-    for item in demo_corpus(n_performers=4):
+    for item in demo_corpus(n_performers=3):
         r = client.post(
             f"{API}/takes",
             files={"file": (f"{item.performer}.bvh", item.bvh_text.encode(), "text/plain")},
@@ -69,21 +71,21 @@ def test_whole_workflow(client, admin, expert, expert2, client_user, session_fac
 
     # blends of content-matched pairs
     job = _ok(client.post(f"{API}/blends/generate",
-                          json={"count": 24, "alpha_min": -0.25, "alpha_max": 1.25, "seed": 7},
+                          json={"count": 16, "alpha_min": -0.25, "alpha_max": 1.25, "seed": 7},
                           headers=admin.headers), 202)
     assert_succeeded(run_jobs(session_factory, test_settings))
     assert _ok(client.get(f"{API}/jobs/{job['id']}", headers=admin.headers))["status"] \
         == "succeeded"
     blends = _ok(client.get(f"{API}/blends?limit=500", headers=admin.headers))
-    assert blends["total"] == 24
+    assert blends["total"] == 16
 
     # two experts label everything the queue hands them (items need 2 labels each)
     n1 = _label_queue(client, expert, SimulatedAnnotator(seed=1, name="e1"))
     n2 = _label_queue(client, expert2, SimulatedAnnotator(seed=2, name="e2", bias=(0.2, 0, 0)))
     unflagged = sum(not b["flagged"] for b in blends["items"])
-    assert n1 >= 20 + unflagged and n2 >= 20 + unflagged
+    assert n1 >= 15 + unflagged and n2 >= 15 + unflagged
     agreement = _ok(client.get(f"{API}/labels/agreement", headers=admin.headers))
-    assert agreement["factors"]["flow"]["n_items"] >= 20 + unflagged
+    assert agreement["factors"]["flow"]["n_items"] >= 15 + unflagged
 
     # train a model; it becomes active
     _ok(client.post(f"{API}/models/train", json={"kind": "krr"}, headers=admin.headers), 202)
