@@ -14,8 +14,8 @@ Rows:
 
 each with the time (best of ``--repeats`` after a warm-up), DP cells per second and the
 accuracy: the fraction of input pieces recovered with the right content and both
-boundaries within ±2 frames. Then peak memory (tracemalloc) for growing T and ΣT_j, next
-to what one T x ΣT_j float64 table would need.
+boundaries within ±2 frames. Then peak memory (tracemalloc, fixed block height) for
+growing T and ΣT_j, next to what one T x ΣT_j float64 table would need.
 
 Run: ``.venv/bin/python -m bench.bench_segmentation [--frames 3600] [--repeats 3]``.
 """
@@ -95,7 +95,9 @@ def peak_memory(rng, T: int, n_frag: int) -> tuple[int, int, int]:
     Y = rng.normal(size=(T, D))
     segment(Y[:300], frags[:2])
     tracemalloc.start()
-    segment(Y, frags)
+    # a fixed block height, so the block of local costs is O(ΣT_j) too (the default
+    # block is capped at about 16 MB, which would hide the growth behind a constant)
+    segment(Y, frags, block_rows=32)
     _, peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
     return T, 120 * n_frag, peak
@@ -166,7 +168,8 @@ def main(argv: list[str] | None = None) -> int:
                          f"{T_ * S * 8 / 1e6:.0f}"])
     print_table(
         ["T", "ΣT_j", "peak MB", "bytes/(T+ΣT_j)", "T x ΣT_j table MB"], mem_rows,
-        title="peak traced memory of one segment() call (tracemalloc), fragments of 120 frames",
+        title=("peak traced memory of one segment(block_rows=32) call (tracemalloc), "
+               "fragments of 120 frames"),
     )
     return 0
 
