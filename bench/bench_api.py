@@ -53,6 +53,7 @@ def _seed(url: str, n_experts: int, n_items: int) -> list[str]:
     from app.db import build_engine, build_session_factory
     from app.migrate import migrate
     from app.models import Fragment
+    from app.services.project import get_project_settings
     from app.services.takes import create_take
     from app.services.users import create_user
     from tests.factories import tiny_bvh
@@ -62,6 +63,7 @@ def _seed(url: str, n_experts: int, n_items: int) -> list[str]:
     try:
         with build_session_factory(engine)() as session:
             create_user(session, "bench-admin", "admin")
+            get_project_settings(session)  # the settings row exists, as after any first use
             tokens = [
                 create_user(session, f"bench-expert{i}", "expert")[1] for i in range(n_experts)
             ]
