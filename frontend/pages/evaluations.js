@@ -7,10 +7,14 @@ import { fmt, guarded, h, jobProgress, replace, shortTime } from "../ui.js";
 
 const FACTOR_ORDER = ["flow", "weight", "time"];
 const cap = (s) => s.charAt(0).toUpperCase() + s.slice(1);
+const methodName = (methods, m) => (typeof methods[m].label === "string" ? methods[m].label : m);
 
+/** The measured columns: entries that carry an mse_mean (flow, weight, time, mean, ...). */
 function factorsOf(methods) {
   const keys = new Set();
-  for (const m of Object.values(methods)) for (const k of Object.keys(m || {})) keys.add(k);
+  for (const m of Object.values(methods)) {
+    for (const [k, v] of Object.entries(m || {})) if (v && typeof v === "object" && "mse_mean" in v) keys.add(k);
+  }
   return [...FACTOR_ORDER.filter((k) => keys.has(k)), ...[...keys].filter((k) => !FACTOR_ORDER.includes(k))];
 }
 
@@ -20,16 +24,17 @@ function reportView(ev) {
   if (!names.length) return h("p", { class: "muted" }, `Evaluation #${ev.id} has no report yet (${ev.status}).`);
   const factors = factorsOf(methods);
   const cell = (m, f) => (methods[m] && methods[m][f]) || {};
+  const byName = Object.fromEntries(names.map((m) => [methodName(methods, m), m]));
   return h("div", {},
     h("table", { class: "table1" },
       h("caption", {}, `Table 1, evaluation #${ev.id}: test mean squared error (mean ± std over splits)`),
       h("thead", {}, h("tr", {}, h("th", { scope: "col" }, "method"), factors.map((f) => h("th", { scope: "col" }, cap(f))))),
-      h("tbody", {}, names.map((m) => h("tr", {}, h("th", { scope: "row" }, m),
+      h("tbody", {}, names.map((m) => h("tr", {}, h("th", { scope: "row", title: m }, methodName(methods, m)),
         factors.map((f) => h("td", {}, `${fmt(cell(m, f).mse_mean, 3)} ± ${fmt(cell(m, f).mse_std, 3)}`)))))),
     barChart({
-      groups: factors.map(cap), series: names, title: `Table 1 bar chart, evaluation #${ev.id}`, yLabel: "MSE",
-      value: (g, s) => cell(s, g.toLowerCase()).mse_mean ?? null,
-      error: (g, s) => cell(s, g.toLowerCase()).mse_std ?? null,
+      groups: factors.map(cap), series: names.map((m) => methodName(methods, m)), title: `Table 1 bar chart, evaluation #${ev.id}`, yLabel: "MSE",
+      value: (g, s) => cell(byName[s], g.toLowerCase()).mse_mean ?? null,
+      error: (g, s) => cell(byName[s], g.toLowerCase()).mse_std ?? null,
     }),
     h("p", {}, h("a", { href: `${API_ROOT}/evaluations/${ev.id}/chart.png`, target: "_blank", rel: "noopener" },
       "The server's chart (PNG)")));
@@ -72,7 +77,7 @@ export function evaluationSection(errors, isAdmin) {
       { splits: Number(splits.value), test_size: Number(testSize.value), seed: 0 },
       { headers: { "Idempotency-Key": idempotencyKey() } }));
     if (!job) return;
-    const progress = jobProgress(job, { label: "Evaluation" });
+    const progress = jobProgress(job, { label: "Evaluation job" });
     replace(slot, progress.el);
     const done = await progress.done.catch((err) => {
       errors.show(err);

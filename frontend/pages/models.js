@@ -56,7 +56,7 @@ export async function mount(root, ctx) {
     const job = await guarded(errors, () => post("/models/train", { kind: kindSelect.value },
       { headers: { "Idempotency-Key": idempotencyKey() } }));
     if (!job) return;
-    const progress = jobProgress(job, { label: "Training" });
+    const progress = jobProgress(job, { label: "Training job" });
     replace(trainSlot, progress.el);
     if (await progress.done.catch((err) => errors.show(err))) loadModels();
   });

@@ -71,6 +71,7 @@ def test_expert_labels_with_mouse_and_keyboard_and_progress_survives_reload(
     # blind: nothing about the clip's origin on the page
     text = page.inner_text("main")
     assert "α" not in text and "alpha" not in text.lower() and "blend" not in text.lower()
+    assert page.locator("#label-estimate").count() == 0  # the project hides estimates
     save_artifact(page, "label-1280x800")
     if not DOCS_IMG.exists():
         DOCS_IMG.parent.mkdir(parents=True, exist_ok=True)
@@ -175,3 +176,17 @@ def test_a_failed_save_is_shown_kept_and_resent_after_reload(open_as, ui_server)
     assert following != item
     assert expert_labels(ui_server.db_url, expert.id)[item_key(item)] == (-0.5, 0.0, 0.0)
     assert "All labels saved" in page.inner_text(".save-state")
+
+
+def test_the_machine_estimate_is_offered_only_when_the_project_allows_it(open_as, ui_server):
+    with ui_server.api("admin") as api:
+        assert api.put("/project", json={"show_estimates": True}).status_code == 200
+    try:
+        page = open_as("expert2", "label")
+        wait_for_new_item(page, "")
+        assert not page.is_checked("#label-estimate")  # blind unless asked
+        with page.expect_request(lambda r: "/labels/next?with_estimate=true" in r.url):
+            page.check("#label-estimate")
+    finally:
+        with ui_server.api("admin") as api:
+            assert api.put("/project", json={"show_estimates": False}).status_code == 200

@@ -65,3 +65,32 @@ def test_a_transfer_run_from_the_page_completes_and_offers_the_bvh(
     assert text.startswith("HIERARCHY") and "MOTION" in text
     with ui_server.api("client") as api:
         assert api.get(f"/transfers/{mine['id']}/bvh").text == text
+
+
+def test_a_keyframed_transfer_sends_the_keyframes_set_on_the_timeline(
+    open_as, ui_server, trained_model
+):
+    take_id = ui_server.take_ids[1]
+    page = open_as("admin1", "transfer")
+    page.wait_for_selector(f"#transfer-take option[value='{take_id}']", state="attached")
+    page.select_option("#transfer-take", str(take_id))
+    page.wait_for_function("Number(document.querySelector('.viewer').dataset.frame) >= 0")
+    page.click(".player .play")  # pause
+    page.check("#mode-keys")
+    seek = "(el, f) => { el.value = String(f); el.dispatchEvent(new Event('input')); }"
+    for frame, key in [(0, "ArrowRight"), (120, "ArrowLeft")]:
+        page.eval_on_selector(".transfer-page .scrub", seek, frame)
+        page.focus("#transfer-flow")
+        page.keyboard.press("Home" if key == "ArrowLeft" else "End")
+        page.click("#transfer-add-key")
+    assert page.locator(".track .marker").count() == 2
+    assert page.locator(".keyframes li").count() == 2
+    page.click("#transfer-run")
+    page.wait_for_selector("#transfer-download", timeout=180_000)
+    transfer_id = int(page.get_attribute(".transfer-page", "data-transfer"))
+    with ui_server.api("admin") as api:
+        transfer = api.get(f"/transfers/{transfer_id}").json()
+    assert transfer["status"] == "succeeded" and transfer["target"] is None
+    assert [(k["time_s"], k["flow"], k["weight"], k["time"]) for k in transfer["keyframes"]] == [
+        (0.0, 3.0, 0.0, 0.0), (4.0, -3.0, 0.0, 0.0)]
+    assert not page.console_errors, page.console_errors
