@@ -239,7 +239,7 @@ def local_costs(X, Y) -> np.ndarray:
 # rows are 1-D contiguous views (2-D slicing inside the loops defeats vectorisation).
 
 
-@njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True)
 def _costs_row(g, s, sy, out):  # pragma: no cover - compiled
     """out[q] = max(s + sy[q] - 2 g[q], 0); ``out`` may be ``g``."""
     for q in range(g.shape[0]):
@@ -247,14 +247,14 @@ def _costs_row(g, s, sy, out):  # pragma: no cover - compiled
         out[q] = c if c > 0.0 else 0.0
 
 
-@njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True)
 def _first_row(row):  # pragma: no cover - compiled
     """Row 0 of A: only steps in q are possible (eq. 4-5); cumulative sum in place."""
     for q in range(1, row.shape[0]):
         row[q] += row[q - 1]
 
 
-@njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True)
 def _one_row(prev, row):  # pragma: no cover - compiled
     """Turn the local costs in ``row`` into A given the finished previous row ``prev``."""
     row[0] += prev[0]
@@ -266,7 +266,7 @@ def _one_row(prev, row):  # pragma: no cover - compiled
         row[q] += m if m < c else c
 
 
-@njit(cache=True, nogil=True, inline="always")
+@njit(cache=True, nogil=True)
 def _four_rows(r0, r1, r2, r3, r4):  # pragma: no cover - compiled
     """Like ``_one_row`` for rows r1..r4 (local costs) below the finished row r0.
 
