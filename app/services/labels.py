@@ -121,7 +121,8 @@ def _label_stats(session: Session, user_id: int) -> tuple[dict[str, int], list[s
         .group_by(Label.item_key)
     ).all()
     counts = {key: int(n) for key, n, _ in rows}
-    own = [key for key, _, lid in sorted((r for r in rows if r[2] is not None), key=lambda r: r[2])]
+    mine = sorted((own_label, key) for key, _, own_label in rows if own_label is not None)
+    own = [key for _, key in mine]
     return counts, own
 
 
@@ -211,7 +212,7 @@ def _choose_repeat(
 ) -> str | None:
     if share <= 0 or not own:
         return None
-    rng = random.Random(f"repeat|{user_id}|{len(own)}")
+    rng = random.Random(f"repeat|{user_id}|{len(own)}|{len(repeated)}")
     if rng.random() >= share:
         return None
     candidates = [k for k in own[:-RECENT_EXCLUDED_FROM_REPEATS] if k not in repeated]

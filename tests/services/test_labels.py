@@ -166,3 +166,18 @@ def test_stale_assignments_stop_holding_items(session):
     row.created_at = utcnow() - timedelta(seconds=svc.ASSIGNMENT_HOLD_S + 60)
     session.commit()
     assert svc._held_by_others(session, u2.id) == {}
+
+
+def test_repeat_share_is_roughly_respected(session):
+    user = UserFactory()
+    for _ in range(60):
+        FragmentFactory()
+    update_project_settings(session, {"labels_per_item": 1, "repeat_share": 0.2})
+    served = repeats = 0
+    while (nxt := svc.next_item(session, user)) is not None:
+        label, _ = svc.submit_label(session, user, nxt.item_type, nxt.item_id, V)
+        served += 1
+        repeats += label.is_repeat
+    assert served == 60 + repeats
+    # about one in five served items is a repeat, not runs of them
+    assert 5 <= repeats <= 25, repeats
