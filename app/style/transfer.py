@@ -64,6 +64,8 @@ __all__ = [
     "TransferResult",
     "build_database",
     "interpolate_keyframes",
+    "map_contacts",
+    "detect_contacts",
     "transfer_style",
 ]
 
@@ -71,6 +73,7 @@ DEFAULT_K_NEIGHBOURS = 5
 DEFAULT_JOIN_FRAMES = 6
 DEFAULT_MAX_JOIN_FRAMES = 30
 TIMINGS = ("blend", "input")
+CONTACT_SOURCES = ("output", "input")
 #: Default matching threshold: this factor times the 90th percentile of the database's
 #: K-th-neighbour SSDs (see `TransferDatabase.default_threshold`).
 THRESHOLD_FACTOR = 2.0
@@ -480,16 +483,37 @@ def skating_speed(motion: Motion, feet, contacts) -> float:
     return float((per_foot[ok] * n[ok]).sum() / n[ok].sum())
 
 
-def _foot_cleanup(motion: Motion) -> tuple[Motion, float, float]:
-    """Detect contacts on ``motion``, pin the feet, and measure skating before/after.
+def map_contacts(
+    contacts: np.ndarray, input_ranges: list[tuple[int, int]], output_ranges: list[tuple[int, int]]
+) -> np.ndarray:
+    """Input contact flags (T, K) carried to the output's frames, snippet by snippet.
 
+    Output frame ``k`` of a piece covering input frames ``[a, b)`` takes the flags of
+    input frame ``a + (k - o0) * (b - a - 1) / (o1 - o0 - 1)`` (rounded): each piece's
+    time line is mapped linearly onto its snippet's.
+    """
+    n_out = output_ranges[-1][1]
+    out = np.zeros((n_out, contacts.shape[1]), dtype=bool)
+    for (a, b), (o0, o1) in zip(input_ranges, output_ranges, strict=True):
+        n = o1 - o0
+        src = np.full(n, float(a)) if n == 1 else np.linspace(a, b - 1, n)
+        out[o0:o1] = contacts[np.rint(src).astype(np.int64)]
+    return out
+
+
+def _foot_cleanup(
+    motion: Motion, contacts_from: tuple[tuple[int, ...], np.ndarray] | None = None
+) -> tuple[Motion, float, float]:
+    """Pin the feet during contacts and measure skating before/after.
+
+    Contacts are detected on ``motion`` unless ``contacts_from`` gives ``(feet, flags)``.
     Each leg is pinned where its ankle joint is in contact (a toe-only contact, the heel
     lifting, is left free); legs whose ankle is not a foot joint use their other foot
     joints' flags.
     """
     from app.motion import ik
 
-    feet, contacts = detect_contacts(motion)
+    feet, contacts = detect_contacts(motion) if contacts_from is None else contacts_from
     before = skating_speed(motion, feet, contacts)
     legs = ik.find_leg_chains(motion.skeleton)
     if not legs or not len(feet):
@@ -530,6 +554,7 @@ def transfer_style(
     use_medoids: bool = False,
     match_threshold: float | None = None,
     clean_feet: bool = True,
+    contacts: str = "output",
     n_alpha: int = 31,
     progress: Progress | None = None,
 ) -> TransferResult:
@@ -569,6 +594,12 @@ def transfer_style(
         default `TransferDatabase.default_threshold`.
     clean_feet : bool
         Run the foot-skate clean-up.
+    contacts : {"output", "input"}
+        Where foot contacts come from. ``"output"`` (default) detects them on the
+        synthesized motion (feet low and slow there), so a foot is never frozen while the
+        blend moves it; ``"input"`` detects them on ``Y`` and carries them over snippet by
+        snippet (`map_contacts`), keeping the input's planting where the blend's timing
+        follows it closely. Skating before and after is measured on the same contacts.
     n_alpha : int
         Alpha samples per pair in eq. 12.
     progress : callable(fraction, message), optional
@@ -623,6 +654,8 @@ def transfer_style(
         tgt = np.asarray(target, dtype=np.float64)
         if tgt.shape != (3,) or not np.isfinite(tgt).all():
             raise ShapeError(f"target must be 3 finite numbers (flow, weight, time), got {tgt}")
+    if contacts not in CONTACT_SOURCES:
+        raise ShapeError(f"contacts must be one of {CONTACT_SOURCES}, got {contacts!r}")
     if use_medoids and not database.medoids:
         raise ShapeError("use_medoids=True but the database has no medoids")
 
@@ -734,8 +767,19 @@ def transfer_style(
 
     # 6. feet
     t0 = time.perf_counter()
+    if contacts == "input":
+        feet_in, flags_in = detect_contacts(Y)
+        given = (feet_in, map_contacts(
+            flags_in,
+            [(s.input_start, s.input_end) for s in seg.snippets],
+            list(zip(starts[:-1].tolist(), starts[1:].tolist(), strict=True)),
+        ))
+    else:
+        given = None
     if clean_feet:
-        out, skate_before, skate_after = _foot_cleanup(out)
+        out, skate_before, skate_after = _foot_cleanup(out, given)
+    elif given is not None:
+        skate_before = skate_after = skating_speed(out, *given)
     else:
         skate_before = skate_after = skating_speed(out, *detect_contacts(out))
     timings["clean_up"] = time.perf_counter() - t0

@@ -26,6 +26,7 @@ from app.style.transfer import (
     TransferDatabase,
     build_database,
     interpolate_keyframes,
+    map_contacts,
     transfer_style,
 )
 
@@ -168,6 +169,21 @@ def test_foot_skating_lower_after_cleanup(result):
     assert rep.foot_skating_after < 0.5 * rep.foot_skating_before
 
 
+def test_input_contacts_also_reduce_skating(setup):
+    res = transfer_style(setup["Y"], setup["db"], setup["model"], TARGET, contacts="input")
+    rep = res.report
+    assert rep.foot_skating_before > 0
+    assert rep.foot_skating_after < rep.foot_skating_before
+
+
+def test_map_contacts():
+    flags = np.array([[1, 0], [1, 0], [0, 1], [0, 1], [1, 1]], bool)
+    out = map_contacts(flags, [(0, 2), (2, 5)], [(0, 4), (4, 6)])
+    np.testing.assert_array_equal(
+        out.astype(int), [[1, 0], [1, 0], [1, 0], [1, 0], [0, 1], [1, 1]]
+    )
+
+
 def test_input_timing_keeps_the_input_frames(setup):
     res = transfer_style(
         setup["Y"], setup["db"], setup["model"], TARGET, timing="input", clean_feet=False
@@ -256,6 +272,7 @@ def test_skeleton_and_frame_rate_mismatch(setup):
         ({"target": TARGET, "k_neighbours": 1}, "k_neighbours"),
         ({"target": TARGET, "timing": "fast"}, "timing"),
         ({"target": TARGET, "use_medoids": True}, "medoids"),
+        ({"target": TARGET, "contacts": "both"}, "contacts"),
         ({"target": TARGET, "join_frames": 5, "max_join_frames": 2}, "join_frames"),
     ],
 )
