@@ -210,7 +210,7 @@ def evaluate_protocol(
             "seed": int(seed),
             "cv": int(cv),
             "methods": list(methods),
-            "model_params": params,
+            "model_params": {k: make_model(k, **p).get_params() for k, p in params.items()},
             "n_jobs": n_jobs,
         },
         "methods": {},
@@ -236,7 +236,7 @@ def evaluate_protocol(
 def _tally(hps: list[dict]) -> dict:
     """How often each chosen hyperparameter value occurred, per name and factor."""
     out: dict = {}
-    for name in sorted({k for h in hps for k in h if k not in ("endpoints", "cv")}):
+    for name in sorted({k for h in hps for k in h if k not in ("endpoints", "cv", "prior")}):
         per_factor = []
         for f in range(len(FACTORS)):
             vals, counts = np.unique([h[name][f] for h in hps if name in h], return_counts=True)

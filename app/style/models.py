@@ -8,18 +8,38 @@ learned attributes end in ``_``, and ``predict(Z)`` returns an ``(n, n_outputs)`
 (``(n,)`` when fitted on a 1-D target).
 
 The tuned models choose their hyperparameters by K-fold cross-validation (10 folds by
-default, as in sec. 8) *inside* ``fit``, so a model only ever sees the rows it is fitted on.
-Feature standardisation is part of each model and is re-fitted on every CV training fold,
-exactly as ``GridSearchCV(make_pipeline(StandardScaler(), ...))`` would. Ridge and kernel
-ridge use closed-form CV (one SVD / eigen-decomposition per fold and kernel width gives the
-validation error for every regularisation value at once); the SVR tunes C and epsilon by an
-explicit grid on a precomputed kernel whose width is taken from the kernel ridge CV of the
-same fold set. Hyperparameters are tuned separately for each Effort factor.
+default, as in sec. 8) *inside* ``fit``, so a model only ever sees the rows it is fitted on
+(in the Table 1 protocol: the training split). Feature standardisation is part of each
+model. Hyperparameters are tuned separately for each Effort factor.
+
+- Ridge: one SVD per fold gives the validation error of every penalty; the scaler is
+  re-fitted on every CV training fold, as ``GridSearchCV(make_pipeline(StandardScaler(),
+  Ridge()))`` would.
+- Kernel ridge: one eigen-decomposition of the training kernel per width gives the exact
+  held-out error of every penalty and fold (see :func:`_krr_cv_mse`); the scaler is fitted
+  once on the rows given to ``fit`` (the identity needs one kernel matrix).
+- SVR: the width is the one kernel ridge CV selects on the same folds (both use the same
+  Gaussian kernel); C and epsilon by an explicit grid on a precomputed kernel, the scaler
+  re-fitted per fold.
 
 Endpoint examples (``endpoints=True``): a blend at alpha=0 is X_i itself, so its Effort is
 e_i, and e_j at alpha=1. Those rows can be derived from every training row's own z vector
-(its c_i, c_j, e_i, e_j), so the models add them to each training fold (never to a
-validation fold); see :func:`endpoint_rows`.
+(its c_i, c_j, e_i, e_j), so the models add them to each training fold (never scored, and
+never derived from a validation fold); see :func:`endpoint_rows`.
+
+Prior mean (``prior``): ``"mean"`` centres the targets on their training mean (a model
+falls back to the mean Effort away from its data); ``"interpolation"`` learns the residual
+from the linear-interpolation baseline instead, so the endpoint knowledge is built in.
+
+Defaults were chosen by the Table 1 protocol on the Bandai benchmark (``bench/bench_style.py``,
+60 fragments, 105 blends, simulated annotator; mean test MSE over flow/weight/time, 100
+splits, same splits for every variant; ``python -m bench.bench_style --compare 100``):
+endpoint rows lower the MSE of every model with the mean prior (ridge, kernel ridge and
+SVR), so ridge and kernel ridge use them by default (kernel ridge with endpoints and the
+mean prior was the best variant overall). For the SVR the interpolation prior without
+endpoint rows is as good as endpoint rows and several times cheaper (libsvm on three times
+the rows), so that is its default. The baseline and ridge keep the plain forms of the
+paper (eq. 7: ridge is linear in z with the mean prior).
 """
 
 from __future__ import annotations
@@ -719,6 +739,8 @@ def hyperparameters(model: BaseEstimator) -> dict:
             out[name.rstrip("_")] = np.asarray(getattr(model, name)).tolist()
     if hasattr(model, "endpoints"):
         out["endpoints"] = bool(model.endpoints)
+    if hasattr(model, "prior"):
+        out["prior"] = str(model.prior)
     if hasattr(model, "cv"):
         out["cv"] = int(model.cv)
     return out

@@ -769,11 +769,14 @@ def transfer_style(
     t0 = time.perf_counter()
     if contacts == "input":
         feet_in, flags_in = detect_contacts(Y)
-        given = (feet_in, map_contacts(
-            flags_in,
-            [(s.input_start, s.input_end) for s in seg.snippets],
-            list(zip(starts[:-1].tolist(), starts[1:].tolist(), strict=True)),
-        ))
+        given = (
+            feet_in,
+            map_contacts(
+                flags_in,
+                [(s.input_start, s.input_end) for s in seg.snippets],
+                list(zip(starts[:-1].tolist(), starts[1:].tolist(), strict=True)),
+            ),
+        )
     else:
         given = None
     if clean_feet:
