@@ -85,9 +85,9 @@ logger = logging.getLogger(__name__)
 PREFERRED_THREADING_LAYERS = ("omp", "workqueue", "tbb")
 _NUMBA_DEFAULT_PRIORITY = ["tbb", "omp", "workqueue"]
 #: ``ssd_matrix`` runs its pairs in about this many parallel regions (one progress call each)
-PROGRESS_STEPS = 20
+PROGRESS_STEPS = 10
 #: ... but never fewer pairs than this per region.
-PAIRS_PER_REGION_MIN = 64
+PAIRS_PER_REGION_MIN = 256
 
 
 def _prefer_fast_threading_layer() -> None:
