@@ -49,6 +49,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="content-neighbours searched per snippet (default 5)")
     parser.add_argument("--timing", choices=("blend", "input"), default="blend",
                         help="keep each blend's own timing (default) or the input's")
+    parser.add_argument("--contacts", choices=("output", "input"), default="output",
+                        help="detect foot contacts on the output (default) or the input")
     parser.add_argument("--no-feet", action="store_true", help="skip the foot-skate clean-up")
     parser.add_argument("--quiet", action="store_true", help="no progress on stderr")
     parser.set_defaults(func=run)
@@ -205,6 +207,7 @@ def run(args: argparse.Namespace) -> int:
         k_neighbours=args.k_neighbours or DEFAULT_K_NEIGHBOURS,
         timing=args.timing,
         clean_feet=not args.no_feet,
+        contacts=args.contacts,
         progress=progress,
     )
     args.output.write_text(bvh.dumps(result.motion))
