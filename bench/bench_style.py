@@ -154,7 +154,8 @@ def main(argv: list[str] | None = None) -> int:
         print_table(
             ["timing", "wall"],
             [[f"protocol: {args.splits} splits x 4 methods, n_jobs={args.jobs}",
-              fmt_time(report["elapsed_s"])]]
+              fmt_time(report["elapsed_s"])],
+             ["  CPU time of its fits, summed over workers", fmt_time(report["cpu_s"])]]
             + [[f"one retrain on {len(Z)} blends, 10-fold tuning: {k}", fmt_time(v)]
                for k, v in retrain.items()],
             title="timings (shared machine: noisy)",

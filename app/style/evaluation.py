@@ -125,7 +125,10 @@ def run_split(Z, E, train, test, methods: Sequence[str], model_params: dict | No
 
 
 def _run_batch(Z, E, batch, methods, model_params):
-    return [(r, run_split(Z, E, tr, te, methods, model_params)) for r, tr, te in batch]
+    """Results of a batch of splits and the CPU seconds the batch took in this process."""
+    c0 = time.process_time()
+    out = [(r, run_split(Z, E, tr, te, methods, model_params)) for r, tr, te in batch]
+    return out, time.process_time() - c0
 
 
 def evaluate_protocol(
@@ -167,7 +170,8 @@ def evaluate_protocol(
     dict
         ``{"settings": {...}, "methods": {kind: {factor: {"mse_mean", "mse_std"}, "mean":
         {...}, "hyperparameters": {name: [[value, count], ...]}}}, "per_split": {kind:
-        (n_splits, 3) list}, "elapsed_s": float}``
+        (n_splits, 3) list}, "elapsed_s": wall seconds, "cpu_s": CPU seconds of the fits
+        summed over workers (a load-independent cost)}``
     """
     Z, E = _check_data(Z, E)
     unknown = [m for m in methods if m not in MODEL_KINDS]
@@ -190,14 +194,15 @@ def evaluate_protocol(
     jobs = [(r, tr, te) for r, (tr, te) in enumerate(splits)]
     n_workers = 1 if n_jobs in (0, 1) else n_jobs
     if n_workers == 1:
-        results = _run_batch(Z, E, jobs, methods, params)
+        results, cpu = _run_batch(Z, E, jobs, methods, params)
     else:
         n_batches = max(1, min(len(jobs), 4 * (n_workers if n_workers > 0 else 2)))
         batches = [jobs[b::n_batches] for b in range(n_batches)]
         parts = Parallel(n_jobs=n_workers)(
             delayed(_run_batch)(Z, E, b, methods, params) for b in batches
         )
-        results = [r for part in parts for r in part]
+        results = [r for part, _ in parts for r in part]
+        cpu = sum(c for _, c in parts)
     results.sort(key=lambda t: t[0])
     elapsed = time.perf_counter() - t0
     report: dict = {
@@ -216,6 +221,7 @@ def evaluate_protocol(
         "methods": {},
         "per_split": {},
         "elapsed_s": elapsed,
+        "cpu_s": cpu,
         "python": platform.python_version(),
     }
     for kind in methods:
