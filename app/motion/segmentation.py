@@ -326,10 +326,22 @@ def _dp_block(
     where that path's current fragment occurrence started; -1 when unreachable) of the
     previous input frame on entry and of the last processed frame on exit. Per input
     frame the best fragment end is written to ``end_cost/end_frag/end_start``.
+
+    Per fragment and input frame two passes: the first (no dependency between frames,
+    vectorisable) takes the better of the horizontal ``(p-1, q)`` and diagonal
+    ``(p-1, q-1)`` predecessors and the local cost; the second runs the serial chain of
+    vertical steps ``(p, q-1)``. Ties prefer vertical, then horizontal, then diagonal.
     """
     inf = np.inf
     n_rows = G.shape[0]
     n_frag = lens.shape[0]
+    n_max = 1
+    for j in range(n_frag):
+        if lens[j] > n_max:
+            n_max = lens[j]
+    best_v = np.empty(n_max)
+    best_s = np.empty(n_max, dtype=np.int64)
+    cost = np.empty(n_max)
     for r in range(n_rows):
         p = p0 + r
         g = G[r]
@@ -343,63 +355,55 @@ def _dp_block(
         for j in range(n_frag):
             o = offsets[j]
             n = lens[j]
-            # a path into frame s at input p whose occurrence started before `lo` would
-            # exceed the maximum snippet length
+            # a path whose occurrence started before `lo` would exceed the maximum length
             lo = p + 1 - max_len[j]
-            d = yp + xx[o] - 2.0 * g[o]
-            if d < 0.0:
-                d = 0.0
+            for q in range(n):
+                d = yp + xx[o + q] - 2.0 * g[o + q]
+                cost[q] = d if d > 0.0 else 0.0
             if p == 0:
-                a = d
-                st = 0
+                a = cost[0]
+                acc[o] = a
+                start[o] = 0
                 for q in range(1, n):
-                    s = o + q
-                    d = yp + xx[s] - 2.0 * g[s]
-                    if d < 0.0:
-                        d = 0.0
-                    acc[s - 1] = a
-                    start[s - 1] = st
-                    a = a + d
-                acc[o + n - 1] = a
-                start[o + n - 1] = st
+                    a = a + cost[q]
+                    acc[o + q] = a
+                    start[o + q] = 0
             else:
+                for q in range(1, n):
+                    h = acc[o + q]
+                    hs = start[o + q]
+                    if hs < lo:
+                        h = inf
+                    dg = acc[o + q - 1]
+                    ds = start[o + q - 1]
+                    if ds < lo:
+                        dg = inf
+                    if dg < h:
+                        h = dg
+                        hs = ds
+                    best_v[q] = h
+                    best_s[q] = hs
                 # q = 0: stay on frame 0 from p-1 (eq. 9, same fragment) or enter after
                 # any fragment ended at p-1 (eq. 9, other fragment)
-                diag = acc[o]
-                diag_st = start[o]
                 a = inf
                 st = -1
-                if diag_st >= lo:
-                    a = diag
-                    st = diag_st
+                if start[o] >= lo:
+                    a = acc[o]
+                    st = start[o]
                 if enter < a:
                     a = enter
                     st = p
-                a = a + d
+                a = a + cost[0]
                 acc[o] = a
                 start[o] = st
                 for q in range(1, n):
-                    s = o + q
-                    d = yp + xx[s] - 2.0 * g[s]
-                    if d < 0.0:
-                        d = 0.0
-                    # vertical (p, q-1) is `a`, `st`; horizontal (p-1, q); diagonal (p-1, q-1)
-                    h = acc[s]
-                    h_st = start[s]
-                    best = a
-                    bst = st
-                    if h < best and h_st >= lo:
-                        best = h
-                        bst = h_st
-                    if diag < best and diag_st >= lo:
-                        best = diag
-                        bst = diag_st
-                    diag = h
-                    diag_st = h_st
-                    a = best + d
-                    st = bst
-                    acc[s] = a
-                    start[s] = st
+                    b = best_v[q]
+                    if b < a:
+                        a = b
+                        st = best_s[q]
+                    a = a + cost[q]
+                    acc[o + q] = a
+                    start[o + q] = st
             e = acc[o + n - 1]
             if e < best_end:
                 L = p - start[o + n - 1] + 1
