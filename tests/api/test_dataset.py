@@ -1,0 +1,69 @@
+"""Dataset export / import through the API: zip round trip, bad uploads, roles."""
+
+from __future__ import annotations
+
+import io
+import zipfile
+
+import pytest
+
+from app.models import Blend, Fragment, Label, Take
+from tests.dbfixtures import empty_all_tables, make_user
+from tests.ml_data import count, prepare_small
+
+
+@pytest.fixture
+def prepared(session, session_factory, test_settings):
+    prepare_small(session, session_factory, test_settings, blends=6)
+    session.rollback()
+    return session
+
+
+def test_export_then_import_into_an_empty_database(client, admin, prepared, engine,
+                                                   session_factory):
+    r = client.get("/api/v1/dataset/export", headers=admin.headers)
+    assert r.status_code == 200 and r.headers["content-type"] == "application/zip"
+    assert "attachment" in r.headers["content-disposition"]
+    data = r.content
+    with zipfile.ZipFile(io.BytesIO(data)) as zf:
+        assert {"blends.csv", "labels.csv"} <= set(zf.namelist())
+    prepared.close()
+    empty_all_tables(engine)
+    root = make_user(session_factory, "root2", "admin")
+    r = client.post("/api/v1/dataset/import", files={"file": ("d.zip", data, "application/zip")},
+                    headers=root.headers)
+    assert r.status_code == 201, r.text
+    assert r.json() == {"fragments": 20, "blends": 6, "labels": 26}
+    assert count(prepared, Fragment) == 20 and count(prepared, Blend) == 6
+    assert count(prepared, Label) == 26
+
+
+@pytest.mark.parametrize(
+    ("content", "status"),
+    [
+        (b"this is not a zip", 422),
+        (b"", 422),
+    ],
+)
+def test_bad_uploads_write_nothing(client, admin, session, content, status):
+    r = client.post("/api/v1/dataset/import",
+                    files={"file": ("d.zip", content, "application/zip")}, headers=admin.headers)
+    assert r.status_code == status and r.json()["code"] == "invalid_input", r.text
+    assert count(session, Take) == 0
+
+
+def test_too_large_upload_is_413(client, admin, session, app):
+    app.state.settings = app.state.settings.model_copy(update={"max_upload_bytes": 100})
+    r = client.post("/api/v1/dataset/import",
+                    files={"file": ("d.zip", b"x" * 1000, "application/zip")},
+                    headers=admin.headers)
+    assert r.status_code == 413 and r.json()["code"] == "payload_too_large"
+    assert count(session, Take) == 0
+
+
+def test_roles(client, expert, client_user):
+    assert client.get("/api/v1/dataset/export", headers=expert.headers).status_code == 403
+    r = client.post("/api/v1/dataset/import", files={"file": ("d.zip", b"x", "application/zip")},
+                    headers=client_user.headers)
+    assert r.status_code == 403
+    assert client.get("/api/v1/dataset/export").status_code == 401

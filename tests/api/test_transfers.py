@@ -1,0 +1,111 @@
+"""Transfers: submit (job) with target or keyframes, read, download; validation and roles."""
+
+from __future__ import annotations
+
+import pytest
+import sqlalchemy as sa
+
+from app.models import Job, Take, Transfer
+from app.motion import bvh
+from tests.ml_data import assert_succeeded, count, prepare_small, run_jobs, seed_small
+
+URL = "/api/v1/transfers"
+TARGET = {"flow": 1.0, "weight": -2.0, "time": 0.5}
+TRANSFER_KEYS = {"id", "take_id", "status", "target", "keyframes", "result_take_id", "job_id",
+                 "report", "created_at"}
+
+
+@pytest.fixture
+def prepared(session, session_factory, test_settings):
+    prepare_small(session, session_factory, test_settings)
+    session.rollback()
+    return session
+
+
+def _take(session) -> int:
+    return session.scalar(sa.select(Take.id).where(Take.source == "demo").order_by(Take.id))
+
+
+def test_submit_read_download(client, client_user, admin, prepared, session_factory,
+                              test_settings):
+    from tests.dbfixtures import make_user
+
+    take_id = _take(prepared)
+    headers = {**client_user.headers, "Idempotency-Key": "tr-1"}
+    r = client.post(URL, json={"take_id": take_id, "target": TARGET}, headers=headers)
+    assert r.status_code == 202, r.text
+    body = r.json()
+    assert set(body) == {"transfer", "job"}
+    transfer = body["transfer"]
+    assert set(transfer) == TRANSFER_KEYS
+    assert (transfer["take_id"], transfer["target"], transfer["status"]) == (take_id, TARGET,
+                                                                              "queued")
+    assert body["job"]["id"] == transfer["job_id"] and body["job"]["kind"] == "transfers.run"
+    again = client.post(URL, json={"take_id": take_id, "target": TARGET}, headers=headers)
+    assert again.json()["transfer"]["id"] == transfer["id"]
+    r = client.get(f"{URL}/{transfer['id']}/bvh", headers=client_user.headers)
+    assert r.status_code == 409
+    assert_succeeded(run_jobs(session_factory, test_settings, prepared))
+    done = client.get(f"{URL}/{transfer['id']}", headers=client_user.headers).json()
+    assert done["status"] == "succeeded" and done["report"]["snippets"]
+    r = client.get(f"{URL}/{transfer['id']}/bvh", headers=client_user.headers)
+    assert r.status_code == 200
+    assert bvh.parse(r.text).n_frames == done["report"]["output_frames"]
+    assert client.get(URL, headers=client_user.headers).json()["total"] == 1
+    assert client.get(f"{URL}?take_id={take_id}", headers=admin.headers).json()["total"] == 1
+    # another client neither sees nor downloads it
+    other = make_user(session_factory, "client2", "client")
+    assert client.get(f"{URL}/{transfer['id']}", headers=other.headers).status_code == 404
+    assert client.get(f"{URL}/{transfer['id']}/bvh", headers=other.headers).status_code == 404
+    assert client.get(URL, headers=other.headers).json()["total"] == 0
+    assert count(prepared, Transfer) == 1
+
+
+def test_keyframes(client, client_user, prepared):
+    keyframes = [{"time_s": 0.0, **TARGET}, {"time_s": 2.0, "flow": -1.0, "weight": 0.0,
+                                             "time": 0.0}]
+    r = client.post(URL, json={"take_id": _take(prepared), "keyframes": keyframes},
+                    headers=client_user.headers)
+    assert r.status_code == 202 and r.json()["transfer"]["keyframes"] == keyframes
+
+
+@pytest.mark.parametrize(
+    "body",
+    [
+        {"take_id": 1},
+        {"take_id": 1, "target": TARGET, "keyframes": [{"time_s": 0, **TARGET}]},
+        {"take_id": 1, "target": {"flow": 3.5, "weight": 0, "time": 0}},
+        {"take_id": 1, "target": {"flow": 0, "weight": 0}},
+        {"take_id": 1, "keyframes": []},
+        {"take_id": 1, "keyframes": [{"time_s": 2, **TARGET}, {"time_s": 1, **TARGET}]},
+        {"take_id": 0, "target": TARGET},
+        {"take_id": "one", "target": TARGET},
+    ],
+)
+def test_bad_bodies_are_422_and_write_nothing(client, client_user, session, body):
+    r = client.post(URL, json=body, headers=client_user.headers)
+    assert r.status_code == 422 and r.json()["code"] == "validation_error", r.text
+    assert count(session, Transfer) == 0 and count(session, Job) == 0
+
+
+def test_before_any_model_is_409_with_a_clear_message(client, client_user, session):
+    seed_small(session, n_performers=1)
+    r = client.post(URL, json={"take_id": _take(session), "target": TARGET},
+                    headers=client_user.headers)
+    assert r.status_code == 409
+    assert r.json() == {
+        "code": "conflict",
+        "detail": "no style model has been trained yet; train one with POST /models/train",
+    }
+    assert count(session, Transfer) == 0 and count(session, Job) == 0
+
+
+def test_unknown_take_and_roles(client, client_user, expert, prepared):
+    r = client.post(URL, json={"take_id": 999999, "target": TARGET}, headers=client_user.headers)
+    assert r.status_code == 404
+    r = client.post(URL, json={"take_id": _take(prepared), "target": TARGET},
+                    headers=expert.headers)
+    assert r.status_code == 403
+    assert client.get(URL, headers=expert.headers).status_code == 403
+    assert client.get(f"{URL}/999999", headers=client_user.headers).status_code == 404
+    assert count(prepared, Transfer) == 0
