@@ -35,7 +35,7 @@ export async function mount(root) {
   const syncRange = () => range.set(Number(startInput.value), Number(endInput.value));
   startInput.addEventListener("input", syncRange);
   endInput.addEventListener("input", syncRange);
-  const takeTitle = h("h2", {}, "Choose a take below");
+  const takeTitle = h("h2", {}, "Open a take above to see it and define fragments");
 
   const fragmentForm = h("form", { class: "row wrap", "aria-label": "Define a fragment" },
     startLabel, startInput, endLabel, endInput,
@@ -130,10 +130,10 @@ export async function mount(root) {
   root.append(h("div", { class: "corpus-page" },
     h("h1", {}, "Corpus"), errors.el,
     h("section", { class: "card" }, h("h2", {}, "Upload takes"), uploadForm),
+    h("section", { class: "card" }, h("h2", {}, "Takes"), takesBox),
     h("section", { class: "card" }, takeTitle, stage, controls,
       h("p", { class: "muted" }, "Drag on the timeline above the slider to select the frames of a fragment."),
       fragmentForm, fragmentsBox),
-    h("section", { class: "card" }, h("h2", {}, "Takes"), takesBox),
     clusters.el,
     h("section", { class: "card" }, h("h2", {}, "Generate blends"), blendsForm(errors))));
   await loadTakes();

@@ -5,7 +5,9 @@ through the users service, starts the app in a subprocess the way ``motionstyle 
 (``uvicorn --factory app.main:create_app``; in-process worker on, no demo seed) on a free port,
 and uploads a small corpus through the API: three demo-figure takes (``app.demo.corpus``) with
 their five action fragments each. ``browser`` is a headless Chromium; ``open_as`` opens a
-fresh context logged in through the one-time login link.
+fresh context logged in through the one-time login link. ``trained_model`` (session scope)
+prepares, through the API, what the transfer, compare and models pages need: matching, a
+few blends, consistent labels by a separate expert account, and an active model.
 """
 
 from __future__ import annotations

@@ -38,10 +38,11 @@ def test_corpus_upload_fragment_by_dragging_matching_and_blends(open_as, ui_serv
         arg=n_takes,
     )
     page.click("button[aria-label='Open take extra-take']")
-    page.wait_for_selector("text=Take #")
+    page.wait_for_selector("h2:has-text('Take #')")
     _all_drawn(page, ".corpus-page")
 
     track = page.locator(".corpus-page .track")
+    track.scroll_into_view_if_needed()
     box = track.bounding_box()
     y = box["y"] + box["height"] / 2
     page.mouse.move(box["x"] + box["width"] * 0.2, y)
@@ -125,6 +126,14 @@ def test_models_train_evaluate_and_figure_1_curves(open_as, ui_server, trained_m
         "n => document.querySelectorAll('.models-page table:first-of-type tbody tr').length > n",
         arg=before,
     )
+    inactive = page.locator("button.admin-action[aria-label^='Activate model']").first
+    model_id = int(inactive.get_attribute("aria-label").rsplit(" ", 1)[1])
+    inactive.click()
+    page.wait_for_selector(f"button[aria-label='Activate model {model_id}']", state="detached")
+    with ui_server.api("client") as api:
+        active = [m["id"] for m in api.get("/models").json()["items"] if m["active"]]
+    assert active == [model_id]
+
     page.fill("#eval-splits", "10")
     page.fill("#eval-test", "3")
     page.click("text=Run evaluation")
@@ -158,32 +167,49 @@ def test_jobs_page_lists_jobs_and_filters(open_as, trained_model):
     assert not page.console_errors, page.console_errors
 
 
+# Inputs, selects and buttons that have neither a <label>, aria-label(ledby), title nor text.
+UNNAMED_CONTROLS = """() => [...document.querySelectorAll('input, select, textarea, button')]
+  .filter(el => el.offsetParent !== null && el.type !== 'hidden')
+  .filter(el => !((el.labels && el.labels.length) || el.getAttribute('aria-label')
+    || el.getAttribute('aria-labelledby') || el.title
+    || (el.tagName === 'BUTTON' && el.textContent.trim())))
+  .map(el => el.outerHTML.slice(0, 80))"""
+
 PAGES = [("login", None), ("label", "expert1"), ("transfer", "client1"), ("models", "client1"),
          ("corpus", "admin1"), ("compare", "admin1"), ("models", "admin1"), ("jobs", "admin1")]
 
 
-@pytest.mark.parametrize("viewport", VIEWPORTS, ids=lambda v: f"{v[0]}x{v[1]}")
-def test_every_page_renders_without_errors_or_overflow(
-    open_as, browser, ui_server, trained_model, viewport
-):
-    for route, account in PAGES:
-        if account is None:
-            ctx = browser.new_context(viewport={"width": viewport[0], "height": viewport[1]})
-            page = ctx.new_page()
-            page.console_errors, page.failed_requests = [], []
-            page.on("pageerror", lambda exc, p=page: p.console_errors.append(str(exc)))
-            page.goto(f"{ui_server.url}/")
-            page.wait_for_selector("main[data-page='login']")
-        else:
-            ctx = None
-            page = open_as(account, route, viewport=viewport)
-        page.wait_for_load_state("networkidle")
-        if page.locator(".viewer").count():
-            _all_drawn(page, "main", with_motion=route in ("label", "compare"))
-        width = page.evaluate("document.documentElement.scrollWidth")
-        assert width <= viewport[0], f"{route} overflows horizontally at {viewport}: {width}px"
-        save_artifact(page, f"page-{route}-{account or 'anon'}-{viewport[0]}x{viewport[1]}")
-        assert not page.console_errors, (route, page.console_errors)
-        assert not page.failed_requests, (route, page.failed_requests)
-        if ctx is not None:
-            ctx.close()
+def test_every_page_renders_without_errors_or_overflow(open_as, browser, ui_server, trained_model):
+    """Each page at 1280x800 and 1920x1080: no script errors, no failed requests, no
+    horizontal overflow, every control named; screenshots go to tests/artifacts/."""
+    pages: dict[str | None, object] = {}
+    anon = browser.new_context()
+    try:
+        for viewport in VIEWPORTS:
+            for route, account in PAGES:
+                if account not in pages:
+                    if account is None:
+                        page = anon.new_page()
+                        page.console_errors, page.failed_requests = [], []
+                        page.on("pageerror", lambda exc, p=page: p.console_errors.append(str(exc)))
+                    else:
+                        page = open_as(account)
+                    pages[account] = page
+                page = pages[account]
+                page.set_viewport_size({"width": viewport[0], "height": viewport[1]})
+                page.goto(f"{ui_server.url}/#/{route}")
+                page.reload()  # a fresh mount at this size
+                page.wait_for_selector(f"main[data-page='{route}']")
+                page.wait_for_load_state("networkidle")
+                if page.locator(".viewer").count():
+                    _all_drawn(page, "main", with_motion=route in ("label", "compare"))
+                width = page.evaluate("document.documentElement.scrollWidth")
+                assert width <= viewport[0], f"{route} overflows at {viewport}: {width}px"
+                unnamed = page.evaluate(UNNAMED_CONTROLS)
+                assert not unnamed, f"controls without an accessible name on {route}: {unnamed}"
+                name = f"page-{route}-{account or 'anon'}-{viewport[0]}x{viewport[1]}"
+                save_artifact(page, name)
+                assert not page.console_errors, (route, page.console_errors)
+                assert not page.failed_requests, (route, page.failed_requests)
+    finally:
+        anon.close()
