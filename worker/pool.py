@@ -29,6 +29,26 @@ def settings_values(settings: Settings) -> dict[str, Any]:
     return settings.model_dump(exclude={"database_url"})
 
 
+def check_schema(url: str) -> None:
+    """Raise ValueError unless the database at ``url`` has the queue tables (is migrated)."""
+    import sqlalchemy as sa
+
+    from app.db import build_engine
+
+    engine = build_engine(url)
+    try:
+        tables = set(sa.inspect(engine).get_table_names())
+    finally:
+        engine.dispose()
+    missing = {"jobs", "worker_heartbeats", "scheduler_ticks"} - tables
+    if missing:
+        shown = sa.engine.make_url(url).render_as_string(hide_password=True)
+        raise ValueError(
+            f"the database {shown} lacks the tables {', '.join(sorted(missing))}; "
+            "run `motionstyle db upgrade` first"
+        )
+
+
 def run_workers(
     settings: Settings,
     *,
@@ -40,6 +60,7 @@ def run_workers(
     if concurrency < 1:
         raise ValueError(f"concurrency must be >= 1, got {concurrency}")
     url = settings.resolved_database_url
+    check_schema(url)
     if concurrency == 1:
         run_worker_process(
             url,

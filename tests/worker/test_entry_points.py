@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import signal
 
+import pytest
+
 from app.cli import build_parser
 from tests.worker.conftest import wait_until
 from tests.worker.sample_tasks import SAMPLE_TASKS
@@ -37,3 +39,11 @@ def test_cli_worker_command_is_registered():
     args = build_parser().parse_args(["worker", "--concurrency", "3", "--once"])
     assert (args.command, args.concurrency, args.once) == ("worker", 3, True)
     assert callable(args.func)
+
+
+def test_run_workers_refuses_an_unmigrated_database(tmp_path):
+    from app.settings import Settings
+
+    settings = Settings(database_url=f"sqlite:///{tmp_path / 'empty.db'}", seed_demo=False)
+    with pytest.raises(ValueError, match="lacks the tables jobs, scheduler_ticks, worker_heart"):
+        run_workers(settings, concurrency=1, once=True)
