@@ -181,10 +181,10 @@ def import_dataset(
         try:
             ds = folder.read_dataset(root, check_blend_files=True)
             blend_motions = {b.blend_id: ds.load_blend(b.blend_id) for b in ds.blends}
-        except MotionError as exc:
+            meta = _fragment_meta(root)
+        except (MotionError, UnicodeDecodeError, csv.Error) as exc:
             message = str(exc).replace(f"{root}/", "").replace(str(root), "the zip")
             raise InvalidInput(f"dataset: {message}") from None
-        meta = _fragment_meta(root)
     for row in ds.blends:
         if not ALPHA_MIN <= row.alpha <= ALPHA_MAX:
             raise InvalidInput(

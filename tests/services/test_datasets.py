@@ -122,3 +122,20 @@ def test_labels_out_of_range_and_zip_bombs(prepared, engine):
     with pytest.raises(PayloadTooLarge):
         datasets.import_dataset(prepared, big, created_by_id=admin.id, max_bytes=100)
     assert count(prepared, Take) == 0
+
+
+def test_undecodable_files_are_invalid_input(session):
+    admin = UserFactory(role="admin")
+    from app.demo.corpus import demo_corpus
+
+    text = demo_corpus(n_performers=1)[0].bvh_text
+    files = {"fragments/f1.bvh": text, "fragments.csv": b"\xff\xfe\x00bad",
+             "blends.csv": "blend_id,fragment_i,fragment_j,alpha\n"}
+    with pytest.raises(InvalidInput, match="dataset"):
+        datasets.import_dataset(session, _zip(files), created_by_id=admin.id, max_bytes=MAX)
+    files["fragments.csv"] = "fragment_id,action\nf1,wave\n"
+    files["blends/b1.bvh"] = b"\xff\xfe not text"
+    files["blends.csv"] = "blend_id,fragment_i,fragment_j,alpha\nb1,f1,f1,0.5\n"
+    with pytest.raises(InvalidInput, match="dataset"):
+        datasets.import_dataset(session, _zip(files), created_by_id=admin.id, max_bytes=MAX)
+    assert count(session, Take) == 0
