@@ -242,7 +242,8 @@ def evaluate_protocol(
 def _tally(hps: list[dict]) -> dict:
     """How often each chosen hyperparameter value occurred, per name and factor."""
     out: dict = {}
-    for name in sorted({k for h in hps for k in h if k not in ("endpoints", "cv", "prior")}):
+    names = {k for h in hps for k, v in h.items() if isinstance(v, list)}  # per-factor values
+    for name in sorted(names):
         per_factor = []
         for f in range(len(FACTORS)):
             vals, counts = np.unique([h[name][f] for h in hps if name in h], return_counts=True)
