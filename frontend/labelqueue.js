@@ -106,3 +106,49 @@ export class LabelQueue {
     clearTimeout(this._timer);
   }
 }
+
+const HISTORY_MAX = 50;
+
+/**
+ * The expert's recent submissions, newest last, for "undo last" (kept in localStorage so an
+ * undo works after a reload): {uid, item, motion_url, values, label_id?}.
+ */
+export class LabelHistory {
+  constructor(storageKey) {
+    this.key = storageKey;
+  }
+
+  get entries() {
+    try {
+      return JSON.parse(localStorage.getItem(this.key) || "[]");
+    } catch {
+      return [];
+    }
+  }
+
+  _store(list) {
+    localStorage.setItem(this.key, JSON.stringify(list.slice(-HISTORY_MAX)));
+  }
+
+  push(entry) {
+    this._store([...this.entries, entry]);
+  }
+
+  /** Record the server's label id once the entry `uid` was saved. */
+  saved(uid, labelId) {
+    this._store(this.entries.map((e) => (e.uid === uid ? { ...e, label_id: labelId } : e)));
+  }
+
+  /** Remove and return the newest entry (or undefined). */
+  pop() {
+    const list = this.entries;
+    const last = list.pop();
+    this._store(list);
+    return last;
+  }
+
+  /** Put an entry back (when undoing it failed). */
+  restore(entry) {
+    this.push(entry);
+  }
+}

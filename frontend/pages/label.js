@@ -3,30 +3,13 @@
 
 import { del, describe, get, post } from "../api.js";
 import { EffortSliders, FACTORS } from "../effort.js";
-import { LabelQueue } from "../labelqueue.js";
+import { LabelHistory, LabelQueue } from "../labelqueue.js";
 import { errorArea, h, replace } from "../ui.js";
 import { Player, SkeletonView } from "../viewer.js";
 import { anchorsPanel } from "./anchors.js";
+import { labelKeyHandler, SHORTCUTS } from "./label-keys.js";
 
 export const title = "Label";
-
-const SHORTCUTS = [
-  ["1 2 3 / Q W E", "select Flow, Weight, Time"],
-  ["↑ ↓", "previous / next factor"],
-  ["← →", "adjust by the step (Shift: 0.1)"],
-  ["0", "set the factor to 0"],
-  ["Enter", "submit & next"],
-  ["S", "skip"],
-  ["U / Ctrl+Z", "undo last"],
-  ["Space", "play / pause"],
-];
-const HISTORY_MAX = 50;
-
-function isTyping(target) {
-  if (!(target instanceof HTMLElement)) return false;
-  if (target.isContentEditable || target.tagName === "TEXTAREA" || target.tagName === "SELECT") return true;
-  return target.tagName === "INPUT" && !["range", "checkbox", "button"].includes(target.type);
-}
 
 function sameItem(a, b) {
   return a && b && a.item_type === b.item_type && a.item_id === b.item_id;
@@ -36,7 +19,7 @@ export async function mount(root, ctx) {
   performance.mark("label:open");
   const project = ctx.project || {};
   const userKey = `motionstyle.${ctx.user.id}`;
-  const historyKey = `${userKey}.labelHistory`;
+  const history = new LabelHistory(`${userKey}.labelHistory`);
   const errors = errorArea();
   const saveState = h("div", { class: "save-state", role: "status", "aria-live": "polite" });
   const progressEl = h("div", { class: "progress-box", "aria-live": "polite" });
@@ -70,23 +53,10 @@ export async function mount(root, ctx) {
   const estimateBox = project.show_estimates
     ? h("input", { type: "checkbox", id: "label-estimate", onChange: () => refreshEstimate() }) : null;
 
-  const readHistory = () => {
-    try {
-      return JSON.parse(localStorage.getItem(historyKey) || "[]");
-    } catch {
-      return [];
-    }
-  };
-  const writeHistory = (list) => localStorage.setItem(historyKey, JSON.stringify(list.slice(-HISTORY_MAX)));
-  const pushHistory = (entry) => writeHistory([...readHistory(), entry]);
-
   const queue = new LabelQueue(`${userKey}.pendingLabels`, {
     onChange: () => renderSaveState(),
     onSaved: (entry, label) => {
-      const list = readHistory();
-      const i = list.findIndex((e) => e.uid === entry.uid);
-      if (i >= 0) list[i] = { ...list[i], label_id: label.id };
-      writeHistory(list);
+      history.saved(entry.uid, label.id);
       if (!current && !busy && queue.waiting.length === 0) loadNext();
     },
   });
@@ -96,10 +66,9 @@ export async function mount(root, ctx) {
     const rejected = queue.rejected;
     const parts = [];
     if (waiting) {
-      const secs = Math.max(0, Math.round((queue.retryAt - Date.now()) / 1000));
       parts.push(h("span", { class: "warn" },
         `${waiting} label${waiting > 1 ? "s" : ""} not saved yet`,
-        queue.lastError ? ` (${queue.lastError})` : "", `; retrying${secs ? ` in ${secs} s` : ""}. `),
+        queue.lastError ? ` (${queue.lastError})` : "", "; retrying automatically. "),
       h("button", { type: "button", onClick: () => queue.flush() }, "Retry now"));
     }
     for (const r of rejected) {
@@ -192,7 +161,7 @@ export async function mount(root, ctx) {
     const body = { item_type: current.item.item_type, item_id: current.item.item_id, ...sliders.values };
     if (spent !== null) body.time_spent_s = Math.round(spent * 100) / 100;
     const uid = queue.enqueue(body);
-    pushHistory({ uid, item: current.item, motion_url: current.motion_url, values: sliders.values });
+    history.push({ uid, item: current.item, motion_url: current.motion_url, values: sliders.values });
     const done = current;
     current = null;
     const ok = await queue.flush();
@@ -225,8 +194,7 @@ export async function mount(root, ctx) {
 
   async function undo() {
     if (busy) return;
-    const list = readHistory();
-    const last = list.pop();
+    const last = history.pop();
     if (!last) {
       notice.textContent = "Nothing to undo.";
       return;
@@ -234,9 +202,15 @@ export async function mount(root, ctx) {
     busy = true;
     errors.clear();
     try {
-      if (queue.has(last.uid)) queue.remove(last.uid);
+      if (queue.has(last.uid)) queue.remove(last.uid); // never sent: just forget it
       else if (last.label_id) await del(`/labels/${last.label_id}`);
-      writeHistory(list);
+    } catch (err) {
+      history.restore(last); // still stored: it can be undone again
+      errors.show(err);
+      busy = false;
+      return;
+    }
+    try {
       timing = null;
       await show({ item: last.item, motion_url: last.motion_url }, last.values);
       if (lastProgress && lastProgress.labelled > 0) {
@@ -278,31 +252,7 @@ export async function mount(root, ctx) {
     timing = null;
   });
 
-  function onKey(e) {
-    if (isTyping(e.target) || e.altKey || e.metaKey) return;
-    const key = e.key.length === 1 ? e.key.toLowerCase() : e.key;
-    if (e.ctrlKey) {
-      if (key === "z") {
-        e.preventDefault();
-        undo();
-      }
-      return;
-    }
-    const pick = { 1: 0, 2: 1, 3: 2, q: 0, w: 1, e: 2 }[key];
-    if (pick !== undefined) sliders.select(pick);
-    else if (key === "ArrowUp") sliders.select(sliders.selected - 1);
-    else if (key === "ArrowDown") sliders.select(sliders.selected + 1);
-    else if (key === "ArrowLeft" || key === "ArrowRight") {
-      const step = e.shiftKey ? 0.1 : sliders.step;
-      sliders.nudge(key === "ArrowLeft" ? -step : step);
-    } else if (key === "0") sliders.values = { [FACTORS[sliders.selected].key]: 0 };
-    else if (key === "Enter") submit();
-    else if (key === "s") skip();
-    else if (key === "u") undo();
-    else if (key === " ") player.toggle();
-    else return;
-    e.preventDefault();
-  }
+  const onKey = labelKeyHandler(sliders, { submit, skip, undo, togglePlay: () => player.toggle() });
   document.addEventListener("keydown", onKey);
 
   const side = h("aside", { class: "panel", "aria-label": "Labelling" },
