@@ -8,8 +8,9 @@ one admin, ``max(--clients)`` experts and ``--items`` fragments, starts ``uvicor
 client count, runs that many threads (one expert each, keep-alive HTTP) for ``--seconds``:
 each iteration is ``GET /api/v1/labels/next`` followed by ``POST /api/v1/labels`` for that
 item (a revision of a random item once the expert's queue is empty). It reports
-p50/p95/p99 latency per endpoint, requests per second and errors, and writes JSON to
-``bench/out/bench_api.json``.
+p50/p95/p99 latency per endpoint, requests per second, the server process's CPU time per
+request (from ``/proc``; less sensitive to other load than latency) and errors, and writes
+JSON to ``bench/out/bench_api.json``.
 
 The clients run on the same machine as the server, so on a small or busy machine the
 figures include client overhead and contention; report them as measured.
@@ -145,6 +146,15 @@ def _client_loop(base: str, token: str, stop_at: float, out: dict[str, list], er
     out["post"].extend(post_ms)
 
 
+def _process_cpu_s(pid: int) -> float:
+    """User + system CPU seconds of a process (Linux ``/proc``; 0 elsewhere)."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return 0.0
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
 def _percentiles(ms: list[float]) -> dict[str, float]:
     if not ms:
         return {"n": 0}
@@ -153,7 +163,9 @@ def _percentiles(ms: list[float]) -> dict[str, float]:
             "p95": float(np.percentile(a, 95)), "p99": float(np.percentile(a, 99))}
 
 
-def _run_level(base: str, tokens: list[str], clients: int, seconds: float) -> dict[str, Any]:
+def _run_level(
+    base: str, tokens: list[str], clients: int, seconds: float, server_pid: int
+) -> dict[str, Any]:
     out: dict[str, list] = {"next": [], "post": []}
     errors: list[str] = []
     stop_at = time.monotonic() + seconds
@@ -161,18 +173,21 @@ def _run_level(base: str, tokens: list[str], clients: int, seconds: float) -> di
         threading.Thread(target=_client_loop, args=(base, tokens[i], stop_at, out, errors, i))
         for i in range(clients)
     ]
+    cpu_before = _process_cpu_s(server_pid)
     started = time.perf_counter()
     for t in threads:
         t.start()
     for t in threads:
         t.join(timeout=seconds + 120)
     wall = time.perf_counter() - started
+    server_cpu_s = _process_cpu_s(server_pid) - cpu_before
     n_requests = len(out["next"]) + len(out["post"])
     return {
         "clients": clients,
         "seconds": wall,
         "requests_per_s": n_requests / wall,
         "labels_per_s": len(out["post"]) / wall,
+        "server_cpu_ms_per_request": 1000.0 * server_cpu_s / max(n_requests, 1),
         "errors": len(errors),
         "error_kinds": sorted(set(errors))[:5],
         "next": _percentiles(out["next"]),
@@ -187,9 +202,9 @@ def _bench_backend(name: str, url: str, args, var_dir: Path) -> list[dict[str, A
     results = []
     try:
         base = f"http://127.0.0.1:{port}"
-        _run_level(base, tokens[:1], 1, min(1.0, args.seconds))  # warm-up
+        _run_level(base, tokens[:1], 1, min(1.0, args.seconds), proc.pid)  # warm-up
         for clients in args.clients:
-            res = {"database": name, **_run_level(base, tokens, clients, args.seconds)}
+            res = {"database": name, **_run_level(base, tokens, clients, args.seconds, proc.pid)}
             results.append(res)
             print(_format_row(res), flush=True)
     finally:
@@ -207,7 +222,7 @@ def _format_row(r: dict[str, Any]) -> str:
 
     return (f"{r['database']:<10} {r['clients']:>3}  next {f(r['next'])}  post {f(r['post'])}"
             f"  {r['requests_per_s']:7.1f} req/s  {r['labels_per_s']:6.1f} labels/s"
-            f"  errors {r['errors']}")
+            f"  server CPU {r['server_cpu_ms_per_request']:.2f} ms/req  errors {r['errors']}")
 
 
 def main(argv: list[str] | None = None) -> int:
