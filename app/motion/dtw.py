@@ -124,8 +124,12 @@ def _touch_parallel(a):  # pragma: no cover - compiled
 # --------------------------------------------------------------------------- validation
 
 
-def _as_sequence(X, name: str) -> np.ndarray:
-    """Return ``X`` as a finite, C-contiguous float64 (T, D) array or raise ShapeError."""
+def _as_sequence(X, name: str, *, check_finite: bool = True) -> np.ndarray:
+    """Return ``X`` as a finite, C-contiguous float64 (T, D) array or raise ShapeError.
+
+    With ``check_finite=False`` the caller promises to call ``_check_finite`` if its
+    results are not finite (the single-pair functions check their row norms instead).
+    """
     try:
         A = np.asarray(X, dtype=np.float64)
     except (TypeError, ValueError) as exc:
@@ -134,15 +138,21 @@ def _as_sequence(X, name: str) -> np.ndarray:
         raise ShapeError(f"{name} must have shape (n_frames, n_dims), got {A.shape}")
     if A.shape[0] < 1 or A.shape[1] < 1:
         raise ShapeError(f"{name} must have at least one frame and one column, got {A.shape}")
-    if not np.isfinite(A).all():
-        bad = np.argwhere(~np.isfinite(A))[0]
-        raise ShapeError(f"{name} has a non-finite value at frame {bad[0]}, column {bad[1]}")
+    if check_finite:
+        _check_finite(A, name)
     return np.ascontiguousarray(A)
 
 
+def _check_finite(A: np.ndarray, name: str) -> None:
+    if not np.isfinite(A).all():
+        bad = np.argwhere(~np.isfinite(A))[0]
+        raise ShapeError(f"{name} has a non-finite value at frame {bad[0]}, column {bad[1]}")
+
+
 def _as_pair(X, Y) -> tuple[np.ndarray, np.ndarray]:
-    X = _as_sequence(X, "X")
-    Y = _as_sequence(Y, "Y")
+    """Both fragments as clean arrays; finiteness is checked later by ``_centred``."""
+    X = _as_sequence(X, "X", check_finite=False)
+    Y = _as_sequence(Y, "Y", check_finite=False)
     if X.shape[1] != Y.shape[1]:
         raise ShapeError(
             f"X and Y must have the same number of columns, got {X.shape[1]} and {Y.shape[1]}"
@@ -187,12 +197,20 @@ def _centre_pair(X, Y, Xc, Yc, sx, sy):  # pragma: no cover - compiled
 
 
 def _centred(X: np.ndarray, Y: np.ndarray):
-    """Both clean fragments minus their common mean, and their squared row norms."""
+    """Both fragments minus their common mean, and their squared row norms.
+
+    Raises ShapeError for non-finite input: a NaN or infinity anywhere makes the norms
+    non-finite, and only then are the inputs searched for the culprit.
+    """
     Xc = np.empty_like(X)
     Yc = np.empty_like(Y)
     sx = np.empty(X.shape[0])
     sy = np.empty(Y.shape[0])
     _centre_pair(X, Y, Xc, Yc, sx, sy)
+    if not np.isfinite(sx.sum() + sy.sum()):
+        _check_finite(X, "X")
+        _check_finite(Y, "Y")
+        raise ShapeError("X and Y hold values too large to square (|x| > 1e150)")
     return Xc, Yc, sx, sy
 
 
@@ -226,8 +244,7 @@ def local_costs(X, Y) -> np.ndarray:
     Xc, Yc, sx, sy = _centred(X, Y)
     G = np.empty((X.shape[0], Y.shape[0]))
     _gram_rows(Xc, 0, X.shape[0], Yc, 0, Y.shape[0], G)
-    for p in range(G.shape[0]):
-        _costs_row(G[p], sx[p], sy, G[p])
+    _costs_all(G, sx, sy)
     return G
 
 
@@ -245,6 +262,13 @@ def _costs_row(g, s, sy, out):  # pragma: no cover - compiled
     for q in range(g.shape[0]):
         c = s + sy[q] - 2.0 * g[q]
         out[q] = c if c > 0.0 else 0.0
+
+
+@njit(cache=True, nogil=True)
+def _costs_all(G, sx, sy):  # pragma: no cover - compiled
+    """``_costs_row`` on every row of G, in place."""
+    for p in range(G.shape[0]):
+        _costs_row(G[p], sx[p], sy, G[p])
 
 
 @njit(cache=True, nogil=True)
