@@ -159,3 +159,50 @@ def test_four_worker_processes_drain_200_jobs_exactly_once(session_factory, wset
     ran_by = {r.job_id: r.worker_id for r in rows}
     assert all(ran_by[j.id] == j.worker_id for j in jobs)
     assert len({r.worker_id for r in rows}) >= 2
+
+
+@pytest.mark.slow
+def test_python_m_worker_with_two_processes_runs_jobs_and_stops_on_sigterm(
+    db_url, session_factory, enqueue, load_job, marks
+):
+    import subprocess
+    import sys
+
+    from app.models.jobs import WorkerHeartbeat
+    from tests.conftest import REPO_ROOT
+
+    ids = [enqueue("jobs.noop", {"echo": i}) for i in range(6)]
+    env = {
+        **os.environ,
+        "MOTIONSTYLE_DATABASE_URL": db_url,
+        "MOTIONSTYLE_RETRAIN_INTERVAL_S": "0",
+        "MOTIONSTYLE_WORKER_POLL_INTERVAL_S": "0.1",
+        "MOTIONSTYLE_HEARTBEAT_INTERVAL_S": "0.25",
+    }
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "worker", "--concurrency", "2"],
+        cwd=REPO_ROOT,
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+    )
+    try:
+
+        def two_alive() -> bool:
+            with session_factory() as s:
+                rows = s.scalars(sa.select(WorkerHeartbeat)).all()
+                return len(rows) >= 2
+
+        wait_until(two_alive, START_TIMEOUT_S, "two worker processes")
+        wait_until(lambda: all(load_job(i).status == "succeeded" for i in ids), 30, "the jobs")
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(5)
+    assert proc.returncode == 0, err.decode()[-2000:]
+    assert [load_job(i).result for i in ids] == [{"echo": i} for i in range(6)]
+    with session_factory() as s:
+        states = [hb.state for hb in s.scalars(sa.select(WorkerHeartbeat))]
+    assert states == ["stopped", "stopped"]
