@@ -190,3 +190,15 @@ def test_the_machine_estimate_is_offered_only_when_the_project_allows_it(open_as
     finally:
         with ui_server.api("admin") as api:
             assert api.put("/project", json={"show_estimates": False}).status_code == 200
+
+
+@pytest.mark.xfail(strict=True, reason="POST /api/v1/labels/skip is not in the API yet: the open "
+                   "assignment of GET /labels/next hands out the same item until it is labelled")
+def test_skip_moves_on_without_a_label(open_as, ui_server):
+    expert = ui_server.accounts["expert2"]
+    page = open_as("expert2", "label")
+    item = wait_for_new_item(page, "")
+    before = expert_labels(ui_server.db_url, expert.id)
+    page.keyboard.press("s")
+    assert wait_for_new_item(page, item, timeout_ms=5_000) != item
+    assert expert_labels(ui_server.db_url, expert.id) == before

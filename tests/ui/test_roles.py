@@ -12,8 +12,9 @@ def _nav(page) -> list[str]:
 
 
 def test_client_does_not_see_the_labelling_page(open_as, ui_server):
-    page = open_as("client1")
+    page = open_as("client1")  # through the one-time login link /#login=TOKEN
     page.wait_for_selector("main[data-page='transfer']")
+    assert ui_server.accounts["client1"].token not in page.url  # removed from the address bar
     assert _nav(page) == ["Models", "Transfer"]
     page.goto(f"{ui_server.url}/#/label")
     page.wait_for_selector("#app-error:not([hidden])")
