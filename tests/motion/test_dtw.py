@@ -200,3 +200,10 @@ def test_threading_layer_is_not_tbb_by_default():
 def test_doctests():
     result = doctest.testmod(dtw)
     assert result.attempted > 0 and result.failed == 0
+
+
+def test_overflowing_values_are_reported():
+    with pytest.raises(ShapeError, match="too large"):
+        dtw.ssd([[1e200, 0.0]], [[0.0, 0.0]])
+    with pytest.raises(ShapeError, match=r"Y has a non-finite value at frame 1, column 0"):
+        dtw.ssd_path(np.zeros((2, 2)), [[0.0, 0.0], [-np.inf, 0.0]])
