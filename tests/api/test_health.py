@@ -161,3 +161,40 @@ def test_frontend_and_three_are_served_without_shadowing_api(client, app):
         assert r.status_code == 200
     assert client.get("/docs").status_code == 200
     assert client.get("/api/v1/auth/me").json()["code"] == "unauthorized"
+
+
+def test_log_lines_inside_a_request_carry_its_id(app):
+    import logging
+
+    from fastapi.testclient import TestClient
+
+    from app.main import RequestIdFilter
+
+    records: list[logging.LogRecord] = []
+
+    class Keep(logging.Handler):
+        def emit(self, record):
+            records.append(record)
+
+    handler = Keep()
+    handler.addFilter(RequestIdFilter())
+    log = logging.getLogger("tests.request_ids")
+    log.addHandler(handler)
+    log.setLevel(logging.INFO)
+
+    def handler_in_thread_pool():  # a sync endpoint runs on the thread pool
+        log.info("inside")
+        return {}
+
+    app.add_api_route("/log-me", handler_in_thread_pool)
+    app.router.routes.insert(0, app.router.routes.pop())
+    try:
+        with TestClient(app) as c:
+            c.get("/log-me", headers={"X-Request-ID": "rid-7"})
+        log.info("outside")
+    finally:
+        log.removeHandler(handler)
+    assert [(r.getMessage(), r.request_id) for r in records] == [
+        ("inside", "rid-7"),
+        ("outside", "-"),
+    ]
