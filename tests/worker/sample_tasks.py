@@ -36,6 +36,7 @@ SAMPLE_TASKS = {
     "test.record": "tests.worker.sample_tasks:record",
     "test.sleep_and_mark": "tests.worker.sample_tasks:sleep_and_mark",
     "test.fail": "tests.worker.sample_tasks:fail",
+    "test.sleep_unchecked": "tests.worker.sample_tasks:sleep_unchecked",
     "test.fail_once": "tests.worker.sample_tasks:fail_once",
     "test.square": "tests.worker.sample_tasks:square",
     "test.sum_squares": "tests.worker.sample_tasks:sum_squares",
@@ -75,6 +76,14 @@ def sleep_and_mark(ctx: TaskContext, payload: dict) -> dict:
         ctx.session.execute(TASK_MARKS.insert().values(key=key, job_id=ctx.job_id))
     ctx.progress(1.0, "marked")
     return {"key": key}
+
+
+def sleep_unchecked(ctx: TaskContext, payload: dict) -> dict:
+    """Sleep without ever calling ``check_cancelled``, then write mark ``key``."""
+    _record_start(ctx)
+    time.sleep(float(payload.get("sleep_s", 1.0)))
+    ctx.session.execute(TASK_MARKS.insert().values(key=payload["key"], job_id=ctx.job_id))
+    return {"key": payload["key"]}
 
 
 def fail(ctx: TaskContext, payload: dict) -> dict:

@@ -353,3 +353,38 @@ def test_every_builtin_task_resolves_to_a_function():
     for name in registry.names():
         assert callable(registry.resolve(name)), name
     assert "transfers.run" in registry.names() and "models.train" in registry.names()
+
+
+def test_cancel_of_a_task_that_never_checks_discards_its_result_at_completion(
+    session_factory, wsettings, registry, enqueue, load_job, marks
+):
+    job_id = enqueue("test.sleep_unchecked", {"sleep_s": 1.0, "key": "late"})
+    worker = Worker(session_factory, wsettings, tasks=registry)
+    thread = threading.Thread(target=worker.run_forever)
+    thread.start()
+    try:
+        wait_until(lambda: runs(marks), 10, "the job to start")
+        with session_factory() as s:
+            cancel_job(s, job_id)
+        wait_until(lambda: load_job(job_id).status == "cancelled", 10, "the cancellation")
+    finally:
+        worker.request_stop()
+        thread.join(10)
+    assert load_job(job_id).result is None
+    assert marks_of(marks) == []
+
+
+def test_child_lost_for_good_fails_its_waiting_parent(
+    session_factory, wsettings, registry, enqueue, load_job
+):
+    parent = enqueue("test.sum_squares", {"xs": [5]})
+    drain(session_factory, wsettings, tasks=registry, max_jobs=1)
+    assert load_job(parent).status == "waiting"
+    with session_factory() as s:
+        child = claim_next(s, "doomed", -1.0)  # children have max_attempts=1
+    assert child is not None and child.parent_id == parent
+    assert sweep_expired_leases(session_factory) == 1
+    assert load_job(child.id).error_type == "LeaseExpired"
+    job = load_job(parent)
+    assert (job.status, job.error_type) == ("failed", "ChildFailed")
+    assert f"child job {child.id} (test.square) failed: LeaseExpired" in job.error
