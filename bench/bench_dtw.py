@@ -1,0 +1,237 @@
+"""DTW content matching and space-time interpolation benchmark (`app.motion.dtw`, sec. 4-5).
+
+Synthetic, reproducible data at 66 dims (Bandai content features: 22 joints x 3),
+squared-Euclidean local cost, no window. Peer: dtaidistance's C kernels, measured in the
+same run on the same arrays, interleaved with ours (the machine's speed drifts).
+
+Tables:
+
+1. single pair, 120x120 and 240x240: ``ssd_path`` (cost *and* path) against
+   ``dtw_ndim.distance(use_c=True)`` (cost only); target >= 4x faster;
+2. all-pairs matrix of 60 and 300 fragments (100-140 frames): ``ssd_matrix`` against
+   ``dtw_ndim.distance_matrix(parallel=True, use_c=True)`` (no pruning: it returns wrong
+   results); target >= 5x faster; both checked to agree;
+3. one space-time blend of two 200-frame fragments (``space_time_interpolate``, DTW
+   included); target < 5 ms; plus ``blend_motions`` on two real takes for reference;
+4. GFLOP/s of the local-cost products (2 Ti Tj D per pair) next to the machine's float64
+   matrix-product rate, measured here;
+5. numba compile time on the first call in a fresh process, with an empty on-disk cache
+   and again with the cache the first process wrote.
+
+Run: ``.venv/bin/python -m bench.bench_dtw [--quick]`` (about a minute and a half).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from bench.common import fmt_time, interleaved, matmul_gflops, median, print_table
+
+D = 66
+REPO_ROOT = Path(__file__).resolve().parent.parent
+BANDAI = REPO_ROOT.parent / "shared" / "data" / "bandai-namco-1" / "data"
+
+COMPILE_SCRIPT = """
+import json, time
+t0 = time.perf_counter()
+import numpy as np
+from app.motion import dtw, interpolation
+t1 = time.perf_counter()
+rng = np.random.default_rng(0)
+X, Y = rng.normal(size=(50, 66)), rng.normal(size=(60, 66))
+dtw.ssd_path(X, Y)
+t2 = time.perf_counter()
+dtw.ssd_matrix([X, Y, X[:30]])
+t3 = time.perf_counter()
+interpolation.space_time_interpolate(X, Y, 0.3)
+t4 = time.perf_counter()
+print(json.dumps({"import": t1 - t0, "ssd_path": t2 - t1, "ssd_matrix": t3 - t2,
+                  "interpolate": t4 - t3, "layer": dtw.threading_layer()}))
+"""
+
+
+def walks(rng: np.random.Generator, lengths, dims: int = D) -> list[np.ndarray]:
+    """Smooth random fragments: cumulative sums of Gaussian steps."""
+    return [np.cumsum(rng.normal(scale=0.1, size=(int(T), dims)), axis=0) for T in lengths]
+
+
+def gflops(pair_cells: float, seconds: float) -> float:
+    return 2.0 * pair_cells * D / seconds / 1e9
+
+
+def bench_pairs(rng, repeats: int) -> list[list[str]]:
+    from dtaidistance import dtw_ndim
+
+    from app.motion import dtw
+
+    rows = []
+    for T in (120, 240):
+        X, Y = walks(rng, (T, T))
+        ours_cost = dtw.ssd(X, Y, normalise=False)
+        peer_cost = dtw_ndim.distance(X, Y, use_c=True) ** 2
+        s = interleaved(
+            {
+                "ours": lambda X=X, Y=Y: dtw.ssd_path(X, Y),
+                "peer": lambda X=X, Y=Y: dtw_ndim.distance(X, Y, use_c=True),
+            },
+            repeats=repeats,
+        )
+        ours, peer = median(s["ours"]), median(s["peer"])
+        rows.append(
+            [
+                f"pair {T}x{T}",
+                fmt_time(ours),
+                fmt_time(peer),
+                f"{peer / ours:.1f}x",
+                ">= 4x " + ("ok" if peer / ours >= 4 else "MISSED"),
+                f"{gflops(T * T, ours):.1f}",
+                f"{abs(ours_cost - peer_cost) / peer_cost:.1e}",
+            ]
+        )
+    return rows
+
+
+def bench_matrices(rng, sizes, repeats: int) -> list[list[str]]:
+    from dtaidistance import dtw_ndim
+
+    from app.motion import dtw
+
+    rows = []
+    for N in sizes:
+        seqs = walks(rng, rng.integers(100, 141, size=N))
+        lengths = np.array([len(s) for s in seqs], dtype=float)
+        cells = (np.outer(lengths, lengths).sum() - (lengths**2).sum()) / 2
+        n_rep = repeats if N <= 100 else 1
+        s = interleaved(
+            {
+                "ours": lambda seqs=seqs: dtw.ssd_matrix(seqs, normalise=False),
+                "peer": lambda seqs=seqs: dtw_ndim.distance_matrix(seqs, parallel=True, use_c=True),
+            },
+            repeats=n_rep,
+            warmup=1 if N <= 100 else 0,
+            inner=1,
+        )
+        ours_M = dtw.ssd_matrix(seqs, normalise=False)
+        peer_M = (
+            dtw_ndim.distance_matrix(seqs, parallel=True, use_c=True) ** 2 if N <= 100 else None
+        )
+        agree = "-"
+        if peer_M is not None:
+            iu = np.triu_indices(N, 1)
+            agree = f"{np.max(np.abs(ours_M[iu] - peer_M[iu]) / peer_M[iu]):.1e}"
+        ours, peer = median(s["ours"]), median(s["peer"])
+        rows.append(
+            [
+                f"matrix {N} ({N * (N - 1) // 2} pairs)",
+                fmt_time(ours),
+                fmt_time(peer),
+                f"{peer / ours:.1f}x",
+                ">= 5x " + ("ok" if peer / ours >= 5 else "MISSED"),
+                f"{gflops(cells, ours):.1f}",
+                agree,
+            ]
+        )
+    return rows
+
+
+def bench_blend(rng, repeats: int) -> list[list[str]]:
+    from app.motion import interpolation
+
+    Xi, Xj = walks(rng, (200, 200), dims=D + 4)
+    s = interleaved(
+        {"blend": lambda: interpolation.space_time_interpolate(Xi, Xj, 0.3)}, repeats=repeats
+    )
+    t = median(s["blend"])
+    rows = [
+        [
+            "space_time_interpolate 200+200 frames, 70 dims (DTW included)",
+            fmt_time(t),
+            "< 5 ms " + ("ok" if t < 5e-3 else "MISSED"),
+        ]
+    ]
+    names = ["dataset-1_walk_normal_001.bvh", "dataset-1_walk_angry_001.bvh"]
+    if all((BANDAI / n).is_file() for n in names):
+        from app.motion import bvh
+
+        mi, mj = (bvh.parse((BANDAI / n).read_text()) for n in names)
+        s = interleaved(
+            {"motions": lambda: interpolation.blend_motions(mi, mj, 0.3)},
+            repeats=max(3, repeats // 2),
+            inner=1,
+        )
+        rows.append(
+            [
+                f"blend_motions, Bandai walks {mi.n_frames}+{mj.n_frames} frames (with encode)",
+                fmt_time(median(s["motions"])),
+                "(reference)",
+            ]
+        )
+    return rows
+
+
+def bench_compile() -> list[list[str]]:
+    rows = []
+    with tempfile.TemporaryDirectory(prefix="numba-cache-") as cache:
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+        for label in ("first process (empty cache)", "second process (cache on disk)"):
+            out = subprocess.run(
+                [sys.executable, "-c", COMPILE_SCRIPT],
+                cwd=REPO_ROOT,
+                env=env,
+                capture_output=True,
+                text=True,
+                check=True,
+            )
+            r = json.loads(out.stdout.strip().splitlines()[-1])
+            rows.append(
+                [
+                    label,
+                    fmt_time(r["import"]),
+                    fmt_time(r["ssd_path"]),
+                    fmt_time(r["ssd_matrix"]),
+                    fmt_time(r["interpolate"]),
+                    r["layer"],
+                ]
+            )
+    return rows
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="bench.bench_dtw", description=__doc__.split("\n")[0])
+    parser.add_argument("--quick", action="store_true", help="60 fragments only, fewer repeats")
+    parser.add_argument("--repeats", type=int, default=7, help="interleaved rounds (pairs)")
+    args = parser.parse_args(argv)
+    from app.motion import dtw
+
+    rng = np.random.default_rng(2006)
+    repeats = 3 if args.quick else args.repeats
+    peak = matmul_gflops()
+    print(f"numba threading layer: {dtw.threading_layer()}; float64 matmul: {peak:.1f} GFLOP/s\n")
+    headers = ["case", "ours", "dtaidistance", "speed-up", "target", "GFLOP/s", "rel. diff"]
+    print_table(headers, bench_pairs(rng, repeats), title="single pair (ours: cost + path)")
+    sizes = (60,) if args.quick else (60, 300)
+    print_table(headers, bench_matrices(rng, sizes, 3), title="all-pairs SSD matrix")
+    print(
+        f"(GFLOP/s counts the 2 Ti Tj D flops of the local-cost products; matmul peak {peak:.1f})\n"
+    )
+    print_table(
+        ["case", "median", "target"], bench_blend(rng, repeats * 3), title="space-time blend"
+    )
+    print_table(
+        ["numba compile", "import", "ssd_path", "ssd_matrix", "interpolate", "layer"],
+        bench_compile(),
+        title="first calls in a fresh process",
+    )
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())
