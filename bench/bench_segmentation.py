@@ -10,6 +10,7 @@ Rows:
 
 - 60 fragments (one variant of each of 60 contents), ΣT_j ≈ 7,200;
 - 600 fragments (10 variants of each of 60 contents), ΣT_j ≈ 72,000;
+- 600 fragments with float32 frame products (``precision="float32"``);
 - 600 fragments matched against the 60 medoids of their content groups;
 
 each with the time (best of ``--repeats`` after a warm-up), DP cells per second and the
@@ -128,24 +129,25 @@ def main(argv: list[str] | None = None) -> int:
     t_med = time.perf_counter() - t0
 
     cases = {
-        "60 fragments": (db60, list(range(N_CONTENTS)), None),
-        "600 fragments": (db600, content600, None),
-        "600 fragments, 60 medoids": (db600, content600, med),
+        "60 fragments": (db60, list(range(N_CONTENTS)), None, "float64"),
+        "600 fragments": (db600, content600, None, "float64"),
+        "600 fragments, float32": (db600, content600, None, "float32"),
+        "600 fragments, 60 medoids": (db600, content600, med, "float64"),
     }
     results = {}
 
     def runner(name):
-        frags, _, cand = cases[name]
+        frags, _, cand, precision = cases[name]
 
         def run():
-            results[name] = segment(Y, frags, candidates=cand)
+            results[name] = segment(Y, frags, candidates=cand, precision=precision)
 
         return run
 
     samples = interleaved({name: runner(name) for name in cases}, repeats=args.repeats,
                           inner=1)
     rows = []
-    for name, (frags, content_of, cand) in cases.items():
+    for name, (frags, content_of, cand, _) in cases.items():
         S = sum(len(frags[k]) for k in (range(len(frags)) if cand is None else cand))
         t = median(samples[name])
         seg = results[name]

@@ -124,6 +124,7 @@ def segment(
     candidates: Sequence[int] | np.ndarray | None = None,
     block_rows: int | None = None,
     blas_threads: int | None = 1,
+    precision: str = "float64",
 ) -> Segmentation:
     """Segment ``Y`` into snippets each matching one database fragment (eq. 8-11).
 
@@ -167,6 +168,11 @@ def segment(
         waiting for its threads (measured 3-5x slower under load). ``None`` leaves the
         BLAS default, which is faster on an idle multi-core machine for very large
         databases.
+    precision : {"float64", "float32"}
+        Floating type of the frame products behind the local costs. ``"float32"`` halves
+        the product time and the block memory (after centring, the cost error is about
+        1e-7 of the features' squared magnitude), but near-ties between paths may then
+        resolve differently than in float64; accumulation is float64 either way.
 
     Returns
     -------
@@ -222,6 +228,8 @@ def segment(
         raise ShapeError(f"min_ratio {min_ratio} exceeds max_ratio {max_ratio}")
     if block_rows is not None and block_rows < 1:
         raise ShapeError(f"block_rows must be >= 1, got {block_rows}")
+    if precision not in ("float64", "float32"):
+        raise ShapeError(f"precision must be 'float64' or 'float32', got {precision!r}")
     if blas_threads is not None and blas_threads < 1:
         raise ShapeError(f"blas_threads must be None or >= 1, got {blas_threads}")
 
@@ -252,14 +260,17 @@ def segment(
     if block_rows is None:
         block_rows = int(np.clip(BLOCK_VALUES // S, MIN_BLOCK_ROWS, MAX_BLOCK_ROWS))
     rows = min(block_rows, T)
-    C = np.empty((rows, S), dtype=np.float64)
+    dtype = np.float32 if precision == "float32" else np.float64
+    Xp = Xs.astype(dtype, copy=False)
+    Yp = Yc.astype(dtype, copy=False)
+    yy_all = np.einsum("ij,ij->i", Yc, Yc)
+    C = np.empty((rows, S), dtype=dtype)
     with _blas_limit(blas_threads):
         for p0 in range(0, T, rows):
             p1 = min(T, p0 + rows)
-            Yb = Yc[p0:p1]
             Cb = C[: p1 - p0]
-            np.matmul(Yb, Xs.T, out=Cb)
-            yy = np.einsum("ij,ij->i", Yb, Yb)
+            np.matmul(Yp[p0:p1], Xp.T, out=Cb)
+            yy = yy_all[p0:p1]
             _dp_block(
                 Cb, yy, xx, p0, acc, start, end_cost, end_frag, end_start,
                 offsets, lens, min_len, max_len, float(transition_penalty),

@@ -186,6 +186,11 @@ def test_block_size_does_not_change_result():
             (s.input_start, s.input_end, s.fragment) for s in ref.snippets
         ]
         assert other.total_cost == pytest.approx(ref.total_cost, rel=1e-9)
+    single = segment(Y, frags, precision="float32")
+    assert [(s.input_start, s.input_end, s.fragment) for s in single.snippets] == [
+        (s.input_start, s.input_end, s.fragment) for s in ref.snippets
+    ]
+    assert single.total_cost == pytest.approx(ref.total_cost, rel=1e-4)
 
 
 def test_working_memory_is_linear():
@@ -223,6 +228,7 @@ def test_working_memory_is_linear():
         (np.zeros((5, 2)), [np.zeros((2, 2))], {"candidates": [3]}, "candidates"),
         (np.zeros((5, 2)), [np.zeros((2, 2))], {"block_rows": 0}, "block_rows"),
         (np.zeros((5, 2)), [np.zeros((2, 2))], {"blas_threads": 0}, "blas_threads"),
+        (np.zeros((5, 2)), [np.zeros((2, 2))], {"precision": "half"}, "precision"),
     ],
 )
 def test_validation(Y, frags, kwargs, match):
