@@ -24,6 +24,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument(
         "--once", action="store_true", help="run until no job is runnable, then exit"
     )
+    parser.add_argument(
+        "--check",
+        action="store_true",
+        help="exit 0 when a live worker on this host has a recent heartbeat, else 1 "
+        "(a container healthcheck)",
+    )
     parser.set_defaults(func=run)
 
 
@@ -32,7 +38,28 @@ def run(args: argparse.Namespace) -> int:
     from worker.pool import run_workers
 
     settings = get_settings()
+    if args.check:
+        return check_alive(settings)
     concurrency = args.concurrency or settings.worker_concurrency
     if concurrency < 1:
         raise ValueError(f"--concurrency must be >= 1, got {concurrency}")
     return run_workers(settings, concurrency=concurrency, once=args.once)
+
+
+def check_alive(settings) -> int:
+    """Healthcheck: 0 when a worker on this host sent a heartbeat recently, else 1."""
+    import socket
+
+    from app.db import build_session_factory, engine_from_settings
+    from app.services.jobs import list_workers
+
+    engine = engine_from_settings(settings)
+    try:
+        with build_session_factory(engine)() as session:
+            workers, _ = list_workers(session, settings, include_stopped=False)
+    finally:
+        engine.dispose()
+    host = socket.gethostname()
+    alive = [w for w in workers if w["alive"] and w["hostname"] == host]
+    print(f"{len(alive)} live worker(s) on {host}")
+    return 0 if alive else 1
