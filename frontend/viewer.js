@@ -104,6 +104,32 @@ export class SkeletonView {
     this._resize = new ResizeObserver(() => this._fit());
     this._resize.observe(this.el);
     this._fit();
+    this._warmTimer = setTimeout(() => this._warmUp(), 0);
+  }
+
+  /**
+   * Compile the shader programs the figure will use while the first motion is still being
+   * fetched (runs once the caller has yielded), so the first frame does not wait for them.
+   */
+  _warmUp() {
+    if (this.motion) return;
+    const warm = new THREE.Group();
+    const geom = new THREE.SphereGeometry(1, 4, 2);
+    const mats = [
+      new THREE.MeshStandardMaterial({ color: COLOURS.centre, roughness: 0.55 }),
+      new THREE.MeshBasicMaterial({ color: 0x1d2330, transparent: true, depthWrite: false }),
+      new THREE.MeshBasicMaterial({ color: COLOURS.contact, side: THREE.DoubleSide }),
+    ];
+    for (const m of mats) warm.add(new THREE.Mesh(geom, m));
+    const grid = new THREE.GridHelper(1, 2);
+    warm.add(grid);
+    this.scene.add(warm);
+    this.renderer.compile(this.scene, this.camera);
+    this.scene.remove(warm);
+    geom.dispose();
+    mats.forEach((m) => m.dispose());
+    grid.geometry.dispose();
+    grid.material.dispose();
   }
 
   get nFrames() {
@@ -303,6 +329,7 @@ export class SkeletonView {
   }
 
   dispose() {
+    clearTimeout(this._warmTimer);
     if (this._raf) cancelAnimationFrame(this._raf);
     this._resize.disconnect();
     this.orbit.dispose();
