@@ -133,9 +133,20 @@ def main(argv: list[str] | None = None) -> int:
     print(f"join speed ratio {rep.join_speed_ratio:.2f}; foot skating "
           f"{rep.foot_skating_before:.2f} -> {rep.foot_skating_after:.2f} cm/s")
     print(f"predicted Effort {np.round(rep.predicted, 2).tolist()}")
-    print(f"simulated rating: input {np.round(e_in, 2).tolist()} (distance to target "
-          f"{np.linalg.norm(e_in - tgt):.2f}), output {np.round(e_out, 2).tolist()} "
-          f"(distance {np.linalg.norm(e_out - tgt):.2f})")
+    print(f"simulated rating of the whole motion: input {np.round(e_in, 2).tolist()} "
+          f"(distance to target {np.linalg.norm(e_in - tgt):.2f}), output "
+          f"{np.round(e_out, 2).tolist()} (distance {np.linalg.norm(e_out - tgt):.2f})")
+    # the whole-motion rating is dominated by the transitions between contents (jerk);
+    # rating each snippet alone compares the styles themselves
+    w = np.array([s.input_end - s.input_start for s in rep.snippets], float)
+    r_in = np.average([ann.rate_motion("in", Y.slice(s.input_start, s.input_end))
+                       for s in rep.snippets], axis=0, weights=w)
+    r_out = np.average([ann.rate_motion("out", result.motion.slice(s.output_start,
+                                                                   s.output_end))
+                        for s in rep.snippets], axis=0, weights=w)
+    print(f"simulated rating per snippet (frame-weighted mean): input "
+          f"{np.round(r_in, 2).tolist()} (distance {np.linalg.norm(r_in - tgt):.2f}), output "
+          f"{np.round(r_out, 2).tolist()} (distance {np.linalg.norm(r_out - tgt):.2f})")
     return 0
 
 
