@@ -68,7 +68,14 @@ export async function request(path, options = {}) {
     if (err && err.name === "AbortError") throw err;
     throw new ApiError(0, "network_error", `The server could not be reached (${err.message}).`);
   }
-  if (!response.ok) throw await errorFrom(response);
+  if (!response.ok) {
+    const error = await errorFrom(response);
+    if (response.status === 401 && !path.includes("/auth/")) {
+      // the session ended (token revoked or cookie expired): let the shell show the login page
+      window.dispatchEvent(new CustomEvent("motionstyle:unauthorized", { detail: error }));
+    }
+    throw error;
+  }
   if (raw) return response;
   if (response.status === 204) return null;
   const type = response.headers.get("Content-Type") || "";
@@ -88,13 +95,14 @@ export const FINISHED = new Set(["succeeded", "failed", "cancelled"]);
  * Poll GET /jobs/{id} until the job finishes.
  * @param {number} jobId
  * @param {(job: object) => void} onUpdate  called with every JobRead
- * @param {{intervalMs?: number, signal?: AbortSignal}} opts
+ * @param {{intervalMs?: number, signal?: AbortSignal, stop?: () => boolean}} opts
+ *   `stop`: polled before each request; true ends the polling with an AbortError
  * @returns the final JobRead (any finished status; the caller decides what failure means)
  */
 export async function pollJob(jobId, onUpdate = () => {}, opts = {}) {
-  const { intervalMs = 500, signal } = opts;
+  const { intervalMs = 500, signal, stop = () => false } = opts;
   for (;;) {
-    if (signal && signal.aborted) throw new DOMException("aborted", "AbortError");
+    if ((signal && signal.aborted) || stop()) throw new DOMException("aborted", "AbortError");
     const job = await get(`/jobs/${jobId}`, undefined, { signal });
     onUpdate(job);
     if (FINISHED.has(job.status)) return job;

@@ -84,7 +84,7 @@ async function route() {
       await login(token);
       state.loginError = null;
     } catch (err) {
-      state.loginError = describe(err);
+      state.loginError = `The login link did not work: ${describe(err)}`;
     }
     navigate(state.user ? HOME[state.user.role] || "login" : "login");
     return;
@@ -127,6 +127,14 @@ logoutButton.addEventListener("click", async () => {
   }
   state.user = null;
   state.project = null;
+  navigate("login");
+});
+
+window.addEventListener("motionstyle:unauthorized", () => {
+  if (!state.user) return;
+  state.user = null;
+  state.project = null;
+  state.loginError = "Your session has ended; log in again.";
   navigate("login");
 });
 

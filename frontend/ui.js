@@ -75,7 +75,12 @@ export function jobProgress(job, { label = "Job", signal } = {}) {
     text.textContent = `${label} #${j.id}: ${j.status} ${pct}%${j.message ? " — " + j.message : ""}`;
   };
   update(job);
-  const done = (FINISHED.has(job.status) ? Promise.resolve(job) : pollJob(job.id, update, { signal }))
+  let shown = false; // stop polling once the bar was on the page and has left it
+  const stop = () => {
+    if (el.isConnected) shown = true;
+    return shown && !el.isConnected;
+  };
+  const done = (FINISHED.has(job.status) ? Promise.resolve(job) : pollJob(job.id, update, { signal, stop }))
     .then((final) => {
       update(final);
       if (final.status !== "succeeded") {

@@ -6,7 +6,7 @@ export const title = "Log in";
 
 export function mount(root, ctx) {
   const errors = errorArea();
-  if (ctx.loginError) errors.show(`The login link did not work: ${ctx.loginError}`);
+  if (ctx.loginError) errors.show(ctx.loginError);
   const token = h("input", {
     id: "login-token", type: "password", name: "token", required: true, autocomplete: "off",
     "aria-describedby": "login-help", size: 48,

@@ -72,6 +72,11 @@ def test_expert_labels_with_mouse_and_keyboard_and_progress_survives_reload(
     text = page.inner_text("main")
     assert "α" not in text and "alpha" not in text.lower() and "blend" not in text.lower()
     assert page.locator("#label-estimate").count() == 0  # the project hides estimates
+    # pole names with their LMA descriptions on hover, and in the sliders' accessible text
+    assert page.get_attribute(".effort-row[data-factor='flow'] .pole.neg", "title") == (
+        "Bound (−3): controlled, contained, restrained")
+    assert "Sudden (+3): urgent, quick" in page.get_attribute("#label-time", "title")
+    assert page.get_attribute("#label-weight", "aria-label") == "Weight: Light (−3) to Strong (+3)"
     save_artifact(page, "label-1280x800")
     if not DOCS_IMG.exists():
         DOCS_IMG.parent.mkdir(parents=True, exist_ok=True)

@@ -68,3 +68,14 @@ def test_bad_token_and_logout(browser, ui_server):
         page.wait_for_selector("main[data-page='login']")  # the cookie is gone
     finally:
         ctx.close()
+
+
+def test_an_ended_session_returns_to_the_login_page(open_as, ui_server):
+    page = open_as("client1", "transfer")
+    page.context.clear_cookies()  # as when the cookie expires or the token is revoked
+    page.goto(f"{ui_server.url}/#/models")
+    page.wait_for_selector("main[data-page='login']")
+    assert "Your session has ended" in page.inner_text("main .error")
+    page.goto(f"{ui_server.url}/#login=not-a-valid-token")
+    page.wait_for_selector("main[data-page='login'] .error:not([hidden])")
+    assert page.inner_text("main .error").startswith("The login link did not work:")

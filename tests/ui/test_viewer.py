@@ -72,6 +72,25 @@ def test_viewer_draws_the_figure_and_plays_at_the_take_frame_rate(open_as, ui_se
     assert page.inner_text(".frame-readout") == f"frame 43 / {n_frames}"
     assert page.eval_on_selector(".viewer", "el => el.dataset.frame") == "42"
 
+    # the camera orbits on drag, zooms on the wheel and double-click returns to the framing
+    home = _canvas_image(page)
+    canvas = page.locator(".viewer canvas").first
+    box = canvas.bounding_box()
+    cx, cy = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
+    page.mouse.move(cx, cy)
+    page.mouse.down()
+    page.mouse.move(cx + 120, cy + 30, steps=5)
+    page.mouse.up()
+    orbited = _canvas_image(page)
+    assert float((np.abs(orbited - home).max(axis=-1) > 24).mean()) > 0.01
+    page.mouse.wheel(0, -600)
+    page.wait_for_timeout(100)
+    zoomed = _canvas_image(page)
+    assert float((np.abs(zoomed - orbited).max(axis=-1) > 24).mean()) > 0.01
+    canvas.dblclick()
+    page.wait_for_timeout(100)
+    assert float((np.abs(_canvas_image(page) - home).max(axis=-1) > 24).mean()) < 0.002
+
     # without loop, playing stops on the last frame
     page.uncheck(".player input[type='checkbox']")
     page.eval_on_selector(
