@@ -9,14 +9,23 @@ from sqlalchemy.orm import Session, sessionmaker
 
 from app.settings import Settings
 
+# At least as many connections as the API's thread pool (40 threads) has threads, so a
+# request that holds a connection never waits for a thread held by one waiting for a
+# connection.
+POOL_SIZE = 10
+POOL_OVERFLOW = 30
+
 
 def build_engine(url: str, *, echo: bool = False) -> Engine:
     """Create an engine; SQLite gets WAL, foreign keys and a busy timeout."""
     if url.startswith("sqlite"):
+        in_memory = url in ("sqlite://", "sqlite:///:memory:") or "mode=memory" in url
+        pool = {} if in_memory else {"pool_size": POOL_SIZE, "max_overflow": POOL_OVERFLOW}
         engine = create_engine(
             url,
             echo=echo,
             connect_args={"check_same_thread": False, "timeout": 30},
+            **pool,
         )
 
         @event.listens_for(engine, "connect")
@@ -31,7 +40,9 @@ def build_engine(url: str, *, echo: bool = False) -> Engine:
             cur.close()
 
         return engine
-    return create_engine(url, echo=echo, pool_pre_ping=True, pool_size=10, max_overflow=20)
+    return create_engine(
+        url, echo=echo, pool_pre_ping=True, pool_size=POOL_SIZE, max_overflow=POOL_OVERFLOW
+    )
 
 
 def engine_from_settings(settings: Settings) -> Engine:

@@ -5,7 +5,8 @@ Run ``.venv/bin/python bench/bench_api.py`` (``--help`` for options). For each d
 server of ``--admin-url``, dropped at the end) the script migrates an empty database, adds
 one admin, ``max(--clients)`` experts and ``--items`` fragments, starts ``uvicorn`` on
 127.0.0.1 on a free port (one process, no in-process worker, no demo), and then, for each
-client count, runs that many threads (one expert each, keep-alive HTTP) for ``--seconds``:
+client count, runs that many asyncio clients (one expert each, keep-alive HTTP; asyncio
+rather than threads, whose GIL convoy inflated client-side latency at 50) for ``--seconds``:
 each iteration is ``GET /api/v1/labels/next`` followed by ``POST /api/v1/labels`` for that
 item (a revision of a random item once the expert's queue is empty). It reports
 p50/p95/p99 latency per endpoint, requests per second, the server process's CPU time per
@@ -19,6 +20,7 @@ figures include client overhead and contention; report them as measured.
 from __future__ import annotations
 
 import argparse
+import asyncio
 import json
 import os
 import random
@@ -26,7 +28,6 @@ import socket
 import subprocess
 import sys
 import tempfile
-import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -112,19 +113,19 @@ def _start_server(url: str, port: int, var_dir: Path) -> subprocess.Popen:
     raise RuntimeError("the server did not become ready within 60 s")
 
 
-def _client_loop(base: str, token: str, stop_at: float, out: dict[str, list], errors: list,
-                 seed: int) -> None:
+async def _client_loop(base: str, token: str, stop_at: float, out: dict[str, list],
+                       errors: list, seed: int) -> None:
+    """One expert: next item, then label it, until ``stop_at`` (monotonic seconds)."""
     import httpx
 
     rng = random.Random(seed)
     headers = {"Authorization": f"Bearer {token}"}
     labelled: list[int] = []
-    next_ms, post_ms = [], []
-    with httpx.Client(base_url=base, headers=headers, timeout=30) as http:
+    async with httpx.AsyncClient(base_url=base, headers=headers, timeout=60) as http:
         while time.monotonic() < stop_at:
             t0 = time.perf_counter()
-            r = http.get("/api/v1/labels/next")
-            next_ms.append((time.perf_counter() - t0) * 1000)
+            r = await http.get("/api/v1/labels/next")
+            out["next"].append((time.perf_counter() - t0) * 1000)
             if r.status_code == 200:
                 item_id = r.json()["item"]["item_id"]
             elif r.status_code == 204 and labelled:
@@ -136,14 +137,12 @@ def _client_loop(base: str, token: str, stop_at: float, out: dict[str, list], er
                     "flow": rng.uniform(-3, 3), "weight": rng.uniform(-3, 3),
                     "time": rng.uniform(-3, 3), "time_spent_s": 1.0}
             t0 = time.perf_counter()
-            r = http.post("/api/v1/labels", json=body)
-            post_ms.append((time.perf_counter() - t0) * 1000)
+            r = await http.post("/api/v1/labels", json=body)
+            out["post"].append((time.perf_counter() - t0) * 1000)
             if r.status_code not in (200, 201):
                 errors.append(f"post {r.status_code}")
             else:
                 labelled.append(item_id)
-    out["next"].extend(next_ms)
-    out["post"].extend(post_ms)
 
 
 def _process_cpu_s(pid: int) -> float:
@@ -166,19 +165,20 @@ def _percentiles(ms: list[float]) -> dict[str, float]:
 def _run_level(
     base: str, tokens: list[str], clients: int, seconds: float, server_pid: int
 ) -> dict[str, Any]:
+    """``clients`` concurrent experts (asyncio tasks, one keep-alive connection each) for
+    ``seconds``; latencies, throughput and the server's CPU time per request."""
     out: dict[str, list] = {"next": [], "post": []}
     errors: list[str] = []
-    stop_at = time.monotonic() + seconds
-    threads = [
-        threading.Thread(target=_client_loop, args=(base, tokens[i], stop_at, out, errors, i))
-        for i in range(clients)
-    ]
+
+    async def run_all() -> None:
+        stop_at = time.monotonic() + seconds
+        await asyncio.gather(
+            *(_client_loop(base, tokens[i], stop_at, out, errors, i) for i in range(clients))
+        )
+
     cpu_before = _process_cpu_s(server_pid)
     started = time.perf_counter()
-    for t in threads:
-        t.start()
-    for t in threads:
-        t.join(timeout=seconds + 120)
+    asyncio.run(run_all())
     wall = time.perf_counter() - started
     server_cpu_s = _process_cpu_s(server_pid) - cpu_before
     n_requests = len(out["next"]) + len(out["post"])

@@ -45,7 +45,11 @@ def get_current_user(
         raise Unauthorized(
             "authentication required: send 'Authorization: Bearer <token>' or log in"
         )
-    return users_service.authenticate(session, token)
+    user = users_service.authenticate(session, token)
+    # end the read transaction: the connection goes back to the pool while the request
+    # waits for the endpoint's thread (the user stays loaded: expire_on_commit is off)
+    session.commit()
+    return user
 
 
 CurrentUser = Annotated[User, Depends(get_current_user)]
