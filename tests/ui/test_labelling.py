@@ -2,11 +2,8 @@
 
 from __future__ import annotations
 
-import shutil
-
 import pytest
 
-from tests.conftest import REPO_ROOT
 from tests.ui.helpers import (
     current_item,
     expert_labels,
@@ -18,7 +15,6 @@ from tests.ui.helpers import (
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
-DOCS_IMG = REPO_ROOT / "docs" / "img" / "labelling.png"
 PERF_TARGET_MS = 300.0
 
 
@@ -78,9 +74,6 @@ def test_expert_labels_with_mouse_and_keyboard_and_progress_survives_reload(
     assert "Sudden (+3): urgent, quick" in page.get_attribute("#label-time", "title")
     assert page.get_attribute("#label-weight", "aria-label") == "Weight: Light (−3) to Strong (+3)"
     save_artifact(page, "label-1280x800")
-    if not DOCS_IMG.exists():
-        DOCS_IMG.parent.mkdir(parents=True, exist_ok=True)
-        shutil.copy(REPO_ROOT / "tests" / "artifacts" / "label-1280x800.png", DOCS_IMG)
     start = page.eval_on_selector(".progress-box", "el => Number(el.dataset.labelled)")
     total = page.eval_on_selector(".progress-box", "el => Number(el.dataset.total)")
 

@@ -2,13 +2,17 @@
 
 from __future__ import annotations
 
+import shutil
+
 import pytest
 
+from tests.conftest import REPO_ROOT
 from tests.ui.helpers import save_artifact
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
 VIEWPORTS = [(1280, 800), (1920, 1080)]
+DOCS_IMG = REPO_ROOT / "docs" / "img" / "labelling.png"
 
 
 def _all_drawn(page, scope: str, *, with_motion: bool = True) -> None:
@@ -205,10 +209,15 @@ def test_every_page_renders_without_errors_or_overflow(open_as, browser, ui_serv
                     _all_drawn(page, "main", with_motion=route in ("label", "compare"))
                 width = page.evaluate("document.documentElement.scrollWidth")
                 assert width <= viewport[0], f"{route} overflows at {viewport}: {width}px"
+                if route == "label" and page.locator("details.clusters").count():
+                    page.click("details.clusters summary")  # show the per-cluster progress
                 unnamed = page.evaluate(UNNAMED_CONTROLS)
                 assert not unnamed, f"controls without an accessible name on {route}: {unnamed}"
                 name = f"page-{route}-{account or 'anon'}-{viewport[0]}x{viewport[1]}"
-                save_artifact(page, name)
+                path = save_artifact(page, name)
+                if route == "label" and viewport == (1280, 800) and not DOCS_IMG.exists():
+                    DOCS_IMG.parent.mkdir(parents=True, exist_ok=True)
+                    shutil.copy(path, DOCS_IMG)  # the README's picture (delete it to renew)
                 assert not page.console_errors, (route, page.console_errors)
                 assert not page.failed_requests, (route, page.failed_requests)
     finally:

@@ -94,3 +94,23 @@ def test_a_keyframed_transfer_sends_the_keyframes_set_on_the_timeline(
     assert [(k["time_s"], k["flow"], k["weight"], k["time"]) for k in transfer["keyframes"]] == [
         (0.0, 3.0, 0.0, 0.0), (4.0, -3.0, 0.0, 0.0)]
     assert not page.console_errors, page.console_errors
+
+
+def test_a_client_uploads_an_input_on_the_transfer_page(open_as, ui_server):
+    from app.demo.corpus import demo_corpus
+
+    extra = demo_corpus(n_performers=5)[4]
+    page = open_as("client1", "transfer")
+    page.set_input_files("#transfer-file", files=[{
+        "name": "my-recording.bvh", "mimeType": "text/plain", "buffer": extra.bvh_text.encode(),
+    }])
+    page.wait_for_function(
+        "() => document.querySelector('#transfer-take').selectedOptions[0]"
+        ".textContent.includes('my-recording')"
+    )
+    page.wait_for_function("Number(document.querySelector('.viewer').dataset.frame) >= 0")
+    assert page.inner_text(".frame-readout").endswith(f"/ {extra.motion.n_frames}")
+    with ui_server.api("client") as api:
+        takes = api.get("/takes", params={"q": "my-recording"}).json()["items"]
+    assert [t["name"] for t in takes] == ["my-recording"]
+    assert not page.console_errors and not page.failed_requests
