@@ -31,15 +31,25 @@ Prior mean (``prior``): ``"mean"`` centres the targets on their training mean (a
 falls back to the mean Effort away from its data); ``"interpolation"`` learns the residual
 from the linear-interpolation baseline instead, so the endpoint knowledge is built in.
 
-Defaults were chosen by the Table 1 protocol on the Bandai benchmark (``bench/bench_style.py``,
-60 fragments, 105 blends, simulated annotator; mean test MSE over flow/weight/time, 100
-splits, same splits for every variant; ``python -m bench.bench_style --compare 100``):
-endpoint rows lower the MSE of every model with the mean prior (ridge, kernel ridge and
-SVR), so ridge and kernel ridge use them by default (kernel ridge with endpoints and the
-mean prior was the best variant overall). For the SVR the interpolation prior without
-endpoint rows is as good as endpoint rows and several times cheaper (libsvm on three times
-the rows), so that is its default. The baseline and ridge keep the plain forms of the
-paper (eq. 7: ridge is linear in z with the mean prior).
+Defaults were chosen by the Table 1 protocol on the Bandai benchmark
+(``python -m bench.bench_style --compare 100``: 60 fragments, 105 blends labelled by the
+simulated annotator, 100 splits, the same splits for every variant). Mean test MSE over
+flow/weight/time (the linear-interpolation baseline scored 0.236 on 500 splits):
+
+=========  ===============  ===========  ====================  ===================
+model      mean, no ends    mean, ends   interpolation, no ends  interpolation, ends
+=========  ===============  ===========  ====================  ===================
+ridge      0.453            0.394        0.242                 0.237
+krr        0.321            **0.212**    0.243                 0.225
+svr        0.454            0.327        0.243                 0.234
+=========  ===============  ===========  ====================  ===================
+
+Endpoint rows lowered the MSE in every case, so ridge and kernel ridge use them by default
+(kernel ridge with endpoints and the mean prior is the best variant). Ridge keeps the mean
+prior of the paper's eq. 7 (linear in z). The SVR defaults to the interpolation prior
+without endpoint rows: adding them gains 0.009 but doubles its fit (libsvm on three times
+the rows; 0.07 s -> 0.15 s CPU for 85 rows), which would push the 500-split protocol from
+about 68 s to about 100 s of CPU.
 """
 
 from __future__ import annotations
