@@ -34,15 +34,13 @@ from the linear-interpolation baseline instead, so the endpoint knowledge is bui
 Defaults were chosen by the Table 1 protocol on the Bandai benchmark
 (``python -m bench.bench_style --compare 100``: 60 fragments, 105 blends labelled by the
 simulated annotator, 100 splits, the same splits for every variant). Mean test MSE over
-flow/weight/time (the linear-interpolation baseline scored 0.236 on 500 splits):
+flow/weight/time (the linear-interpolation baseline scored 0.236 on 500 splits)::
 
-=========  ===============  ===========  ====================  ===================
-model      mean, no ends    mean, ends   interpolation, no ends  interpolation, ends
-=========  ===============  ===========  ====================  ===================
-ridge      0.453            0.394        0.242                 0.237
-krr        0.321            **0.212**    0.243                 0.225
-svr        0.454            0.327        0.243                 0.234
-=========  ===============  ===========  ====================  ===================
+    model   mean prior   mean prior     interp. prior  interp. prior
+            no endpoints endpoints      no endpoints   endpoints
+    ridge   0.453        0.394          0.242          0.237
+    krr     0.321        0.212 (best)   0.243          0.225
+    svr     0.454        0.327          0.243          0.234
 
 Endpoint rows lowered the MSE in every case, so ridge and kernel ridge use them by default
 (kernel ridge with endpoints and the mean prior is the best variant). Ridge keeps the mean
