@@ -106,6 +106,11 @@ def propose_candidates(
     Returns
     -------
     list of Proposal, in pick order (highest remaining variance first).
+
+    Notes
+    -----
+    The uncertainty is that of kernel ridge; when the deployed model is of another kind,
+    fit a :class:`TunedKernelRidge` on the same rows to rank the candidates.
     """
     from app.style.features import build_z
 

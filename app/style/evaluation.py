@@ -90,6 +90,12 @@ def random_splits(
     Returns
     -------
     list of (train (n - t,), test (t,)) sorted int64 arrays
+
+    Examples
+    --------
+    >>> tr, te = random_splits(105, 1, 20, seed=0)[0]
+    >>> len(tr), len(te), len(set(tr) | set(te))
+    (85, 20, 105)
     """
     if n_splits < 1:
         raise ShapeError(f"n_splits must be >= 1, got {n_splits}")

@@ -167,6 +167,13 @@ def combine_labels(
         In order of first appearance.
     E_items : (m, 3) float64
     calibration : ExpertCalibration or None
+
+    Examples
+    --------
+    >>> items, E, _ = combine_labels(["a", "b", "a"], ["x", "x", "y"],
+    ...                              [[1, 2, 3], [0, 0, 0], [3, 2, 1]])
+    >>> items, E.tolist()
+    (['a', 'b'], [[2.0, 2.0, 2.0], [0.0, 0.0, 0.0]])
     """
     items, annotators, E = _check(items, annotators, E)
     cal = None

@@ -156,6 +156,13 @@ def endpoint_rows(Z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         Unique rows with alpha set to 0 or 1 (m <= 2 n).
     E_end : (m, 3) float64
         The matching Effort, e_i for alpha=0 and e_j for alpha=1.
+
+    Examples
+    --------
+    >>> z = np.array([[0.5, -0.5, 1.0, 2.0, 3.0, -1.0, 0.0, 1.0, 0.4]])  # k = 1
+    >>> Ze, Ee = endpoint_rows(z)
+    >>> Ze[:, -1].tolist(), Ee.tolist()
+    ([0.0, 1.0], [[1.0, 2.0, 3.0], [-1.0, 0.0, 1.0]])
     """
     Ze, Ee, _ = _endpoint_rows_with_sources(Z)
     return Ze, Ee
