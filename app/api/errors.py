@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+from typing import Any
 
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
@@ -113,16 +114,20 @@ async def _unexpected(request: Request, exc: Exception) -> JSONResponse:
 
 def install_exception_handlers(app: FastAPI) -> None:
     """Register every handler on ``app``."""
-    app.add_exception_handler(AppError, _app_error)
+    handlers: list[tuple[type[Exception], Any]] = [(AppError, _app_error)]
     try:
         from app.motion.errors import MotionError
     except ImportError:  # pragma: no cover - the motion core is always present in releases
         logger.warning("app.motion.errors is missing; BVH errors will be reported as 500")
     else:
-        app.add_exception_handler(MotionError, _motion_error)
-    app.add_exception_handler(RequestValidationError, _validation_error)
-    app.add_exception_handler(StarletteHTTPException, _http_error)
-    app.add_exception_handler(IntegrityError, _integrity_error)
-    app.add_exception_handler(DataError, _data_error)
-    app.add_exception_handler(DBAPIError, _database_error)
-    app.add_exception_handler(Exception, _unexpected)
+        handlers.append((MotionError, _motion_error))
+    handlers += [
+        (RequestValidationError, _validation_error),
+        (StarletteHTTPException, _http_error),
+        (IntegrityError, _integrity_error),
+        (DataError, _data_error),
+        (DBAPIError, _database_error),
+        (Exception, _unexpected),
+    ]
+    for exc_type, handler in handlers:
+        app.add_exception_handler(exc_type, handler)

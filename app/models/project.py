@@ -74,4 +74,7 @@ class Anchor(Base):
 
     @property
     def item_id(self) -> int:
-        return int(self.fragment_id if self.fragment_id is not None else self.blend_id)
+        item = self.fragment_id if self.fragment_id is not None else self.blend_id
+        if item is None:  # pragma: no cover - excluded by the one_item check constraint
+            raise ValueError(f"anchor {self.id} names no item")
+        return int(item)

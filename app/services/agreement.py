@@ -16,7 +16,7 @@ ICC(2,1) of (first rating, hidden repeat) pairs of one expert.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from sqlalchemy import select
@@ -179,11 +179,13 @@ def _factor_stats(matrix: np.ndarray) -> dict[str, Any]:
 
 def agreement_report(session: Session) -> dict[str, Any]:
     """``{"factors": {factor: {icc, krippendorff_alpha, n_items, ...}}, "experts": [...]}``."""
-    labels = session.scalars(
-        select(Label).where(Label.source == "expert", Label.annotator_id.is_not(None))
-    ).all()
+    labels = [
+        lb
+        for lb in session.scalars(select(Label).where(Label.source == "expert")).all()
+        if lb.annotator_id is not None
+    ]
     first = [lb for lb in labels if not lb.is_repeat]
-    annotators = sorted({lb.annotator_id for lb in labels})
+    annotators = sorted({lb.annotator_id for lb in labels if lb.annotator_id is not None})
     keys = sorted({lb.item_key for lb in first})
     col = {a: i for i, a in enumerate(annotators)}
     row = {k: i for i, k in enumerate(keys)}
@@ -191,7 +193,7 @@ def agreement_report(session: Session) -> dict[str, Any]:
     for factor in FACTORS:
         matrix = np.full((len(keys), len(annotators)), np.nan)
         for lb in first:
-            matrix[row[lb.item_key], col[lb.annotator_id]] = getattr(lb, factor)
+            matrix[row[lb.item_key], col[cast(int, lb.annotator_id)]] = getattr(lb, factor)
         factors[factor] = _factor_stats(matrix)
     names = dict(session.execute(select(User.id, User.name).where(User.id.in_(annotators))).all())
     experts = []

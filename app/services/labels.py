@@ -270,7 +270,8 @@ def next_item(session: Session, user: User, *, with_estimate: bool = False) -> N
     key = state.open_key
     if key is not None and key not in items:
         stale = session.get(LabelAssignment, state.open_id)
-        stale.completed_at = utcnow()  # its item was deleted or flagged
+        if stale is not None:
+            stale.completed_at = utcnow()  # its item was deleted or flagged
         key = None
     if key is None:
         key = _choose_repeat(user.id, own_list, state.repeated, items, project.repeat_share)
