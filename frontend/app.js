@@ -112,10 +112,16 @@ async function route() {
     home: () => HOME[state.user.role], loginError: state.loginError,
   };
   state.loginError = null;
+  // Each page gets its own container: a page still loading when the user moves on keeps
+  // writing into its detached container, never into the next page.
+  const root = h("div", { class: "page-root" });
+  main.replaceChildren(root);
   try {
-    state.unmount = (await page.mount(main, ctx)) || null;
+    const unmount = (await page.mount(root, ctx)) || null;
+    if (seq === state.seq) state.unmount = unmount;
+    else if (unmount) unmount(); // navigated away while it was loading
   } catch (err) {
-    main.append(h("div", { class: "error", role: "alert" }, describe(err)));
+    root.append(h("div", { class: "error", role: "alert" }, describe(err)));
   }
 }
 
