@@ -10,7 +10,7 @@ from __future__ import annotations
 import sqlalchemy as sa
 from sqlalchemy.orm import Session, sessionmaker
 
-from app.models import Job
+from app.models import Base, Job
 from app.services.demo import seed_demo
 from app.settings import Settings
 from worker.loop import drain
@@ -49,11 +49,55 @@ def count(session: Session, model) -> int:
     return int(session.scalar(sa.select(sa.func.count()).select_from(model)) or 0)
 
 
+ML_TABLES = (
+    "skeletons", "takes", "fragments", "content_matches", "jobs", "blends", "labels",
+    "trained_models",
+)
+#: Rows of the ML tables after a real preparation, by database URL and blend count. Later
+#: tests restore them instead of recomputing (the tables are emptied after every test).
+_PREPARED: dict[tuple[str, int], dict[str, list[dict]]] = {}
+
+
+def _snapshot(engine: sa.Engine) -> dict[str, list[dict]]:
+    tables = Base.metadata.tables
+    with engine.connect() as conn:
+        return {
+            name: [dict(r._mapping) for r in conn.execute(tables[name].select())]
+            for name in ML_TABLES
+        }
+
+
+def _restore(engine: sa.Engine, snapshot: dict[str, list[dict]]) -> None:
+    tables = Base.metadata.tables
+    with engine.begin() as conn:
+        for name in ML_TABLES:
+            if snapshot[name]:
+                conn.execute(tables[name].insert(), snapshot[name])
+        if conn.dialect.name == "postgresql":  # explicit ids: move the sequences past them
+            for name in ML_TABLES:
+                conn.execute(sa.text(
+                    f"SELECT setval(pg_get_serial_sequence('{name}', 'id'), "
+                    f"COALESCE((SELECT MAX(id) FROM {name}), 0) + 1, false)"
+                ))
+
+
 def prepare_small(
     session: Session, factory: sessionmaker[Session], settings: Settings, *, blends: int = 30
 ) -> list[Job]:
-    """Seed 4 demo performers and run the demo preparation job: matching, blends, a model."""
-    seed_demo(session, n_performers=N_PERFORMERS, blends=blends)
-    jobs = run_jobs(factory, settings)
-    assert_succeeded(jobs)
-    return jobs
+    """4 demo performers after the demo preparation job: matching, blends, a first model.
+
+    The first call per database computes it; later calls restore the stored rows.
+    """
+    engine = session.get_bind()
+    key = (engine.url.render_as_string(hide_password=False), blends)
+    if key in _PREPARED:
+        _restore(engine, _PREPARED[key])
+    else:
+        assert all(count(session, Base.metadata.tables[t]) == 0 for t in ML_TABLES)
+        seed_demo(session, n_performers=N_PERFORMERS, blends=blends)
+        assert_succeeded(run_jobs(factory, settings))
+        _PREPARED[key] = _snapshot(engine)
+    session.rollback()
+    session.expire_all()
+    with factory() as s:
+        return list(s.scalars(sa.select(Job).order_by(Job.id)))

@@ -42,6 +42,7 @@ def test_evaluation_stores_report_markdown_and_chart(prepared, session_factory, 
     assert listed["total"] == 1 and listed["items"][0]["id"] == row.id
 
 
+@pytest.mark.slow
 def test_chunked_evaluation_equals_the_direct_protocol(
     prepared, session_factory, test_settings, monkeypatch
 ):
