@@ -57,12 +57,9 @@ def scoped_key(kind: str, user_id: int | None, key: str | None) -> str | None:
 
 
 def fragment_content(session: Session, fragments: Sequence[Fragment]) -> list[np.ndarray]:
-    """Content features (F_k, 3J) of each fragment: joint exponential maps of the pose array."""
-    out = []
-    for frag in fragments:
-        motion = load_item_motion(session, "fragment", frag.id)
-        out.append(pose.content_features(pose.encode(motion)))
-    return out
+    """Content features (F_k, 3J) of the fragments, from ``clustering.matching_features``."""
+    poses = [pose.encode(load_item_motion(session, "fragment", frag.id)) for frag in fragments]
+    return clustering.matching_features(poses)
 
 
 def _groups(session: Session, fragment_ids: Sequence[int] | None = None) -> dict[int, list[int]]:
@@ -169,7 +166,10 @@ def run_ssd_rows(ctx: TaskContext, payload: dict) -> dict:
             D[k, c] = dtw.ssd(seqs[r], seqs[c])
         ctx.progress((k + 1) / max(r1 - r0, 1), f"row {r + 1} of {len(ids)}")
     written = _write_pairs(ctx.session, ids, range(r0, r1), D)
-    return {"rows": [r0, r1], "pairs": written}
+    out: dict[str, Any] = {"rows": [r0, r1], "pairs": written}
+    if r0 == 0:  # the first block tells the parent which fragments the matrix covers
+        out.update(ids=ids, skeleton_id=int(payload["skeleton_id"]))
+    return out
 
 
 def _cluster_group(
@@ -215,12 +215,18 @@ def run_matching(ctx: TaskContext, payload: dict) -> dict:
     """Task ``matching.run``: all-pairs SSD + clustering of every fragment."""
     session = ctx.session
     n_clusters = payload.get("n_clusters")
-    if not ctx.resumed:
+    if ctx.resumed:  # the children wrote the matrices of the fragments they were given
+        groups = {
+            int(part["skeleton_id"]): [int(i) for i in part["ids"]]
+            for part in ctx.children_results()
+            if "ids" in part
+        }
+        matrices = {sid: _read_matrix(session, ids) for sid, ids in groups.items()}
+    else:
         groups = _groups(session)
         if sum(len(v) for v in groups.values()) < 2:
             raise Conflict("content matching needs at least 2 fragments")
-        big = {sid: ids for sid, ids in groups.items() if len(ids) > SPLIT_ABOVE_FRAGMENTS}
-        if big:
+        if any(len(ids) > SPLIT_ABOVE_FRAGMENTS for ids in groups.values()):
             chunks = [
                 {"ids": ids, "rows": [r, min(r + CHUNK_ROWS, len(ids))], "skeleton_id": sid}
                 for sid, ids in groups.items()
@@ -245,19 +251,17 @@ def run_matching(ctx: TaskContext, payload: dict) -> dict:
         for sid, ids in groups.items():
             _write_pairs(session, ids, range(len(ids)), matrices[sid])
             logger.info("skeleton %s: %d fragments matched", sid, len(ids))
-        # fall through to clustering with the matrices just written
-    groups = _groups(session)
     offset = 0
-    sizes: dict[str, int] = {}
-    for _sid, ids in sorted(groups.items()):
+    for sid, ids in sorted(groups.items()):
         ctx.check_cancelled()
-        D = _read_matrix(session, ids)
-        offset += _cluster_group(session, ids, D, n_clusters, offset)
+        offset += _cluster_group(session, ids, matrices[sid], n_clusters, offset)
     session.flush()
-    for cluster, count in session.execute(
-        select(Fragment.cluster, func.count()).group_by(Fragment.cluster)
-    ):
-        sizes[str(cluster)] = int(count)
+    sizes = {
+        str(cluster): int(n)
+        for cluster, n in session.execute(
+            select(Fragment.cluster, func.count()).group_by(Fragment.cluster)
+        )
+    }
     return {
         "n_fragments": sum(len(v) for v in groups.values()),
         "n_clusters": offset,

@@ -275,8 +275,12 @@ def train_model(ctx: TaskContext, payload: dict) -> dict:
         ) + 1
         row = TrainedModel(kind=kind, version=version, job_id=ctx.job_id, active=False)
         session.add(row)
+    seed_take = session.get(Take, session.get(Fragment, data.fragment_ids[0]).take_id)
     row.hyperparameters = dict(
-        artifact.hyperparameters, n_components=data.C.shape[1], skeleton_id=data.skeleton_id
+        artifact.hyperparameters,
+        n_components=data.C.shape[1],
+        skeleton_id=data.skeleton_id,
+        fps=float(seed_take.fps),
     )
     row.training_label_ids = data.label_ids
     row.n_labels = len(data.label_ids)

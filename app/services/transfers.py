@@ -72,20 +72,24 @@ def create_transfer(
                 return row, job
     take = get_take(session, take_id)
     model = active_model(session)
-    artifact = load_model_artifact(model)
-    if int(take.skeleton_id) != model_skeleton_id(artifact):
+    hp = model.hyperparameters or {}
+    if "skeleton_id" in hp and "fps" in hp:  # recorded at training: no artefact to unpickle
+        skeleton_id, fps = int(hp["skeleton_id"]), float(hp["fps"])
+    else:
+        artifact = load_model_artifact(model)
+        skeleton_id = model_skeleton_id(artifact)
+        seed = session.get(Fragment, int(artifact.fragment_ids[0]))
+        seed_take = session.get(Take, seed.take_id) if seed is not None else None
+        fps = seed_take.fps if seed_take is not None else take.fps
+    if int(take.skeleton_id) != skeleton_id:
         raise Conflict(
             f"take {take.id} is on skeleton {take.skeleton_id}, but the active model "
-            f"{model.id} was trained on skeleton {model_skeleton_id(artifact)}"
+            f"{model.id} was trained on skeleton {skeleton_id}"
         )
-    seed = session.get(Fragment, int(artifact.fragment_ids[0]))
-    if seed is not None:
-        seed_take = session.get(Take, seed.take_id)
-        if seed_take is not None and abs(seed_take.fps - take.fps) > FPS_TOLERANCE * take.fps:
-            raise Conflict(
-                f"take {take.id} has {take.fps:g} fps; the model's fragments have "
-                f"{seed_take.fps:g} fps"
-            )
+    if abs(fps - take.fps) > FPS_TOLERANCE * take.fps:
+        raise Conflict(
+            f"take {take.id} has {take.fps:g} fps; the model's fragments have {fps:g} fps"
+        )
     row = Transfer(
         input_take_id=take.id,
         target=target,

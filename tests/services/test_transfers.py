@@ -98,3 +98,15 @@ def test_bvh_before_the_result_is_a_conflict(prepared):
                                        target={"flow": 0.0, "weight": 0.0, "time": 0.0})
     with pytest.raises(Conflict, match="no result yet"):
         transfers.transfer_bvh(prepared, row.id)
+
+
+def test_other_frame_rate_is_a_conflict(prepared):
+    from app.demo.figure import PerformerStyle, perform_phrase
+    from app.services.takes import add_take_from_motion
+
+    motion = perform_phrase(PerformerStyle(), fps=15.0).motion
+    take = add_take_from_motion(prepared, motion, name="15 fps", source="upload")
+    prepared.commit()
+    with pytest.raises(Conflict, match="15 fps"):
+        transfers.create_transfer(prepared, take_id=take.id,
+                                  target={"flow": 0.0, "weight": 0.0, "time": 0.0})
