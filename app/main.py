@@ -20,6 +20,7 @@ from contextlib import asynccontextmanager
 from pathlib import Path
 from typing import Any
 
+from anyio import to_thread
 from fastapi import FastAPI
 from fastapi.staticfiles import StaticFiles
 from sqlalchemy.orm import Session, sessionmaker
@@ -55,6 +56,11 @@ ROUTE_MODULES = (
 )
 CORE_ROUTE_MODULES = frozenset(ROUTE_MODULES[:7])  # must import; the others may be absent
 REQUEST_ID_HEADER = "x-request-id"
+# Sync endpoints run on this many threads. The work is mostly Python (GIL-bound), so a few
+# threads overlap the database waits; many threads only queue on the GIL, where a request
+# needing more CPU is preempted again and again (long latency tails). Keep it at or below
+# the connection pool size (app.db: 40).
+THREAD_POOL_SIZE = 12
 MULTIPART_OVERHEAD_BYTES = 64 * 1024  # form fields and part headers around the file
 request_id_var: contextvars.ContextVar[str] = contextvars.ContextVar("request_id", default="-")
 
@@ -273,6 +279,7 @@ def create_app(
                 migrate(settings.resolved_database_url)
             factory = build_session_factory(engine)
         app.state.session_factory = factory
+        to_thread.current_default_thread_limiter().total_tokens = THREAD_POOL_SIZE
         if bootstrap_admin:
             _announce_first_admin(factory, settings)
         if settings.seed_demo:
