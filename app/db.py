@@ -9,9 +9,9 @@ from sqlalchemy.orm import Session, sessionmaker
 
 from app.settings import Settings
 
-# At least as many connections as the API's thread pool (40 threads) has threads, so a
-# request that holds a connection never waits for a thread held by one waiting for a
-# connection.
+# More connections than the API has threads (app.main.THREAD_POOL_SIZE) plus the
+# in-process worker's, so a request holding a connection never waits for a thread held by
+# a request waiting for a connection.
 POOL_SIZE = 10
 POOL_OVERFLOW = 30
 
