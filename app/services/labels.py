@@ -27,7 +27,7 @@ from dataclasses import dataclass, field
 from datetime import UTC, datetime, timedelta
 from typing import Any
 
-from sqlalchemy import and_, case, func, literal, or_, select, union_all
+from sqlalchemy import and_, func, literal, or_, select, union_all
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
@@ -111,24 +111,28 @@ def labelable_items(session: Session) -> dict[str, int | None]:
     return {f"{kind}:{number}": cluster for kind, number, cluster in rows}
 
 
-def _label_stats(session: Session, user_id: int) -> tuple[dict[str, int], list[str]]:
-    """One aggregate query: expert first-rating counts per item, and the items this
-    expert has rated, oldest first."""
-    own_id = func.max(case((Label.annotator_id == user_id, Label.id), else_=None))
+def _expert_label_counts(session: Session) -> dict[str, int]:
+    """Experts' first ratings per item (only needed when a fresh item is chosen)."""
     rows = session.execute(
-        select(Label.item_key, func.count(), own_id)
+        select(Label.item_key, func.count())
         .where(Label.source == "expert", Label.is_repeat.is_(False))
         .group_by(Label.item_key)
-    ).all()
-    counts = {key: int(n) for key, n, _ in rows}
-    mine = sorted((own_label, key) for key, _, own_label in rows if own_label is not None)
-    own = [key for _, key in mine]
-    return counts, own
+    )
+    return {key: int(n) for key, n in rows}
 
 
 def _own_labelled_keys(session: Session, user_id: int) -> list[str]:
-    """The expert's labelled items, oldest first."""
-    return _label_stats(session, user_id)[1]
+    """The expert's labelled items, oldest first (uses the annotator index)."""
+    rows = session.scalars(
+        select(Label.item_key)
+        .where(
+            Label.annotator_id == user_id,
+            Label.source == "expert",
+            Label.is_repeat.is_(False),
+        )
+        .order_by(Label.id)
+    )
+    return list(rows)
 
 
 @dataclass
@@ -265,7 +269,7 @@ def next_item(session: Session, user: User, *, with_estimate: bool = False) -> N
     """The item the expert should label next (see the module rules); None when done."""
     project = get_project_settings(session)
     items = labelable_items(session)
-    counts, own_list = _label_stats(session, user.id)
+    own_list = _own_labelled_keys(session, user.id)
     state = _assignment_state(session, user.id)
     key = state.open_key
     if key is not None and key not in items:
@@ -278,8 +282,8 @@ def next_item(session: Session, user: User, *, with_estimate: bool = False) -> N
         is_repeat = key is not None
         if key is None:
             key = _choose_fresh(
-                user.id, set(own_list), items, counts, state.held_by_others,
-                project.labels_per_item,
+                user.id, set(own_list), items, _expert_label_counts(session),
+                state.held_by_others, project.labels_per_item,
             )
         if key is None:
             session.commit()
