@@ -25,6 +25,20 @@ strongly as a constant posture offset (hunched, arms held in) and as the amplitu
 movement, the content as the shape of the movement. On the Bandai corpus this raises the
 content purity of 5-group clustering of whole takes from about 0.5 (raw exponential maps)
 to about 0.7; see ``tests/motion/test_clustering.py`` for the measured figures.
+
+Alternatives measured on the same 60 takes (walk, bow, bye, byebye, guide x 12 styles;
+purity of 5 k-medoids groups / 1-NN accuracy), none reaching 0.9: joint positions in the
+body-root heading frame divided by body size, 0.62 / 0.62 (standardised as above 0.78 /
+0.75); unit bone directions 0.60 / 0.70 (standardised 0.73 / 0.73); shoulder-to-hand,
+hip-to-toe and hips-to-head vectors weighted by their variance in the take 0.77 / 0.78;
+joints weighted by their variance 0.72 / 0.87; dropping rest frames near the first and
+last pose 0.68-0.73 / 0.87; a velocity term 0.70-0.72 / 0.83; subtracting the rest pose
+instead of the mean 0.72-0.73 / 0.82-0.88; normalising each limb's amplitude 0.55-0.73;
+grouping the SSD matrix after local scaling, spectrally, by shared neighbours or by
+average linkage at most 0.80. The 36 gesture takes alone (bye, byebye, guide) give 1-NN
+0.78 and 3-group purity 0.58: the style changes the arm configuration (forearm raised
+overhead, held forward at chest height, or hands kept at the chest) more than the
+content does, and in several styles byebye never raises the left forearm.
 """
 
 from __future__ import annotations

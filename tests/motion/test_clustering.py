@@ -201,7 +201,8 @@ def test_bandai_content_matching_measured_figures(bandai_ssd, bandai_takes):
 @pytest.mark.xfail(
     strict=True,
     reason="target purity 0.9 not reached on whole Bandai takes: bye, byebye and guide "
-    "(all one- or two-arm gestures) mix across styles; measured 0.70",
+    "(all one- or two-arm gestures) mix across styles; measured 0.70 (alternative "
+    "representations at most 0.80, see the app.motion.clustering notes)",
 )
 def test_bandai_content_purity_target(bandai_ssd):
     D, truth = bandai_ssd
