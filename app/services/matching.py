@@ -24,8 +24,9 @@ from sqlalchemy.orm import Session
 from app.errors import Conflict
 from app.models import ContentMatch, Fragment, Job, Take
 from app.motion import clustering, dtw, pose
+from app.motion.skeleton import Motion
 from app.services.jobs import WAIT_FOR_CHILDREN, TaskContext, enqueue_job
-from app.services.motion_views import load_item_motion
+from app.services.takes import load_take_motion
 
 __all__ = [
     "CHUNK_ROWS",
@@ -57,9 +58,18 @@ def scoped_key(kind: str, user_id: int | None, key: str | None) -> str | None:
 
 
 def fragment_content(session: Session, fragments: Sequence[Fragment]) -> list[np.ndarray]:
-    """Content features (F_k, 3J) of the fragments, from ``clustering.matching_features``."""
-    poses = [pose.encode(load_item_motion(session, "fragment", frag.id)) for frag in fragments]
-    return clustering.matching_features(poses)
+    """Content features (F_k, 3J) of each fragment: joint exponential maps of the pose array.
+
+    Each take's motion is decoded once, however many of its fragments are asked for.
+    """
+    takes: dict[int, Motion] = {}
+    out = []
+    for frag in fragments:
+        if frag.take_id not in takes:
+            takes[frag.take_id] = load_take_motion(session, frag.take_id)
+        motion = takes[frag.take_id].slice(frag.start, frag.end)
+        out.append(pose.content_features(pose.encode(motion)))
+    return out
 
 
 def _groups(session: Session, fragment_ids: Sequence[int] | None = None) -> dict[int, list[int]]:
