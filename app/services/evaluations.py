@@ -7,8 +7,9 @@ test rows (:mod:`app.style.evaluation`). The report, its Markdown table and a ba
 are stored on the evaluation row.
 
 Large evaluations (more than ``CHUNK_SPLITS`` splits) run as child jobs
-(``evaluations.run_splits``), each scoring a slice of the same seeded split list; the parent
-assembles the report in the layout of :func:`app.style.evaluation.evaluate_protocol`.
+(``evaluations.run_splits``), each scoring a slice of the same seeded split list on the rows
+the parent read (passed in the payload, so labels submitted meanwhile change nothing); the
+parent assembles the report in the layout of :func:`app.style.evaluation.evaluate_protocol`.
 """
 
 from __future__ import annotations
@@ -113,18 +114,22 @@ def create_evaluation(
     return row, job
 
 
-def _load(ctx: TaskContext, payload: dict) -> tuple[Evaluation, np.ndarray, np.ndarray, dict]:
+def _get_row(ctx: TaskContext, payload: dict) -> Evaluation:
     row = ctx.session.get(Evaluation, int(payload["evaluation_id"]))
     if row is None:
         raise NotFound(f"evaluation {payload['evaluation_id']} not found")
-    data = training_set(ctx.session)
-    settings = _settings(payload, len(data.E))
-    return row, data.Z, data.E, settings
+    return row
 
 
 def run_evaluation_splits(ctx: TaskContext, payload: dict) -> dict:
-    """Child task: score splits ``payload["range"] = [s0, s1]`` of the seeded split list."""
-    _row, Z, E, st = _load(ctx, payload)
+    """Child task: score splits ``payload["range"] = [s0, s1]`` of the seeded split list.
+
+    The parent passes the data (``Z``, ``E``) and settings, so every child scores the same
+    rows even if labels change while the evaluation runs.
+    """
+    Z = np.asarray(payload["Z"], dtype=np.float64)
+    E = np.asarray(payload["E"], dtype=np.float64)
+    st = payload["settings"]
     s0, s1 = (int(v) for v in payload["range"])
     splits = protocol.random_splits(len(E), st["splits"], st["test_size"], st["seed"])[s0:s1]
     params = {
@@ -137,7 +142,8 @@ def run_evaluation_splits(ctx: TaskContext, payload: dict) -> dict:
         res = protocol.run_split(Z, E, tr, te, st["methods"], params)
         out.append({k: res[k]["mse"] for k in st["methods"]})
         ctx.progress((n + 1) / max(len(splits), 1), f"split {s0 + n + 1}")
-    return {"range": [s0, s1], "mse": out}
+    return {"range": [s0, s1], "mse": out, "n": int(len(E)), "n_features": int(Z.shape[1]),
+            "settings": st}
 
 
 def _assemble(st: dict, n: int, n_features: int, per_split: list[dict], elapsed: float) -> dict:
@@ -206,16 +212,21 @@ def _finite(value: Any) -> Any:
 
 def run_evaluation(ctx: TaskContext, payload: dict) -> dict:
     """Task ``evaluations.run``: the whole protocol, split into child jobs when large."""
-    row, Z, E, st = _load(ctx, payload)
+    row = _get_row(ctx, payload)
     if ctx.resumed:
         parts = ctx.children_results()
         per_split = [s for p in parts for s in p["mse"]]
-        report = _assemble(st, len(E), Z.shape[1], per_split, 0.0)
+        first = parts[0]
+        report = _assemble(first["settings"], first["n"], first["n_features"], per_split, 0.0)
         return _store(ctx, row, report)
+    data = training_set(ctx.session)
+    Z, E = data.Z, data.E
+    st = _settings(payload, len(E))
     row.status = "running"
     if st["splits"] > CHUNK_SPLITS:
         chunks = [
-            dict(payload, range=[s, min(s + CHUNK_SPLITS, st["splits"])])
+            {"evaluation_id": row.id, "range": [s, min(s + CHUNK_SPLITS, st["splits"])],
+             "settings": st, "Z": Z.tolist(), "E": E.tolist()}
             for s in range(0, st["splits"], CHUNK_SPLITS)
         ]
         ctx.spawn_children(SPLITS_TASK, chunks)
