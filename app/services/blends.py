@@ -3,8 +3,9 @@
 A generation run draws ``count`` (pair, alpha) samples from a seeded generator: pairs are
 content matches (same cluster, hence same skeleton) and alpha is uniform in
 ``[alpha_min, alpha_max]`` (rounded to 1e-3). The plan depends only on the payload and the
-stored matches, so a re-run, or a child job computing one slice of it, finds the same
-samples; a blend already stored for (pair, alpha, seed) is reused, never duplicated.
+stored matches, so a re-run finds the same samples; a large plan is drawn once by the parent
+job and handed out in slices to child jobs. A blend already stored for (pair, alpha, seed) is
+reused, never duplicated.
 
 Each blend gets the quality metrics of the motion core and a flag when it is clearly worse
 than its two seeds (foot skating, jitter, speed outliers). With ``estimate`` in the payload
@@ -234,6 +235,14 @@ def json_ready(value: Any) -> Any:
     return value
 
 
+def _plan(session: Session, payload: dict) -> list[tuple[int, int, float]]:
+    pair = tuple(payload["pair"]) if payload.get("pair") else None
+    return plan_blends(
+        candidate_pairs(session, pair), int(payload["count"]), float(payload["alpha_min"]),
+        float(payload["alpha_max"]), int(payload["seed"]),
+    )
+
+
 def generate_blend_items(ctx: TaskContext, payload: dict, start: int, end: int) -> dict[str, Any]:
     """Compute (or reuse) items ``[start, end)`` of the generation plan of ``payload``.
 
@@ -242,12 +251,10 @@ def generate_blend_items(ctx: TaskContext, payload: dict, start: int, end: int) 
     """
     session = ctx.session
     seed = int(payload["seed"])
-    pair = tuple(payload["pair"]) if payload.get("pair") else None
-    pairs = candidate_pairs(session, pair)
-    plan = plan_blends(
-        pairs, int(payload["count"]), float(payload["alpha_min"]), float(payload["alpha_max"]),
-        seed,
-    )[start:end]
+    if "plan" in payload:  # a chunk: the parent's plan slice
+        plan = [(int(i), int(j), float(a)) for i, j, a in payload["plan"]]
+    else:
+        plan = _plan(session, payload)[start:end]
     cache: dict[int, tuple[Motion, dict]] = {}
     rows: list[Blend] = []
     new_rows: list[tuple[Blend, Motion]] = []
@@ -285,16 +292,17 @@ def generate_blends(ctx: TaskContext, payload: dict) -> dict:
             "n_blends": sum(len(p["blend_ids"]) for p in parts),
             "chunks": len(parts),
         }
-    count = int(payload["count"])
-    if count > CHUNK_ITEMS:
+    plan = _plan(ctx.session, payload)  # one plan for all children
+    if len(plan) > CHUNK_ITEMS:
         chunks = [
-            dict(payload, items=[k, min(k + CHUNK_ITEMS, count)])
-            for k in range(0, count, CHUNK_ITEMS)
+            dict(payload, items=[k, min(k + CHUNK_ITEMS, len(plan))],
+                 plan=[list(p) for p in plan[k : k + CHUNK_ITEMS]])
+            for k in range(0, len(plan), CHUNK_ITEMS)
         ]
         ctx.progress(0.01, f"queueing {len(chunks)} chunks")
         ctx.spawn_children(CHUNK_TASK, chunks)
         return WAIT_FOR_CHILDREN
-    out = generate_blend_items(ctx, payload, 0, count)
+    out = generate_blend_items(ctx, dict(payload, plan=[list(p) for p in plan]), 0, len(plan))
     return {
         "created": out["created"],
         "reused": out["reused"],
@@ -305,7 +313,7 @@ def generate_blends(ctx: TaskContext, payload: dict) -> dict:
 
 
 def generate_blends_chunk(ctx: TaskContext, payload: dict) -> dict:
-    """Child task ``blends.generate_chunk``: plan items ``payload["items"] = [start, end]``."""
+    """Child task ``blends.generate_chunk``: the parent's plan items ``payload["plan"]``."""
     start, end = (int(v) for v in payload["items"])
     return generate_blend_items(ctx, payload, start, end)
 
