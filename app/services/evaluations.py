@@ -38,6 +38,7 @@ __all__ = [
     "EVALUATION_TASK",
     "SPLITS_TASK",
     "create_evaluation",
+    "enqueue_evaluation",
     "evaluation_chart",
     "get_evaluation",
     "list_evaluations",
@@ -112,6 +113,22 @@ def create_evaluation(
     row.job_id = job.id
     session.commit()
     return row, job
+
+
+def enqueue_evaluation(
+    session: Session,
+    *,
+    splits: int,
+    test_size: int,
+    seed: int = 0,
+    created_by_id: int | None = None,
+    idempotency_key: str | None = None,
+) -> Job:
+    """:func:`create_evaluation`, returning only the job (what ``POST /evaluations`` answers)."""
+    return create_evaluation(
+        session, splits=splits, test_size=test_size, seed=seed, created_by_id=created_by_id,
+        idempotency_key=idempotency_key,
+    )[1]
 
 
 def _get_row(ctx: TaskContext, payload: dict) -> Evaluation:

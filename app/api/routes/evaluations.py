@@ -20,10 +20,9 @@ def run_evaluation(
     body: EvaluationCreate, session: SessionDep, admin: AdminUser,
     idempotency_key: IdempotencyKey = None,
 ):
-    _row, job = evaluations_service.create_evaluation(
+    return evaluations_service.enqueue_evaluation(
         session, **body.model_dump(), created_by_id=admin.id, idempotency_key=idempotency_key
     )
-    return job
 
 
 @router.get("", response_model=EvaluationList)
