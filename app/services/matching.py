@@ -57,19 +57,34 @@ def scoped_key(kind: str, user_id: int | None, key: str | None) -> str | None:
     return None if key is None else f"{kind}:{user_id}:{key}"
 
 
-def fragment_content(session: Session, fragments: Sequence[Fragment]) -> list[np.ndarray]:
-    """Content features (F_k, 3J) of each fragment: joint exponential maps of the pose array.
-
-    Each take's motion is decoded once, however many of its fragments are asked for.
-    """
+def _fragment_poses(session: Session, fragments: Sequence[Fragment]) -> list[np.ndarray]:
+    """Pose arrays (F_k, 3J + 4); each take's motion is decoded once."""
     takes: dict[int, Motion] = {}
     out = []
     for frag in fragments:
         if frag.take_id not in takes:
             takes[frag.take_id] = load_take_motion(session, frag.take_id)
-        motion = takes[frag.take_id].slice(frag.start, frag.end)
-        out.append(pose.content_features(pose.encode(motion)))
+        out.append(pose.encode(takes[frag.take_id].slice(frag.start, frag.end)))
     return out
+
+
+def fragment_content(session: Session, fragments: Sequence[Fragment]) -> list[np.ndarray]:
+    """Content features (F_k, 3J) of each fragment: joint exponential maps of the pose array.
+
+    These keep each fragment's mean posture and amplitude (style information the style
+    models need), and do not depend on which other fragments are asked for.
+    """
+    return [pose.content_features(P) for P in _fragment_poses(session, fragments)]
+
+
+def matching_content(session: Session, fragments: Sequence[Fragment]) -> list[np.ndarray]:
+    """Features for content matching only: :func:`app.motion.clustering.matching_features`.
+
+    Shared joint charts (so limbs near 180 degrees stay on one exponential-map branch) and
+    each fragment's mean and amplitude removed. The charts depend on the whole set, so every
+    SSD block of one matching run computes them over the same full list of fragments.
+    """
+    return clustering.matching_features(_fragment_poses(session, fragments))
 
 
 def _groups(session: Session, fragment_ids: Sequence[int] | None = None) -> dict[int, list[int]]:
@@ -168,7 +183,7 @@ def run_ssd_rows(ctx: TaskContext, payload: dict) -> dict:
     frags = _fragments_by_id(ctx.session, ids)
     if len(frags) != len(ids):
         raise Conflict("a fragment was deleted while matching ran; run matching again")
-    seqs = fragment_content(ctx.session, frags)
+    seqs = matching_content(ctx.session, frags)
     D = np.zeros((r1 - r0, len(ids)))
     for k, r in enumerate(range(r0, r1)):
         ctx.check_cancelled()
@@ -249,7 +264,7 @@ def run_matching(ctx: TaskContext, payload: dict) -> dict:
         # compute every matrix before the first write (SQLite: short write lock)
         matrices = {}
         for sid, ids in groups.items():
-            seqs = fragment_content(session, _fragments_by_id(session, ids))
+            seqs = matching_content(session, _fragments_by_id(session, ids))
             ctx.check_cancelled()
 
             def _progress(done: int, total: int) -> None:

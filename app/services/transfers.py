@@ -113,7 +113,7 @@ def create_transfer(
 
 
 def _ssd_from_matches(session: Session, ids: list[int]) -> np.ndarray | None:
-    """The stored SSD matrix of ``ids`` when every pair is present, else None."""
+    """The stored matching SSD matrix of ``ids`` (content-neighbour choice) when complete."""
     n = len(ids)
     have = session.scalar(
         select(func.count()).select_from(ContentMatch).where(
@@ -159,7 +159,7 @@ def run_transfer(ctx: TaskContext, payload: dict) -> dict:
         artifact.fragment_efforts[keep],
         artifact.fragment_coefficients[keep],
         ids=ids,
-        ssd_matrix_=_ssd_from_matches(session, ids),
+        neighbour_ssd=_ssd_from_matches(session, ids),
         medoids=medoids or None,
     )
     ctx.check_cancelled()
