@@ -46,9 +46,13 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 0
+    from app.cli.errors import UsageError
+    from app.errors import AppError
+    from app.motion.errors import MotionError
+
     try:
         return int(args.func(args) or 0)
-    except (ValueError, OSError) as exc:  # MotionError is a ValueError; files may be missing
+    except (MotionError, AppError, UsageError, OSError) as exc:  # user errors, bad files
         print(f"motionstyle {args.command}: error: {exc}", file=sys.stderr)
         return 2
 

@@ -21,6 +21,8 @@ import json
 import sys
 from pathlib import Path
 
+from app.cli.errors import UsageError
+
 FACTORS = ("flow", "weight", "time")
 
 
@@ -57,15 +59,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def parse_keyframes(text: str) -> list[tuple[float, tuple[float, float, float]]]:
-    """Keyframes from JSON text (see the module notes); raises ValueError naming the entry."""
+    """Keyframes from JSON text (see the module notes); raises UsageError naming the entry."""
     try:
         data = json.loads(text)
     except json.JSONDecodeError as exc:
-        raise ValueError(f"keyframes: not JSON ({exc})") from None
+        raise UsageError(f"keyframes: not JSON ({exc})") from None
     if isinstance(data, dict) and "keyframes" in data:
         data = data["keyframes"]
     if not isinstance(data, list) or not data:
-        raise ValueError("keyframes: expected a non-empty JSON list")
+        raise UsageError("keyframes: expected a non-empty JSON list")
     out = []
     for n, item in enumerate(data):
         try:
@@ -78,11 +80,11 @@ def parse_keyframes(text: str) -> list[tuple[float, tuple[float, float, float]]]
                 t, effort = item
             e = tuple(float(x) for x in effort)
         except (KeyError, TypeError, ValueError) as exc:
-            raise ValueError(
+            raise UsageError(
                 f"keyframes[{n}]: expected [time_s, [flow, weight, time]] ({exc})"
             ) from None
         if len(e) != 3:
-            raise ValueError(f"keyframes[{n}]: need 3 Effort values, got {len(e)}")
+            raise UsageError(f"keyframes[{n}]: need 3 Effort values, got {len(e)}")
         out.append((float(t), e))
     return out
 
@@ -96,13 +98,13 @@ def load_model_bundle(path: Path):
     obj = joblib.load(path)
     if isinstance(obj, dict):
         if "model" not in obj:
-            raise ValueError(f"{path}: a model bundle needs a 'model' entry, has {sorted(obj)}")
+            raise UsageError(f"{path}: a model bundle needs a 'model' entry, has {sorted(obj)}")
         basis = obj.get("basis")
         if isinstance(basis, dict):
             basis = ContentBasis.from_dict(basis)
         return obj["model"], basis
     if not hasattr(obj, "predict"):
-        raise ValueError(f"{path}: not a fitted style model ({type(obj).__name__})")
+        raise UsageError(f"{path}: not a fitted style model ({type(obj).__name__})")
     return obj, None
 
 
@@ -129,7 +131,7 @@ def build_transfer_database(dataset_dir: Path, basis=None, *, n_components: int 
         basis = fit_content_basis(seqs, min(k, len(ids)))
     labelled = [n for n, f in enumerate(ids) if f in effort]
     if len(labelled) < 2:
-        raise ValueError(
+        raise UsageError(
             f"{dataset_dir}: need at least 2 labelled fragments for transfer, got {len(labelled)}"
         )
     C = basis.transform([seqs[n] for n in labelled])
@@ -182,12 +184,12 @@ def run(args: argparse.Namespace) -> int:
     factors = (args.flow, args.weight, args.time)
     if args.keyframes is not None:
         if any(f is not None for f in factors):
-            raise ValueError("give either --keyframes or --flow/--weight/--time, not both")
+            raise UsageError("give either --keyframes or --flow/--weight/--time, not both")
         keyframes = parse_keyframes(args.keyframes.read_text())
         target = None
     else:
         if any(f is None for f in factors):
-            raise ValueError("--flow, --weight and --time are all required without --keyframes")
+            raise UsageError("--flow, --weight and --time are all required without --keyframes")
         keyframes = None
         target = factors
     model, basis = load_model_bundle(args.model)

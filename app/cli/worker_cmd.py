@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from app.cli.errors import UsageError
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
@@ -42,7 +44,7 @@ def run(args: argparse.Namespace) -> int:
         return check_alive(settings)
     concurrency = args.concurrency or settings.worker_concurrency
     if concurrency < 1:
-        raise ValueError(f"--concurrency must be >= 1, got {concurrency}")
+        raise UsageError(f"--concurrency must be >= 1, got {concurrency}")
     return run_workers(settings, concurrency=concurrency, once=args.once)
 
 
