@@ -9,7 +9,8 @@ the uniqueness rules (NULL foreign keys never collide in a unique constraint):
   Machine estimates have ``source = 'estimate'`` and no annotator.
 - ``label_events``: append-only history of every submission, revision and deletion.
 - ``label_assignments``: the item handed to an expert by ``GET /labels/next`` until they
-  submit it; marks hidden repeats so the submission is stored as the repeat rating.
+  submit it (``completed_at``) or skip it (``POST /labels/skip``: ``completed_at`` and
+  ``skipped_at``); marks hidden repeats so the submission is stored as the repeat rating.
 """
 
 from __future__ import annotations
@@ -154,10 +155,14 @@ class LabelAssignment(_ItemMixin, Base):
     is_repeat: Mapped[bool] = mapped_column(Boolean, default=False)
     created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
     completed_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True))
+    skipped_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True))
 
     __table_args__ = (
         CheckConstraint(_EXACTLY_ONE_ITEM, name="one_item"),
         Index("ix_label_assignments_open", "annotator_id", "completed_at"),
+        # the items other experts hold (completed_at IS NULL) without a table scan
+        Index("ix_label_assignments_pending", "completed_at", "item_key"),
+        Index("ix_label_assignments_skipped", "annotator_id", "skipped_at"),
     )
 
 

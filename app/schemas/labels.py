@@ -21,6 +21,11 @@ class LabelCreate(BaseModel):
     time_spent_s: TimeSpent | None = None
 
 
+class SkipCreate(BaseModel):
+    item_type: ItemType
+    item_id: DbId
+
+
 class LabelUpdate(BaseModel):
     flow: Effort
     weight: Effort

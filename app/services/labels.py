@@ -24,14 +24,32 @@ from __future__ import annotations
 import hashlib
 import random
 from dataclasses import dataclass, field
-from datetime import UTC, datetime, timedelta
+from datetime import datetime, timedelta
 from typing import Any
 
-from sqlalchemy import and_, func, literal, or_, select, union_all
+from sqlalchemy import (
+    BigInteger,
+    DateTime,
+    Integer,
+    Select,
+    String,
+    Subquery,
+    and_,
+    bindparam,
+    case,
+    cast,
+    func,
+    insert,
+    literal,
+    or_,
+    select,
+    union_all,
+    update,
+)
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
-from app.errors import Forbidden, InvalidInput, NotFound
+from app.errors import Conflict, Forbidden, InvalidInput, NotFound
 from app.models.base import utcnow
 from app.models.blends import Blend
 from app.models.fragments import Fragment
@@ -46,7 +64,7 @@ from app.models.labels import (
     parse_item_key,
 )
 from app.models.users import User
-from app.services.project import check_item_exists, get_project_settings, motion_url
+from app.services.project import get_project_settings, motion_url
 
 RECENT_EXCLUDED_FROM_REPEATS = 3  # never repeat one of the expert's last N items
 ASSIGNMENT_HOLD_S = 1800.0  # an unsubmitted item counts as "being labelled" this long
@@ -96,205 +114,318 @@ def _item_columns(item_type: str, item_id: int) -> dict[str, Any]:
 
 
 # --- the item universe ------------------------------------------------------------------
+#
+# Everything below is chosen and counted in SQL: a request reads a handful of rows, not
+# every item and label (the item universe is rebuilt per query from the indexed tables).
+
+
+def _items_query(*, with_cluster: bool = False, with_order: bool = False) -> Subquery:
+    """Every fragment and unflagged blend as ``key`` (``"f:<id>"``/``"b:<id>"``); with the
+    content cluster (a blend's is its first fragment's) and/or the stable hand-out order
+    (fragments by id, then blends by id)."""
+
+    def columns(prefix: str, order: int, id_column: Any, cluster: Any) -> list[Any]:
+        out = [(literal(prefix) + cast(id_column, String)).label("key")]
+        if with_cluster:
+            out.append(cluster.label("cluster"))
+        if with_order:
+            out += [literal(order).label("kind_order"), id_column.label("number")]
+        return out
+
+    fragments = select(*columns("f:", 0, Fragment.id, Fragment.cluster))
+    blends = (
+        select(*columns("b:", 1, Blend.id, Fragment.cluster))
+        .join(Fragment, Fragment.id == Blend.fragment_i_id)
+        .where(Blend.flagged.is_(False))
+    )
+    return union_all(fragments, blends).subquery("items")
 
 
 def labelable_items(session: Session) -> dict[str, int | None]:
     """``{item_key: content cluster or None}`` for every fragment and unflagged blend
     (a blend's cluster is its first fragment's)."""
-    fragments = select(literal("f").label("kind"), Fragment.id, Fragment.cluster)
-    blends = (
-        select(literal("b").label("kind"), Blend.id, Fragment.cluster)
-        .join(Fragment, Fragment.id == Blend.fragment_i_id)
-        .where(Blend.flagged.is_(False))
+    items = _items_query(with_cluster=True)
+    return {key: cluster for key, cluster in session.execute(select(items.c.key, items.c.cluster))}
+
+
+# The request-path statements are built once with bound parameters: building and
+# cache-keying a large statement per request costs more than running it.
+_USER = bindparam("user_id", type_=Integer)
+_SINCE = bindparam("since", type_=DateTime(timezone=True))
+_LABELS_PER_ITEM = bindparam("labels_per_item", type_=Integer)
+_SPREAD = bindparam("spread", type_=BigInteger)
+
+_OWN_FIRST = (
+    Label.annotator_id == _USER,
+    Label.source == "expert",
+    Label.is_repeat.is_(False),
+)
+_OWN_FIRST_KEYS = select(Label.item_key).where(*_OWN_FIRST)
+
+# items other experts were handed as fresh items less than ASSIGNMENT_HOLD_S ago
+_HELD_BY_OTHERS = (
+    LabelAssignment.completed_at.is_(None),
+    LabelAssignment.annotator_id != _USER,
+    LabelAssignment.is_repeat.is_(False),
+    LabelAssignment.created_at >= _SINCE,
+)
+_HELD_COUNTS = (
+    select(LabelAssignment.item_key, func.count())
+    .where(*_HELD_BY_OTHERS)
+    .group_by(LabelAssignment.item_key)
+)
+
+# labelable: for a row outer-joined to its fragment and blend, is the item still handed out?
+_LABELABLE = or_(Fragment.id.is_not(None), and_(Blend.id.is_not(None), Blend.flagged.is_(False)))
+
+_OPEN_ASSIGNMENT = (
+    select(LabelAssignment.id, LabelAssignment.item_key, _LABELABLE.label("labelable"))
+    .outerjoin(Fragment, Fragment.id == LabelAssignment.fragment_id)
+    .outerjoin(Blend, Blend.id == LabelAssignment.blend_id)
+    .where(LabelAssignment.annotator_id == _USER, LabelAssignment.completed_at.is_(None))
+    .order_by(LabelAssignment.id.desc())
+    .limit(1)
+)
+
+_REPEAT_COUNTS = select(
+    select(func.count()).select_from(_OWN_FIRST_KEYS.subquery()).scalar_subquery(),
+    select(func.count(func.distinct(LabelAssignment.item_key)))
+    .where(LabelAssignment.annotator_id == _USER, LabelAssignment.is_repeat.is_(True))
+    .scalar_subquery(),
+)
+_OWN_IN_ORDER = (
+    select(Label.item_key, _LABELABLE)
+    .outerjoin(Fragment, Fragment.id == Label.fragment_id)
+    .outerjoin(Blend, Blend.id == Label.blend_id)
+    .where(*_OWN_FIRST)
+    .order_by(Label.id)
+)
+_REPEATED_KEYS = select(LabelAssignment.item_key).where(
+    LabelAssignment.annotator_id == _USER, LabelAssignment.is_repeat.is_(True)
+)
+
+# (cluster, items, labelled by the expert): four grouped index scans, summed per cluster
+_PROGRESS = union_all(
+    select(Fragment.cluster, func.count(), literal(0)).group_by(Fragment.cluster),
+    select(Fragment.cluster, func.count(), literal(0))
+    .select_from(Blend)
+    .join(Fragment, Fragment.id == Blend.fragment_i_id)
+    .where(Blend.flagged.is_(False))
+    .group_by(Fragment.cluster),
+    select(Fragment.cluster, literal(0), func.count())
+    .select_from(Label)
+    .join(Fragment, Fragment.id == Label.fragment_id)
+    .where(*_OWN_FIRST)
+    .group_by(Fragment.cluster),
+    select(Fragment.cluster, literal(0), func.count())
+    .select_from(Label)
+    .join(Blend, Blend.id == Label.blend_id)
+    .join(Fragment, Fragment.id == Blend.fragment_i_id)
+    .where(*_OWN_FIRST, Blend.flagged.is_(False))
+    .group_by(Fragment.cluster),
+)
+
+
+def _build_choose_fresh() -> Select:
+    """The best item the expert has not labelled, in one statement (see ``_choose_fresh``)."""
+    items = _items_query(with_order=True).element.cte("items").prefix_with("MATERIALIZED")
+    votes = union_all(
+        select(Label.item_key).where(Label.source == "expert", Label.is_repeat.is_(False)),
+        select(LabelAssignment.item_key).where(*_HELD_BY_OTHERS),
+    ).subquery("votes")
+    taken_per_item = (
+        select(votes.c.item_key, func.count().label("n")).group_by(votes.c.item_key).cte("taken")
     )
-    rows = session.execute(union_all(fragments, blends)).all()
-    return {f"{kind}:{number}": cluster for kind, number, cluster in rows}
-
-
-def _expert_label_counts(session: Session) -> dict[str, int]:
-    """Experts' first ratings per item (only needed when a fresh item is chosen)."""
-    rows = session.execute(
-        select(Label.item_key, func.count())
-        .where(Label.source == "expert", Label.is_repeat.is_(False))
-        .group_by(Label.item_key)
+    skipped = (
+        select(LabelAssignment.item_key, func.max(LabelAssignment.skipped_at).label("at"))
+        .where(LabelAssignment.annotator_id == _USER, LabelAssignment.skipped_at.is_not(None))
+        .group_by(LabelAssignment.item_key)
+        .cte("skipped")
     )
-    return {key: int(n) for key, n in rows}
-
-
-def _own_labelled_keys(session: Session, user_id: int) -> list[str]:
-    """The expert's labelled items, oldest first (uses the annotator index)."""
-    rows = session.scalars(
-        select(Label.item_key)
-        .where(
-            Label.annotator_id == user_id,
-            Label.source == "expert",
-            Label.is_repeat.is_(False),
-        )
-        .order_by(Label.id)
-    )
-    return list(rows)
-
-
-@dataclass
-class _Assignments:
-    open_id: int | None = None
-    open_key: str | None = None
-    open_is_repeat: bool = False
-    held_by_others: dict[str, int] = field(default_factory=dict)
-    repeated: set[str] = field(default_factory=set)
-
-
-def _assignment_state(session: Session, user_id: int) -> _Assignments:
-    """One query over the open assignments and the expert's repeats."""
-    since = utcnow() - timedelta(seconds=ASSIGNMENT_HOLD_S)
-    rows = session.execute(
+    taken = func.coalesce(taken_per_item.c.n, 0)
+    needs_experts = taken < _LABELS_PER_ITEM
+    ranked = (
         select(
-            LabelAssignment.id,
-            LabelAssignment.annotator_id,
-            LabelAssignment.item_key,
-            LabelAssignment.is_repeat,
-            LabelAssignment.completed_at,
-            LabelAssignment.created_at,
-        ).where(
-            or_(
-                LabelAssignment.completed_at.is_(None),
-                and_(
-                    LabelAssignment.annotator_id == user_id,
-                    LabelAssignment.is_repeat.is_(True),
-                ),
-            )
+            items.c.key,
+            items.c.kind_order,
+            items.c.number,
+            case((skipped.c.at.is_not(None), 2), (needs_experts, 0), else_=1).label("grp"),
+            case((skipped.c.at.is_not(None), 0), (needs_experts, -taken), else_=taken)
+            .label("within"),
+            skipped.c.at.label("skipped_at"),
         )
-    ).all()
-    state = _Assignments()
-    for aid, annotator, key, is_repeat, completed, created in rows:
-        if annotator == user_id:
-            if is_repeat:
-                state.repeated.add(key)
-            if completed is None and (state.open_id is None or aid > state.open_id):
-                state.open_id, state.open_key, state.open_is_repeat = aid, key, is_repeat
-        elif completed is None and not is_repeat and _as_utc(created) >= since:
-            state.held_by_others[key] = state.held_by_others.get(key, 0) + 1
-    return state
+        .select_from(items)
+        .outerjoin(taken_per_item, taken_per_item.c.item_key == items.c.key)
+        .outerjoin(skipped, skipped.c.item_key == items.c.key)
+        .where(items.c.key.not_in(_OWN_FIRST_KEYS))
+        .cte("ranked")
+        .prefix_with("MATERIALIZED")
+    )
+    best = (
+        select(ranked.c.grp, ranked.c.within, ranked.c.skipped_at)
+        .order_by(ranked.c.grp, ranked.c.within, ranked.c.skipped_at)
+        .limit(1)
+        .cte("best")
+    )
+    tied = (
+        select(ranked.c.key, ranked.c.kind_order, ranked.c.number)
+        .join(
+            best,
+            and_(
+                ranked.c.grp == best.c.grp,
+                ranked.c.within == best.c.within,
+                ranked.c.skipped_at.is_not_distinct_from(best.c.skipped_at),
+            ),
+        )
+        .cte("tied")
+    )
+    tied_count = func.coalesce(func.nullif(func.count(), 0), 1)  # OFFSET must not be NULL
+    position = select(_SPREAD % tied_count).select_from(tied).scalar_subquery()
+    return select(tied.c.key).order_by(tied.c.kind_order, tied.c.number).limit(1).offset(position)
 
 
-def _as_utc(value: datetime) -> datetime:
-    return value if value.tzinfo is not None else value.replace(tzinfo=UTC)
+_CHOOSE_FRESH = _build_choose_fresh()
+
+
+def _held_since() -> datetime:
+    return utcnow() - timedelta(seconds=ASSIGNMENT_HOLD_S)
 
 
 def _held_by_others(session: Session, user_id: int) -> dict[str, int]:
-    return _assignment_state(session, user_id).held_by_others
+    """``{item_key: n}``: the items other experts hold (handed out as fresh items less than
+    ``ASSIGNMENT_HOLD_S`` ago and not submitted)."""
+    rows = session.execute(_HELD_COUNTS, {"user_id": user_id, "since": _held_since()})
+    return {key: int(n) for key, n in rows}
 
 
 def _spread(user_id: int, key: str) -> int:
+    """A stable per-expert hash (63 bits, so it fits a signed BIGINT parameter)."""
     digest = hashlib.blake2b(f"{user_id}|{key}".encode(), digest_size=8).digest()
-    return int.from_bytes(digest, "big")
+    return int.from_bytes(digest, "big") >> 1
 
 
 def progress_for(
     session: Session,
     user_id: int,
-    items: dict[str, int | None],
+    items: dict[str, int | None] | None = None,
     own_keys: set[str] | None = None,
 ) -> Progress:
-    """How many items the expert has labelled, overall and per content cluster."""
-    if own_keys is None:
-        own_keys = set(_own_labelled_keys(session, user_id))
-    own = own_keys & set(items)
-    per_cluster: dict[int, list[int]] = {}
-    for key, cluster in items.items():
-        if cluster is None:
-            continue
-        counts = per_cluster.setdefault(int(cluster), [0, 0])
-        counts[1] += 1
-        counts[0] += key in own
-    clusters = [ClusterProgress(c, n[0], n[1]) for c, n in sorted(per_cluster.items())]
-    return Progress(labelled=len(own), total=len(items), clusters=clusters)
+    """How many items the expert has labelled, overall and per content cluster.
+
+    Without ``items`` (the request path) this is one grouped query; with ``items`` (and
+    optionally the expert's labelled keys) it is counted from them.
+    """
+    per: dict[int | None, list[int]] = {}
+    if items is None:
+        for cluster, n, done in session.execute(_PROGRESS, {"user_id": user_id}):
+            counts = per.setdefault(cluster, [0, 0])
+            counts[0] += int(n)
+            counts[1] += int(done)
+    else:
+        if own_keys is None:
+            own_keys = set(session.scalars(_OWN_FIRST_KEYS, {"user_id": user_id}))
+        for key, cluster in items.items():
+            counts = per.setdefault(cluster, [0, 0])
+            counts[0] += 1
+            counts[1] += key in own_keys
+    clusters = [
+        ClusterProgress(int(c), done, n) for c, (n, done) in sorted(
+            (item for item in per.items() if item[0] is not None), key=lambda kv: kv[0]
+        )
+    ]
+    return Progress(
+        labelled=sum(done for _, done in per.values()),
+        total=sum(n for n, _ in per.values()),
+        clusters=clusters,
+    )
 
 
-def _choose_repeat(
-    user_id: int, own: list[str], repeated: set[str], items: dict[str, int | None], share: float
-) -> str | None:
-    if share <= 0 or not own:
+def _choose_repeat(session: Session, user_id: int, share: float) -> str | None:
+    """A hidden repeat, drawn with probability ``share`` from the expert's first ratings
+    (oldest first, not the last ``RECENT_EXCLUDED_FROM_REPEATS``, not repeated before, still
+    labelable); the draw is seeded by the expert and their label and repeat counts."""
+    if share <= 0:
         return None
-    rng = random.Random(f"repeat|{user_id}|{len(own)}|{len(repeated)}")
+    params = {"user_id": user_id}
+    n_own, n_repeated = session.execute(_REPEAT_COUNTS, params).one()
+    if not n_own:
+        return None
+    rng = random.Random(f"repeat|{user_id}|{n_own}|{n_repeated}")
     if rng.random() >= share:
         return None
-    candidates = [k for k in own[:-RECENT_EXCLUDED_FROM_REPEATS] if k not in repeated]
-    candidates = [k for k in candidates if k in items]
+    own = session.execute(_OWN_IN_ORDER, params).all()
+    repeated = set(session.scalars(_REPEATED_KEYS, params))
+    candidates = [
+        key for key, labelable in own[:-RECENT_EXCLUDED_FROM_REPEATS]
+        if labelable and key not in repeated
+    ]
     if not candidates:
         return None
     return rng.choice(candidates)
 
 
-def _choose_fresh(
-    user_id: int,
-    own: set[str],
-    items: dict[str, int | None],
-    counts: dict[str, int],
-    held: dict[str, int],
-    labels_per_item: int,
-) -> str | None:
-    best_rank, tied = None, []
-    for key in items:
-        if key in own:
-            continue
-        taken = counts.get(key, 0) + held.get(key, 0)
-        # items still needing experts first, the most advanced of them first; then the
-        # least labelled
-        rank = (0, -taken) if taken < labels_per_item else (1, taken)
-        if best_rank is None or rank < best_rank:
-            best_rank, tied = rank, [key]
-        elif rank == best_rank:
-            tied.append(key)
-    if not tied:
-        return None
-    # a per-expert position among the tied items spreads experts without hashing each
-    return tied[_spread(user_id, "tie") % len(tied)]
+def _choose_fresh(session: Session, user_id: int, labels_per_item: int) -> str | None:
+    """The best item the expert has not labelled (one query).
+
+    Rank: items still needing experts (first ratings plus holds by others below
+    ``labels_per_item``), the most advanced first; then the least labelled; items this
+    expert skipped come last, the longest-skipped first. Among equally ranked items a
+    per-expert position (``_spread``) in the stable order (fragments, then blends, by id)
+    spreads experts.
+    """
+    return session.scalar(
+        _CHOOSE_FRESH,
+        {
+            "user_id": user_id,
+            "since": _held_since(),
+            "labels_per_item": labels_per_item,
+            "spread": _spread(user_id, "tie"),
+        },
+    )
 
 
 def get_estimate(session: Session, item_type: str, item_id: int) -> dict[str, float] | None:
     """The stored machine estimate (``source = 'estimate'``) of an item, if any."""
-    label = session.scalar(
-        select(Label)
+    row = session.execute(
+        select(Label.flow, Label.weight, Label.time)
         .where(Label.item_key == item_key(item_type, item_id), Label.source == "estimate")
         .order_by(Label.updated_at.desc(), Label.id.desc())
         .limit(1)
-    )
-    if label is None:
+    ).first()
+    if row is None:
         return None
-    return {"flow": label.flow, "weight": label.weight, "time": label.time}
+    return {"flow": row.flow, "weight": row.weight, "time": row.time}
 
 
 def next_item(session: Session, user: User, *, with_estimate: bool = False) -> NextItem | None:
     """The item the expert should label next (see the module rules); None when done."""
     project = get_project_settings(session)
-    items = labelable_items(session)
-    own_list = _own_labelled_keys(session, user.id)
-    state = _assignment_state(session, user.id)
-    key = state.open_key
-    if key is not None and key not in items:
-        stale = session.get(LabelAssignment, state.open_id)
-        if stale is not None:
-            stale.completed_at = utcnow()  # its item was deleted or flagged
-        key = None
+    key = None
+    is_open = session.execute(_OPEN_ASSIGNMENT, {"user_id": user.id}).first()
+    if is_open is not None:
+        if is_open.labelable:
+            key = is_open.item_key
+        else:  # its item was flagged since it was handed out
+            session.execute(
+                update(LabelAssignment)
+                .where(LabelAssignment.id == is_open.id)
+                .values(completed_at=utcnow())
+            )
     if key is None:
-        key = _choose_repeat(user.id, own_list, state.repeated, items, project.repeat_share)
+        key = _choose_repeat(session, user.id, project.repeat_share)
         is_repeat = key is not None
         if key is None:
-            key = _choose_fresh(
-                user.id, set(own_list), items, _expert_label_counts(session),
-                state.held_by_others, project.labels_per_item,
-            )
+            key = _choose_fresh(session, user.id, project.labels_per_item)
         if key is None:
             session.commit()
             return None
         kind, number = parse_item_key(key)
-        session.add(
-            LabelAssignment(
-                annotator_id=user.id, is_repeat=is_repeat, **_item_columns(kind, number)
+        session.execute(
+            insert(LabelAssignment).values(
+                annotator_id=user.id, is_repeat=is_repeat, created_at=utcnow(),
+                **_item_columns(kind, number),
             )
         )
-    if session.new or session.dirty:
         session.commit()
     kind, number = parse_item_key(key)
     estimate = None
@@ -305,8 +436,47 @@ def next_item(session: Session, user: User, *, with_estimate: bool = False) -> N
         item_id=number,
         motion_url=motion_url(kind, number),
         estimate=estimate,
-        progress=progress_for(session, user.id, items, set(own_list)),
+        progress=progress_for(session, user.id),
     )
+
+
+def skip_item(session: Session, user: User, item_type: str, item_id: int) -> None:
+    """Put the item handed to the expert back: their open assignment for it is closed as
+    skipped, so ``next_item`` hands out another item; skipped items come back to this
+    expert only after every item they have not skipped (the longest-skipped first).
+
+    Raises :class:`NotFound` for an unknown item and :class:`Conflict` when the item is not
+    currently assigned to the expert (nothing is written then).
+    """
+    _check_item(session, item_type, item_id)
+    key = item_key(item_type, item_id)
+    now = utcnow()
+    closed = session.execute(
+        update(LabelAssignment)
+        .where(
+            LabelAssignment.annotator_id == user.id,
+            LabelAssignment.item_key == key,
+            LabelAssignment.completed_at.is_(None),
+        )
+        .values(completed_at=now, skipped_at=now)
+    ).rowcount
+    if not closed:
+        session.rollback()
+        raise Conflict(
+            f"{item_type} {item_id} is not assigned to user {user.name!r}: only the item "
+            "handed out by GET /labels/next can be skipped",
+            code="not_assigned",
+        )
+    session.commit()
+
+
+def _check_item(session: Session, item_type: str, item_id: int) -> None:
+    """:class:`NotFound` unless the fragment or blend exists (reads only its id)."""
+    model = {"fragment": Fragment, "blend": Blend}.get(item_type)
+    if model is None:
+        raise InvalidInput(f"item_type must be 'fragment' or 'blend', got {item_type!r}")
+    if session.scalar(select(model.id).where(model.id == item_id)) is None:
+        raise NotFound(f"{item_type} {item_id} does not exist")
 
 
 # --- submitting -------------------------------------------------------------------------
@@ -360,7 +530,7 @@ def submit_label(
     values = _check_values(values)
     if time_spent_s is not None and time_spent_s < 0:
         raise InvalidInput("time_spent_s must not be negative")
-    check_item_exists(session, item_type, item_id)
+    _check_item(session, item_type, item_id)
     key = item_key(item_type, item_id)
     try:
         return _store_rating(session, user.id, item_type, item_id, key, values, time_spent_s)

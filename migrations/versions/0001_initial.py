@@ -386,6 +386,7 @@ def upgrade() -> None:
         sa.Column("is_repeat", sa.Boolean(), nullable=False),
         sa.Column("created_at", sa.DateTime(timezone=True), nullable=False),
         sa.Column("completed_at", sa.DateTime(timezone=True), nullable=True),
+        sa.Column("skipped_at", sa.DateTime(timezone=True), nullable=True),
         sa.Column("item_key", sa.String(length=32), nullable=False),
         sa.CheckConstraint(
             "(fragment_id IS NOT NULL AND blend_id IS NULL) OR (fragment_id IS NULL AND blend_id IS NOT NULL)",
@@ -420,6 +421,12 @@ def upgrade() -> None:
         )
         batch_op.create_index(
             "ix_label_assignments_open", ["annotator_id", "completed_at"], unique=False
+        )
+        batch_op.create_index(
+            "ix_label_assignments_pending", ["completed_at", "item_key"], unique=False
+        )
+        batch_op.create_index(
+            "ix_label_assignments_skipped", ["annotator_id", "skipped_at"], unique=False
         )
 
     op.create_table(
@@ -552,6 +559,8 @@ def downgrade() -> None:
 
     op.drop_table("labels")
     with op.batch_alter_table("label_assignments", schema=None) as batch_op:
+        batch_op.drop_index("ix_label_assignments_skipped")
+        batch_op.drop_index("ix_label_assignments_pending")
         batch_op.drop_index("ix_label_assignments_open")
         batch_op.drop_index(batch_op.f("ix_label_assignments_item_key"))
         batch_op.drop_index(batch_op.f("ix_label_assignments_annotator_id"))

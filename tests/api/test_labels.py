@@ -8,7 +8,7 @@ import httpx
 import pytest
 import sqlalchemy as sa
 
-from app.models import Label, LabelEvent
+from app.models import Label, LabelAssignment, LabelEvent
 from app.services.labels import upsert_estimate
 from tests.dbfixtures import make_user
 from tests.factories import BlendFactory, FragmentFactory, LabelFactory
@@ -290,3 +290,129 @@ def test_twenty_parallel_submissions_all_stored(live_server, session_factory, se
     for i, e in enumerate(experts):
         assert by_user[e.id] == (pytest.approx((i % 7) - 3), pytest.approx(0.1 * i - 1))
     assert _count(session, LabelEvent) == 20
+
+
+# --- skip -------------------------------------------------------------------------------
+
+
+def _skip(client, who, item_type, item_id):
+    body = {"item_type": item_type, "item_id": item_id}
+    return client.post("/api/v1/labels/skip", json=body, headers=who.headers)
+
+
+def _open_assignments(session, who) -> list[tuple[str, bool]]:
+    session.rollback()
+    rows = session.execute(
+        sa.select(LabelAssignment.item_key, LabelAssignment.skipped_at.is_not(None))
+        .where(LabelAssignment.annotator_id == who.id, LabelAssignment.completed_at.is_(None))
+    ).all()
+    return [(key, skipped) for key, skipped in rows]
+
+
+def test_skip_hands_out_another_item_and_writes_no_label(client, admin, expert, session):
+    frags = [FragmentFactory() for _ in range(3)]
+    client.put("/api/v1/project", json={"repeat_share": 0}, headers=admin.headers)
+    first = client.get("/api/v1/labels/next", headers=expert.headers).json()["item"]
+    r = _skip(client, expert, first["item_type"], first["item_id"])
+    assert r.status_code == 204 and r.content == b""
+    session.rollback()
+    row = session.scalar(sa.select(LabelAssignment).where(
+        LabelAssignment.item_key == f"f:{first['item_id']}"))
+    assert row.completed_at is not None and row.skipped_at == row.completed_at
+    assert _count(session, Label) == 0 and _count(session, LabelEvent) == 0
+    nxt = client.get("/api/v1/labels/next", headers=expert.headers).json()
+    assert nxt["item"] != first
+    assert nxt["progress"]["labelled"] == 0  # skipping is not labelling
+    assert _open_assignments(session, expert) == [(f"f:{nxt['item']['item_id']}", False)]
+    # skipped items come back only after every other item: label the rest, then it returns
+    served = [nxt["item"]["item_id"]]
+    _submit(client, expert, "fragment", served[0])
+    third = client.get("/api/v1/labels/next", headers=expert.headers).json()["item"]["item_id"]
+    assert third not in (first["item_id"], served[0])
+    _submit(client, expert, "fragment", third)
+    back = client.get("/api/v1/labels/next", headers=expert.headers).json()["item"]
+    assert back == first
+    assert {f.id for f in frags} == {first["item_id"], served[0], third}
+
+
+def test_skipped_items_come_back_longest_skipped_first(client, admin, expert, session):
+    [FragmentFactory() for _ in range(3)]
+    client.put("/api/v1/project", json={"repeat_share": 0}, headers=admin.headers)
+    order = []
+    for _ in range(3):
+        item = client.get("/api/v1/labels/next", headers=expert.headers).json()["item"]
+        order.append(item["item_id"])
+        assert _skip(client, expert, "fragment", item["item_id"]).status_code == 204
+    assert len(set(order)) == 3
+    again = client.get("/api/v1/labels/next", headers=expert.headers).json()["item"]["item_id"]
+    assert again == order[0]
+
+
+def test_a_skipped_item_still_goes_to_other_experts(client, admin, expert, expert2, session):
+    frags = {FragmentFactory().id, FragmentFactory().id}
+    client.put("/api/v1/project", json={"repeat_share": 0, "labels_per_item": 1},
+               headers=admin.headers)
+    skipped = client.get("/api/v1/labels/next", headers=expert.headers).json()["item"]["item_id"]
+    assert _skip(client, expert, "fragment", skipped).status_code == 204
+    held = client.get("/api/v1/labels/next", headers=expert.headers).json()["item"]["item_id"]
+    assert {skipped, held} == frags
+    # the skipped item is no longer held by expert1; the one they now hold is
+    theirs = client.get("/api/v1/labels/next", headers=expert2.headers).json()["item"]["item_id"]
+    assert theirs == skipped
+    assert _count(session, LabelAssignment, LabelAssignment.completed_at.is_(None)) == 2
+
+
+@pytest.mark.parametrize("who", ["expert", "admin"])
+def test_skip_errors_write_nothing(client, admin, expert, expert2, session, who):
+    caller = {"expert": expert, "admin": admin}[who]
+    frag, other = FragmentFactory(), FragmentFactory()
+    client.put("/api/v1/project", json={"repeat_share": 0}, headers=admin.headers)
+    held = client.get("/api/v1/labels/next", headers=caller.headers).json()["item"]["item_id"]
+    free = other.id if held == frag.id else frag.id
+    before = _open_assignments(session, caller)
+
+    r = _skip(client, caller, "fragment", 987654)
+    assert r.status_code == 404
+    assert r.json() == {"code": "not_found", "detail": "fragment 987654 does not exist"}
+    r = _skip(client, caller, "blend", 987654)
+    assert r.status_code == 404
+    r = _skip(client, caller, "fragment", free)  # exists, but not handed to the caller
+    assert r.status_code == 409
+    assert r.json()["code"] == "not_assigned"
+    assert f"fragment {free} is not assigned to user" in r.json()["detail"]
+    r = _skip(client, expert2, "fragment", held)  # someone else's assignment
+    assert r.status_code == 409
+    r = client.post("/api/v1/labels/skip", json={"item_type": "take", "item_id": held},
+                    headers=caller.headers)
+    assert r.status_code == 422
+    assert client.post("/api/v1/labels/skip", json={"item_type": "fragment", "item_id": held}
+                       ).status_code == 401
+
+    assert _open_assignments(session, caller) == before == [(f"f:{held}", False)]
+    assert _count(session, LabelAssignment, LabelAssignment.skipped_at.is_not(None)) == 0
+    assert _count(session, Label) == 0 and _count(session, LabelEvent) == 0
+    again = client.get("/api/v1/labels/next", headers=caller.headers).json()["item"]["item_id"]
+    assert again == held
+    # skipping twice: the second time nothing is assigned any more
+    assert _skip(client, caller, "fragment", held).status_code == 204
+    assert _skip(client, caller, "fragment", held).status_code == 409
+
+
+def test_client_role_cannot_skip(client, client_user, session):
+    frag = FragmentFactory()
+    assert _skip(client, client_user, "fragment", frag.id).status_code == 403
+    assert _count(session, LabelAssignment) == 0
+
+
+def test_skipping_a_hidden_repeat_moves_on(client, admin, expert, session):
+    frags = [FragmentFactory() for _ in range(6)]
+    client.put("/api/v1/project", json={"repeat_share": 1.0, "labels_per_item": 1},
+               headers=admin.headers)
+    for f in frags[:5]:
+        _submit(client, expert, "fragment", f.id)
+    repeat = client.get("/api/v1/labels/next", headers=expert.headers).json()["item"]
+    assert repeat["item_id"] in {f.id for f in frags[:2]}  # a hidden repeat
+    assert _skip(client, expert, "fragment", repeat["item_id"]).status_code == 204
+    nxt = client.get("/api/v1/labels/next", headers=expert.headers).json()["item"]
+    assert nxt != repeat
+    assert _count(session, Label, Label.is_repeat.is_(True)) == 0

@@ -190,8 +190,6 @@ def test_the_machine_estimate_is_offered_only_when_the_project_allows_it(open_as
             assert api.put("/project", json={"show_estimates": False}).status_code == 200
 
 
-@pytest.mark.xfail(strict=True, reason="POST /api/v1/labels/skip is not in the API yet: the open "
-                   "assignment of GET /labels/next hands out the same item until it is labelled")
 def test_skip_moves_on_without_a_label(open_as, ui_server):
     expert = ui_server.accounts["expert2"]
     page = open_as("expert2", "label")

@@ -15,6 +15,7 @@ from app.schemas.labels import (
     LabelRead,
     LabelUpdate,
     NextItemRead,
+    SkipCreate,
 )
 from app.services import agreement as agreement_service
 from app.services import labels as labels_service
@@ -41,6 +42,16 @@ def next_item(
         "estimate": found.estimate,
         "progress": found.progress,
     }
+
+
+@router.post(
+    "/skip",
+    status_code=status.HTTP_204_NO_CONTENT,
+    responses={409: {"description": "the item is not currently assigned to the caller"}},
+)
+def skip_item(body: SkipCreate, session: SessionDep, user: ExpertUser) -> Response:
+    labels_service.skip_item(session, user, body.item_type, body.item_id)
+    return Response(status_code=status.HTTP_204_NO_CONTENT)
 
 
 @router.post(
