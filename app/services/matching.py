@@ -47,7 +47,7 @@ MATCHING_TASK = "matching.run"
 ROWS_TASK = "matching.ssd_rows"
 #: Above this many fragments on one skeleton, the matrix is computed by child jobs.
 SPLIT_ABOVE_FRAGMENTS = 150
-#: Rows of the SSD matrix per child job.
+#: Average rows of the SSD matrix per child job (blocks are balanced by pair count).
 CHUNK_ROWS = 48
 INSERT_BATCH = 5000
 
@@ -119,6 +119,28 @@ def enqueue_matching(
     )
     session.commit()
     return job
+
+
+def row_blocks(n: int, n_blocks: int) -> list[tuple[int, int]]:
+    """Split the rows of an upper-triangular n x n matrix into blocks of equal pair counts.
+
+    Row ``r`` holds the ``n - 1 - r`` pairs ``(r, c > r)``, so equal row counts would give
+    the first block most of the work; these boundaries give each block about
+    ``n (n - 1) / 2 / n_blocks`` pairs, so the SSD children take about equally long.
+
+    >>> row_blocks(10, 3)
+    [(0, 2), (2, 4), (4, 10)]
+    """
+    total = n * (n - 1) // 2
+    n_blocks = max(1, min(n_blocks, n))
+    blocks, start, done = [], 0, 0
+    for r in range(n):
+        done += n - 1 - r
+        if len(blocks) < n_blocks - 1 and done >= total * (len(blocks) + 1) / n_blocks:
+            blocks.append((start, r + 1))
+            start = r + 1
+    blocks.append((start, n))
+    return [b for b in blocks if b[1] > b[0]]
 
 
 def _fragments_by_id(session: Session, ids: Sequence[int]) -> list[Fragment]:
@@ -253,9 +275,9 @@ def run_matching(ctx: TaskContext, payload: dict) -> dict:
             raise Conflict("content matching needs at least 2 fragments")
         if any(len(ids) > SPLIT_ABOVE_FRAGMENTS for ids in groups.values()):
             chunks = [
-                {"ids": ids, "rows": [r, min(r + CHUNK_ROWS, len(ids))], "skeleton_id": sid}
+                {"ids": ids, "rows": [r0, r1], "skeleton_id": sid}
                 for sid, ids in groups.items()
-                for r in range(0, len(ids), CHUNK_ROWS)
+                for r0, r1 in row_blocks(len(ids), -(-len(ids) // CHUNK_ROWS))
             ]
             # progress before the first write: on SQLite a later side write would wait
             ctx.progress(0.05, f"queueing {len(chunks)} SSD blocks")

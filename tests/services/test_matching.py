@@ -102,3 +102,15 @@ def test_idempotency_key_returns_the_same_job(session):
     b = matching.enqueue_matching(session, created_by_id=7, idempotency_key="k1")
     c = matching.enqueue_matching(session, created_by_id=8, idempotency_key="k1")
     assert a.id == b.id != c.id
+
+
+def test_row_blocks_balance_pairs_and_cover_every_row():
+    from app.services.matching import row_blocks
+
+    for n, k in [(250, 6), (151, 4), (10, 3), (2, 5), (1, 1)]:
+        blocks = row_blocks(n, k)
+        assert blocks[0][0] == 0 and blocks[-1][1] == n
+        assert all(a[1] == b[0] for a, b in zip(blocks, blocks[1:], strict=False))
+        assert len(blocks) <= max(1, min(k, n))
+    pairs = [sum(250 - 1 - r for r in range(a, b)) for a, b in row_blocks(250, 6)]
+    assert max(pairs) - min(pairs) <= 0.05 * sum(pairs) / len(pairs)
