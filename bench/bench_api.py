@@ -8,7 +8,8 @@ one admin, ``max(--clients)`` experts and ``--items`` fragments, starts ``uvicor
 client count, runs that many asyncio clients (one expert each, keep-alive HTTP; asyncio
 rather than threads, whose GIL convoy inflated client-side latency at 50) for ``--seconds``:
 each iteration is ``GET /api/v1/labels/next`` followed by ``POST /api/v1/labels`` for that
-item (a revision of a random item once the expert's queue is empty). It reports
+item (a revision of a random item once the expert's queue is empty; an expert who emptied
+their queue in an earlier level first reads their labels once, untimed). It reports
 p50/p95/p99 latency per endpoint, requests per second, the server process's CPU time per
 request (from ``/proc``; less sensitive to other load than latency) and errors, and writes
 JSON to ``bench/out/bench_api.json``.
@@ -126,6 +127,11 @@ async def _client_loop(base: str, token: str, stop_at: float, out: dict[str, lis
             t0 = time.perf_counter()
             r = await http.get("/api/v1/labels/next")
             out["next"].append((time.perf_counter() - t0) * 1000)
+            if r.status_code == 204 and not labelled:
+                # the expert finished their queue in an earlier level: revise their labels
+                mine = await http.get("/api/v1/labels", params={"limit": 500})
+                if mine.status_code == 200:
+                    labelled = [lb["item_id"] for lb in mine.json()["items"]]
             if r.status_code == 200:
                 item_id = r.json()["item"]["item_id"]
             elif r.status_code == 204 and labelled:

@@ -470,47 +470,84 @@ def skip_item(session: Session, user: User, item_type: str, item_id: int) -> Non
     session.commit()
 
 
+_ITEM_ID = bindparam("item_id", type_=Integer)
+_ITEM_KEY = bindparam("key", type_=String)
+_ITEM_EXISTS = {
+    "fragment": select(Fragment.id).where(Fragment.id == _ITEM_ID),
+    "blend": select(Blend.id).where(Blend.id == _ITEM_ID),
+}
+
+
 def _check_item(session: Session, item_type: str, item_id: int) -> None:
     """:class:`NotFound` unless the fragment or blend exists (reads only its id)."""
-    model = {"fragment": Fragment, "blend": Blend}.get(item_type)
-    if model is None:
+    query = _ITEM_EXISTS.get(item_type)
+    if query is None:
         raise InvalidInput(f"item_type must be 'fragment' or 'blend', got {item_type!r}")
-    if session.scalar(select(model.id).where(model.id == item_id)) is None:
+    if session.scalar(query, {"item_id": item_id}) is None:
         raise NotFound(f"{item_type} {item_id} does not exist")
 
 
 # --- submitting -------------------------------------------------------------------------
 
 
+def _event_values(label: Label, kind: str, user_id: int | None) -> dict[str, Any]:
+    return {
+        "label_id": label.id,
+        "annotator_id": user_id,
+        "item_key": label.item_key,
+        "fragment_id": label.fragment_id,
+        "blend_id": label.blend_id,
+        "kind": kind,
+        "flow": label.flow,
+        "weight": label.weight,
+        "time": label.time,
+        "source": label.source,
+        "is_repeat": label.is_repeat,
+        "time_spent_s": label.time_spent_s,
+    }
+
+
 def _event(label: Label, kind: str, user_id: int | None) -> LabelEvent:
-    return LabelEvent(
-        label_id=label.id,
-        annotator_id=user_id,
-        item_key=label.item_key,
-        fragment_id=label.fragment_id,
-        blend_id=label.blend_id,
-        kind=kind,
-        flow=label.flow,
-        weight=label.weight,
-        time=label.time,
-        source=label.source,
-        is_repeat=label.is_repeat,
-        time_spent_s=label.time_spent_s,
+    return LabelEvent(**_event_values(label, kind, user_id))
+
+
+_OPEN_FOR_ITEM = (
+    LabelAssignment.annotator_id == _USER,
+    LabelAssignment.item_key == _ITEM_KEY,
+    LabelAssignment.completed_at.is_(None),
+)
+_OPEN_FOR_ITEM_REPEATS = select(LabelAssignment.is_repeat).where(*_OPEN_FOR_ITEM)
+_CLOSE_OPEN_FOR_ITEM = (
+    update(LabelAssignment)
+    .where(*_OPEN_FOR_ITEM)
+    .values(completed_at=bindparam("closed_at", type_=DateTime(timezone=True)))
+)
+_OWN_ROW = {
+    (is_repeat, lock): (
+        lambda q: q.with_for_update() if lock else q
+    )(
+        select(Label).where(
+            Label.annotator_id == _USER,
+            Label.item_key == _ITEM_KEY,
+            Label.source == "expert",
+            Label.is_repeat.is_(is_repeat),
+        )
     )
+    for is_repeat in (False, True)
+    for lock in (False, True)
+}
+_HAS_FIRST_RATING = select(Label.id).where(
+    Label.annotator_id == _USER,
+    Label.item_key == _ITEM_KEY,
+    Label.source == "expert",
+    Label.is_repeat.is_(False),
+)
 
 
 def _find_own(
     session: Session, user_id: int, key: str, *, is_repeat: bool, lock: bool
 ) -> Label | None:
-    query = select(Label).where(
-        Label.annotator_id == user_id,
-        Label.item_key == key,
-        Label.source == "expert",
-        Label.is_repeat.is_(is_repeat),
-    )
-    if lock:
-        query = query.with_for_update()
-    return session.scalar(query)
+    return session.scalar(_OWN_ROW[is_repeat, lock], {"user_id": user_id, "key": key})
 
 
 def submit_label(
@@ -549,15 +586,10 @@ def _store_rating(
     values: dict[str, float],
     time_spent_s: float | None,
 ) -> tuple[Label, bool]:
-    open_rows = session.scalars(
-        select(LabelAssignment).where(
-            LabelAssignment.annotator_id == user_id,
-            LabelAssignment.item_key == key,
-            LabelAssignment.completed_at.is_(None),
-        )
-    ).all()
-    is_repeat = any(a.is_repeat for a in open_rows) and (
-        _find_own(session, user_id, key, is_repeat=False, lock=False) is not None
+    params: dict[str, Any] = {"user_id": user_id, "key": key}
+    open_repeats = session.scalars(_OPEN_FOR_ITEM_REPEATS, params).all()
+    is_repeat = any(open_repeats) and (
+        session.scalar(_HAS_FIRST_RATING, params) is not None
     )
     now = utcnow()
     label = _find_own(session, user_id, key, is_repeat=is_repeat, lock=True)
@@ -573,11 +605,11 @@ def _store_rating(
     label.flow, label.weight, label.time = values["flow"], values["weight"], values["time"]
     label.time_spent_s = time_spent_s
     label.updated_at = now
-    for a in open_rows:
-        a.completed_at = now
     session.flush()
+    if open_repeats:
+        session.execute(_CLOSE_OPEN_FOR_ITEM, {**params, "closed_at": now})
     kind = "repeat" if is_repeat else ("submit" if created else "revise")
-    session.add(_event(label, kind, user_id))
+    session.execute(insert(LabelEvent).values(_event_values(label, kind, user_id)))
     session.commit()
     return label, created
 

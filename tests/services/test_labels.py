@@ -181,3 +181,40 @@ def test_repeat_share_is_roughly_respected(session):
     assert served == 60 + repeats
     # about one in five served items is a repeat, not runs of them
     assert 5 <= repeats <= 25, repeats
+
+
+def _statements(session, fn):
+    """Run ``fn()``; return the SQL statements it sent and the rows they returned."""
+    engine = session.get_bind()
+    sent: list[str] = []
+
+    def count(conn, cursor, statement, params, context, executemany):
+        sent.append(statement.split(None, 1)[0].upper())
+
+    sa.event.listen(engine, "before_cursor_execute", count)
+    try:
+        result = fn()
+    finally:
+        sa.event.remove(engine, "before_cursor_execute", count)
+    return result, sent
+
+
+def test_request_paths_use_a_few_statements_whatever_the_item_count(session):
+    user, other = UserFactory(), UserFactory()
+    frags = [FragmentFactory(cluster=i % 3) for i in range(40)]
+    update_project_settings(session, {"labels_per_item": 2, "repeat_share": 0.0})
+    for f in frags[:10]:
+        svc.submit_label(session, other, "fragment", f.id, V)
+    nxt, fresh = _statements(session, lambda: svc.next_item(session, user))
+    # project row, open assignment, fresh choice (one WITH statement), insert, progress
+    assert fresh.count("INSERT") == 1 and len(fresh) == 5
+    assert nxt.item_id in {f.id for f in frags[:10]}  # items with a label come first
+    assert (nxt.progress.labelled, nxt.progress.total) == (0, 40)
+    again, reread = _statements(session, lambda: svc.next_item(session, user))
+    assert (again.item_id, len(reread)) == (nxt.item_id, 3)  # project, open one, progress
+    (label, created), submit = _statements(
+        session, lambda: svc.submit_label(session, user, nxt.item_type, nxt.item_id, V)
+    )
+    # item exists, open assignment, own row; insert label, close the assignment, event
+    assert created and submit.count("SELECT") == 3 and len(submit) == 6
+    assert submit.count("INSERT") == 2 and submit.count("UPDATE") == 1
