@@ -294,7 +294,7 @@ def _held_since() -> datetime:
 def _held_by_others(session: Session, user_id: int) -> dict[str, int]:
     """``{item_key: n}``: the items other experts hold (handed out as fresh items less than
     ``ASSIGNMENT_HOLD_S`` ago and not submitted)."""
-    rows = session.execute(_HELD_COUNTS, {"user_id": user_id, "since": _held_since()})
+    rows = session.connection().execute(_HELD_COUNTS, {"user_id": user_id, "since": _held_since()})
     return {key: int(n) for key, n in rows}
 
 
@@ -317,13 +317,13 @@ def progress_for(
     """
     per: dict[int | None, list[int]] = {}
     if items is None:
-        for cluster, n, done in session.execute(_PROGRESS, {"user_id": user_id}):
+        for cluster, n, done in session.connection().execute(_PROGRESS, {"user_id": user_id}):
             counts = per.setdefault(cluster, [0, 0])
             counts[0] += int(n)
             counts[1] += int(done)
     else:
         if own_keys is None:
-            own_keys = set(session.scalars(_OWN_FIRST_KEYS, {"user_id": user_id}))
+            own_keys = set(session.connection().scalars(_OWN_FIRST_KEYS, {"user_id": user_id}))
         for key, cluster in items.items():
             counts = per.setdefault(cluster, [0, 0])
             counts[0] += 1
@@ -347,14 +347,14 @@ def _choose_repeat(session: Session, user_id: int, share: float) -> str | None:
     if share <= 0:
         return None
     params = {"user_id": user_id}
-    n_own, n_repeated = session.execute(_REPEAT_COUNTS, params).one()
+    n_own, n_repeated = session.connection().execute(_REPEAT_COUNTS, params).one()
     if not n_own:
         return None
     rng = random.Random(f"repeat|{user_id}|{n_own}|{n_repeated}")
     if rng.random() >= share:
         return None
-    own = session.execute(_OWN_IN_ORDER, params).all()
-    repeated = set(session.scalars(_REPEATED_KEYS, params))
+    own = session.connection().execute(_OWN_IN_ORDER, params).all()
+    repeated = set(session.connection().scalars(_REPEATED_KEYS, params))
     candidates = [
         key for key, labelable in own[:-RECENT_EXCLUDED_FROM_REPEATS]
         if labelable and key not in repeated
@@ -373,7 +373,7 @@ def _choose_fresh(session: Session, user_id: int, labels_per_item: int) -> str |
     per-expert position (``_spread``) in the stable order (fragments, then blends, by id)
     spreads experts.
     """
-    return session.scalar(
+    return session.connection().scalar(
         _CHOOSE_FRESH,
         {
             "user_id": user_id,
@@ -401,12 +401,12 @@ def next_item(session: Session, user: User, *, with_estimate: bool = False) -> N
     """The item the expert should label next (see the module rules); None when done."""
     project = get_project_settings(session)
     key = None
-    is_open = session.execute(_OPEN_ASSIGNMENT, {"user_id": user.id}).first()
+    is_open = session.connection().execute(_OPEN_ASSIGNMENT, {"user_id": user.id}).first()
     if is_open is not None:
         if is_open.labelable:
             key = is_open.item_key
         else:  # its item was flagged since it was handed out
-            session.execute(
+            session.connection().execute(
                 update(LabelAssignment)
                 .where(LabelAssignment.id == is_open.id)
                 .values(completed_at=utcnow())
@@ -420,7 +420,7 @@ def next_item(session: Session, user: User, *, with_estimate: bool = False) -> N
             session.commit()
             return None
         kind, number = parse_item_key(key)
-        session.execute(
+        session.connection().execute(
             insert(LabelAssignment).values(
                 annotator_id=user.id, is_repeat=is_repeat, created_at=utcnow(),
                 **_item_columns(kind, number),
@@ -483,7 +483,7 @@ def _check_item(session: Session, item_type: str, item_id: int) -> None:
     query = _ITEM_EXISTS.get(item_type)
     if query is None:
         raise InvalidInput(f"item_type must be 'fragment' or 'blend', got {item_type!r}")
-    if session.scalar(query, {"item_id": item_id}) is None:
+    if session.connection().scalar(query, {"item_id": item_id}) is None:
         raise NotFound(f"{item_type} {item_id} does not exist")
 
 
@@ -587,9 +587,9 @@ def _store_rating(
     time_spent_s: float | None,
 ) -> tuple[Label, bool]:
     params: dict[str, Any] = {"user_id": user_id, "key": key}
-    open_repeats = session.scalars(_OPEN_FOR_ITEM_REPEATS, params).all()
+    open_repeats = session.connection().scalars(_OPEN_FOR_ITEM_REPEATS, params).all()
     is_repeat = any(open_repeats) and (
-        session.scalar(_HAS_FIRST_RATING, params) is not None
+        session.connection().scalar(_HAS_FIRST_RATING, params) is not None
     )
     now = utcnow()
     label = _find_own(session, user_id, key, is_repeat=is_repeat, lock=True)
@@ -607,9 +607,9 @@ def _store_rating(
     label.updated_at = now
     session.flush()
     if open_repeats:
-        session.execute(_CLOSE_OPEN_FOR_ITEM, {**params, "closed_at": now})
+        session.connection().execute(_CLOSE_OPEN_FOR_ITEM, {**params, "closed_at": now})
     kind = "repeat" if is_repeat else ("submit" if created else "revise")
-    session.execute(insert(LabelEvent).values(_event_values(label, kind, user_id)))
+    session.connection().execute(insert(LabelEvent).values(_event_values(label, kind, user_id)))
     session.commit()
     return label, created
 
