@@ -13,7 +13,11 @@ Rules
   last few). Its submission is stored as the repeat rating (``is_repeat``) for test-retest
   and never replaces the first rating.
 - The item handed out stays the expert's open assignment until they submit it, so asking
-  again returns the same item.
+  again returns the same item. Skipping it (``skip_item``) closes the assignment as
+  skipped: the expert's skipped items go to the back of their queue (after every item they
+  have neither labelled nor skipped, the longest-skipped first) and stop counting as held.
+- The choice, the counts and the progress are computed in SQL by statements built once
+  with bound parameters; a request reads a few rows, not every item and label.
 - Each expert writes only their own rows; a resubmission revises the row under a row lock,
   and a concurrent double insert by the same expert turns into a revision. No update is
   lost. Every submission, revision and deletion is appended to ``label_events``.
@@ -125,7 +129,7 @@ def _items_query(*, with_cluster: bool = False, with_order: bool = False) -> Sub
     (fragments by id, then blends by id)."""
 
     def columns(prefix: str, order: int, id_column: Any, cluster: Any) -> list[Any]:
-        out = [(literal(prefix) + cast(id_column, String)).label("key")]
+        out: list[Any] = [(literal(prefix) + cast(id_column, String)).label("key")]
         if with_cluster:
             out.append(cluster.label("cluster"))
         if with_order:
@@ -329,9 +333,8 @@ def progress_for(
             counts[0] += 1
             counts[1] += key in own_keys
     clusters = [
-        ClusterProgress(int(c), done, n) for c, (n, done) in sorted(
-            (item for item in per.items() if item[0] is not None), key=lambda kv: kv[0]
-        )
+        ClusterProgress(int(c), per[c][1], per[c][0])
+        for c in sorted(c for c in per if c is not None)
     ]
     return Progress(
         labelled=sum(done for _, done in per.values()),
@@ -451,7 +454,7 @@ def skip_item(session: Session, user: User, item_type: str, item_id: int) -> Non
     _check_item(session, item_type, item_id)
     key = item_key(item_type, item_id)
     now = utcnow()
-    closed = session.execute(
+    closed = session.connection().execute(
         update(LabelAssignment)
         .where(
             LabelAssignment.annotator_id == user.id,
