@@ -26,7 +26,7 @@ from sqlalchemy.orm import Session
 
 from app.errors import Conflict, InvalidInput, NotFound
 from app.models import Evaluation, Job
-from app.services.jobs import WAIT_FOR_CHILDREN, TaskContext, enqueue_job
+from app.services.jobs import WAIT_FOR_CHILDREN, TaskContext, enqueue_job, find_job_result_row
 from app.services.matching import scoped_key
 from app.services.training import CV_FOLDS, training_set
 from app.style import evaluation as protocol
@@ -91,12 +91,9 @@ def create_evaluation(
         raise InvalidInput(f"splits must be >= 1, got {splits}")
     payload = {"splits": splits, "test_size": test_size, "seed": seed}
     idempotency_key = scoped_key(EVALUATION_TASK, created_by_id, idempotency_key)
-    if idempotency_key is not None:
-        existing = session.scalar(select(Job).where(Job.idempotency_key == idempotency_key))
-        if existing is not None:
-            row = session.scalar(select(Evaluation).where(Evaluation.job_id == existing.id))
-            if row is not None:
-                return row, existing
+    earlier = find_job_result_row(session, idempotency_key, Evaluation)
+    if earlier is not None:
+        return earlier
     data = training_set(session)
     settings = _settings(payload, len(data.E))
     row = Evaluation(settings=settings, status="queued", created_by_id=created_by_id)

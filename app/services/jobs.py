@@ -207,6 +207,21 @@ def enqueue_job(
     return job
 
 
+def find_job_result_row(session: Session, idempotency_key: str | None, row_type: type):
+    """A retried request's earlier ``(row, job)``: the job holding ``idempotency_key`` and the
+    ``row_type`` row (e.g. ``Transfer``, ``Evaluation``) whose ``job_id`` points at it.
+
+    None when there is no key, no such job, or no such row.
+    """
+    if idempotency_key is None:
+        return None
+    job = session.scalar(select(Job).where(Job.idempotency_key == idempotency_key))
+    if job is None:
+        return None
+    row = session.scalar(select(row_type).where(row_type.job_id == job.id))
+    return None if row is None else (row, job)
+
+
 def get_job(session: Session, job_id: int) -> Job:
     """Return job ``job_id`` or raise :class:`NotFound`."""
     job = session.get(Job, job_id)

@@ -21,7 +21,7 @@ from sqlalchemy.orm import Session
 from app.errors import Conflict, NotFound
 from app.models import ContentMatch, Fragment, Job, Take, Transfer
 from app.services.blends import json_ready
-from app.services.jobs import TaskContext, enqueue_job
+from app.services.jobs import TaskContext, enqueue_job, find_job_result_row
 from app.services.matching import scoped_key
 from app.services.models import (
     active_model,
@@ -64,12 +64,9 @@ def create_transfer(
     or the take is on another skeleton or frame rate than the model's fragments.
     """
     idempotency_key = scoped_key(TRANSFER_TASK, created_by_id, idempotency_key)
-    if idempotency_key is not None:
-        job = session.scalar(select(Job).where(Job.idempotency_key == idempotency_key))
-        if job is not None:
-            row = session.scalar(select(Transfer).where(Transfer.job_id == job.id))
-            if row is not None:
-                return row, job
+    earlier = find_job_result_row(session, idempotency_key, Transfer)
+    if earlier is not None:
+        return earlier
     take = get_take(session, take_id)
     model = active_model(session)
     hp = model.hyperparameters or {}
