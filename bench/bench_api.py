@@ -14,6 +14,9 @@ p50/p95/p99 latency per endpoint, requests per second, the server process's CPU 
 request (from ``/proc``; less sensitive to other load than latency) and errors, and writes
 JSON to ``bench/out/bench_api.json``.
 
+``--think-ms`` adds a pause of that mean after each label (exponentially distributed), so
+the clients model experts at a given pace instead of saturating the server.
+
 The clients run on the same machine as the server, so on a small or busy machine the
 figures include client overhead and contention; report them as measured.
 """
@@ -115,8 +118,13 @@ def _start_server(url: str, port: int, var_dir: Path) -> subprocess.Popen:
 
 
 async def _client_loop(base: str, token: str, stop_at: float, out: dict[str, list],
-                       errors: list, seed: int) -> None:
-    """One expert: next item, then label it, until ``stop_at`` (monotonic seconds)."""
+                       errors: list, seed: int, think_s: float = 0.0) -> None:
+    """One expert: next item, then label it, until ``stop_at`` (monotonic seconds).
+
+    ``think_s`` > 0 pauses after each label for an exponentially distributed time of that
+    mean (an expert watching the next clip);
+    0 is a closed loop that measures the server at saturation.
+    """
     import httpx
 
     rng = random.Random(seed)
@@ -149,6 +157,8 @@ async def _client_loop(base: str, token: str, stop_at: float, out: dict[str, lis
                 errors.append(f"post {r.status_code}")
             else:
                 labelled.append(item_id)
+            if think_s > 0:  # exponential pauses: the experts do not act in lock-step
+                await asyncio.sleep(rng.expovariate(1.0 / think_s))
 
 
 def _process_cpu_s(pid: int) -> float:
@@ -169,7 +179,8 @@ def _percentiles(ms: list[float]) -> dict[str, float]:
 
 
 def _run_level(
-    base: str, tokens: list[str], clients: int, seconds: float, server_pid: int
+    base: str, tokens: list[str], clients: int, seconds: float, server_pid: int,
+    think_s: float = 0.0,
 ) -> dict[str, Any]:
     """``clients`` concurrent experts (asyncio tasks, one keep-alive connection each) for
     ``seconds``; latencies, throughput and the server's CPU time per request."""
@@ -179,7 +190,10 @@ def _run_level(
     async def run_all() -> None:
         stop_at = time.monotonic() + seconds
         await asyncio.gather(
-            *(_client_loop(base, tokens[i], stop_at, out, errors, i) for i in range(clients))
+            *(
+                _client_loop(base, tokens[i], stop_at, out, errors, i, think_s)
+                for i in range(clients)
+            )
         )
 
     cpu_before = _process_cpu_s(server_pid)
@@ -190,6 +204,7 @@ def _run_level(
     n_requests = len(out["next"]) + len(out["post"])
     return {
         "clients": clients,
+        "think_ms": 1000.0 * think_s,
         "seconds": wall,
         "requests_per_s": n_requests / wall,
         "labels_per_s": len(out["post"]) / wall,
@@ -210,7 +225,10 @@ def _bench_backend(name: str, url: str, args, var_dir: Path) -> list[dict[str, A
         base = f"http://127.0.0.1:{port}"
         _run_level(base, tokens[:1], 1, min(1.0, args.seconds), proc.pid)  # warm-up
         for clients in args.clients:
-            res = {"database": name, **_run_level(base, tokens, clients, args.seconds, proc.pid)}
+            level = _run_level(
+                base, tokens, clients, args.seconds, proc.pid, args.think_ms / 1000.0
+            )
+            res = {"database": name, **level}
             results.append(res)
             print(_format_row(res), flush=True)
     finally:
@@ -236,6 +254,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--clients", type=int, nargs="+", default=[1, 10, 50])
     parser.add_argument("--seconds", type=float, default=5.0, help="per client count")
     parser.add_argument("--items", type=int, default=500, help="fragments to label")
+    parser.add_argument("--think-ms", type=float, default=0.0,
+                        help="pause after each label (0: closed loop, the server saturated)")
     parser.add_argument("--databases", nargs="+", default=["sqlite", "postgres"],
                         choices=["sqlite", "postgres"])
     parser.add_argument("--admin-url", default=DEFAULT_ADMIN_URL,
@@ -265,7 +285,8 @@ def main(argv: list[str] | None = None) -> int:
         if r["clients"] == TARGET_CLIENTS:
             worst = max(r["next"].get("p95", 0), r["post"].get("p95", 0))
             verdict = "meets" if worst < TARGET_P95_MS else "misses"
-            print(f"{r['database']}: p95 at {TARGET_CLIENTS} clients {worst:.1f} ms "
+            mode = f"think {r['think_ms']:g} ms" if r["think_ms"] else "closed loop"
+            print(f"{r['database']}: p95 at {TARGET_CLIENTS} clients ({mode}) {worst:.1f} ms "
                   f"{verdict} the {TARGET_P95_MS:g} ms target")
     return 0 if ok else 1
 
