@@ -18,10 +18,27 @@ function niceMax(v) {
   return 10 * p;
 }
 
-function legend(root, names, x, y) {
-  names.forEach((name, i) => {
-    root.append(svg("rect", { x: x + i * 110, y, width: 12, height: 12, fill: PALETTE[i % PALETTE.length] }));
-    root.append(svg("text", { x: x + i * 110 + 16, y: y + 11, "font-size": 12 }, name));
+const LEGEND_CHAR_PX = 7; // generous average glyph width at font-size 12
+const LEGEND_ROW_PX = 18;
+
+// Legend entries laid out left to right, each as wide as its name, wrapping before maxX.
+function legendLayout(names, x0, maxX) {
+  let x = x0, row = 0;
+  const items = names.map((name) => {
+    const width = 16 + name.length * LEGEND_CHAR_PX + 14;
+    if (x > x0 && x + width > maxX) { x = x0; row += 1; }
+    const item = { name, x, row };
+    x += width;
+    return item;
+  });
+  return { items, rows: row + 1 };
+}
+
+function legend(root, layout, y) {
+  layout.items.forEach(({ name, x, row }, i) => {
+    const top = y + row * LEGEND_ROW_PX;
+    root.append(svg("rect", { x, y: top, width: 12, height: 12, fill: PALETTE[i % PALETTE.length] }));
+    root.append(svg("text", { x: x + 16, y: top + 11, "font-size": 12 }, name));
   });
 }
 
@@ -32,7 +49,9 @@ function legend(root, names, x, y) {
  * @returns {SVGSVGElement}
  */
 export function barChart({ groups, series, value, error = () => null, title, yLabel = "" }) {
-  const W = 640, H = 300, L = 56, R = 12, T = 36, B = 44;
+  const W = 640, L = 56, R = 12, B = 44;
+  const keys = legendLayout(series, L, W - R);
+  const T = 18 + keys.rows * LEGEND_ROW_PX, H = 264 + T;
   const root = svg("svg", { viewBox: `0 0 ${W} ${H}`, role: "img", "aria-label": title, class: "chart" });
   root.append(svg("title", {}, title));
   let top = 0;
@@ -68,7 +87,7 @@ export function barChart({ groups, series, value, error = () => null, title, yLa
       }
     });
   });
-  legend(root, series, L, 10);
+  legend(root, keys, 10);
   return root;
 }
 
@@ -78,7 +97,9 @@ export function barChart({ groups, series, value, error = () => null, title, yLa
  *          xLabel?: string, yRange?: [number, number]}} spec
  */
 export function lineChart({ x, series, title, xLabel = "", yRange = [-3, 3] }) {
-  const W = 640, H = 300, L = 48, R = 12, T = 36, B = 44;
+  const W = 640, L = 48, R = 12, B = 44;
+  const keys = legendLayout(series.map((s) => s.name), L, W - R);
+  const T = 18 + keys.rows * LEGEND_ROW_PX, H = 264 + T;
   const root = svg("svg", { viewBox: `0 0 ${W} ${H}`, role: "img", "aria-label": title, class: "chart" });
   root.append(svg("title", {}, title));
   const [xmin, xmax] = [Math.min(...x), Math.max(...x)];
@@ -108,6 +129,6 @@ export function lineChart({ x, series, title, xLabel = "", yRange = [-3, 3] }) {
     line.append(svg("title", {}, s.name));
     root.append(line);
   });
-  legend(root, series.map((s) => s.name), L, 10);
+  legend(root, keys, 10);
   return root;
 }
