@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from collections.abc import Iterator
-
 from sqlalchemy import Engine, create_engine, event
 from sqlalchemy.orm import Session, sessionmaker
 
@@ -54,11 +52,3 @@ def engine_from_settings(settings: Settings) -> Engine:
 def build_session_factory(engine: Engine) -> sessionmaker[Session]:
     return sessionmaker(bind=engine, expire_on_commit=False, autoflush=False)
 
-
-def session_scope(factory: sessionmaker[Session]) -> Iterator[Session]:
-    """Yield one session and always close it (used by ``get_session``)."""
-    session = factory()
-    try:
-        yield session
-    finally:
-        session.close()

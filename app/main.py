@@ -9,6 +9,7 @@ and starts the in-process worker when the settings ask for them.
 from __future__ import annotations
 
 import contextvars
+import gc
 import importlib
 import importlib.util
 import json
@@ -220,6 +221,19 @@ def _start_worker(factory: sessionmaker[Session], settings: Settings) -> Any | N
     return start_in_process_worker(factory, settings)
 
 
+def _freeze_startup_heap() -> None:
+    """Collect once, then move every object alive after start-up out of the collector's
+    reach (``gc.freeze``).
+
+    The service imports numpy, numba, scikit-learn and SQLAlchemy: a full (generation 2)
+    collection of that heap takes 100-150 ms on a 2-core machine, and it runs on whichever
+    request thread happens to trigger it, so without this it was the p99 latency of the
+    labelling endpoints. Objects created later are collected as usual.
+    """
+    gc.collect()
+    gc.freeze()
+
+
 def _include_routers(app: FastAPI) -> None:
     for name in ROUTE_MODULES:
         module_name = f"app.api.routes.{name}"
@@ -285,6 +299,7 @@ def create_app(
         if settings.seed_demo:
             _seed_demo(factory, settings)
         worker = _start_worker(factory, settings) if settings.in_process_worker else None
+        _freeze_startup_heap()
         try:
             yield
         finally:

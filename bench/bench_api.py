@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import asyncio
+import gc
 import json
 import os
 import random
@@ -186,6 +187,11 @@ def _run_level(
     ``seconds``; latencies, throughput and the server's CPU time per request."""
     out: dict[str, list] = {"next": [], "post": []}
     errors: list[str] = []
+    # This process imported the app (numpy, numba, scikit-learn) to seed the database; a
+    # full collection of that heap pauses it for 100-150 ms, which the clients would
+    # otherwise record as request latency.
+    gc.collect()
+    gc.freeze()
 
     async def run_all() -> None:
         stop_at = time.monotonic() + seconds

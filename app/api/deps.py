@@ -2,14 +2,14 @@
 
 from __future__ import annotations
 
-from collections.abc import Awaitable, Callable, Iterator
+from collections.abc import AsyncIterator, Awaitable, Callable
 from typing import Annotated
 
 from fastapi import Depends, Header, Path, Query, Request
+from fastapi.concurrency import run_in_threadpool
 from fastapi.security import APIKeyCookie, HTTPAuthorizationCredentials, HTTPBearer
 from sqlalchemy.orm import Session
 
-from app.db import session_scope
 from app.errors import Forbidden, Unauthorized
 from app.models.users import User
 from app.services import users as users_service
@@ -21,9 +21,19 @@ _bearer = HTTPBearer(auto_error=False, description="API token")
 _cookie = APIKeyCookie(name=SESSION_COOKIE, auto_error=False, description="browser login")
 
 
-def get_session(request: Request) -> Iterator[Session]:
-    """One session per request, always closed."""
-    yield from session_scope(request.app.state.session_factory)
+async def get_session(request: Request) -> AsyncIterator[Session]:
+    """One session per request, always closed.
+
+    Async on purpose: opening a session does no I/O, and closing one after the endpoint
+    committed only hands its connection back (after a read-only endpoint, one ROLLBACK), so
+    neither needs a thread. A sync generator would cost two thread-pool hand-offs per
+    request (enter and exit), a third of the labelling endpoints' server time.
+    """
+    session = request.app.state.session_factory()
+    try:
+        yield session
+    finally:
+        session.close()
 
 
 async def get_app_settings(request: Request) -> Settings:
@@ -34,7 +44,15 @@ SessionDep = Annotated[Session, Depends(get_session)]
 SettingsDep = Annotated[Settings, Depends(get_app_settings)]
 
 
-def get_current_user(
+def _authenticate(session: Session, token: str) -> User:
+    user = users_service.authenticate(session, token)
+    # end the read transaction: the connection goes back to the pool while the request
+    # waits for the endpoint's thread (the user stays loaded: expire_on_commit is off)
+    session.commit()
+    return user
+
+
+async def get_current_user(
     session: SessionDep,
     bearer: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)],
     cookie: Annotated[str | None, Depends(_cookie)],
@@ -45,11 +63,7 @@ def get_current_user(
         raise Unauthorized(
             "authentication required: send 'Authorization: Bearer <token>' or log in"
         )
-    user = users_service.authenticate(session, token)
-    # end the read transaction: the connection goes back to the pool while the request
-    # waits for the endpoint's thread (the user stays loaded: expire_on_commit is off)
-    session.commit()
-    return user
+    return await run_in_threadpool(_authenticate, session, token)
 
 
 CurrentUser = Annotated[User, Depends(get_current_user)]
