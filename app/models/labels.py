@@ -6,7 +6,8 @@ the uniqueness rules (NULL foreign keys never collide in a unique constraint):
 - ``labels``: one row per (annotator, item, source, is_repeat). A resubmission by the same
   expert revises that row. ``is_repeat`` rows hold the second, hidden rating of an item the
   expert had already labelled (test-retest); they never count as training labels.
-  Machine estimates have ``source = 'estimate'`` and no annotator.
+  Machine estimates have ``source = 'estimate'`` and no annotator; a partial unique index
+  keeps at most one estimate per item.
 - ``label_events``: append-only history of every submission, revision and deletion.
 - ``label_assignments``: the item handed to an expert by ``GET /labels/next`` until they
   submit it (``completed_at``) or skip it (``POST /labels/skip``: ``completed_at`` and
@@ -26,6 +27,7 @@ from sqlalchemy import (
     Index,
     String,
     UniqueConstraint,
+    text,
 )
 from sqlalchemy.orm import Mapped, mapped_column
 
@@ -101,6 +103,14 @@ class Label(_ItemMixin, TimestampMixin, Base):
 
     __table_args__ = (
         UniqueConstraint("annotator_id", "item_key", "source", "is_repeat"),
+        # the constraint above cannot do this: estimates have no annotator (NULLs differ)
+        Index(
+            "uq_labels_one_estimate_per_item",
+            "item_key",
+            unique=True,
+            sqlite_where=text("source = 'estimate'"),
+            postgresql_where=text("source = 'estimate'"),
+        ),
         CheckConstraint(_EXACTLY_ONE_ITEM, name="one_item"),
         CheckConstraint("source IN ('expert', 'estimate')", name="source"),
         CheckConstraint("source = 'estimate' OR annotator_id IS NOT NULL", name="annotated"),

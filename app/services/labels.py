@@ -698,19 +698,33 @@ def list_labels(
 def upsert_estimate(
     session: Session, item_type: str, item_id: int, values: dict[str, float]
 ) -> Label:
-    """Store (or replace) the machine estimate of an item. Adds and flushes only."""
+    """Store (or replace) the machine estimate of an item. Adds and flushes only.
+
+    At most one estimate per item (a partial unique index): when a concurrent writer
+    inserted it first, the insert is undone to a savepoint and that row is updated.
+    """
     values = _check_values(values)
     key = item_key(item_type, item_id)
-    label = session.scalar(
-        select(Label).where(Label.item_key == key, Label.source == "estimate").limit(1)
-    )
+    query = select(Label).where(Label.item_key == key, Label.source == "estimate").limit(1)
+    label = session.scalar(query)
     if label is None:
         label = Label(annotator_id=None, source="estimate", **_item_columns(item_type, item_id))
-        session.add(label)
-    label.flow, label.weight, label.time = values["flow"], values["weight"], values["time"]
-    label.updated_at = utcnow()
+        _set_estimate(label, values)
+        try:
+            with session.begin_nested():
+                session.add(label)
+        except IntegrityError:
+            label = session.scalars(query).one()
+        else:
+            return label
+    _set_estimate(label, values)
     session.flush()
     return label
+
+
+def _set_estimate(label: Label, values: dict[str, float]) -> None:
+    label.flow, label.weight, label.time = values["flow"], values["weight"], values["time"]
+    label.updated_at = utcnow()
 
 
 def training_labels(session: Session, *, include_estimates: bool = False) -> list[Label]:

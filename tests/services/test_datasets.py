@@ -124,6 +124,20 @@ def test_labels_out_of_range_and_zip_bombs(prepared, engine):
     assert count(prepared, Take) == 0
 
 
+def test_a_label_given_twice_is_refused(prepared, engine):
+    data, _ = datasets.export_dataset(prepared)
+    with zipfile.ZipFile(io.BytesIO(data)) as zf:
+        files = {n: zf.read(n) for n in zf.namelist()}
+    lines = files["labels.csv"].decode().splitlines(keepends=True)
+    files["labels.csv"] = "".join(lines + [lines[-1]]).encode()
+    prepared.close()
+    empty_all_tables(engine)
+    admin = UserFactory(role="admin")
+    with pytest.raises(InvalidInput, match=r"by annotator .ana. already labelled on line"):
+        datasets.import_dataset(prepared, _zip(files), created_by_id=admin.id, max_bytes=MAX)
+    assert count(prepared, Take) == count(prepared, Label) == 0
+
+
 def test_undecodable_files_are_invalid_input(session):
     admin = UserFactory(role="admin")
     from app.demo.corpus import demo_corpus

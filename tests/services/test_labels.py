@@ -152,6 +152,43 @@ def test_training_labels_exclude_repeats_and_estimates(session):
     assert len(svc.training_labels(session, include_estimates=True)) == 2
 
 
+def test_the_database_keeps_one_estimate_per_item(session):
+    frag = FragmentFactory()
+    svc.upsert_estimate(session, "fragment", frag.id, V)
+    session.commit()
+    session.add(Label(annotator_id=None, source="estimate", item_key=f"f:{frag.id}",
+                      fragment_id=frag.id, flow=0, weight=0, time=0))
+    with pytest.raises(sa.exc.IntegrityError):
+        session.commit()
+    session.rollback()
+    n = sa.select(sa.func.count()).select_from(Label).where(Label.source == "estimate")
+    assert session.scalar(n) == 1
+
+
+def test_estimate_inserted_concurrently_is_updated(session, session_factory, monkeypatch):
+    """Another writer stores the item's estimate between our look-up and our insert: the
+    insert is undone to a savepoint and their row gets our values."""
+    frag = FragmentFactory()
+    session.commit()
+    with session_factory() as other:
+        svc.upsert_estimate(other, "fragment", frag.id, {**V, "flow": -2.0})
+        other.commit()
+    real_scalar = session.scalar
+    calls = []
+
+    def stale_first_lookup(statement, *args, **kwargs):
+        calls.append(statement)
+        return None if len(calls) == 1 else real_scalar(statement, *args, **kwargs)
+
+    monkeypatch.setattr(session, "scalar", stale_first_lookup)
+    label = svc.upsert_estimate(session, "fragment", frag.id, V)
+    session.commit()
+    monkeypatch.undo()
+    rows = session.scalars(sa.select(Label).where(Label.source == "estimate")).all()
+    assert [r.id for r in rows] == [label.id]
+    assert (rows[0].flow, rows[0].weight, rows[0].time) == (V["flow"], V["weight"], V["time"])
+
+
 def test_stale_assignments_stop_holding_items(session):
     from datetime import timedelta
 
