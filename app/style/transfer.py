@@ -48,7 +48,7 @@ from app.motion import pose as pose_mod
 from app.motion.dtw import ssd, ssd_matrix, ssd_path
 from app.motion.errors import MotionError, ShapeError, SkeletonMismatch
 from app.motion.kinematics import forward_kinematics
-from app.motion.segmentation import DEFAULT_MAX_RATIO, DEFAULT_MIN_RATIO, segment
+from app.motion.segmentation import DEFAULT_MIN_RATIO, segment
 from app.motion.skeleton import Motion
 from app.style.inversion import invert_style
 
@@ -57,6 +57,7 @@ log = logging.getLogger(__name__)
 __all__ = [
     "DEFAULT_K_NEIGHBOURS",
     "DEFAULT_JOIN_FRAMES",
+    "DEFAULT_MAX_RATIO",
     "TIMINGS",
     "TransferDatabase",
     "SnippetReport",
@@ -72,6 +73,13 @@ __all__ = [
 DEFAULT_K_NEIGHBOURS = 5
 DEFAULT_JOIN_FRAMES = 6
 DEFAULT_MAX_JOIN_FRAMES = 30
+#: Longest input snippet relative to its matched fragment. A style changes a clip's
+#: duration far more than a time warp of the same take: Bandai's bye lasts 110 frames in
+#: the normal and angry takes and 328 in the feminine one. Measured on whole bow, bye and
+#: guide clips of each of the 12 styles held out of the database (two orders, 24 inputs):
+#: 3.0 gets 13 content sequences and 5 sets of boundaries (within 2 frames) right, the
+#: segmentation default of 2.0 12 and 4; 4.0 or no bound gives the same as 3.0.
+DEFAULT_MAX_RATIO = 3.0
 TIMINGS = ("blend", "input")
 CONTACT_SOURCES = ("output", "input")
 #: Default matching threshold: this factor times the 90th percentile of the database's
@@ -585,7 +593,9 @@ def transfer_style(
         Most frames per side; a large jump (compared to how fast the neighbouring pieces
         move) is spread over more frames, up to this and half of each piece.
     min_ratio, max_ratio, transition_penalty
-        Segmentation options (`app.motion.segmentation.segment`).
+        Segmentation options (`app.motion.segmentation.segment`); ``max_ratio`` defaults
+        to `DEFAULT_MAX_RATIO` (3.0), wider than the segmentation's own 2.0, because a
+        style stretches a clip far more than a time warp does.
     use_medoids : bool
         Segment against ``database.medoids`` only (faster on large databases; the
         neighbour search then starts from the representative).

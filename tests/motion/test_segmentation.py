@@ -10,6 +10,7 @@ import pytest
 
 from app.motion.errors import MotionError, ShapeError
 from app.motion.segmentation import Segmentation, segment
+from app.style.transfer import DEFAULT_MAX_RATIO as TRANSFER_MAX_RATIO
 
 
 def dtw_cost(A: np.ndarray, B: np.ndarray) -> float:
@@ -263,25 +264,47 @@ def bandai_features(bandai_dir):
 
 
 @pytest.mark.realdata
-@pytest.mark.parametrize("held_out", ["active", "childish", "tired", "masculinity"])
-def test_recovers_bandai_clips_of_a_held_out_style(bandai_features, held_out):
+def test_recovers_bandai_clips_of_a_held_out_style(bandai_features):
     """Whole bow, bye, guide clips of one style against the 11 other styles' clips.
 
-    Measured with these features over all 12 held-out styles and two orders (bow-bye-guide
-    and guide-bow-bye-bow): 12 of 24 inputs get the right content sequence, 4 of 24 also
-    every boundary within 2 frames; the misses are a wrong content label (a tired bow
-    matched to a guide) or a boundary moved through the standing pause between clips.
-    The cases tested here are ones that work; the figures above are the honest rate.
+    All 12 held-out styles in two orders (bow-bye-guide and guide-bow-bye-bow), 24
+    inputs, with the transfer's length bounds (snippets up to 3 times their fragment: a
+    style changes a clip's duration by up to about 3 times). Measured: 13 of 24 get the
+    right content sequence and 5 of 24 also every boundary within 2 frames. With the
+    segmentation default of at most 2 times: 12 and 4.
+
+    The misses are a wrong content label (an angry or not-confident bye matched to a
+    bow, a feminine bye split into several) or a boundary moved through the standing
+    pause between two clips: of the 30 boundaries of the right sequences (at most 2
+    times), 24 lie inside the pause (the rest frames ending one clip and starting the
+    next, within 2 frames), where every pose looks alike.
+
+    Measured and not adopted (right sequences and boundaries, of 24): the features of
+    `app.motion.clustering.matching_features` (per fragment mean removed and divided by
+    its RMS; the input standardised as a whole, or its mean over a sliding window
+    removed) 3-10 and 0-1; moving the input's mean posture onto the database's 16 and 4
+    (only sound when the input mixes contents as the database does); a transition
+    penalty of 1 or 10 (frame costs are about 1.4 on average) changes nothing, 50 and
+    200 give 9 and 5 sequences; bounds of 0.7-1.4 or 0.6-1.7 times 9 and 0-2; trimming
+    the fragments' standing rest frames 10-13 and 1-4.
     """
     poses, features = bandai_features
-    order = ("bow", "bye", "guide")
-    keys = [k for k in poses if k[1] != held_out]
-    db = [features(poses[k]) for k in keys]
-    pieces = [poses[c, held_out] for c in order]
-    Y = features(np.concatenate(pieces))
-    bounds = np.cumsum([0] + [len(p) for p in pieces])
-    seg = segment(Y, db)
-    assert [keys[s.fragment][0] for s in seg.snippets] == list(order)
-    for s, a, b in zip(seg.snippets, bounds[:-1], bounds[1:], strict=True):
-        assert abs(s.input_start - a) <= 2
-        assert abs(s.input_end - b) <= 2
+    orders = (("bow", "bye", "guide"), ("guide", "bow", "bye", "bow"))
+    right_sequence = right_boundaries = 0
+    for held_out in BANDAI_STYLES:
+        keys = [k for k in poses if k[1] != held_out]
+        db = [features(poses[k]) for k in keys]
+        for order in orders:
+            pieces = [poses[c, held_out] for c in order]
+            Y = features(np.concatenate(pieces))
+            bounds = np.cumsum([0] + [len(p) for p in pieces])
+            seg = segment(Y, db, max_ratio=TRANSFER_MAX_RATIO)
+            if [keys[s.fragment][0] for s in seg.snippets] != list(order):
+                continue
+            right_sequence += 1
+            right_boundaries += all(
+                abs(s.input_start - a) <= 2 and abs(s.input_end - b) <= 2
+                for s, a, b in zip(seg.snippets, bounds[:-1], bounds[1:], strict=True)
+            )
+    assert right_sequence >= 13
+    assert right_boundaries >= 5
