@@ -10,8 +10,32 @@ Target: Effort (2, -1, -1.5).
 
 Prints the wall time of `transfer_style` (best of ``--repeats`` after a warm-up) with its
 breakdown (segmentation, neighbours, search, synthesis, clean-up), and the transfer's
-quality figures: snippets, join speed ratio, foot skating before/after, predicted Effort,
-and the simulated annotator's rating of the input and of the output.
+quality figures: snippets, join speed ratio, foot skating before/after, the model's
+predicted Effort of the output against the Effort of the input (the frame-weighted labels
+of the matched database fragments, the issue's criterion), how many snippets put alpha at
+an end of its range, and the simulated annotator's rating of the input and of the output.
+
+Why the annotator's rating moves less than the prediction (measured with this bench's
+defaults, each suspect switched off alone; distances to the target of the whole output /
+the frame-weighted per-snippet rating, default 2.67 / 1.64, input 2.38 / 1.90):
+
+* foot clean-up off 2.60 / 1.61, join smoothing off 2.88 / 1.50: small either way;
+  rating the snippets' pooled descriptors without any derivative across a join gives
+  3.03 (input 2.78), so the joins are not what keeps the whole output far.
+* ``timing="input"`` 2.38 / 1.31, but only because resampling the 120-frame blends to
+  longer snippets slows them down, and the target (free, light, sustained) is slow
+  motion; the model does not see that change.
+* alpha range [0, 1] 2.64 / 1.58, [-1, 2] 3.33 / 2.55: alpha sits at an end of the
+  range in most snippets, where the model extrapolates; rating each raw blend alone
+  (no joins, no clean-up) gives a frame-weighted model error of 0.77 Effort units and
+  distance 2.22 where the model predicts 1.70.
+* reach: the best blend of the K = 5 neighbours on a 7-step alpha grid, rated by the
+  annotator, is at a mean per-snippet distance of 1.92 (the raw blends chosen 2.22,
+  the input snippets 2.40); a walk's neighbours reach no closer than 2.79 and a run's
+  than 6.03, and the whole-motion rating pools descriptors over all frames, so these
+  energetic snippets weigh most in it. K = 12 gives 2.47 / 1.51.
+* the input's later parts of takes are not in the 120-frame database fragments, so
+  several snippets are matched to another content (a happy walk to a run).
 
 Run: ``.venv/bin/python -m bench.bench_transfer [--repeats 3] [--seconds 60]``.
 """
@@ -29,6 +53,7 @@ import numpy as np
 
 from app.motion import bvh, pose
 from app.style import dataset as dsmod
+from app.style.inversion import ALPHA_RANGE
 from app.style.models import make_model
 from app.style.simulated import SimulatedAnnotator
 from app.style.transfer import build_database, transfer_style
@@ -132,7 +157,16 @@ def main(argv: list[str] | None = None) -> int:
           f"far snippets {sum(s.far for s in rep.snippets)}")
     print(f"join speed ratio {rep.join_speed_ratio:.2f}; foot skating "
           f"{rep.foot_skating_before:.2f} -> {rep.foot_skating_after:.2f} cm/s")
-    print(f"predicted Effort {np.round(rep.predicted, 2).tolist()}")
+    lengths = np.array([s.input_end - s.input_start for s in rep.snippets], float)
+    matched = np.array([db.effort[db.ids.index(s.fragment)] for s in rep.snippets])
+    e_match = np.average(matched, axis=0, weights=lengths)
+    print(f"predicted Effort of the output {np.round(rep.predicted, 2).tolist()} (distance "
+          f"to target {np.linalg.norm(np.subtract(rep.predicted, tgt)):.2f}); Effort of the "
+          f"input (matched fragments, frame-weighted) {np.round(e_match, 2).tolist()} "
+          f"(distance {np.linalg.norm(e_match - tgt):.2f})")
+    lo, hi = ALPHA_RANGE
+    at_end = sum(min(abs(s.alpha - lo), abs(s.alpha - hi)) < 1e-6 for s in rep.snippets)
+    print(f"alpha at an end of [{lo}, {hi}] in {at_end} of {len(rep.snippets)} snippets")
     print(f"simulated rating of the whole motion: input {np.round(e_in, 2).tolist()} "
           f"(distance to target {np.linalg.norm(e_in - tgt):.2f}), output "
           f"{np.round(e_out, 2).tolist()} (distance {np.linalg.norm(e_out - tgt):.2f})")
