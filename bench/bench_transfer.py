@@ -15,9 +15,18 @@ predicted Effort of the output against the Effort of the input (the frame-weight
 of the matched database fragments, the issue's criterion), how many snippets put alpha at
 an end of its range, and the simulated annotator's rating of the input and of the output.
 
-Why the annotator's rating moves less than the prediction (measured with this bench's
-defaults, each suspect switched off alone; distances to the target of the whole output /
-the frame-weighted per-snippet rating, default 2.67 / 1.64, input 2.38 / 1.90):
+The database learns a content metric from its fragments' contents
+(`app.motion.content_metric`, as the service does from action names; ``--plain-features``
+switches it off). Measured: input frames matched to a fragment of their own content 83 %
+with it, 34 % without (walks matched to bows and runs). Right content costs style reach:
+predicted distance of the output to the target 2.51 against 3.41 for the input's matched
+fragments (plain: 1.34 against 1.81), simulated rating of the whole output 2.69 and per
+snippet 2.27 against the input's 2.38 and 1.82 (plain: 2.67 and 1.64 against 2.38 and
+1.90), alpha at an end of its range in 12 of 12 snippets (plain: 9).
+
+Why the annotator's rating moves less than the prediction (measured with plain features,
+each suspect switched off alone; distances to the target of the whole output / the
+frame-weighted per-snippet rating, default 2.67 / 1.64, input 2.38 / 1.90):
 
 * foot clean-up off 2.60 / 1.61, join smoothing off 2.88 / 1.50: small either way;
   rating the snippets' pooled descriptors without any derivative across a join gives
@@ -37,7 +46,8 @@ the frame-weighted per-snippet rating, default 2.67 / 1.64, input 2.38 / 1.90):
 * the input's later parts of takes are not in the 120-frame database fragments, so
   several snippets are matched to another content (a happy walk to a run).
 
-Run: ``.venv/bin/python -m bench.bench_transfer [--repeats 3] [--seconds 60]``.
+Run: ``.venv/bin/python -m bench.bench_transfer [--repeats 3] [--seconds 60]
+[--plain-features]``.
 """
 
 from __future__ import annotations
@@ -71,34 +81,50 @@ DB_FRAMES = 120
 
 
 def input_pieces(data_dir: Path):
-    """Motion never seen by the database, in a fixed order: the ``_002`` walk takes and the
-    frames after the first ``DB_FRAMES`` of the bow/bye/guide ``_001`` takes."""
+    """Motion never seen by the database, in a fixed order, with its content: the ``_002``
+    walk takes and the frames after the first ``DB_FRAMES`` of the bow/bye/guide ``_001``
+    takes."""
     for style in INPUT_STYLES:
         walk = data_dir / f"dataset-1_walk_{style}_002.bvh"
         if walk.is_file():
-            yield bvh.parse(walk.read_text())
+            yield "walk", bvh.parse(walk.read_text())
         for content in ("bow", "bye", "guide"):
             path = data_dir / f"dataset-1_{content}_{style}_001.bvh"
             if path.is_file():
                 m = bvh.parse(path.read_text())
                 if m.n_frames >= DB_FRAMES + 60:
-                    yield m.slice(DB_FRAMES)
+                    yield content, m.slice(DB_FRAMES)
 
 
 def build_input(data_dir: Path, seconds: float):
-    """A continuous recording of about ``seconds``: unseen pieces concatenated as one pose
-    array and decoded once."""
-    poses, like, n = [], None, 0
-    for m in input_pieces(data_dir):
+    """A continuous recording of about ``seconds`` (unseen pieces concatenated as one pose
+    array and decoded once) and the content of each of its frames."""
+    poses, contents, like, n = [], [], None, 0
+    for content, m in input_pieces(data_dir):
         like = like or m
         poses.append(pose.encode(m))
+        contents += [content] * m.n_frames
         n += m.n_frames
         if n >= seconds * m.fps:
-            return pose.decode(np.concatenate(poses)[: int(round(seconds * m.fps))], like)
+            T = int(round(seconds * m.fps))
+            return pose.decode(np.concatenate(poses)[:T], like), np.array(contents[:T])
     raise FileNotFoundError(f"not enough unseen takes in {data_dir} for {seconds} s")
 
 
-def build(data_dir: Path, seed: int):
+def content_kept(report, contents: np.ndarray) -> float:
+    """Share of input frames whose snippet was matched to a fragment of their own content
+    (fragment ids are ``"<content>_<style>"``)."""
+    right = sum(
+        int(np.sum(contents[s.input_start : s.input_end] == str(s.fragment).split("_", 1)[0]))
+        for s in report.snippets
+    )
+    return right / len(contents)
+
+
+def build(data_dir: Path, seed: int, *, content_metric: bool = True):
+    """The database (with a content metric learned from the fragments' contents, as the
+    service learns it from their action names, unless ``content_metric`` is False) and
+    the trained model."""
     from bench.bench_style import build_bandai_dataset
 
     with tempfile.TemporaryDirectory() as tmp:
@@ -106,7 +132,10 @@ def build(data_dir: Path, seed: int):
         arrays = dsmod.training_arrays(ds, n_components=3)
     model = make_model("krr", random_state=0, endpoints=True).fit(arrays.Z, arrays.E)
     ids = arrays.fragment_ids
-    db = build_database([ds.fragments[f] for f in ids], arrays.E_seed, arrays.C, ids=ids)
+    contents = [f.split("_", 1)[0] for f in ids] if content_metric else None  # "walk_happy"
+    db = build_database(
+        [ds.fragments[f] for f in ids], arrays.E_seed, arrays.C, ids=ids, content_labels=contents
+    )
     return db, model
 
 
@@ -117,6 +146,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seconds", type=float, default=60.0)
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--plain-features", action="store_true",
+                        help="match on the unweighted content features (no learned metric)")
     args = parser.parse_args(argv)
     # far snippets are counted in the summary; one warning per repeat would only clutter it
     logging.basicConfig(level=logging.ERROR, format="%(asctime)s %(name)s %(message)s")
@@ -124,9 +155,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"bench_transfer: corpus not found at {args.data}", file=sys.stderr)
         return 2
     t0 = time.perf_counter()
-    db, model = build(args.data, args.seed)
+    db, model = build(args.data, args.seed, content_metric=not args.plain_features)
     t_build = time.perf_counter() - t0
-    Y = build_input(args.data, args.seconds)
+    Y, contents = build_input(args.data, args.seconds)
     print(f"database: {db.n_fragments} fragments ({sum(m.n_frames for m in db.motions)} "
           f"frames), model krr; built and trained in {t_build:.1f} s")
     print(f"input: {Y.n_frames} frames ({Y.duration:.1f} s at {Y.fps:.0f} fps), target "
@@ -155,6 +186,8 @@ def main(argv: list[str] | None = None) -> int:
     tgt = np.asarray(TARGET)
     print(f"\nsnippets {len(rep.snippets)}, output {rep.output_frames} frames, "
           f"far snippets {sum(s.far for s in rep.snippets)}")
+    print(f"input frames matched to a fragment of their own content: "
+          f"{content_kept(rep, contents):.0%}")
     print(f"join speed ratio {rep.join_speed_ratio:.2f}; foot skating "
           f"{rep.foot_skating_before:.2f} -> {rep.foot_skating_after:.2f} cm/s")
     lengths = np.array([s.input_end - s.input_start for s in rep.snippets], float)

@@ -158,6 +158,7 @@ def run_transfer(ctx: TaskContext, payload: dict) -> dict:
         ids=ids,
         neighbour_ssd=_ssd_from_matches(session, ids),
         medoids=medoids or None,
+        content_labels=[frags[i].action for i in ids],  # a learned content metric
     )
     ctx.check_cancelled()
     Y = load_take_motion(session, row.input_take_id)

@@ -45,6 +45,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from app.motion import pose as pose_mod
+from app.motion.content_metric import can_learn, learn_content_metric
 from app.motion.dtw import ssd, ssd_matrix, ssd_path
 from app.motion.errors import MotionError, ShapeError, SkeletonMismatch
 from app.motion.kinematics import forward_kinematics
@@ -115,7 +116,10 @@ class TransferDatabase:
         content; about 0.7 content purity on Bandai against 0.5 for raw features).
     poses : list of (F_i, D) pose arrays
         In the database's joint charts (see ``charts``).
-    features : list of (F_i, 3J) content features of ``poses``.
+    features : list of (F_i, 3J) content features of ``poses`` (times ``metric`` when set).
+    metric : (3J, 3J) float64 or None
+        Learned content metric (`app.motion.content_metric`) applied to the features of
+        the database and of every input, when the fragments came with content labels.
     charts : (J, 3, 3) float64
         Reference rotation of every joint over the whole database
         (`app.motion.interpolation.joint_charts`). Matching, blending and join smoothing
@@ -134,6 +138,7 @@ class TransferDatabase:
     neighbour_ssd: np.ndarray | None = None
     signature: str = ""
     medoids: tuple[int, ...] = field(default=())
+    metric: np.ndarray | None = None
     _paths: dict = field(default_factory=dict, repr=False, compare=False)
 
     @property
@@ -177,6 +182,7 @@ def build_database(
     ssd_matrix_: np.ndarray | None = None,
     neighbour_ssd: np.ndarray | None = None,
     medoids: Sequence[int] | None = None,
+    content_labels: Sequence | None = None,
 ) -> TransferDatabase:
     """Validate fragments and precompute their pose arrays, features and SSD matrix.
 
@@ -198,6 +204,11 @@ def build_database(
         SSD matrix to choose content-neighbours by (see `TransferDatabase`).
     medoids : sequence of int, optional
         Cluster representatives to segment against (`transfer_style(use_medoids=True)`).
+    content_labels : sequence, optional
+        One content label per fragment (its action name). When they name at least two
+        contents, one of them at least twice, a content metric is learned from them
+        (`app.motion.content_metric`) and matching and segmentation use it; otherwise
+        the features are used as they are.
 
     Raises
     ------
@@ -236,6 +247,14 @@ def build_database(
     charts = joint_charts(raw)
     poses = [to_chart(P, charts) for P in raw]
     feats = [pose_mod.content_features(P) for P in poses]
+    metric = None
+    if content_labels is not None:
+        labels = list(content_labels)
+        if len(labels) != N:
+            raise ShapeError(f"content_labels must have {N} entries, got {len(labels)}")
+        if can_learn(labels):
+            metric = learn_content_metric(feats, labels)
+            feats = [np.ascontiguousarray(X @ metric) for X in feats]
     if ssd_matrix_ is None:
         S = np.asarray(ssd_matrix(feats), dtype=np.float64)
     else:
@@ -253,7 +272,9 @@ def build_database(
     med = tuple(int(i) for i in medoids) if medoids is not None else ()
     if any(not 0 <= i < N for i in med):
         raise ShapeError(f"medoids must index fragments 0..{N - 1}")
-    return TransferDatabase(list(motions), E, C, ids, S, poses, feats, charts, NS, sig, med)
+    return TransferDatabase(
+        list(motions), E, C, ids, S, poses, feats, charts, NS, sig, med, metric=metric
+    )
 
 
 @dataclass(frozen=True)
@@ -674,6 +695,8 @@ def transfer_style(
 
     P_in = to_chart(pose_mod.encode(Y), database.charts)
     feats_in = pose_mod.content_features(P_in)
+    if database.metric is not None:
+        feats_in = np.ascontiguousarray(feats_in @ database.metric)
     J = Y.n_joints
     report_progress(0.02, "segmenting")
     t0 = time.perf_counter()

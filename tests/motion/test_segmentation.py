@@ -263,40 +263,23 @@ def bandai_features(bandai_dir):
     return poses, lambda P: pose.content_features(to_chart(P, charts))
 
 
-@pytest.mark.realdata
-def test_recovers_bandai_clips_of_a_held_out_style(bandai_features):
-    """Whole bow, bye, guide clips of one style against the 11 other styles' clips.
+def _held_out_recovery(poses, features, *, learned_metric: bool) -> tuple[int, int]:
+    """(right content sequences, right sequences with every boundary within 2 frames) over
+    the 12 held-out styles x 2 orders."""
+    from app.motion.content_metric import learn_content_metric
 
-    All 12 held-out styles in two orders (bow-bye-guide and guide-bow-bye-bow), 24
-    inputs, with the transfer's length bounds (snippets up to 3 times their fragment: a
-    style changes a clip's duration by up to about 3 times). Measured: 13 of 24 get the
-    right content sequence and 5 of 24 also every boundary within 2 frames. With the
-    segmentation default of at most 2 times: 12 and 4.
-
-    The misses are a wrong content label (an angry or not-confident bye matched to a
-    bow, a feminine bye split into several) or a boundary moved through the standing
-    pause between two clips: of the 30 boundaries of the right sequences (at most 2
-    times), 24 lie inside the pause (the rest frames ending one clip and starting the
-    next, within 2 frames), where every pose looks alike.
-
-    Measured and not adopted (right sequences and boundaries, of 24): the features of
-    `app.motion.clustering.matching_features` (per fragment mean removed and divided by
-    its RMS; the input standardised as a whole, or its mean over a sliding window
-    removed) 3-10 and 0-1; moving the input's mean posture onto the database's 16 and 4
-    (only sound when the input mixes contents as the database does); a transition
-    penalty of 1 or 10 (frame costs are about 1.4 on average) changes nothing, 50 and
-    200 give 9 and 5 sequences; bounds of 0.7-1.4 or 0.6-1.7 times 9 and 0-2; trimming
-    the fragments' standing rest frames 10-13 and 1-4.
-    """
-    poses, features = bandai_features
     orders = (("bow", "bye", "guide"), ("guide", "bow", "bye", "bow"))
     right_sequence = right_boundaries = 0
     for held_out in BANDAI_STYLES:
         keys = [k for k in poses if k[1] != held_out]
         db = [features(poses[k]) for k in keys]
+        T = np.eye(db[0].shape[1])
+        if learned_metric:  # from the database's own content labels only
+            T = learn_content_metric(db, [k[0] for k in keys])
+        db = [np.ascontiguousarray(X @ T) for X in db]
         for order in orders:
             pieces = [poses[c, held_out] for c in order]
-            Y = features(np.concatenate(pieces))
+            Y = np.ascontiguousarray(features(np.concatenate(pieces)) @ T)
             bounds = np.cumsum([0] + [len(p) for p in pieces])
             seg = segment(Y, db, max_ratio=TRANSFER_MAX_RATIO)
             if [keys[s.fragment][0] for s in seg.snippets] != list(order):
@@ -306,5 +289,44 @@ def test_recovers_bandai_clips_of_a_held_out_style(bandai_features):
                 abs(s.input_start - a) <= 2 and abs(s.input_end - b) <= 2
                 for s, a, b in zip(seg.snippets, bounds[:-1], bounds[1:], strict=True)
             )
-    assert right_sequence >= 13
-    assert right_boundaries >= 5
+    return right_sequence, right_boundaries
+
+
+@pytest.mark.realdata
+@pytest.mark.parametrize(("learned_metric", "sequences", "boundaries"),
+                         [(False, 13, 5), (True, 19, 8)])
+def test_recovers_bandai_clips_of_a_held_out_style(
+    bandai_features, learned_metric, sequences, boundaries
+):
+    """Whole bow, bye, guide clips of one style against the 11 other styles' clips.
+
+    All 12 held-out styles in two orders (bow-bye-guide and guide-bow-bye-bow), 24
+    inputs, with the transfer's length bounds (snippets up to 3 times their fragment: a
+    style changes a clip's duration by up to about 3 times). Measured with the plain
+    charted features: 13 of 24 get the right content sequence and 5 of 24 also every
+    boundary within 2 frames (with the segmentation default of at most 2 times: 12 and
+    4). With the content metric learned from the database's labels
+    (`app.motion.content_metric`, what the transfer uses when fragments have action
+    names): 19 and 8.
+
+    The misses are a wrong content label (an angry or not-confident bye matched to a
+    bow, a feminine bye split into several) or a boundary moved through the standing
+    pause between two clips: of the 30 boundaries of the right sequences (plain
+    features, at most 2 times), 24 lie inside the pause (the rest frames ending one clip
+    and starting the next, within 2 frames), where every pose looks alike. Trimming the
+    rest frames of both the input clips and the fragments (at 5-20 % of each clip's
+    largest deviation from its first and last pose) did not help: 8-13 and 2-5.
+
+    Measured and not adopted (right sequences and boundaries, of 24, plain features): the
+    features of `app.motion.clustering.matching_features` (per fragment mean removed and
+    divided by its RMS; the input standardised as a whole, or its mean over a sliding
+    window removed) 3-10 and 0-1; moving the input's mean posture onto the database's 16
+    and 4 (only sound when the input mixes contents as the database does); a transition
+    penalty of 1 or 10 (frame costs are about 1.4 on average) changes nothing, 50 and
+    200 give 9 and 5 sequences; bounds of 0.7-1.4 or 0.6-1.7 times 9 and 0-2; whitening
+    by the within-content scatter alone 8-10 and 3-4.
+    """
+    poses, features = bandai_features
+    got = _held_out_recovery(poses, features, learned_metric=learned_metric)
+    assert got[0] >= sequences
+    assert got[1] >= boundaries

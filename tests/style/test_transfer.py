@@ -298,6 +298,26 @@ def test_build_database_validation(setup):
         build_database(mixed, db.effort[:2], db.coefficients[:2])
 
 
+def test_content_labels_learn_a_metric_used_for_the_input(setup):
+    db = setup["db"]
+    labels = [i.split("_", 1)[0] for i in db.ids]
+    with pytest.raises(ShapeError, match="content_labels"):
+        build_database(db.motions, db.effort, db.coefficients, content_labels=labels[:-1])
+    plain = build_database(db.motions[:3], db.effort[:3], db.coefficients[:3],
+                           content_labels=["a", "b", "c"])  # no content twice
+    assert plain.metric is None
+    learned = build_database(db.motions, db.effort, db.coefficients, ids=db.ids,
+                             content_labels=labels)
+    D = db.features[0].shape[1]
+    assert db.metric is None and learned.metric.shape == (D, D)
+    np.testing.assert_allclose(learned.features[0], db.features[0] @ learned.metric)
+    res = transfer_style(setup["Y"], learned, setup["model"], TARGET, clean_feet=False)
+    # the held-out clips are matched to their own contents, in order
+    assert [s.fragment.split("_", 1)[0] for s in res.report.snippets] == list(CONTENTS)
+    ends = [s.input_end for s in res.report.snippets]
+    assert np.all(np.abs(np.subtract(ends, setup["bounds"][1:])) <= 15)
+
+
 def test_medoid_segmentation(setup):
     db = setup["db"]
     reps = []
