@@ -9,6 +9,9 @@ the uniqueness rules (NULL foreign keys never collide in a unique constraint):
   Machine estimates have ``source = 'estimate'`` and no annotator; a partial unique index
   keeps at most one estimate per item.
 - ``label_events``: append-only history of every submission, revision and deletion.
+- ``label_counts``: the number of first expert ratings (``source = 'expert'``, not a
+  repeat) of each item that has any, kept by database triggers on ``labels`` (migration
+  0003), so choosing the next item does not count every label on every request.
 - ``label_assignments``: the item handed to an expert by ``GET /labels/next`` until they
   submit it (``completed_at``) or skip it (``POST /labels/skip``: ``completed_at`` and
   ``skipped_at``); marks hidden repeats so the submission is stored as the repeat rating.
@@ -25,6 +28,7 @@ from sqlalchemy import (
     Float,
     ForeignKey,
     Index,
+    Integer,
     String,
     UniqueConstraint,
     text,
@@ -151,6 +155,15 @@ class LabelEvent(_ItemMixin, Base):
     )
 
 
+class LabelCount(Base):
+    """First expert ratings per item; written only by the triggers on ``labels``."""
+
+    __tablename__ = "label_counts"
+
+    item_key: Mapped[str] = mapped_column(String(32), primary_key=True)
+    n: Mapped[int] = mapped_column(Integer)
+
+
 class LabelAssignment(_ItemMixin, Base):
     __tablename__ = "label_assignments"
 
@@ -177,6 +190,7 @@ class LabelAssignment(_ItemMixin, Base):
 
 
 __all__ = [
+    "LabelCount",
     "EFFORT_MAX",
     "EFFORT_MIN",
     "FACTORS",

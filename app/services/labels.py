@@ -17,7 +17,8 @@ Rules
   skipped: the expert's skipped items go to the back of their queue (after every item they
   have neither labelled nor skipped, the longest-skipped first) and stop counting as held.
 - The choice, the counts and the progress are computed in SQL by statements built once
-  with bound parameters; a request reads a few rows, not every item and label.
+  with bound parameters; a request reads a few rows, not every item and label. How many
+  experts rated each item comes from ``label_counts``, which triggers on ``labels`` keep.
 - Each expert writes only their own rows; a resubmission revises the row under a row lock,
   and a concurrent double insert by the same expert turns into a revision. No update is
   lost. Every submission, revision and deletion is appended to ``label_events``.
@@ -63,6 +64,7 @@ from app.models.labels import (
     FACTORS,
     Label,
     LabelAssignment,
+    LabelCount,
     LabelEvent,
     item_key,
     parse_item_key,
@@ -174,7 +176,7 @@ _HELD_BY_OTHERS = (
     LabelAssignment.created_at >= _SINCE,
 )
 _HELD_COUNTS = (
-    select(LabelAssignment.item_key, func.count())
+    select(LabelAssignment.item_key, func.count().label("n"))
     .where(*_HELD_BY_OTHERS)
     .group_by(LabelAssignment.item_key)
 )
@@ -233,20 +235,15 @@ _PROGRESS = union_all(
 def _build_choose_fresh() -> Select:
     """The best item the expert has not labelled, in one statement (see ``_choose_fresh``)."""
     items = _items_query(with_order=True).element.cte("items").prefix_with("MATERIALIZED")
-    votes = union_all(
-        select(Label.item_key).where(Label.source == "expert", Label.is_repeat.is_(False)),
-        select(LabelAssignment.item_key).where(*_HELD_BY_OTHERS),
-    ).subquery("votes")
-    taken_per_item = (
-        select(votes.c.item_key, func.count().label("n")).group_by(votes.c.item_key).cte("taken")
-    )
+    # first ratings come counted (label_counts, kept by triggers); holds are few
+    held = _HELD_COUNTS.cte("held")
     skipped = (
         select(LabelAssignment.item_key, func.max(LabelAssignment.skipped_at).label("at"))
         .where(LabelAssignment.annotator_id == _USER, LabelAssignment.skipped_at.is_not(None))
         .group_by(LabelAssignment.item_key)
         .cte("skipped")
     )
-    taken = func.coalesce(taken_per_item.c.n, 0)
+    taken = func.coalesce(LabelCount.n, 0) + func.coalesce(held.c.n, 0)
     needs_experts = taken < _LABELS_PER_ITEM
     ranked = (
         select(
@@ -259,7 +256,8 @@ def _build_choose_fresh() -> Select:
             skipped.c.at.label("skipped_at"),
         )
         .select_from(items)
-        .outerjoin(taken_per_item, taken_per_item.c.item_key == items.c.key)
+        .outerjoin(LabelCount, LabelCount.item_key == items.c.key)
+        .outerjoin(held, held.c.item_key == items.c.key)
         .outerjoin(skipped, skipped.c.item_key == items.c.key)
         .where(items.c.key.not_in(_OWN_FIRST_KEYS))
         .cte("ranked")

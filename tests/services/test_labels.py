@@ -8,7 +8,7 @@ import pytest
 import sqlalchemy as sa
 
 from app.errors import Forbidden, InvalidInput, NotFound
-from app.models import Label, LabelAssignment, LabelEvent, User
+from app.models import Blend, Label, LabelAssignment, LabelCount, LabelEvent, User
 from app.services import labels as svc
 from app.services.project import update_project_settings
 from tests.factories import BlendFactory, FragmentFactory, UserFactory
@@ -187,6 +187,53 @@ def test_estimate_inserted_concurrently_is_updated(session, session_factory, mon
     rows = session.scalars(sa.select(Label).where(Label.source == "estimate")).all()
     assert [r.id for r in rows] == [label.id]
     assert (rows[0].flow, rows[0].weight, rows[0].time) == (V["flow"], V["weight"], V["time"])
+
+
+def _counts(session) -> dict[str, int]:
+    session.expire_all()
+    stored = {k: n for k, n in session.execute(sa.select(LabelCount.item_key, LabelCount.n))}
+    return {k: n for k, n in stored.items() if n}
+
+
+def _first_ratings(session) -> dict[str, int]:
+    rows = session.execute(
+        sa.select(Label.item_key, sa.func.count())
+        .where(Label.source == "expert", Label.is_repeat.is_(False))
+        .group_by(Label.item_key)
+    )
+    return dict(rows.all())
+
+
+def test_label_counts_follow_every_write(session):
+    """The triggers keep label_counts equal to a fresh count of first expert ratings,
+    through submissions, revisions, repeats, estimates, deletions and cascades."""
+    a, b, c = UserFactory(), UserFactory(), UserFactory()
+    f1, f2 = FragmentFactory(), FragmentFactory()
+    blend = BlendFactory(fragment_i=f1, fragment_j=f2)
+    for user in (a, b, c):
+        svc.submit_label(session, user, "fragment", f1.id, V)
+    svc.submit_label(session, a, "fragment", f1.id, {**V, "flow": 1.0})  # a revision
+    svc.submit_label(session, a, "blend", blend.id, V)
+    svc.submit_label(session, b, "blend", blend.id, V)
+    svc.upsert_estimate(session, "fragment", f2.id, V)
+    session.add(Label(annotator_id=c.id, source="expert", is_repeat=True, item_key=f"f:{f1.id}",
+                      fragment_id=f1.id, flow=0, weight=0, time=0))
+    session.commit()
+    assert _counts(session) == _first_ratings(session) == {f"f:{f1.id}": 3, f"b:{blend.id}": 2}
+    own = session.scalar(sa.select(Label).where(Label.annotator_id == b.id,
+                                                Label.item_key == f"f:{f1.id}"))
+    svc.delete_label(session, b, own.id)
+    assert _counts(session) == {f"f:{f1.id}": 2, f"b:{blend.id}": 2}
+    session.delete(session.get(User, c.id))  # cascades to c's labels
+    session.commit()
+    assert _counts(session) == {f"f:{f1.id}": 1, f"b:{blend.id}": 2}
+    session.execute(sa.update(Label).where(Label.annotator_id == a.id,
+                                           Label.item_key == f"f:{f1.id}").values(is_repeat=True))
+    session.commit()
+    assert _counts(session) == {f"b:{blend.id}": 2}
+    session.execute(sa.delete(Blend).where(Blend.id == blend.id))  # cascades to its labels
+    session.commit()
+    assert _counts(session) == _first_ratings(session) == {}
 
 
 def test_stale_assignments_stop_holding_items(session):
