@@ -123,8 +123,11 @@ async def _client_loop(base: str, token: str, stop_at: float, out: dict[str, lis
     """One expert: next item, then label it, until ``stop_at`` (monotonic seconds).
 
     ``think_s`` > 0 pauses after each label for an exponentially distributed time of that
-    mean (an expert watching the next clip);
-    0 is a closed loop that measures the server at saturation.
+    mean (an expert watching the next clip), and once before the first request;
+    0 is a closed loop that measures the server at saturation. The connection is opened
+    with an untimed request first: in a first run the ten clients' simultaneous first
+    requests (connection set-up and the server's first use of each statement) were the
+    slowest 10 of about 600 and so made the p99.
     """
     import httpx
 
@@ -132,6 +135,11 @@ async def _client_loop(base: str, token: str, stop_at: float, out: dict[str, lis
     headers = {"Authorization": f"Bearer {token}"}
     labelled: list[int] = []
     async with httpx.AsyncClient(base_url=base, headers=headers, timeout=60) as http:
+        # untimed: open the keep-alive connection; paced experts then start at random
+        # moments, as they would, instead of all firing their first request at once
+        await http.get("/readyz")
+        if think_s > 0:
+            await asyncio.sleep(rng.expovariate(1.0 / think_s))
         while time.monotonic() < stop_at:
             t0 = time.perf_counter()
             r = await http.get("/api/v1/labels/next")

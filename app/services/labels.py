@@ -427,17 +427,20 @@ def next_item(session: Session, user: User, *, with_estimate: bool = False) -> N
                 **_item_columns(kind, number),
             )
         )
-        session.commit()
     kind, number = parse_item_key(key)
     estimate = None
     if with_estimate and project.show_estimates:
         estimate = get_estimate(session, kind, number)
+    # read in the same transaction as the assignment (which does not change it): one
+    # commit and one connection checkout per call
+    progress = progress_for(session, user.id)
+    session.commit()
     return NextItem(
         item_type=kind,
         item_id=number,
         motion_url=motion_url(kind, number),
         estimate=estimate,
-        progress=progress_for(session, user.id),
+        progress=progress,
     )
 
 

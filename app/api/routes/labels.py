@@ -6,7 +6,17 @@ from typing import Annotated, Literal
 
 from fastapi import APIRouter, Query, Response, status
 
-from app.api.deps import AdminUser, CurrentUser, ExpertUser, IdPath, PageDep, SessionDep
+from app.api.deps import (
+    EXPERT_ROLES,
+    AdminUser,
+    CurrentUser,
+    ExpertUser,
+    IdPath,
+    PageDep,
+    SessionDep,
+    Token,
+    authenticate_here,
+)
 from app.schemas.common import ERROR_RESPONSES, DbId, ItemType
 from app.schemas.labels import (
     AgreementRead,
@@ -30,9 +40,12 @@ router = APIRouter(prefix="/labels", tags=["labels"], responses=ERROR_RESPONSES)
 )
 def next_item(
     session: SessionDep,
-    user: ExpertUser,
+    token: Token,
     with_estimate: Annotated[bool, Query(description="include the machine estimate")] = False,
 ):
+    """Experts and admins. The next item to label (hidden repeats included), 204 when
+    none is left."""
+    user = authenticate_here(session, token, EXPERT_ROLES)  # hot path: no extra hand-off
     found = labels_service.next_item(session, user, with_estimate=with_estimate)
     if found is None:
         return Response(status_code=status.HTTP_204_NO_CONTENT)
@@ -60,7 +73,9 @@ def skip_item(body: SkipCreate, session: SessionDep, user: ExpertUser) -> Respon
     status_code=status.HTTP_201_CREATED,
     responses={200: {"model": LabelRead, "description": "an earlier label was revised"}},
 )
-def submit_label(body: LabelCreate, response: Response, session: SessionDep, user: ExpertUser):
+def submit_label(body: LabelCreate, response: Response, session: SessionDep, token: Token):
+    """Experts and admins. Rate an item (201), or revise one's rating of it (200)."""
+    user = authenticate_here(session, token, EXPERT_ROLES)  # hot path: no extra hand-off
     label, created = labels_service.submit_label(
         session,
         user,
