@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import threading
+from typing import Any
+
 from sqlalchemy import Engine, create_engine, event
 from sqlalchemy.orm import Session, sessionmaker
 
@@ -12,6 +15,51 @@ from app.settings import Settings
 # a request waiting for a connection.
 POOL_SIZE = 10
 POOL_OVERFLOW = 30
+SQLITE_BUSY_TIMEOUT_S = 30.0
+# statements before which the sqlite3 module opens a write transaction
+_SQLITE_WRITES = ("INSERT", "UPDATE", "DELETE", "REPLACE")
+
+
+class SqliteWriterLock:
+    """One write transaction at a time per engine, queued in Python.
+
+    SQLite lets one writer in at a time; a second one waits in SQLite's busy handler,
+    which polls with sleeps growing to 100 ms, so under contention some writes waited
+    hundreds of milliseconds for a lock that had been free for most of that time (the
+    p99 of label submissions with 10 experts). Here a connection takes this lock before
+    its first INSERT/UPDATE/DELETE (where the sqlite3 module begins its transaction) and
+    gives it back at COMMIT or ROLLBACK, or when the pool resets the connection; waiting
+    threads wake as soon as it is free. Reads never take it (WAL readers do not block).
+    After ``SQLITE_BUSY_TIMEOUT_S`` without the lock a writer goes on without it, and
+    SQLite's own busy timeout decides, as before. Other processes on the same file are
+    still arbitrated by SQLite alone.
+    """
+
+    _KEY = "motionstyle_writer_lock"
+
+    def __init__(self, engine: Engine) -> None:
+        self._lock = threading.Lock()
+        event.listen(engine, "before_cursor_execute", self._before_execute)
+        event.listen(engine, "commit", self._release_connection)
+        event.listen(engine, "rollback", self._release_connection)
+        event.listen(engine.pool, "reset", self._release_record)
+        event.listen(engine.pool, "close", self._release_record)
+
+    def _before_execute(self, conn, _cursor, statement: str, *_args: Any) -> None:
+        info = conn.info
+        if info.get(self._KEY) or not statement.lstrip()[:7].upper().startswith(_SQLITE_WRITES):
+            return
+        info[self._KEY] = self._lock.acquire(timeout=SQLITE_BUSY_TIMEOUT_S)
+
+    def _release(self, info: dict) -> None:
+        if info.pop(self._KEY, False):
+            self._lock.release()
+
+    def _release_connection(self, conn) -> None:
+        self._release(conn.info)
+
+    def _release_record(self, _dbapi_conn, record, *_args: Any) -> None:
+        self._release(record.info)
 
 
 def build_engine(url: str, *, echo: bool = False) -> Engine:
@@ -22,9 +70,10 @@ def build_engine(url: str, *, echo: bool = False) -> Engine:
         engine = create_engine(
             url,
             echo=echo,
-            connect_args={"check_same_thread": False, "timeout": 30},
+            connect_args={"check_same_thread": False, "timeout": SQLITE_BUSY_TIMEOUT_S},
             **pool,
         )
+        SqliteWriterLock(engine)
 
         @event.listens_for(engine, "connect")
         def _sqlite_pragmas(dbapi_conn, _record) -> None:  # pragma: no cover - trivial
@@ -34,7 +83,7 @@ def build_engine(url: str, *, echo: bool = False) -> Engine:
             # in WAL mode NORMAL is crash-safe (no corruption); only the last commits
             # before a power loss can be lost, and commits stop paying an fsync each
             cur.execute("PRAGMA synchronous=NORMAL")
-            cur.execute("PRAGMA busy_timeout=30000")
+            cur.execute(f"PRAGMA busy_timeout={int(SQLITE_BUSY_TIMEOUT_S * 1000)}")
             cur.close()
 
         return engine

@@ -1,0 +1,79 @@
+"""The engine builders: SQLite's in-process writer lock."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import sqlalchemy as sa
+
+from app.db import build_engine
+
+
+def _engine(tmp_path):
+    engine = build_engine(f"sqlite:///{tmp_path / 'w.db'}")
+    with engine.begin() as conn:
+        conn.execute(sa.text("CREATE TABLE t (x INTEGER)"))
+    return engine
+
+
+def _write_and_roll_back(engine) -> None:
+    with engine.connect() as conn:
+        conn.execute(sa.text("INSERT INTO t VALUES (0)"))  # needs the writer lock
+        conn.rollback()
+
+
+def test_the_lock_is_given_back_on_commit_rollback_and_return_to_the_pool(tmp_path):
+    engine = _engine(tmp_path)
+    try:
+        with engine.connect() as conn:
+            conn.execute(sa.text("INSERT INTO t VALUES (1)"))
+            conn.commit()
+        with engine.connect() as conn:
+            conn.execute(sa.text("INSERT INTO t VALUES (2)"))
+            conn.rollback()
+        with engine.connect() as conn:  # returned to the pool mid-transaction
+            conn.execute(sa.text("INSERT INTO t VALUES (3)"))
+        done = threading.Event()
+        worker = threading.Thread(target=lambda: (_write_and_roll_back(engine), done.set()))
+        worker.start()
+        assert done.wait(5), "a later writer waited: the lock was not given back"
+        worker.join()
+        with engine.connect() as conn:
+            assert conn.execute(sa.text("SELECT x FROM t")).scalars().all() == [1]
+    finally:
+        engine.dispose()
+
+
+def test_a_second_writer_waits_for_the_first_and_both_commit(tmp_path):
+    engine = _engine(tmp_path)
+    order: list[str] = []
+    first_holds = threading.Event()
+
+    def first():
+        with engine.connect() as conn:
+            conn.execute(sa.text("INSERT INTO t VALUES (1)"))
+            first_holds.set()
+            time.sleep(0.3)
+            order.append("first commits")
+            conn.commit()
+
+    def second():
+        first_holds.wait(5)
+        with engine.connect() as conn:
+            assert conn.execute(sa.text("SELECT count(*) FROM t")).scalar() == 0  # reads pass
+            conn.execute(sa.text("INSERT INTO t VALUES (2)"))
+            order.append("second wrote")
+            conn.commit()
+
+    try:
+        threads = [threading.Thread(target=first), threading.Thread(target=second)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join(10)
+        assert order == ["first commits", "second wrote"]
+        with engine.connect() as conn:
+            assert sorted(conn.execute(sa.text("SELECT x FROM t")).scalars()) == [1, 2]
+    finally:
+        engine.dispose()
