@@ -28,11 +28,12 @@ class SqliteWriterLock:
     hundreds of milliseconds for a lock that had been free for most of that time (the
     p99 of label submissions with 10 experts). Here a connection takes this lock before
     its first INSERT/UPDATE/DELETE (where the sqlite3 module begins its transaction) and
-    gives it back at COMMIT or ROLLBACK, or when the pool resets the connection; waiting
-    threads wake as soon as it is free. Reads never take it (WAL readers do not block).
-    After ``SQLITE_BUSY_TIMEOUT_S`` without the lock a writer goes on without it, and
-    SQLite's own busy timeout decides, as before. Other processes on the same file are
-    still arbitrated by SQLite alone.
+    gives it back as it issues COMMIT or ROLLBACK, or when the pool resets the connection;
+    waiting threads wake as soon as it is free (one that starts writing before that COMMIT
+    has finished waits briefly in SQLite's busy handler). Reads never take it (WAL readers
+    do not block). After ``SQLITE_BUSY_TIMEOUT_S`` without the lock a writer goes on
+    without it, and SQLite's own busy timeout decides, as before. Other processes on the
+    same file are still arbitrated by SQLite alone.
     """
 
     _KEY = "motionstyle_writer_lock"

@@ -226,9 +226,9 @@ def _freeze_startup_heap() -> None:
     reach (``gc.freeze``).
 
     The service imports numpy, numba, scikit-learn and SQLAlchemy: a full (generation 2)
-    collection of that heap takes 100-150 ms on a 2-core machine, and it runs on whichever
-    request thread happens to trigger it, so without this it was the p99 latency of the
-    labelling endpoints. Objects created later are collected as usual.
+    collection of that heap took about 140 ms on a 2-core machine, holding the GIL on
+    whichever request thread happened to trigger it. Objects created later are collected
+    as usual.
     """
     gc.collect()
     gc.freeze()

@@ -27,7 +27,7 @@ async def get_session(request: Request) -> AsyncIterator[Session]:
     Async on purpose: opening a session does no I/O, and closing one after the endpoint
     committed only hands its connection back (after a read-only endpoint, one ROLLBACK), so
     neither needs a thread. A sync generator would cost two thread-pool hand-offs per
-    request (enter and exit), a third of the labelling endpoints' server time.
+    request (enter and exit).
     """
     session = request.app.state.session_factory()
     try:
@@ -103,10 +103,11 @@ def authenticate_here(session: Session, token: str, roles: tuple[str, ...]) -> U
     """Authenticate inside a sync endpoint's own thread, in its transaction.
 
     For the labelling hot path (next item, submit): a ``CurrentUser`` dependency costs a
-    thread-pool hand-off of its own before the endpoint's, and on a 2-core machine with
-    10 experts labelling that hand-off was a quarter of the server time per request
-    (p95 of next item 24 -> 17 ms on SQLite, 34 -> 26 ms on PostgreSQL without it).
-    Endpoints taking ``Token`` and calling this check the same things in the same order.
+    thread-pool hand-off of its own before the endpoint's. Without it (and with
+    ``next_item`` committing once), 10 experts labelling at a pace on a 2-core machine saw
+    the p95 of next item fall from 22.0 to 18.3 ms on SQLite and from 51.6 to 32.4 ms on
+    PostgreSQL (interleaved runs of both versions). Endpoints taking ``Token`` and calling
+    this check the same things in the same order, after the request body is validated.
     """
     return check_role(users_service.authenticate(session, token), roles)
 

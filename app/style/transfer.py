@@ -253,6 +253,9 @@ def build_database(
         if len(labels) != N:
             raise ShapeError(f"content_labels must have {N} entries, got {len(labels)}")
         if can_learn(labels):
+            if ssd_matrix_ is not None:
+                raise ShapeError("give ssd_matrix_ or content_labels, not both: a precomputed "
+                                 "matrix is not on the learned metric's features")
             metric = learn_content_metric(feats, labels)
             feats = [np.ascontiguousarray(X @ metric) for X in feats]
     if ssd_matrix_ is None:

@@ -303,6 +303,9 @@ def test_content_labels_learn_a_metric_used_for_the_input(setup):
     labels = [i.split("_", 1)[0] for i in db.ids]
     with pytest.raises(ShapeError, match="content_labels"):
         build_database(db.motions, db.effort, db.coefficients, content_labels=labels[:-1])
+    with pytest.raises(ShapeError, match="not both"):
+        build_database(db.motions, db.effort, db.coefficients, ssd_matrix_=db.ssd,
+                       content_labels=labels)
     plain = build_database(db.motions[:3], db.effort[:3], db.coefficients[:3],
                            content_labels=["a", "b", "c"])  # no content twice
     assert plain.metric is None
