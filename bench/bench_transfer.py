@@ -12,7 +12,7 @@ Prints the wall time of `transfer_style` (best of ``--repeats`` after a warm-up)
 breakdown (segmentation, neighbours, search, synthesis, clean-up), and the transfer's
 quality figures: snippets, join speed ratio, foot skating before/after, the model's
 predicted Effort of the output against the Effort of the input (the frame-weighted labels
-of the matched database fragments, the issue's criterion), how many snippets put alpha at
+of the matched database fragments, the acceptance criterion), how many snippets put alpha at
 an end of its range, and the simulated annotator's rating of the input and of the output.
 
 The database learns a content metric from its fragments' contents
