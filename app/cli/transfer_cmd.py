@@ -135,11 +135,15 @@ def build_transfer_database(dataset_dir: Path, basis=None, *, n_components: int 
             f"{dataset_dir}: need at least 2 labelled fragments for transfer, got {len(labelled)}"
         )
     C = basis.transform([seqs[n] for n in labelled])
+    # action names (fragments.csv, as the service exports it) give a learned content metric
+    meta = dsmod.read_fragment_meta(dataset_dir)
+    actions = [meta.get(ids[n], {}).get("action") or None for n in labelled]
     return build_database(
         [ds.fragments[ids[n]] for n in labelled],
         np.array([effort[ids[n]] for n in labelled]),
         C,
         ids=[ids[n] for n in labelled],
+        content_labels=actions if all(actions) else None,
     )
 
 

@@ -48,8 +48,6 @@ __all__ = ["ESTIMATE_ANNOTATOR", "MAX_FILES", "export_dataset", "import_dataset"
 logger = logging.getLogger(__name__)
 
 ESTIMATE_ANNOTATOR = "@estimate"
-FRAGMENTS_CSV = "fragments.csv"
-FRAGMENTS_HEADER = ("fragment_id", "action", "take", "performer")
 MAX_FILES = 20_000
 #: Uncompressed size allowed per byte of the upload limit (BVH text compresses ~5-10 x).
 MAX_EXPANSION = 20
@@ -60,14 +58,14 @@ def _write_folder(session: Session, root: Path) -> dict[str, int]:
     (root / "fragments").mkdir(parents=True)
     meta = io.StringIO()
     w = csv.writer(meta, lineterminator="\n")
-    w.writerow(FRAGMENTS_HEADER)
+    w.writerow(folder.FRAGMENTS_HEADER)
     takes = {t.id: t for t in session.scalars(select(Take).where(
         Take.id.in_({f.take_id for f in frags})))}
     for f in frags:
         folder.write_fragment(root, f"f{f.id}", load_item_motion(session, "fragment", f.id))
         take = takes[f.take_id]
         w.writerow([f"f{f.id}", f.action, take.name, take.performer])
-    (root / FRAGMENTS_CSV).write_text(meta.getvalue(), encoding="utf-8")
+    (root / folder.FRAGMENTS_CSV).write_text(meta.getvalue(), encoding="utf-8")
     blends = list(session.scalars(select(Blend).order_by(Blend.id)))
     (root / "blends").mkdir()
     for b in blends:
@@ -151,14 +149,6 @@ def _extract(data: bytes, root: Path, max_bytes: int) -> None:
             target.write_bytes(chunk)
 
 
-def _fragment_meta(root: Path) -> dict[str, dict[str, str]]:
-    path = root / FRAGMENTS_CSV
-    if not path.is_file():
-        return {}
-    rows = csv.DictReader(io.StringIO(path.read_text(encoding="utf-8")))
-    return {r["fragment_id"]: r for r in rows if r.get("fragment_id")}
-
-
 def _annotators(session: Session, names: set[str]) -> dict[str, int]:
     out = {}
     for name in sorted(names):
@@ -181,7 +171,7 @@ def import_dataset(
         try:
             ds = folder.read_dataset(root, check_blend_files=True)
             blend_motions = {b.blend_id: ds.load_blend(b.blend_id) for b in ds.blends}
-            meta = _fragment_meta(root)
+            meta = folder.read_fragment_meta(root)
         except (MotionError, UnicodeDecodeError, csv.Error) as exc:
             message = str(exc).replace(f"{root}/", "").replace(str(root), "the zip")
             raise InvalidInput(f"dataset: {message}") from None

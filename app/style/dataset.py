@@ -7,6 +7,7 @@
       blends/*.bvh      # generated blends; file stem = blend id
       blends.csv        # blend_id,fragment_i,fragment_j,alpha
       labels.csv        # item_id,flow,weight,time[,annotator]  (item = fragment or blend id)
+      fragments.csv     # optional: fragment_id,action,take,performer (the service writes it)
 
 Text parsers (:func:`parse_blends_csv`, :func:`parse_labels_csv`) take text and name the
 offending line in their errors; :func:`read_dataset` reads a folder and cross-checks it
@@ -33,6 +34,8 @@ __all__ = [
     "EFFORT_LIMIT",
     "BLENDS_HEADER",
     "LABELS_HEADER",
+    "FRAGMENTS_CSV",
+    "FRAGMENTS_HEADER",
     "DatasetError",
     "BlendRow",
     "LabelRow",
@@ -43,6 +46,7 @@ __all__ = [
     "parse_labels_csv",
     "format_labels_csv",
     "read_dataset",
+    "read_fragment_meta",
     "write_fragment",
     "append_blends",
     "write_labels",
@@ -57,6 +61,8 @@ log = logging.getLogger(__name__)
 EFFORT_LIMIT = 3.0
 BLENDS_HEADER = ("blend_id", "fragment_i", "fragment_j", "alpha")
 LABELS_HEADER = ("item_id", "flow", "weight", "time", "annotator")
+FRAGMENTS_CSV = "fragments.csv"
+FRAGMENTS_HEADER = ("fragment_id", "action", "take", "performer")
 FACTORS = ("flow", "weight", "time")
 
 
@@ -294,6 +300,16 @@ def read_dataset(root, *, check_blend_files: bool = False) -> Dataset:
                 "of this dataset"
             )
     return Dataset(root, fragments, blends, labels)
+
+
+def read_fragment_meta(root) -> dict[str, dict[str, str]]:
+    """``{fragment_id: {"action": ..., "take": ..., "performer": ...}}`` from the optional
+    ``fragments.csv``; empty when the folder has none."""
+    path = Path(root) / FRAGMENTS_CSV
+    if not path.is_file():
+        return {}
+    rows = csv.DictReader(io.StringIO(_read_text(path)))
+    return {r["fragment_id"]: r for r in rows if r.get("fragment_id")}
 
 
 def write_fragment(root, fragment_id: str, motion) -> Path:

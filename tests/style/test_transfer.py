@@ -335,6 +335,26 @@ def test_medoid_segmentation(setup):
     assert [s.fragment for s in res.report.snippets] == [db.ids[r] for r in reps]
 
 
+def test_offline_database_learns_the_metric_from_fragments_csv(setup, tmp_path):
+    from app.cli.transfer_cmd import build_transfer_database
+
+    db = setup["db"]
+    root = tmp_path / "DATASET"
+    (root / "fragments").mkdir(parents=True)
+    keep = [n for n, i in enumerate(db.ids) if i.split("_", 1)[1] in ("happy", "sad", "old")]
+    lines = ["item_id,flow,weight,time,annotator"]
+    for n in keep:
+        (root / "fragments" / f"{db.ids[n]}.bvh").write_text(bvh.dumps(db.motions[n]))
+        lines.append(f"{db.ids[n]},0.5,0.5,0.5,sim")
+    (root / "labels.csv").write_text("\n".join(lines) + "\n")
+    assert build_transfer_database(root, setup["basis"]).metric is None
+    meta = ["fragment_id,action,take,performer"]
+    meta += [f"{db.ids[n]},{db.ids[n].split('_', 1)[0]},t,p" for n in keep]
+    (root / "fragments.csv").write_text("\n".join(meta) + "\n")
+    learned = build_transfer_database(root, setup["basis"])
+    assert learned.metric is not None and learned.n_fragments == len(keep)
+
+
 def test_cli_transfer(setup, tmp_path, capsys):
     from app.cli import main
 
