@@ -18,11 +18,13 @@ an end of its range, and the simulated annotator's rating of the input and of th
 The database learns a content metric from its fragments' contents
 (`app.motion.content_metric`, as the service does from action names; ``--plain-features``
 switches it off). Measured: input frames matched to a fragment of their own content 83 %
-with it, 34 % without (walks matched to bows and runs). Right content costs style reach:
-predicted distance of the output to the target 2.51 against 3.41 for the input's matched
-fragments (plain: 1.34 against 1.81), simulated rating of the whole output 2.69 and per
-snippet 2.27 against the input's 2.38 and 1.82 (plain: 2.67 and 1.64 against 2.38 and
-1.90), alpha at an end of its range in 12 of 12 snippets (plain: 9).
+with it, 34 % without (walks matched to bows and runs); with the action names the
+content-neighbours come from the fragment's own content first, so no chosen pair mixes two
+contents (1 of 12 did before). Right content costs style reach: predicted distance of the
+output to the target 2.50 against 3.41 for the input's matched fragments (plain: 1.34
+against 1.81), simulated rating of the whole output 2.71 and per snippet 2.27 against the
+input's 2.38 and 1.82 (plain: 2.67 and 1.64 against 2.38 and 1.90), alpha at an end of its
+range in 12 of 12 snippets (plain: 9).
 
 Why the annotator's rating moves less than the prediction (measured with plain features,
 each suspect switched off alone; distances to the target of the whole output / the

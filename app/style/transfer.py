@@ -120,6 +120,9 @@ class TransferDatabase:
     metric : (3J, 3J) float64 or None
         Learned content metric (`app.motion.content_metric`) applied to the features of
         the database and of every input, when the fragments came with content labels.
+    contents : tuple of str
+        The fragments' content labels when given (empty otherwise); content-neighbours
+        are taken from the fragment's own content first.
     charts : (J, 3, 3) float64
         Reference rotation of every joint over the whole database
         (`app.motion.interpolation.joint_charts`). Matching, blending and join smoothing
@@ -139,6 +142,7 @@ class TransferDatabase:
     signature: str = ""
     medoids: tuple[int, ...] = field(default=())
     metric: np.ndarray | None = None
+    contents: tuple[str, ...] = field(default=())
     _paths: dict = field(default_factory=dict, repr=False, compare=False)
 
     @property
@@ -148,13 +152,18 @@ class TransferDatabase:
     def neighbours(self, i: int, k: int) -> np.ndarray:
         """The ``k`` content-neighbours of fragment ``i`` by SSD (eq. 3), ``i`` first.
 
-        Uses ``neighbour_ssd`` when set, else ``ssd``.
+        Uses ``neighbour_ssd`` when set, else ``ssd``. With ``contents``, fragments of
+        ``i``'s own content come first (by SSD), then the others: a blend of two actions
+        keeps neither.
         """
         k = max(1, min(int(k), self.n_fragments))
         S = self.ssd if self.neighbour_ssd is None else self.neighbour_ssd
         d = S[i].copy()
         d[i] = -np.inf
-        return np.argsort(d, kind="stable")[:k]
+        if not self.contents:
+            return np.argsort(d, kind="stable")[:k]
+        other = np.array([c != self.contents[i] for c in self.contents])
+        return np.lexsort((d, other))[:k]
 
     def path(self, i: int, j: int) -> np.ndarray:
         """Optimal eq. 3 alignment (L, 2) of fragments ``i`` and ``j`` on content features."""
@@ -208,7 +217,8 @@ def build_database(
         One content label per fragment (its action name). When they name at least two
         contents, one of them at least twice, a content metric is learned from them
         (`app.motion.content_metric`) and matching and segmentation use it; otherwise
-        the features are used as they are.
+        the features are used as they are. Content-neighbours come from a fragment's
+        own content first either way.
 
     Raises
     ------
@@ -248,10 +258,12 @@ def build_database(
     poses = [to_chart(P, charts) for P in raw]
     feats = [pose_mod.content_features(P) for P in poses]
     metric = None
+    contents: tuple[str, ...] = ()
     if content_labels is not None:
         labels = list(content_labels)
         if len(labels) != N:
             raise ShapeError(f"content_labels must have {N} entries, got {len(labels)}")
+        contents = tuple(str(c) for c in labels)
         if can_learn(labels):
             if ssd_matrix_ is not None:
                 raise ShapeError("give ssd_matrix_ or content_labels, not both: a precomputed "
@@ -276,7 +288,8 @@ def build_database(
     if any(not 0 <= i < N for i in med):
         raise ShapeError(f"medoids must index fragments 0..{N - 1}")
     return TransferDatabase(
-        list(motions), E, C, ids, S, poses, feats, charts, NS, sig, med, metric=metric
+        list(motions), E, C, ids, S, poses, feats, charts, NS, sig, med,
+        metric=metric, contents=contents,
     )
 
 

@@ -313,6 +313,10 @@ def test_content_labels_learn_a_metric_used_for_the_input(setup):
                              content_labels=labels)
     D = db.features[0].shape[1]
     assert db.metric is None and learned.metric.shape == (D, D)
+    for i in range(learned.n_fragments):  # 11 fragments per content: K = 5 stay inside
+        assert {labels[j] for j in learned.neighbours(i, 5)} == {labels[i]}
+    first = learned.neighbours(0, 14)  # more than the content has: the others come last
+    assert [labels[j] == labels[0] for j in first] == [True] * 11 + [False] * 3
     np.testing.assert_allclose(learned.features[0], db.features[0] @ learned.metric)
     res = transfer_style(setup["Y"], learned, setup["model"], TARGET, clean_feet=False)
     # the held-out clips are matched to their own contents, in order
