@@ -24,7 +24,12 @@ contents (1 of 12 did before). Right content costs style reach: predicted distan
 output to the target 2.50 against 3.41 for the input's matched fragments (plain: 1.34
 against 1.81), simulated rating of the whole output 2.71 and per snippet 2.27 against the
 input's 2.38 and 1.82 (plain: 2.67 and 1.64 against 2.38 and 1.90), alpha at an end of its
-range in 12 of 12 snippets (plain: 9).
+range in 12 of 12 snippets (plain: 9). Other targets (``--target``; distances of the
+simulated rating of the whole motion, input -> output, and of the per-snippet rating): the
+database's mean Effort (0.09, 0.10, -0.16) 1.37 -> 1.63 and 2.07 -> 1.53; its 90th
+percentile per factor (1.5, 2.3, 2.65) 5.19 -> 5.46 and 5.72 -> 4.94; its 10th percentile
+(-1.59, -1.99, -2.43) 2.19 -> 1.95 and 2.17 -> 2.35. The per-snippet rating moves towards
+the target for two of the four targets, the whole-motion rating for one.
 
 Why the annotator's rating moves less than the prediction (measured with plain features,
 each suspect switched off alone; distances to the target of the whole output / the
@@ -49,7 +54,7 @@ frame-weighted per-snippet rating, default 2.67 / 1.64, input 2.38 / 1.90):
   several snippets are matched to another content (a happy walk to a run).
 
 Run: ``.venv/bin/python -m bench.bench_transfer [--repeats 3] [--seconds 60]
-[--plain-features]``.
+[--target F W T] [--plain-features]``.
 """
 
 from __future__ import annotations
@@ -148,6 +153,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seconds", type=float, default=60.0)
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--target", type=float, nargs=3, default=TARGET,
+                        metavar=("FLOW", "WEIGHT", "TIME"), help="target Effort")
     parser.add_argument("--plain-features", action="store_true",
                         help="match on the unweighted content features (no learned metric)")
     args = parser.parse_args(argv)
@@ -163,13 +170,13 @@ def main(argv: list[str] | None = None) -> int:
     print(f"database: {db.n_fragments} fragments ({sum(m.n_frames for m in db.motions)} "
           f"frames), model krr; built and trained in {t_build:.1f} s")
     print(f"input: {Y.n_frames} frames ({Y.duration:.1f} s at {Y.fps:.0f} fps), target "
-          f"{TARGET}")
+          f"{tuple(args.target)}")
 
-    transfer_style(Y, db, model, TARGET)  # warm-up: numba caches, BLAS threads
+    transfer_style(Y, db, model, args.target)  # warm-up: numba caches, BLAS threads
     best, result = np.inf, None
     for _ in range(args.repeats):
         t1 = time.perf_counter()
-        res = transfer_style(Y, db, model, TARGET)
+        res = transfer_style(Y, db, model, args.target)
         elapsed = time.perf_counter() - t1
         if elapsed < best:
             best, result = elapsed, res
@@ -185,7 +192,7 @@ def main(argv: list[str] | None = None) -> int:
     ann = SimulatedAnnotator(seed=args.seed, noise_std=0.0)
     e_in = ann.rate_motion("input", Y)
     e_out = ann.rate_motion("output", result.motion)
-    tgt = np.asarray(TARGET)
+    tgt = np.asarray(args.target)
     print(f"\nsnippets {len(rep.snippets)}, output {rep.output_frames} frames, "
           f"far snippets {sum(s.far for s in rep.snippets)}")
     print(f"input frames matched to a fragment of their own content: "
