@@ -339,18 +339,26 @@ def test_medoid_segmentation(setup):
     assert [s.fragment for s in res.report.snippets] == [db.ids[r] for r in reps]
 
 
+def _write_dataset(root, db, styles) -> list[int]:
+    """A DATASET folder of the database fragments in ``styles``, labelled with their
+    Effort; returns their indices."""
+    (root / "fragments").mkdir(parents=True)
+    keep = [n for n, i in enumerate(db.ids) if i.split("_", 1)[1] in styles]
+    lines = ["item_id,flow,weight,time,annotator"]
+    for n in keep:
+        (root / "fragments" / f"{db.ids[n]}.bvh").write_text(bvh.dumps(db.motions[n]))
+        e = db.effort[n]
+        lines.append(f"{db.ids[n]},{e[0]:.4f},{e[1]:.4f},{e[2]:.4f},sim")
+    (root / "labels.csv").write_text("\n".join(lines) + "\n")
+    return keep
+
+
 def test_offline_database_learns_the_metric_from_fragments_csv(setup, tmp_path):
     from app.cli.transfer_cmd import build_transfer_database
 
     db = setup["db"]
     root = tmp_path / "DATASET"
-    (root / "fragments").mkdir(parents=True)
-    keep = [n for n, i in enumerate(db.ids) if i.split("_", 1)[1] in ("happy", "sad", "old")]
-    lines = ["item_id,flow,weight,time,annotator"]
-    for n in keep:
-        (root / "fragments" / f"{db.ids[n]}.bvh").write_text(bvh.dumps(db.motions[n]))
-        lines.append(f"{db.ids[n]},0.5,0.5,0.5,sim")
-    (root / "labels.csv").write_text("\n".join(lines) + "\n")
+    keep = _write_dataset(root, db, ("happy", "sad", "old"))
     assert build_transfer_database(root, setup["basis"]).metric is None
     meta = ["fragment_id,action,take,performer"]
     meta += [f"{db.ids[n]},{db.ids[n].split('_', 1)[0]},t,p" for n in keep]
@@ -364,18 +372,7 @@ def test_cli_transfer(setup, tmp_path, capsys):
 
     db = setup["db"]
     root = tmp_path / "DATASET"
-    (root / "fragments").mkdir(parents=True)
-    keep = [
-        n
-        for n, i in enumerate(db.ids)
-        if i.split("_", 1)[1] in ("happy", "sad", "proud", "old", "tired")
-    ]
-    lines = ["item_id,flow,weight,time,annotator"]
-    for n in keep:
-        (root / "fragments" / f"{db.ids[n]}.bvh").write_text(bvh.dumps(db.motions[n]))
-        e = db.effort[n]
-        lines.append(f"{db.ids[n]},{e[0]:.4f},{e[1]:.4f},{e[2]:.4f},sim")
-    (root / "labels.csv").write_text("\n".join(lines) + "\n")
+    keep = _write_dataset(root, db, ("happy", "sad", "proud", "old", "tired"))
     model_path = tmp_path / "model.joblib"
     joblib.dump({"model": setup["model"], "basis": setup["basis"].to_dict()}, model_path)
     inp = tmp_path / "in.bvh"
