@@ -7,6 +7,8 @@ input is any symmetric (N, N) dissimilarity matrix, normally
 - :func:`cluster_by_ssd` runs k-medoids (alternating assignment / medoid update from
   k-medoids++ starts, several seeded restarts, best total cost kept). When the number of
   groups is not given it is chosen by the mean silhouette over k = 2 .. ``max_clusters``.
+- :func:`content_groups` groups fragments by their action names where they have one and
+  clusters only the unnamed ones by SSD (a name is the ground truth a clustering guesses).
 - :func:`medoids` gives each group's most central fragment, :func:`content_neighbours` the
   K fragments nearest one fragment, :func:`matching_threshold` an SSD value separating
   "same content" from "different content" for a clustering.
@@ -51,6 +53,8 @@ from app.motion.interpolation import joint_charts, to_chart
 
 __all__ = [
     "cluster_by_ssd",
+    "content_groups",
+    "is_named",
     "medoids",
     "content_neighbours",
     "matching_threshold",
@@ -222,6 +226,69 @@ def cluster_by_ssd(
         if score > best_score + 1e-12:
             best_score, best = score, labels
     return best
+
+
+def is_named(action) -> bool:
+    """Whether ``action`` is a content name (not None, not empty or blank)."""
+    return isinstance(action, str) and bool(action.strip())
+
+
+def content_groups(
+    actions, D_unnamed=None, *, n_clusters: int | None = None, seed: int = 0
+) -> np.ndarray:
+    """Content group of each fragment: its action name when it has one, else an SSD cluster.
+
+    Fragments with a name (see :func:`is_named`) are grouped by that name, one group per
+    distinct name; a clustering would only guess that grouping and can merge two actions
+    (Bandai's bow and bye end up in one cluster). The unnamed fragments are clustered
+    among themselves by :func:`cluster_by_ssd` and never share a group with a named one.
+
+    Parameters
+    ----------
+    actions : sequence of str or None, length N
+    D_unnamed : array_like, shape (U, U), optional
+        SSD matrix of the U unnamed fragments, in their order in ``actions``; needed only
+        when U >= 2.
+    n_clusters : int, optional
+        Groups of the unnamed fragments (capped at U); default chosen by silhouette.
+    seed : int
+        Seed of the k-medoids starts.
+
+    Returns
+    -------
+    numpy.ndarray, shape (N,), int64
+        Labels: the sorted distinct names are 0 .. A-1, the unnamed clusters A, A+1, ...
+
+    Examples
+    --------
+    >>> content_groups(["bye", "bow", "bye"]).tolist()
+    [1, 0, 1]
+    >>> content_groups(["walk", None, None], [[0, 9], [9, 0]], n_clusters=2).tolist()
+    [0, 1, 2]
+    """
+    actions = list(actions)
+    named = [is_named(a) for a in actions]
+    names = sorted({a.strip() for a, ok in zip(actions, named, strict=True) if ok})
+    index = {n: k for k, n in enumerate(names)}
+    out = np.empty(len(actions), dtype=np.int64)
+    unnamed = [r for r, ok in enumerate(named) if not ok]
+    for r, (a, ok) in enumerate(zip(actions, named, strict=True)):
+        if ok:
+            out[r] = index[a.strip()]
+    if len(unnamed) == 1:
+        out[unnamed[0]] = len(names)
+    elif unnamed:
+        if D_unnamed is None:
+            raise ShapeError(f"{len(unnamed)} fragments have no action name: need their SSD matrix")
+        D = _as_matrix(D_unnamed)
+        if D.shape[0] != len(unnamed):
+            raise ShapeError(
+                f"D_unnamed must be ({len(unnamed)}, {len(unnamed)}) for the unnamed "
+                f"fragments, got {D.shape}"
+            )
+        k = None if n_clusters is None else min(int(n_clusters), len(unnamed))
+        out[unnamed] = len(names) + cluster_by_ssd(D, n_clusters=k, seed=seed)
+    return out
 
 
 def medoids(D, labels) -> np.ndarray:

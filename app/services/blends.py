@@ -1,7 +1,8 @@
 """Blend generation (sec. 5): space-time interpolations of content-matched fragment pairs.
 
 A generation run draws ``count`` (pair, alpha) samples from a seeded generator: pairs are
-content matches (same cluster, hence same skeleton) and alpha is uniform in
+content matches (same cluster, hence same skeleton; fragments with action names only with
+the same action, see `app.services.matching`) and alpha is uniform in
 ``[alpha_min, alpha_max]`` (rounded to 1e-3). The plan depends only on the payload and the
 stored matches, so a re-run finds the same samples; a large plan is drawn once by the parent
 job and handed out in slices to child jobs. A blend already stored for (pair, alpha, seed) is
@@ -19,7 +20,7 @@ from typing import Any
 
 import numpy as np
 from sqlalchemy import func, or_, select
-from sqlalchemy.orm import Session
+from sqlalchemy.orm import Session, aliased
 
 from app.errors import Conflict, InvalidInput, NotFound
 from app.models import Blend, ContentMatch, Fragment, Job, Take
@@ -28,7 +29,7 @@ from app.motion import interpolation, quality
 from app.motion.skeleton import Motion
 from app.services.estimates import estimate_motions, store_estimate_values
 from app.services.jobs import WAIT_FOR_CHILDREN, TaskContext, enqueue_job
-from app.services.matching import scoped_key
+from app.services.matching import content_name, scoped_key
 from app.services.motion_views import load_item_motion
 from app.services.skeletons import motion_to_npz
 
@@ -89,18 +90,38 @@ def check_blendable(session: Session, fragment_i: int, fragment_j: int) -> None:
         raise InvalidInput("a blend needs two different fragments")
 
 
+def _same_content(action_i: str, action_j: str) -> bool:
+    """False only for two fragments named after different actions."""
+    ci, cj = content_name(action_i), content_name(action_j)
+    return ci is None or cj is None or ci == cj
+
+
 def candidate_pairs(session: Session, pair: tuple[int, int] | None = None) -> list[tuple[int, int]]:
-    """Content-matched fragment pairs ``(i, j)``, ``i < j``, sorted; or just ``pair``."""
+    """Content-matched fragment pairs ``(i, j)``, ``i < j``, sorted; or just ``pair``.
+
+    Two fragments named after different actions are never a candidate, also when a stored
+    match says so (matches written before matching grouped named fragments by action);
+    a ``pair`` of two such fragments is a :class:`Conflict`.
+    """
     if pair is not None:
         i, j = sorted(int(v) for v in pair)
         check_blendable(session, i, j)
+        ai, aj = (session.get(Fragment, f).action for f in (i, j))  # type: ignore[union-attr]
+        if not _same_content(ai, aj):
+            raise Conflict(
+                f"fragments {i} ({ai}) and {j} ({aj}) are different actions; a blend pairs "
+                "two fragments of the same action"
+            )
         return [(i, j)]
+    fi, fj = aliased(Fragment), aliased(Fragment)
     rows = session.execute(
-        select(ContentMatch.fragment_i_id, ContentMatch.fragment_j_id)
+        select(ContentMatch.fragment_i_id, ContentMatch.fragment_j_id, fi.action, fj.action)
+        .join(fi, fi.id == ContentMatch.fragment_i_id)
+        .join(fj, fj.id == ContentMatch.fragment_j_id)
         .where(ContentMatch.matched.is_(True))
         .order_by(ContentMatch.fragment_i_id, ContentMatch.fragment_j_id)
     ).all()
-    return [(int(i), int(j)) for i, j in rows]
+    return [(int(i), int(j)) for i, j, ai, aj in rows if _same_content(ai, aj)]
 
 
 def plan_blends(

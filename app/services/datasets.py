@@ -37,6 +37,7 @@ from app.models.blends import ALPHA_MAX, ALPHA_MIN
 from app.motion import bvh, quality
 from app.motion.errors import MotionError
 from app.services.blends import json_ready
+from app.services.matching import UNNAMED_ACTION
 from app.services.motion_views import load_item_motion
 from app.services.skeletons import motion_to_npz
 from app.services.takes import add_take_from_motion
@@ -213,7 +214,7 @@ def import_dataset(
         )
         frag = Fragment(
             take_id=take.id, start=0, end=motion.n_frames,
-            action=(info.get("action") or "imported")[:128],
+            action=(info.get("action") or UNNAMED_ACTION)[:128],
         )
         session.add(frag)
         session.flush()

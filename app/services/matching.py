@@ -1,9 +1,14 @@
 """Content matching (sec. 4): all-pairs DTW SSD of the fragments, then content clusters.
 
 Fragments are compared only with fragments on the same skeleton (their pose arrays have the
-same width); each skeleton's fragments are clustered separately and cluster numbers are
-made unique across skeletons. Results: one ``content_matches`` row per unordered pair, and
-``fragments.cluster`` / ``fragments.is_medoid``.
+same width); each skeleton's fragments are grouped separately and cluster numbers are made
+unique across skeletons. A fragment's action name is its content: fragments with a name
+are grouped by it (:func:`app.motion.clustering.content_groups`), and only fragments
+without one (an imported dataset without ``fragments.csv``, see `UNNAMED_ACTION`) are
+clustered by SSD, so a match, and hence a blend, never pairs two named actions.
+
+Results: one ``content_matches`` row per unordered pair, and ``fragments.cluster`` /
+``fragments.is_medoid``.
 
 Large fragment sets are split into row blocks of the SSD matrix run as child jobs
 (``matching.ssd_rows``), each writing its pairs; the parent then reads the matrix back and
@@ -31,9 +36,11 @@ from app.services.takes import load_take_motion
 __all__ = [
     "CHUNK_ROWS",
     "SPLIT_ABOVE_FRAGMENTS",
+    "UNNAMED_ACTION",
     "MATCHING_TASK",
     "ROWS_TASK",
     "enqueue_matching",
+    "content_name",
     "fragment_content",
     "list_clusters",
     "run_matching",
@@ -50,6 +57,16 @@ SPLIT_ABOVE_FRAGMENTS = 150
 #: Average rows of the SSD matrix per child job (blocks are balanced by pair count).
 CHUNK_ROWS = 48
 INSERT_BATCH = 5000
+#: The action stored for a fragment that came without one (dataset import without
+#: ``fragments.csv``): not a content name, so such fragments are clustered by SSD.
+UNNAMED_ACTION = "imported"
+
+
+def content_name(action: str | None) -> str | None:
+    """A fragment's content name, or None when its action names no content."""
+    if action is None or action == UNNAMED_ACTION or not clustering.is_named(action):
+        return None
+    return action.strip()
 
 
 def scoped_key(kind: str, user_id: int | None, key: str | None) -> str | None:
@@ -222,12 +239,18 @@ def run_ssd_rows(ctx: TaskContext, payload: dict) -> dict:
 def _cluster_group(
     session: Session, ids: list[int], D: np.ndarray, n_clusters: int | None, offset: int
 ) -> int:
-    """Cluster one skeleton's fragments; write clusters, medoids and matched flags."""
-    if len(ids) == 1:
-        labels = np.zeros(1, dtype=np.int64)
-    else:
-        k = None if n_clusters is None else min(int(n_clusters), len(ids))
-        labels = np.asarray(clustering.cluster_by_ssd(D, n_clusters=k), dtype=np.int64)
+    """Group one skeleton's fragments (by action name, SSD clusters for the unnamed ones);
+    write clusters, medoids and matched flags."""
+    action = {
+        int(fid): a
+        for fid, a in session.execute(select(Fragment.id, Fragment.action).where(
+            Fragment.id.in_(ids)))
+    }
+    names = [content_name(action[fid]) for fid in ids]
+    unnamed = [r for r, n in enumerate(names) if n is None]
+    labels = clustering.content_groups(
+        names, D[np.ix_(unnamed, unnamed)] if len(unnamed) > 1 else None, n_clusters=n_clusters
+    )
     medoid_rows = {int(m) for m in clustering.medoids(D, labels)}
     uniq = sorted(set(labels.tolist()))
     renum = {old: offset + n for n, old in enumerate(uniq)}

@@ -13,8 +13,8 @@ Text parsers (:func:`parse_blends_csv`, :func:`parse_labels_csv`) take text and 
 offending line in their errors; :func:`read_dataset` reads a folder and cross-checks it
 (every blend row names existing fragments, every label names a known item, values lie in
 [-3, 3]). :func:`training_arrays` turns a dataset into the plain arrays the models use;
-:func:`generate_blends` draws random content-matched pairs and writes their space-time
-blends.
+:func:`generate_blends` draws random content-matched pairs (the same action when
+fragments.csv names them) and writes their space-time blends.
 """
 
 from __future__ import annotations
@@ -429,18 +429,29 @@ def training_arrays(
     return TrainingArrays(Z, E, [b.blend_id for b in rows], ids, C, E_seed, pairs, alpha, basis)
 
 
-def content_clusters(motions: Sequence, n_clusters: int | None = None) -> np.ndarray:
-    """Content cluster of each motion by the SSD criterion (sec. 4), (N,) int.
+def content_clusters(
+    motions: Sequence, n_clusters: int | None = None, actions: Sequence | None = None
+) -> np.ndarray:
+    """Content group of each motion (sec. 4), (N,) int.
 
-    Uses :func:`app.motion.clustering.matching_features` (shared joint charts, each
-    fragment standardised) and :func:`app.motion.clustering.cluster_by_ssd`.
+    With ``actions`` (one name or None per motion), named motions are grouped by their
+    name and only the unnamed ones are clustered
+    (:func:`app.motion.clustering.content_groups`). Clustering uses the SSD criterion on
+    :func:`app.motion.clustering.matching_features` (shared joint charts, each fragment
+    standardised) and :func:`app.motion.clustering.cluster_by_ssd`.
     """
     from app.motion import pose
-    from app.motion.clustering import cluster_by_ssd, matching_features
+    from app.motion.clustering import content_groups, is_named, matching_features
     from app.motion.dtw import ssd_matrix
 
-    D = ssd_matrix(matching_features([pose.encode(m) for m in motions]))
-    return np.asarray(cluster_by_ssd(D, n_clusters=n_clusters), dtype=np.int64)
+    names = [None] * len(motions) if actions is None else list(actions)
+    if len(names) != len(motions):
+        raise DatasetError(f"need one action per fragment ({len(motions)}), got {len(names)}")
+    unnamed = [m for m, a in zip(motions, names, strict=True) if not is_named(a)]
+    D = None
+    if len(unnamed) > 1:
+        D = ssd_matrix(matching_features([pose.encode(m) for m in unnamed]))
+    return content_groups(names, D, n_clusters=n_clusters)
 
 
 def generate_blends(
@@ -451,6 +462,7 @@ def generate_blends(
     alpha_max: float = 1.25,
     seed: int = 0,
     clusters=None,
+    actions: Sequence | None = None,
     n_clusters: int | None = None,
     prefix: str = "blend",
     min_frames: int = 8,
@@ -458,8 +470,11 @@ def generate_blends(
 ) -> list[BlendRow]:
     """Draw random content-matched pairs and write their space-time blends.
 
-    Pairs (i, j), i != j, are drawn uniformly among fragments of the same content cluster
-    (``clusters``, else SSD clustering of the fragments), alpha uniformly in
+    Pairs (i, j), i != j, are drawn uniformly among fragments of the same content group:
+    ``clusters`` when given; else fragments with an action name (``actions``, one per
+    fragment id, default the ``action`` column of fragments.csv) pair only with the same
+    action, and those without one by SSD clustering (:func:`content_clusters`); alpha
+    uniformly in
     [alpha_min, alpha_max]. Each blend is written to ``blends/<id>.bvh`` and its row
     appended to blends.csv; ids continue after existing ``<prefix>NNNN`` rows.
 
@@ -484,7 +499,10 @@ def generate_blends(
         raise DatasetError(f"alpha range must be increasing, got [{alpha_min}, {alpha_max}]")
     ids = ds.fragment_ids
     if clusters is None:
-        clusters = content_clusters([ds.fragments[f] for f in ids], n_clusters)
+        if actions is None:
+            meta = read_fragment_meta(ds.root)
+            actions = [meta.get(f, {}).get("action") or None for f in ids]
+        clusters = content_clusters([ds.fragments[f] for f in ids], n_clusters, actions)
     clusters = np.asarray(clusters)
     if clusters.shape != (len(ids),):
         raise DatasetError(f"need one cluster per fragment ({len(ids)}), got {clusters.shape}")

@@ -7,11 +7,11 @@ import pytest
 import sqlalchemy as sa
 
 from app.errors import Conflict, InvalidInput, NotFound
-from app.models import Blend, Fragment, Job, Label
+from app.models import Blend, ContentMatch, Fragment, Job, Label
 from app.motion import bvh
 from app.services import blends, matching
 from app.services.motion_views import load_item_motion
-from tests.factories import FragmentFactory
+from tests.factories import FragmentFactory, TakeFactory
 from tests.ml_data import assert_succeeded, count, run_jobs, seed_small
 
 
@@ -111,3 +111,33 @@ def test_no_matches_yet_is_a_conflict(session):
     seed_small(session, n_performers=2)
     with pytest.raises(Conflict, match="run content matching first"):
         blends.enqueue_blend_generation(session, count=3)
+
+
+def test_named_fragments_pair_only_with_their_own_action(session, session_factory, test_settings):
+    """Three actions and two content clusters: SSD clustering must merge two actions, but
+    fragments named after an action are paired only with that action."""
+    frags = {
+        action: [FragmentFactory(take=TakeFactory(seed=100 + 2 * n + k), action=action)
+                 for k in range(2)]
+        for n, action in enumerate(("walk", "bow", "bye"))
+    }
+    matching.enqueue_matching(session, n_clusters=2)
+    assert_succeeded(run_jobs(session_factory, test_settings, session))
+    same = {tuple(sorted(f.id for f in pair)) for pair in frags.values()}
+    assert set(blends.candidate_pairs(session)) == same
+    clusters = {a: {f.cluster for f in fs} for a, fs in frags.items()}
+    assert all(len(c) == 1 for c in clusters.values())
+    assert len(set.union(*clusters.values())) == 3
+
+    # a match stored across two actions (an earlier matching run) is no candidate either
+    session.execute(sa.update(ContentMatch).values(matched=True))
+    session.commit()
+    assert set(blends.candidate_pairs(session)) == same
+    blends.enqueue_blend_generation(session, count=12, seed=4)
+    assert_succeeded(run_jobs(session_factory, test_settings))
+    action = {f.id: f.action for f in session.scalars(sa.select(Fragment))}
+    rows = _blends(session)
+    assert rows and all(action[b.fragment_i_id] == action[b.fragment_j_id] for b in rows)
+    bow, bye = frags["bow"][0].id, frags["bye"][0].id
+    with pytest.raises(Conflict, match="different actions"):
+        blends.enqueue_blend_generation(session, count=1, fragment_i=bow, fragment_j=bye)

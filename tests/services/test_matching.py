@@ -10,6 +10,7 @@ import sqlalchemy as sa
 from app.errors import Conflict
 from app.models import ContentMatch, Fragment, Job
 from app.services import matching
+from tests.factories import FragmentFactory, TakeFactory
 from tests.ml_data import assert_succeeded, count, run_jobs, seed_small
 
 N = 20  # 4 performers x 5 actions
@@ -114,3 +115,22 @@ def test_row_blocks_balance_pairs_and_cover_every_row():
         assert len(blocks) <= max(1, min(k, n))
     pairs = [sum(250 - 1 - r for r in range(a, b)) for a, b in row_blocks(250, 6)]
     assert max(pairs) - min(pairs) <= 0.05 * sum(pairs) / len(pairs)
+
+
+def test_only_unnamed_fragments_are_clustered(session, session_factory, test_settings):
+    """Fragments imported without an action name are grouped by SSD, the others by name."""
+    named = [FragmentFactory(take=TakeFactory(seed=200 + k), action=a)
+             for k, a in enumerate(("bow", "bow", "bye"))]
+    unnamed = [FragmentFactory(take=TakeFactory(seed=210 + k), action=matching.UNNAMED_ACTION)
+               for k in range(3)]
+    matching.enqueue_matching(session, n_clusters=1)
+    jobs = run_jobs(session_factory, test_settings, session)
+    assert_succeeded(jobs)
+    assert jobs[0].result["n_clusters"] == 3  # bow, bye, one cluster of the unnamed
+    assert len({f.cluster for f in unnamed}) == 1
+    assert {f.cluster for f in named[:2]} != {f.cluster for f in unnamed}
+    matched = {(m.fragment_i_id, m.fragment_j_id) for m in session.scalars(
+        sa.select(ContentMatch).where(ContentMatch.matched.is_(True)))}
+    ids = sorted(f.id for f in unnamed)
+    assert matched == {tuple(sorted((named[0].id, named[1].id)))} | {
+        (a, b) for a in ids for b in ids if a < b}

@@ -119,3 +119,24 @@ def test_skeletons_that_cannot_be_blended(small_dataset, tmp_path):
     ds = D.read_dataset(root)
     with pytest.raises(SkeletonMismatch, match="fragments '(one|two)' and '(one|two)'"):
         D.generate_blends(ds, 1, clusters=[0, 0])
+
+
+def test_generate_blends_pairs_only_the_same_action(tmp_path):
+    """With action names in fragments.csv, fragments pair only with their own action;
+    fragments without a name are clustered among themselves."""
+    from app.motion import bvh
+    from tests.factories import tiny_bvh
+
+    actions = {"a1": "bow", "a2": "bow", "b1": "bye", "b2": "bye", "u1": "", "u2": ""}
+    for n, fid in enumerate(actions):
+        D.write_fragment(tmp_path, fid, bvh.parse(tiny_bvh(24, seed=n)))
+    lines = ["fragment_id,action,take,performer"]
+    lines += [f"{f},{a},t,p" for f, a in actions.items()]
+    (tmp_path / D.FRAGMENTS_CSV).write_text("\n".join(lines) + "\n")
+    ds = D.read_dataset(tmp_path)
+    rows = D.generate_blends(ds, 30, seed=1, n_clusters=1, min_frames=2)
+    pairs = {frozenset((r.fragment_i, r.fragment_j)) for r in rows}
+    assert pairs == {frozenset(p) for p in (("a1", "a2"), ("b1", "b2"), ("u1", "u2"))}
+    assert D.content_clusters(
+        list(ds.fragments.values()), 1, [actions[f] or None for f in ds.fragment_ids]
+    ).tolist() == [0, 0, 1, 1, 2, 2]
