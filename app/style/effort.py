@@ -6,10 +6,18 @@ Three descriptors are computed from forward-kinematics joint positions:
 - **Weight** from the mass-weighted mean kinetic energy ``1/2 sum_j m_j |v_j|^2``;
 - **Time** from the mean acceleration magnitude of the end effectors (leaf joints).
 
-Positions are divided by the body size (the summed bone lengths, see :func:`body_size`) and
-differentiated in seconds, so the descriptors are comparable across performers of
-different height and across frame rates; Savitzky-Golay derivatives over about 0.25 s
-keeps the finite differences from amplifying capture noise.
+Positions are divided by the body size (the summed lengths of the bones below the body
+root, see :func:`body_size`) and differentiated in seconds, so the descriptors are comparable
+across performers of different height and across frame rates; Savitzky-Golay derivatives
+over about 0.25 s keep the finite differences from amplifying capture noise.
+
+The descriptors do not change when the whole take, or only the body below a static helper
+root such as Bandai's ``joint_Root``, is moved or turned about the vertical (y) axis: only
+bones below the body root count towards the size (a helper-to-hips "bone" is the distance
+of the hips from the origin, not a body part), joints above the body root carry no mass, and
+every other term is a norm of a time derivative (a constant shift drops out, a constant yaw
+turns the vectors without changing their length). A take whose root is the hips gives the
+same descriptors as the same take under a static helper root.
 
 The descriptors are mapped to [-3, 3] by :class:`EffortEstimator`: a per-factor linear
 regression on log-descriptors fitted on expert labels when any exist, else a fixed
@@ -34,6 +42,7 @@ __all__ = [
     "DESCRIPTOR_NAMES",
     "ESTIMATE_SOURCE",
     "EffortEstimator",
+    "body_joints",
     "body_root",
     "body_size",
     "default_masses",
@@ -77,9 +86,12 @@ _OTHER_MASS = 0.01
 
 # Default mapping: e = 3 * tanh(sign * (log d - log ref) / scale). References and scales are
 # the geometric means and log standard deviations measured on 60 Bandai clips (walk, run,
-# bow, bye, guide x 12 styles, first 4 s), so a typical corpus spreads over the scale.
-DEFAULT_REF = np.array([1.7, 6.0e-4, 0.36])
-DEFAULT_LOG_SCALE = np.array([1.8, 2.0, 1.5])
+# bow, bye, guide x 12 styles, first 4 s), so a typical corpus spreads over the scale:
+# means (2.28, 1.11e-3, 0.491), log std (1.86, 2.18, 1.54); tests/style/test_effort.py
+# re-measures them. Before the body size left out the helper-to-hips link (and the helper
+# its mass) they were (1.66, 6.09e-4, 0.359) and (1.77, 2.06, 1.46).
+DEFAULT_REF = np.array([2.3, 1.1e-3, 0.49])
+DEFAULT_LOG_SCALE = np.array([1.9, 2.2, 1.5])
 _DEFAULT_SIGN = np.array([-1.0, 1.0, 1.0])
 
 
@@ -105,15 +117,6 @@ def end_effectors(parents) -> np.ndarray:
     return np.flatnonzero(~has_child)
 
 
-def body_size(positions, parents) -> float:
-    """Summed bone lengths of the skeleton (file units), median over frames."""
-    p = np.asarray(positions, dtype=np.float64)
-    par = np.asarray(parents, dtype=np.int64)
-    safe = np.where(par < 0, np.arange(par.size), par)
-    lengths = np.linalg.norm(p - p[:, safe], axis=-1)  # (F, J)
-    return float(np.median(lengths.sum(1)))
-
-
 def body_root(parents) -> int:
     """Walking down from the root while a joint has one child, the first with two or more."""
     par = np.asarray(parents, dtype=np.int64)
@@ -123,6 +126,37 @@ def body_root(parents) -> int:
         if len(kids) != 1:
             return j
         j = int(kids[0])
+
+
+def body_joints(parents) -> np.ndarray:
+    """Mask (J,) of the body root and the joints below it.
+
+    The joints it leaves out form the chain from the skeleton root down to the body root
+    (helpers such as a static ``joint_Root`` above ``Hips``); none when the root is the body
+    root.
+    """
+    par = np.asarray(parents, dtype=np.int64)
+    above = np.zeros(par.size, dtype=bool)
+    j = int(par[body_root(par)])
+    while j >= 0:
+        above[j] = True
+        j = int(par[j])
+    return ~above
+
+
+def body_size(positions, parents) -> float:
+    """Summed lengths of the bones below the body root (file units), median over frames.
+
+    A bone joins a joint to its parent; bones whose child is the body root or above it are
+    left out, so the distance of the hips from a helper root (which grows as the performer
+    walks away from the origin) does not count.
+    """
+    p = np.asarray(positions, dtype=np.float64)
+    par = np.asarray(parents, dtype=np.int64)
+    below = body_joints(par)
+    below[body_root(par)] = False
+    lengths = np.linalg.norm(p[:, below] - p[:, par[below]], axis=-1)  # (F, bones)
+    return float(np.median(lengths.sum(1)))
 
 
 def _derivatives(p: np.ndarray, fps: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -156,6 +190,7 @@ def kinematic_descriptors(
         Parent index of each joint, -1 for the root.
     masses : (J,) array_like, optional
         Relative joint masses; default uniform (use :func:`default_masses` for names).
+        Joints above the body root (see :func:`body_joints`) get no mass whatever is given.
     body_frame : bool
         Subtract the horizontal trajectory of the body root (first joint with two or more
         children) before differentiating, so locomotion speed itself does not count as
@@ -179,12 +214,15 @@ def kinematic_descriptors(
     if not np.isfinite(fps) or fps <= 0:
         raise ShapeError(f"fps must be finite and > 0, got {fps}")
     if masses is None:
-        w = np.full(p.shape[1], 1.0 / p.shape[1])
+        w = np.ones(p.shape[1])
     else:
         w = np.asarray(masses, dtype=np.float64)
         if w.shape != (p.shape[1],) or np.any(w < 0) or w.sum() <= 0:
             raise ShapeError(f"masses must be {p.shape[1]} non-negative numbers, not all zero")
-        w = w / w.sum()
+    w = np.where(body_joints(par), w, 0.0)
+    if w.sum() <= 0:
+        raise ShapeError("the joints from the body root down have no mass")
+    w = w / w.sum()
     size = body_size(p, par)
     if size <= 0:
         raise ShapeError("the skeleton has zero size (all joints coincide)")

@@ -2,7 +2,8 @@
 
 It is **not** an expert and its ratings are not LMA judgements. It rates a motion by a
 fixed, deterministic, non-linear function of its kinematics (the descriptors of
-:mod:`app.style.effort`, standardised against a reference corpus), then adds Gaussian
+:mod:`app.style.effort`, standardised against its reference corpus; like them, the rating
+does not change when the take is moved or turned about the vertical), then adds Gaussian
 noise seeded by the annotator seed and the item id (so the same item always gets the same
 rating, whatever order items are rated in), and clips to [-3, 3]:
 

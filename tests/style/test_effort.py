@@ -3,12 +3,18 @@ import pytest
 
 from app.motion.errors import ShapeError
 from app.style.effort import (
+    DEFAULT_LOG_SCALE,
+    DEFAULT_REF,
     ESTIMATE_SOURCE,
     EffortEstimator,
+    body_joints,
+    body_size,
     default_masses,
     end_effectors,
     kinematic_descriptors,
+    motion_descriptors,
 )
+from tests.style.rigid import move_joint, move_positions, without_helper_root
 
 # a 4-joint chain with two leaves: root(0) -> 1 -> 2 (leaf), root -> 3 (leaf)
 PARENTS = np.array([-1, 0, 1, 0])
@@ -45,6 +51,49 @@ def test_body_frame_removes_walking_speed():
     np.testing.assert_allclose(walking, still, rtol=1e-9)
     raw = kinematic_descriptors(_figure(drift=1.5), 30.0, PARENTS, body_frame=False)
     assert raw[1] > 1.5 * still[1]  # without it, locomotion counts as kinetic energy
+
+
+# the same figure under a static helper root at the origin (like Bandai's joint_Root):
+# helper(0) -> root(1) -> 2 -> 3 (leaf), root -> 4 (leaf)
+HELPER_PARENTS = np.array([-1, 0, 1, 2, 1])
+
+
+def _with_helper(p):
+    return np.concatenate([np.zeros((len(p), 1, 3)), p], axis=1)
+
+
+def test_body_size_counts_only_bones_below_the_body_root():
+    p = _figure()
+    bones = 0.3**2 + 0.5**2, 0.3**2 + 0.4**2, 0.9**2 + 0.2**2  # upper bounds per bone
+    size = body_size(p, PARENTS)
+    assert 0 < size <= sum(np.sqrt(bones))
+    far = _with_helper(move_positions(p, 0.0, [2000.0, 0.0, 0.0]))  # body 2 km from the helper
+    assert body_size(far, HELPER_PARENTS) == pytest.approx(size, rel=1e-12)
+    np.testing.assert_array_equal(body_joints(HELPER_PARENTS), [False, True, True, True, True])
+    assert body_joints(PARENTS).all()
+
+
+@pytest.mark.parametrize("degrees", [0.0, 37.0, -150.0])
+def test_invariant_to_moving_and_turning_the_take(degrees):
+    p = _figure(drift=0.8)
+    d = kinematic_descriptors(p, 30.0, PARENTS)
+    shift = [2000.0, 3.0, -1500.0]
+    moved = kinematic_descriptors(move_positions(p, degrees, shift), 30.0, PARENTS)
+    np.testing.assert_allclose(moved, d, rtol=1e-6)
+    # under a static helper root
+    helper = _with_helper(p)
+    np.testing.assert_allclose(kinematic_descriptors(helper, 30.0, HELPER_PARENTS), d, rtol=1e-9)
+    for joints in (slice(1, None), None):  # the body alone, the whole take
+        moved = move_positions(helper, degrees, shift, joints=joints)
+        np.testing.assert_allclose(
+            kinematic_descriptors(moved, 30.0, HELPER_PARENTS), d, rtol=1e-6
+        )
+
+
+def test_helper_joints_carry_no_mass():
+    helper = _with_helper(_figure(drift=1.5))
+    d = kinematic_descriptors(helper, 30.0, HELPER_PARENTS, masses=[5.0, 1, 1, 1, 1])
+    np.testing.assert_allclose(d, kinematic_descriptors(_figure(), 30.0, PARENTS), rtol=1e-9)
 
 
 def test_helpers():
@@ -95,3 +144,63 @@ def test_real_clips_rank_as_expected(bandai_dir):
     run = motion_descriptors(bvh.parse((bandai_dir / "dataset-1_run_normal_001.bvh").read_text()))
     bow = motion_descriptors(bvh.parse((bandai_dir / "dataset-1_bow_normal_001.bvh").read_text()))
     assert run[1] > bow[1] and run[2] > bow[2]
+
+
+@pytest.fixture(scope="module")
+def walk(bandai_dir):
+    from app.motion import bvh
+
+    m = bvh.parse((bandai_dir / "dataset-1_walk_normal_001.bvh").read_text())
+    return m.slice(0, 120)
+
+
+@pytest.mark.realdata
+@pytest.mark.parametrize("degrees", [37.0, -120.0])
+def test_real_clip_moved_20_m_and_turned_keeps_its_descriptors(walk, degrees):
+    """A Bandai walk (static ``joint_Root``, ``Hips`` carrying the translation) moved 20 m
+    and turned: by its root channels, by its Hips channels (the body alone moves away from
+    the helper root), and at the position level; and with the helper root removed."""
+    from app.motion.kinematics import forward_kinematics
+
+    assert walk.skeleton.names[:2] == ("joint_Root", "Hips")
+    d = motion_descriptors(walk)
+    e = EffortEstimator().predict(d)
+    shift = [2000.0, 0.0, 1200.0]
+    variants = {
+        "root channels": motion_descriptors(move_joint(walk, 0, degrees, shift)),
+        "hips channels": motion_descriptors(move_joint(walk, 1, degrees, shift)),
+        "no helper root": motion_descriptors(without_helper_root(walk)),
+        "hips root moved": motion_descriptors(
+            move_joint(without_helper_root(walk), 0, degrees, shift)
+        ),
+    }
+    sk = walk.skeleton
+    p = forward_kinematics(walk)
+    masses = default_masses(sk.names)
+    for name, joints in (("all positions", None), ("body positions", slice(1, None))):
+        variants[name] = kinematic_descriptors(
+            move_positions(p, degrees, shift, joints), walk.fps, sk.parents, masses=masses
+        )
+    for name, dv in variants.items():
+        np.testing.assert_allclose(dv, d, rtol=1e-6, err_msg=name)
+        np.testing.assert_allclose(EffortEstimator().predict(dv), e, atol=1e-6, err_msg=name)
+
+
+@pytest.mark.realdata
+def test_default_map_constants_match_the_reference_corpus(bandai_dir):
+    """DEFAULT_REF / DEFAULT_LOG_SCALE are the geometric means and log standard deviations
+    of the 60 reference clips (walk, run, bow, bye, guide x 12 styles, first 4 s)."""
+    from app.motion import bvh
+
+    styles = (
+        "normal", "happy", "sad", "angry", "proud", "not-confident",
+        "masculinity", "feminine", "childish", "old", "tired", "active",
+    )  # fmt: skip
+    rows = []
+    for content in ("walk", "run", "bow", "bye", "guide"):
+        for style in styles:
+            m = bvh.parse((bandai_dir / f"dataset-1_{content}_{style}_001.bvh").read_text())
+            rows.append(motion_descriptors(m.slice(0, min(m.n_frames, int(round(4 * m.fps))))))
+    X = np.log(np.array(rows))
+    np.testing.assert_allclose(np.exp(X.mean(0)), DEFAULT_REF, rtol=0.05)
+    np.testing.assert_allclose(X.std(0), DEFAULT_LOG_SCALE, rtol=0.05)

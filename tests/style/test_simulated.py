@@ -1,4 +1,5 @@
 import numpy as np
+import pytest
 
 from app.style.simulated import SimulatedAnnotator, simulated_effort
 
@@ -20,3 +21,25 @@ def test_bias_and_gain():
     base = SimulatedAnnotator(noise_std=0.0).rate_descriptors("x", d)
     biased = SimulatedAnnotator(noise_std=0.0, bias=(0.5, 0.0, -0.5), gain=0.5)
     np.testing.assert_allclose(biased.rate_descriptors("x", d), 0.5 * base + [0.5, 0, -0.5])
+
+
+@pytest.mark.realdata
+def test_rating_does_not_change_when_the_clip_is_moved_or_turned(bandai_dir):
+    """The simulated rater rates a Bandai clip the same after moving it 20 m and turning it
+    37 degrees (its Hips channels: the body moves away from the static ``joint_Root``)."""
+    from app.motion import bvh
+    from app.motion.kinematics import forward_kinematics
+    from tests.style.rigid import move_joint, move_positions
+
+    clip = bvh.parse((bandai_dir / "dataset-1_bow_normal_001.bvh").read_text()).slice(0, 120)
+    rater = SimulatedAnnotator(seed=1)
+    base = rater.rate_motion("f1", clip)
+    for joint in (0, 1):
+        moved = move_joint(clip, joint, 37.0, [2000.0, 0.0, -300.0])
+        np.testing.assert_allclose(rater.rate_motion("f1", moved), base, atol=1e-6)
+    p = forward_kinematics(clip)
+    parents = clip.skeleton.parents
+    at_rest = rater.rate_positions("f1", p, clip.fps, parents)
+    moved_p = move_positions(p, 37.0, [2000.0, 0.0, -300.0], joints=slice(1, None))
+    np.testing.assert_allclose(rater.rate_positions("f1", moved_p, clip.fps, parents), at_rest,
+                               atol=1e-6)
