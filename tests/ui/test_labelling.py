@@ -140,6 +140,13 @@ def test_undo_deletes_the_label_and_shows_the_clip_again(open_as, ui_server):
     assert expert_labels(ui_server.db_url, expert.id)[item_key(item)] == (0.5, 1.0, -0.5)
 
 
+def _wait_for_save_state(page, text: str, timeout_ms: int = 15_000) -> None:
+    page.wait_for_function(
+        "t => (document.querySelector('.save-state')?.innerText || '').includes(t)",
+        arg=text, timeout=timeout_ms,
+    )
+
+
 def test_a_failed_save_is_shown_kept_and_resent_after_reload(open_as, ui_server):
     expert = ui_server.accounts["expert2"]
     page = open_as("expert2", "label")
@@ -155,8 +162,14 @@ def test_a_failed_save_is_shown_kept_and_resent_after_reload(open_as, ui_server)
     page.route("**/api/v1/labels", refuse)
     page.keyboard.press("1")
     page.keyboard.press("ArrowLeft")
-    page.keyboard.press("Enter")
-    page.wait_for_selector(".save-state .warn")
+    assert slider_values(page) == (-0.5, 0.0, 0.0)
+    with page.expect_response(lambda r: r.request.method == "POST"
+                              and r.url.endswith("/api/v1/labels")) as refused:
+        page.keyboard.press("Enter")
+    assert refused.value.status == 503
+    # The warning appears as soon as the label is queued, before the server answers; wait
+    # for the state that carries the server's answer, not for a moment.
+    _wait_for_save_state(page, "database is down")
     state = page.inner_text(".save-state")
     assert "1 label not saved yet" in state and "database is down" in state
     assert current_item(page) == item  # not advanced past an unsaved label
@@ -173,7 +186,7 @@ def test_a_failed_save_is_shown_kept_and_resent_after_reload(open_as, ui_server)
     following = wait_for_new_item(page, "")
     assert following != item
     assert expert_labels(ui_server.db_url, expert.id)[item_key(item)] == (-0.5, 0.0, 0.0)
-    assert "All labels saved" in page.inner_text(".save-state")
+    _wait_for_save_state(page, "All labels saved")
 
 
 def test_the_machine_estimate_is_offered_only_when_the_project_allows_it(open_as, ui_server):
