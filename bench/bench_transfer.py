@@ -1,4 +1,4 @@
-"""End-to-end style transfer benchmark (paper sec. 7, `app.style.transfer`).
+"""End-to-end style transfer benchmark (paper sec. 7, `app.style.transfer.pipeline`).
 
 Database: the 60-fragment Bandai DATASET of ``bench.bench_style`` (walk, run, bow, bye,
 guide x 12 styles, first 120 frames of each ``_001`` take), labelled by the simulated
@@ -73,7 +73,8 @@ from app.style import dataset as dsmod
 from app.style.inversion import ALPHA_RANGE
 from app.style.models import make_model
 from app.style.simulated import SimulatedAnnotator
-from app.style.transfer import build_database, transfer_style
+from app.style.transfer.database import build_database
+from app.style.transfer.pipeline import transfer_style
 from bench.common import fmt_time, matmul_gflops, print_table
 
 REPO = Path(__file__).resolve().parent.parent

@@ -108,14 +108,19 @@ def load_model_bundle(path: Path):
     return obj, None
 
 
-def build_transfer_database(dataset_dir: Path, basis=None, *, n_components: int | None = None):
-    """The labelled fragments of a DATASET folder as a `TransferDatabase`."""
+def load_fragment_table(dataset_dir: Path, basis=None, *, n_components: int | None = None):
+    """The fragments of a DATASET folder as a `FragmentTable` (loading only).
+
+    Effort is the combined label of each fragment (NaN when it has none: the database
+    leaves it out); content coefficients in ``basis`` (refitted on the fragments when
+    None, as training does); action names from fragments.csv when the folder has it.
+    """
     import numpy as np
 
     from app.style import dataset as dsmod
     from app.style.experts import combine_labels
     from app.style.features import fit_content_basis
-    from app.style.transfer import build_database
+    from app.style.transfer.database import FragmentTable
 
     ds = dsmod.read_dataset(dataset_dir)
     ids = ds.fragment_ids
@@ -127,23 +132,14 @@ def build_transfer_database(dataset_dir: Path, basis=None, *, n_components: int 
     effort = dict(zip(items, E_items, strict=True))
     seqs = dsmod.content_sequences([ds.fragments[f] for f in ids])
     if basis is None:
-        k = n_components or 3
-        basis = fit_content_basis(seqs, min(k, len(ids)))
-    labelled = [n for n, f in enumerate(ids) if f in effort]
-    if len(labelled) < 2:
-        raise UsageError(
-            f"{dataset_dir}: need at least 2 labelled fragments for transfer, got {len(labelled)}"
-        )
-    C = basis.transform([seqs[n] for n in labelled])
-    # action names (fragments.csv, as the service exports it) give a learned content metric
+        basis = fit_content_basis(seqs, min(n_components or 3, len(ids)))
     meta = dsmod.read_fragment_meta(dataset_dir)
-    actions = [meta.get(ids[n], {}).get("action") or None for n in labelled]
-    return build_database(
-        [ds.fragments[ids[n]] for n in labelled],
-        np.array([effort[ids[n]] for n in labelled]),
-        C,
-        ids=[ids[n] for n in labelled],
-        content_labels=actions if all(actions) else None,
+    return FragmentTable(
+        [ds.fragments[f] for f in ids],
+        np.array([effort.get(f, (np.nan,) * 3) for f in ids], dtype=np.float64).reshape(-1, 3),
+        basis.transform(seqs),
+        list(ids),
+        actions=[meta.get(f, {}).get("action") or None for f in ids],
     )
 
 
@@ -183,7 +179,7 @@ def format_report_table(report: dict) -> str:
 
 def run(args: argparse.Namespace) -> int:
     from app.motion import bvh
-    from app.style.transfer import DEFAULT_K_NEIGHBOURS, transfer_style
+    from app.style.transfer.pipeline import DEFAULT_K_NEIGHBOURS, restyle
 
     factors = (args.flow, args.weight, args.time)
     if args.keyframes is not None:
@@ -197,16 +193,16 @@ def run(args: argparse.Namespace) -> int:
         keyframes = None
         target = factors
     model, basis = load_model_bundle(args.model)
-    database = build_transfer_database(args.dataset, basis)
+    fragments = load_fragment_table(args.dataset, basis)
     Y = bvh.parse(args.input.read_text())
 
     def progress(fraction: float, message: str) -> None:
         if not args.quiet:
             print(f"[{fraction * 100:5.1f}%] {message}", file=sys.stderr, flush=True)
 
-    result = transfer_style(
+    result = restyle(
         Y,
-        database,
+        fragments,
         model,
         target,
         keyframes=keyframes,

@@ -4,9 +4,11 @@
 payload, so a retry uses the same model), inserts the ``Transfer`` row and its job in one
 transaction. ``run_transfer`` builds the transfer database from the model's labelled seed
 fragments (Effort = expert mean, else estimate; content coefficients in the model's PCA
-basis; SSDs from the stored content matches when complete), calls
-:func:`app.style.transfer.transfer_style`, stores the output as a new take
-(``source = "transfer"``) and the report on the transfer row.
+basis; SSDs from the stored content matches when complete) as a
+:class:`app.style.transfer.database.FragmentTable`, calls
+:func:`app.style.transfer.pipeline.restyle` (the same call as the offline
+``motionstyle transfer``), stores the output as a new take (``source = "transfer"``) and
+the report on the transfer row.
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ from app.errors import Conflict, NotFound
 from app.models import ContentMatch, Fragment, Job, Take, Transfer
 from app.services.blends import json_ready
 from app.services.jobs import TaskContext, enqueue_job, find_job_result_row
-from app.services.matching import scoped_key
+from app.services.matching import content_name, scoped_key
 from app.services.models import (
     active_model,
     get_model,
@@ -31,7 +33,8 @@ from app.services.models import (
 )
 from app.services.motion_views import load_item_motion
 from app.services.takes import add_take_from_motion, get_take, load_take_motion
-from app.style.transfer import build_database, transfer_style
+from app.style.transfer.database import FragmentTable
+from app.style.transfer.pipeline import restyle
 
 __all__ = [
     "TRANSFER_TASK",
@@ -150,15 +153,14 @@ def run_transfer(ctx: TaskContext, payload: dict) -> dict:
         raise Conflict(f"model {model.id}'s fragments were deleted; train a new model")
     ctx.progress(0.05, f"loading {len(ids)} database fragments")
     motions = [load_item_motion(session, "fragment", i) for i in ids]
-    medoids = [k for k, i in enumerate(ids) if frags[i].is_medoid]
-    database = build_database(
+    fragments = FragmentTable(
         motions,
         artifact.fragment_efforts[keep],
         artifact.fragment_coefficients[keep],
-        ids=ids,
+        ids,
+        actions=[content_name(frags[i].action) for i in ids],
         neighbour_ssd=_ssd_from_matches(session, ids),
-        medoids=medoids or None,
-        content_labels=[frags[i].action for i in ids],  # a learned content metric
+        medoids=[k for k, i in enumerate(ids) if frags[i].is_medoid],
     )
     ctx.check_cancelled()
     Y = load_take_motion(session, row.input_take_id)
@@ -173,8 +175,8 @@ def run_transfer(ctx: TaskContext, payload: dict) -> dict:
         ctx.check_cancelled()
         ctx.progress(0.1 + 0.8 * fraction, message)
 
-    result = transfer_style(
-        Y, database, artifact.model, target, keyframes=keyframes, progress=_progress
+    result = restyle(
+        Y, fragments, artifact.model, target, keyframes=keyframes, progress=_progress
     )
     take = get_take(session, row.input_take_id)
     out = add_take_from_motion(

@@ -22,13 +22,10 @@ from app.motion.skeleton import Skeleton
 from app.style.features import build_z, fit_content_basis
 from app.style.models import make_model
 from app.style.simulated import SimulatedAnnotator
-from app.style.transfer import (
-    TransferDatabase,
-    build_database,
-    interpolate_keyframes,
-    map_contacts,
-    transfer_style,
-)
+from app.style.transfer.database import TransferDatabase, build_database
+from app.style.transfer.feet import map_contacts
+from app.style.transfer.pipeline import transfer_style
+from app.style.transfer.targets import interpolate_keyframes
 
 pytestmark = [pytest.mark.realdata, pytest.mark.slow]
 
@@ -354,7 +351,11 @@ def _write_dataset(root, db, styles) -> list[int]:
 
 
 def test_offline_database_learns_the_metric_from_fragments_csv(setup, tmp_path):
-    from app.cli.transfer_cmd import build_transfer_database
+    from app.cli.transfer_cmd import load_fragment_table
+    from app.style.transfer.database import database_from_table
+
+    def build_transfer_database(root, basis):
+        return database_from_table(load_fragment_table(root, basis))
 
     db = setup["db"]
     root = tmp_path / "DATASET"

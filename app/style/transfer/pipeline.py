@@ -1,0 +1,358 @@
+"""The transfer pipeline (sec. 7): `transfer_style` restyles one input with a database.
+
+Steps (see the package notes of `app.style.transfer`): segmentation against the database
+fragments (eq. 8-11), per snippet the content-neighbours and the eq. 12 search
+(`app.style.inversion.invert_style`), synthesis of each piece (`pieces`), joins
+(`joins`), feet (`feet`), and the report (`report`). `restyle` is what the service's job
+and the offline ``motionstyle transfer`` both call: it builds the database from the
+fragments their adapters loaded (`database.database_from_table`) and runs `transfer_style`.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+from app.motion import pose as pose_mod
+from app.motion.dtw import ssd
+from app.motion.errors import MotionError, ShapeError, SkeletonMismatch
+from app.motion.interpolation import from_chart, to_chart
+from app.motion.segmentation import DEFAULT_MIN_RATIO, segment
+from app.motion.skeleton import Motion
+from app.style.inversion import invert_style
+from app.style.transfer.database import FragmentTable, TransferDatabase, database_from_table
+from app.style.transfer.feet import detect_contacts, foot_cleanup, map_contacts, skating_speed
+from app.style.transfer.joins import join_speed_ratio, joint_speeds, smooth_joins
+from app.style.transfer.pieces import blend_piece
+from app.style.transfer.report import SnippetReport, TransferReport, TransferResult
+from app.style.transfer.targets import interpolate_keyframes
+
+log = logging.getLogger(__name__)
+
+__all__ = [
+    "CONTACT_SOURCES",
+    "DEFAULT_JOIN_FRAMES",
+    "DEFAULT_K_NEIGHBOURS",
+    "DEFAULT_MAX_JOIN_FRAMES",
+    "DEFAULT_MAX_RATIO",
+    "TIMINGS",
+    "restyle",
+    "transfer_style",
+]
+
+DEFAULT_K_NEIGHBOURS = 5
+DEFAULT_JOIN_FRAMES = 6
+DEFAULT_MAX_JOIN_FRAMES = 30
+#: Longest input snippet relative to its matched fragment. A style changes a clip's
+#: duration far more than a time warp of the same take: Bandai's bye lasts 110 frames in
+#: the normal and angry takes and 328 in the feminine one. Measured on whole bow, bye and
+#: guide clips of each of the 12 styles held out of the database (two orders, 24 inputs):
+#: 3.0 gets 13 content sequences and 5 sets of boundaries (within 2 frames) right, the
+#: segmentation default of 2.0 12 and 4; 4.0 or no bound gives the same as 3.0.
+DEFAULT_MAX_RATIO = 3.0
+TIMINGS = ("blend", "input")
+CONTACT_SOURCES = ("output", "input")
+
+Progress = Callable[[float, str], None]
+
+
+def restyle(
+    Y: Motion, fragments: FragmentTable, model, target=None, **options
+) -> TransferResult:
+    """Restyle ``Y`` with the labelled fragments of ``fragments`` (one call per transfer).
+
+    The database is `database_from_table` of ``fragments``; ``target`` and ``options``
+    (``keyframes``, ``progress``, ...) go to `transfer_style` unchanged.
+    """
+    return transfer_style(Y, database_from_table(fragments), model, target, **options)
+
+
+def transfer_style(
+    Y: Motion,
+    database: TransferDatabase,
+    model,
+    target=None,
+    *,
+    keyframes=None,
+    k_neighbours: int = DEFAULT_K_NEIGHBOURS,
+    timing: str = "blend",
+    join_frames: int = DEFAULT_JOIN_FRAMES,
+    max_join_frames: int = DEFAULT_MAX_JOIN_FRAMES,
+    min_ratio: float | None = DEFAULT_MIN_RATIO,
+    max_ratio: float | None = DEFAULT_MAX_RATIO,
+    transition_penalty: float = 0.0,
+    use_medoids: bool = False,
+    match_threshold: float | None = None,
+    clean_feet: bool = True,
+    contacts: str = "output",
+    n_alpha: int = 31,
+    progress: Progress | None = None,
+) -> TransferResult:
+    """Restyle ``Y`` to a target Effort by piecewise synthesis (sec. 7).
+
+    Parameters
+    ----------
+    Y : Motion
+        Input on the database's skeleton and frame rate.
+    database : TransferDatabase
+        From `build_database`.
+    model : fitted style model
+        ``predict(Z) -> (n, 3)`` on z vectors built from ``database.coefficients``.
+    target : (3,) array_like, optional
+        One target Effort (flow, weight, time) for the whole input.
+    keyframes : sequence of (time_s, (flow, weight, time)), optional
+        Targets over the input's time line (seconds from its first frame), linearly
+        interpolated; each snippet uses the value at its middle. Exactly one of
+        ``target`` and ``keyframes`` must be given.
+    k_neighbours : int
+        K, the content-neighbours searched per snippet (>= 2).
+    timing : {"blend", "input"}
+        Keep each blend's own timing (paper) or resample it to the snippet's duration.
+    join_frames : int
+        Least frames on each side of a join over which its jump is spread (>= 0; 0
+        turns the smoothing off).
+    max_join_frames : int
+        Most frames per side; a large jump (compared to how fast the neighbouring pieces
+        move) is spread over more frames, up to this and half of each piece.
+    min_ratio, max_ratio, transition_penalty
+        Segmentation options (`app.motion.segmentation.segment`); ``max_ratio`` defaults
+        to `DEFAULT_MAX_RATIO` (3.0), wider than the segmentation's own 2.0, because a
+        style stretches a clip far more than a time warp does.
+    use_medoids : bool
+        Segment against ``database.medoids`` only (faster on large databases; the
+        neighbour search then starts from the representative).
+    match_threshold : float, optional
+        Normalised content SSD above which a snippet is flagged as far from the database;
+        default `TransferDatabase.default_threshold`.
+    clean_feet : bool
+        Run the foot-skate clean-up.
+    contacts : {"output", "input"}
+        Where foot contacts come from. ``"output"`` (default) detects them on the
+        synthesized motion (feet low and slow there), so a foot is never frozen while the
+        blend moves it; ``"input"`` detects them on ``Y`` and carries them over snippet by
+        snippet (`map_contacts`), keeping the input's planting where the blend's timing
+        follows it closely. Skating before and after is measured on the same contacts.
+    n_alpha : int
+        Alpha samples per pair in eq. 12.
+    progress : callable(fraction, message), optional
+        Called as work advances (fraction in [0, 1]).
+
+    Returns
+    -------
+    TransferResult
+        The output motion on ``Y``'s skeleton and frame rate, and the report.
+
+    Raises
+    ------
+    SkeletonMismatch
+        If ``Y`` is on a different skeleton or frame rate than the database.
+    ShapeError
+        If the options are invalid.
+    """
+    t_start = time.perf_counter()
+    timings: dict[str, float] = {}
+
+    def report_progress(fraction: float, message: str) -> None:
+        if progress is not None:
+            progress(float(min(1.0, max(0.0, fraction))), message)
+
+    if not isinstance(Y, Motion):
+        raise ShapeError(f"Y must be a Motion, got {type(Y).__name__}")
+    if not isinstance(database, TransferDatabase):
+        raise ShapeError(f"database must be a TransferDatabase, got {type(database).__name__}")
+    if Y.skeleton.signature() != database.signature:
+        raise SkeletonMismatch(
+            "the input is on a different skeleton than the database (joint names, parents "
+            f"or channels differ: input joints {list(Y.skeleton.names)[:6]}..., database "
+            f"joints {list(database.motions[0].skeleton.names)[:6]}...); retargeting is not "
+            "supported"
+        )
+    ft = database.motions[0].frame_time
+    if abs(Y.frame_time - ft) > 1e-6 * ft:
+        raise SkeletonMismatch(
+            f"the input has frame time {Y.frame_time} s, the database {ft} s; resample first"
+        )
+    if timing not in TIMINGS:
+        raise ShapeError(f"timing must be one of {TIMINGS}, got {timing!r}")
+    if k_neighbours < 2:
+        raise ShapeError(f"k_neighbours must be >= 2, got {k_neighbours}")
+    if join_frames < 0 or max_join_frames < join_frames:
+        raise ShapeError(
+            f"need 0 <= join_frames <= max_join_frames, got {join_frames}, {max_join_frames}"
+        )
+    if (target is None) == (keyframes is None):
+        raise ShapeError("give exactly one of target and keyframes")
+    if target is not None:
+        tgt = np.asarray(target, dtype=np.float64)
+        if tgt.shape != (3,) or not np.isfinite(tgt).all():
+            raise ShapeError(f"target must be 3 finite numbers (flow, weight, time), got {tgt}")
+    if contacts not in CONTACT_SOURCES:
+        raise ShapeError(f"contacts must be one of {CONTACT_SOURCES}, got {contacts!r}")
+    if use_medoids and not database.medoids:
+        raise ShapeError("use_medoids=True but the database has no medoids")
+
+    # 1. segmentation
+    P_in = to_chart(pose_mod.encode(Y), database.charts)
+    feats_in = pose_mod.content_features(P_in)
+    if database.metric is not None:
+        feats_in = np.ascontiguousarray(feats_in @ database.metric)
+    J = Y.n_joints
+    report_progress(0.02, "segmenting")
+    t0 = time.perf_counter()
+    warnings: list[str] = []
+    seg_options = dict(
+        transition_penalty=transition_penalty,
+        candidates=database.medoids if use_medoids else None,
+    )
+    try:
+        seg = segment(
+            feats_in,
+            database.features,
+            min_ratio=min_ratio,
+            max_ratio=max_ratio,
+            **seg_options,
+        )
+    except MotionError as exc:
+        if min_ratio is None and max_ratio is None:
+            raise
+        msg = f"{exc}; segmented without length bounds instead"
+        warnings.append(msg)
+        log.warning(msg)
+        seg = segment(feats_in, database.features, min_ratio=None, max_ratio=None, **seg_options)
+    timings["segmentation"] = time.perf_counter() - t0
+    report_progress(0.2, f"segmented into {len(seg.snippets)} snippets")
+
+    mids = np.array([(s.input_start + s.input_end) / 2.0 * Y.frame_time for s in seg.snippets])
+    if keyframes is not None:
+        targets = interpolate_keyframes(keyframes, mids)
+    else:
+        targets = np.tile(tgt, (len(seg.snippets), 1))
+    threshold = (
+        database.default_threshold(k_neighbours)
+        if match_threshold is None
+        else float(match_threshold)
+    )
+
+    pieces: list[np.ndarray] = []
+    reports: list[tuple] = []
+    t_neigh = t_search = t_synth = 0.0
+
+    n_snip = len(seg.snippets)
+    for n, s in enumerate(seg.snippets):
+        t0 = time.perf_counter()
+        i = s.fragment
+        content = float(ssd(feats_in[s.input_start : s.input_end], database.features[i]))
+        neigh = database.neighbours(i, k_neighbours)
+        t1 = time.perf_counter()
+        inv = invert_style(
+            model,
+            targets[n],
+            database.coefficients[neigh],
+            database.effort[neigh],
+            n_alpha=n_alpha,
+        )
+        t2 = time.perf_counter()
+        a, b = int(neigh[inv.k]), int(neigh[inv.l])
+        piece = blend_piece(
+            database, a, b, inv.alpha, s.n_frames if timing == "input" else None
+        )
+        pieces.append(piece)
+        t3 = time.perf_counter()
+        t_neigh += t1 - t0
+        t_search += t2 - t1
+        t_synth += t3 - t2
+        far = content > threshold
+        if far:
+            msg = (
+                f"input frames {s.input_start}-{s.input_end}: content SSD {content:.4g} to the "
+                f"closest fragment {database.ids[i]!r} exceeds the matching threshold "
+                f"{threshold:.4g}; the database has no close match for this part"
+            )
+            warnings.append(msg)
+            log.warning(msg)
+        reports.append((s, i, a, b, inv, content, far, targets[n]))
+        report_progress(0.2 + 0.6 * (n + 1) / n_snip, f"synthesized snippet {n + 1}/{n_snip}")
+
+    # 5. concatenation with smooth joins, decoded once
+    t0 = time.perf_counter()
+    lengths = [len(p) for p in pieces]
+    starts = np.concatenate([[0], np.cumsum(lengths)])
+    P = np.concatenate(pieces, axis=0)  # joint columns relative to the charts: small
+    joins = [int(x) for x in starts[1:-1]]
+    P, widths = smooth_joins(P, starts, join_frames, max_join_frames, J)
+    # the first frame's root velocity is unused by decode; keep the start where Y starts
+    out = pose_mod.decode(from_chart(P, database.charts), Y)
+    t_synth += time.perf_counter() - t0
+    timings["neighbours"] = t_neigh
+    timings["search"] = t_search
+    timings["synthesis"] = t_synth
+    report_progress(0.85, "cleaning up feet")
+
+    # 6. feet
+    t0 = time.perf_counter()
+    if contacts == "input":
+        feet_in, flags_in = detect_contacts(Y)
+        given = (
+            feet_in,
+            map_contacts(
+                flags_in,
+                [(s.input_start, s.input_end) for s in seg.snippets],
+                list(zip(starts[:-1].tolist(), starts[1:].tolist(), strict=True)),
+            ),
+        )
+    else:
+        given = None
+    if clean_feet:
+        out, skate_before, skate_after = foot_cleanup(out, given)
+    elif given is not None:
+        skate_before = skate_after = skating_speed(out, *given)
+    else:
+        skate_before = skate_after = skating_speed(out, *detect_contacts(out))
+    timings["clean_up"] = time.perf_counter() - t0
+
+    speeds = joint_speeds(out)
+    ratio = join_speed_ratio(speeds, joins, widths)
+    snippet_reports = []
+    weights = []
+    preds = []
+    for (s, i, a, b, inv, content, far, tg), o0, o1 in zip(
+        reports, starts[:-1], starts[1:], strict=True
+    ):
+        snippet_reports.append(
+            SnippetReport(
+                input_start=s.input_start,
+                input_end=s.input_end,
+                fragment=database.ids[i],
+                pair=(database.ids[a], database.ids[b]),
+                alpha=float(inv.alpha),
+                predicted=tuple(float(x) for x in inv.predicted),
+                target=tuple(float(x) for x in tg),
+                distance=float(inv.distance),
+                content_ssd=content,
+                far=bool(far),
+                output_start=int(o0),
+                output_end=int(o1),
+            )
+        )
+        weights.append(int(o1 - o0))
+        preds.append(inv.predicted)
+    overall = np.average(np.asarray(preds), axis=0, weights=np.asarray(weights, float))
+    timings["total"] = time.perf_counter() - t_start
+    report = TransferReport(
+        snippets=snippet_reports,
+        predicted=tuple(float(x) for x in overall),
+        output_frames=out.n_frames,
+        input_frames=Y.n_frames,
+        timing=timing,
+        join_speed_ratio=ratio,
+        foot_skating_before=skate_before,
+        foot_skating_after=skate_after,
+        match_threshold=threshold,
+        warnings=warnings,
+        timings_s=timings,
+    )
+    report_progress(1.0, "done")
+    return TransferResult(out, report)

@@ -1,0 +1,82 @@
+"""What a transfer reports: per snippet (`SnippetReport`) and for the whole output
+(`TransferReport`), JSON-ready through ``to_dict``; `TransferResult` pairs the report with
+the output motion."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from app.motion.skeleton import Motion
+
+__all__ = ["SnippetReport", "TransferReport", "TransferResult"]
+
+
+@dataclass(frozen=True)
+class SnippetReport:
+    """What happened to one input snippet; see the module notes."""
+
+    input_start: int
+    input_end: int
+    fragment: object
+    pair: tuple
+    alpha: float
+    predicted: tuple[float, float, float]
+    target: tuple[float, float, float]
+    distance: float
+    content_ssd: float
+    far: bool
+    output_start: int
+    output_end: int
+
+    def to_dict(self) -> dict:
+        return {
+            "input_start": self.input_start,
+            "input_end": self.input_end,
+            "fragment": self.fragment,
+            "pair": list(self.pair),
+            "alpha": self.alpha,
+            "predicted": dict(zip(("flow", "weight", "time"), self.predicted, strict=True)),
+            "target": dict(zip(("flow", "weight", "time"), self.target, strict=True)),
+            "distance": self.distance,
+            "content_ssd": self.content_ssd,
+            "far": self.far,
+            "output_start": self.output_start,
+            "output_end": self.output_end,
+        }
+
+
+@dataclass(frozen=True)
+class TransferReport:
+    """Report of a transfer (JSON-ready through `to_dict`)."""
+
+    snippets: list[SnippetReport]
+    predicted: tuple[float, float, float]
+    output_frames: int
+    input_frames: int
+    timing: str
+    join_speed_ratio: float
+    foot_skating_before: float
+    foot_skating_after: float
+    match_threshold: float
+    warnings: list[str]
+    timings_s: dict[str, float]
+
+    def to_dict(self) -> dict:
+        return {
+            "snippets": [s.to_dict() for s in self.snippets],
+            "predicted": dict(zip(("flow", "weight", "time"), self.predicted, strict=True)),
+            "output_frames": self.output_frames,
+            "input_frames": self.input_frames,
+            "timing": self.timing,
+            "join_speed_ratio": self.join_speed_ratio,
+            "foot_skating": {"before": self.foot_skating_before, "after": self.foot_skating_after},
+            "match_threshold": self.match_threshold,
+            "warnings": list(self.warnings),
+            "timings_s": dict(self.timings_s),
+        }
+
+
+@dataclass(frozen=True)
+class TransferResult:
+    motion: Motion
+    report: TransferReport
