@@ -28,6 +28,17 @@ def _share_near(img: np.ndarray, colour: tuple[int, int, int], tol: int = 60) ->
     return float((np.abs(img - np.array(colour)).sum(axis=-1) < tol).mean())
 
 
+def _draws(page) -> int:
+    return int(page.eval_on_selector(".viewer", "el => Number(el.dataset.draws)"))
+
+
+def _wait_for_draw_after(page, draws: int) -> None:
+    """Wait until the first viewer has drawn again since it had drawn ``draws`` times."""
+    page.wait_for_function(
+        "n => Number(document.querySelector('.viewer').dataset.draws) > n", arg=draws
+    )
+
+
 def _frame(page) -> int:
     return int(page.eval_on_selector(".player", "el => el.dataset.frame"))
 
@@ -50,13 +61,29 @@ def test_viewer_draws_the_figure_and_plays_at_the_take_frame_rate(open_as, ui_se
     page.locator(".viewer").first.scroll_into_view_if_needed()
     save_artifact(page, "viewer-corpus-take")
 
-    start_frame, t0 = _frame(page), page.evaluate("performance.now()")
-    page.wait_for_timeout(1000)
-    end_frame, t1 = _frame(page), page.evaluate("performance.now()")
+    # The player advances by the time between animation frames, each gap capped at 0.25 s
+    # (a stalled tab does not jump ahead). Watch the same animation frames in the page, so
+    # the expected advance follows the frames the browser actually ran, however loaded.
+    watched = page.evaluate(
+        """() => new Promise((done) => {
+            const el = document.querySelector('.player');
+            const stamps = [], frames = [];
+            function step(t) {
+                stamps.push(t);
+                frames.push(Number(el.dataset.frame));
+                if (t - stamps[0] < 1000) requestAnimationFrame(step);
+                else done({ stamps, frames });
+            }
+            requestAnimationFrame(step);
+        })"""
+    )
     n_frames = int(page.eval_on_selector(".scrub", "el => Number(el.max) + 1"))
-    advanced = (end_frame - start_frame) % n_frames
-    expected = fps * (t1 - t0) / 1000
-    assert 0.6 * expected < advanced < 1.4 * expected, (advanced, expected)
+    gaps = np.minimum(np.diff(watched["stamps"]) / 1000, 0.25)
+    advanced = (watched["frames"][-1] - watched["frames"][0]) % n_frames
+    expected = fps * float(gaps.sum())
+    # a reading may lag the player's own tick by one animation frame at either end
+    slack = 2 * fps * float(gaps.max()) + 1
+    assert abs(advanced - expected) <= slack, (advanced, expected, slack)
     assert re.fullmatch(rf"frame \d+ / {n_frames}", page.inner_text(".frame-readout"))
 
     # pause holds the frame; the scrub timeline seeks
@@ -78,17 +105,21 @@ def test_viewer_draws_the_figure_and_plays_at_the_take_frame_rate(open_as, ui_se
     box = canvas.bounding_box()
     cx, cy = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
     page.mouse.move(cx, cy)
+    drawn_before = _draws(page)
     page.mouse.down()
     page.mouse.move(cx + 120, cy + 30, steps=5)
     page.mouse.up()
+    _wait_for_draw_after(page, drawn_before)
     orbited = _canvas_image(page)
     assert float((np.abs(orbited - home).max(axis=-1) > 24).mean()) > 0.01
+    drawn_before = _draws(page)
     page.mouse.wheel(0, -600)
-    page.wait_for_timeout(100)
+    _wait_for_draw_after(page, drawn_before)
     zoomed = _canvas_image(page)
     assert float((np.abs(zoomed - orbited).max(axis=-1) > 24).mean()) > 0.01
+    drawn_before = _draws(page)
     canvas.dblclick()
-    page.wait_for_timeout(100)
+    _wait_for_draw_after(page, drawn_before)
     assert float((np.abs(_canvas_image(page) - home).max(axis=-1) > 24).mean()) < 0.002
 
     # without loop, playing stops on the last frame
