@@ -5,34 +5,48 @@ Space-time interpolation, step by step
 Let ``w*(n) = (p*(n), q*(n))``, ``n = 0..L-1``, be the optimal path of eq. 3
 (:func:`app.motion.dtw.ssd_path`, 0-based frames).
 
-1. **The path as a curve.** ``p*`` and ``q*`` are extended to real ``n`` by linear
-   interpolation between the samples; both are non-decreasing.
-2. **Timing of i and of j.** ``n0_k`` (``k = 0..Ti-1``) solves ``p*(n0_k) = k`` and ``n1_k``
-   (``k = 0..Tj-1``) solves ``q*(n1_k) = k``. Where the path stays on frame ``k`` of
-   ``X_i`` for several steps (a *flat run* of ``p*``: steps ``(0, 1)``, X_i pauses while
-   X_j moves on), every ``n`` of the run solves the equation. The preimage of ``k`` is
-   the closed interval from the first to the last ``n`` with ``p*(n) = k``; we take the
-   **midpoint of the run**, at the first and last frames too. It is the choice symmetric
-   in time, and it splits the jump of the timing across a run evenly between the two
-   neighbouring frames, so the warp never races through a whole run in one output frame.
-   (Taking the run's start for the first frame would keep the blend starting at frame 0
-   of both fragments, but at ``alpha = 0.5`` it plays every frame held against the other
-   fragment's first frame within one output frame: a visible jerk on real takes.) The
-   price: for ``0 < alpha < 1`` a blend starts half-way into a run held at a first frame
-   and ends half-way into one held at a last frame. Consecutive midpoints differ by at
-   least one step, so both timings are strictly increasing.
+1. **The path as a curve.** The paper reads ``(p*(n), q*(n))`` as samples of a continuous
+   curve. The DTW path itself is a staircase: where one take plays at 1.8 times the speed
+   of the other, the path alternates diagonal steps with runs of ``(0, 1)`` steps, and
+   where one take has a whole gait cycle more than the other, it holds a frame of the
+   shorter one for the length of that cycle (81 frames for Bandai's
+   ``walk_normal_001`` against ``walk_sad_002``, 12 steps against 14). Played as it is,
+   every corner of the staircase switches a take's playback rate between 0 and 2 within
+   one frame, and a held run is swept through in a few output frames: the blend's
+   joints jerk (feet and toes most, as they move fastest), p95 jerk up to 8.7 times the
+   rougher seed's. We therefore play a **fitted curve** (:func:`warp_curve`): the path is
+   parametrised by ``c = p + q`` (which every step increases by 1 or 2), ``p(c)`` is
+   sampled at ``c = 0 .. Ti + Tj - 2`` and ``q(c) = c - p(c)``. The slope ``dp/dc`` (in
+   [0, 1]) is smoothed with a Gaussian of ``WARP_SMOOTHING`` steps, clipped so that the
+   ratio of the two takes' rates ``(dq/dc) / (dp/dc)`` stays within
+   [1 / ``MAX_WARP_SLOPE``, ``MAX_WARP_SLOPE``] (widened when the takes' lengths alone need
+   it), smoothed again, and shifted in logit space until the curve ends exactly at
+   ``(Ti - 1, Tj - 1)``. The curve starts at (0, 0), is strictly increasing in both takes,
+   follows the path to within a few frames where it has no long runs, and is the mirror
+   image for the swapped pair. A held run longer than the rate limit allows becomes a
+   stretch where the takes drift out of phase (the extra cycle is spread over a few steps
+   instead of being swept through): feet of the two takes then disagree a little more
+   (foot skating of walk blends about 1.2 times the seeds', against 0.9 before), which
+   the quality gate tolerates; cutting takes into gait cycles before blending would avoid
+   it.
+2. **Timing of i and of j.** ``n0_k`` (``k = 0..Ti-1``) solves ``p(n0_k) = k`` and ``n1_k``
+   (``k = 0..Tj-1``) solves ``q(n1_k) = k`` on the fitted curve; both curves are strictly
+   increasing, so every frame has exactly one solution and both timings are strictly
+   increasing. (On the raw path, where a run gives a whole interval of solutions,
+   :func:`path_timings` takes the midpoint of the run.)
 3. **Intermediate timing.** ``T_alpha = round((1 - alpha) Ti + alpha Tj)``, at least 2.
    Both timings are read as functions of normalised time ``u`` in [0, 1] (linear between
    their samples) and mixed, ``n_alpha(u) = (1 - alpha) n0(u) + alpha n1(u)``, at
    ``u_k = k / (T_alpha - 1)``. For ``alpha = 0`` this is exactly ``n0``, for ``alpha = 1``
    exactly ``n1``; for ``alpha`` in [0, 1] it is strictly increasing.
-4. **Synthesis.** ``X_alpha(k) = (1 - alpha) X_i(p*(n_alpha_k)) + alpha X_j(q*(n_alpha_k))``,
+4. **Synthesis.** ``X_alpha(k) = (1 - alpha) X_i(p(n_alpha_k)) + alpha X_j(q(n_alpha_k))``,
    where ``X(t)`` at a fractional frame ``t`` is the linear interpolation of the two
    neighbouring frames (never the nearest frame).
 
 Extrapolation (``alpha`` outside [0, 1], e.g. the paper's [-0.25, 1.25]) uses the same
 formulas, so lengths and weights extrapolate. The mixed timing can then lose
-monotonicity or leave [0, L-1]; we clip its two ends to [0, L-1], raise every step of
+monotonicity or leave [0, N-1] (``N = Ti + Tj - 1`` samples of the curve); we clip its
+two ends to [0, N-1], raise every step of
 ``n_alpha`` to at least half the smallest step that occurs at ``alpha`` in [0, 1] (so it
 never changes an interpolation), and rescale the steps to span the clipped ends. The warp
 is therefore strictly increasing for every ``alpha`` and nothing becomes NaN.
@@ -63,6 +77,8 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
+from scipy.ndimage import gaussian_filter1d
+from scipy.optimize import brentq
 
 from app.motion import pose
 from app.motion.dtw import ssd_path
@@ -75,6 +91,7 @@ __all__ = [
     "resample",
     "sample_frames",
     "path_timings",
+    "warp_curve",
     "space_time_warp",
     "space_time_interpolate",
     "blend_motions",
@@ -89,6 +106,12 @@ ALPHA_LIMITS = (-1.0, 2.0)
 #: Smallest warp step allowed when extrapolating, as a fraction of the smallest step that
 #: occurs for weights in [0, 1].
 MIN_STEP_FRACTION = 0.5
+#: Standard deviation of the Gaussian that smooths the warp curve's slope, in steps of its
+#: parameter ``c = p + q`` (8 steps: about 4 frames of each take, a quarter of a walking
+#: step at 30 fps); it removes the DTW path's staircase (module notes, step 1).
+WARP_SMOOTHING = 8.0
+#: Largest ratio of the two takes' playback rates along the warp curve.
+MAX_WARP_SLOPE = 3.0
 
 
 # --------------------------------------------------------------------------- validation
@@ -276,7 +299,10 @@ def flat_pose_vector(P, n_frames: int, *, columns: str = "all") -> np.ndarray:
 
 
 def path_timings(path) -> tuple[np.ndarray, np.ndarray]:
-    """The timings ``n0`` and ``n1`` of sec. 5 (module notes, step 2).
+    """The timings ``n0`` and ``n1`` of sec. 5 on the raw path (module notes, step 2).
+
+    The blend uses the same equations on the fitted curve (:func:`warp_curve`), where each
+    frame has a single solution; this is the raw-path reading, for inspecting a path.
 
     Parameters
     ----------
@@ -310,26 +336,96 @@ def _run_midpoints(p: np.ndarray) -> np.ndarray:
     return 0.5 * (first + last)
 
 
+def _fit_curve(w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``p(c)`` and ``q(c)`` of the fitted warp curve at ``c = 0 .. Ti + Tj - 2`` (step 1)."""
+    Ti, Tj = int(w[-1, 0]) + 1, int(w[-1, 1]) + 1
+    c = np.arange(Ti + Tj - 1, dtype=np.float64)
+    p = np.interp(c, w.sum(axis=1).astype(np.float64), w[:, 0].astype(np.float64))
+    if Ti == 1 or Tj == 1:
+        return p, c - p  # one take is a single frame: nothing to smooth
+    total = Ti - 1.0
+    mean = total / c[-1]
+    lo = min(1.0 / (1.0 + MAX_WARP_SLOPE), 0.9 * min(mean, 1.0 - mean))
+    d = gaussian_filter1d(np.diff(p), WARP_SMOOTHING, mode="nearest", truncate=3.0)
+    d = gaussian_filter1d(np.clip(d, lo, 1.0 - lo), WARP_SMOOTHING, mode="nearest", truncate=3.0)
+    d = _slopes_with_sum(d, lo, total)
+    p = np.concatenate(([0.0], np.cumsum(d)))
+    p *= total / p[-1]
+    p[-1] = total
+    return p, c - p
+
+
+def _slopes_with_sum(d: np.ndarray, lo: float, total: float) -> np.ndarray:
+    """Slopes in (lo, 1 - lo) summing to ``total``: ``d`` shifted by one logit offset.
+
+    The offset for the swapped takes (slopes ``1 - d``) is the negative one, so the fit
+    stays the mirror image of itself.
+    """
+    width = 1.0 - 2.0 * lo
+    x = np.clip((d - lo) / width, 1e-12, 1.0 - 1e-12)
+    z = np.log(x) - np.log1p(-x)
+
+    def excess(theta: float) -> float:
+        return float(np.sum(lo + width / (1.0 + np.exp(-(z + theta))))) - total
+
+    theta = brentq(excess, -100.0, 100.0, xtol=1e-14, rtol=4 * np.finfo(float).eps)
+    return lo + width / (1.0 + np.exp(-(z + theta)))
+
+
+def _curve_timings(v: np.ndarray, T: int) -> np.ndarray:
+    """Curve parameters at which the strictly increasing ``v`` passes frames 0 .. T-1."""
+    c = np.arange(v.shape[0], dtype=np.float64)
+    if T == 1:
+        return np.array([0.5 * c[-1]])  # a single frame: the middle of the curve
+    return np.interp(np.arange(T, dtype=np.float64), v, c)
+
+
+def warp_curve(path) -> tuple[np.ndarray, np.ndarray]:
+    """The smooth, strictly increasing warp curve fitted to a DTW path (module notes, step 1).
+
+    Parameters
+    ----------
+    path : array_like, shape (L, 2), int
+        A valid eq. 4-5 path between fragments of Ti and Tj frames.
+
+    Returns
+    -------
+    p, q : numpy.ndarray, each shape (Ti + Tj - 1,)
+        Fractional frames of X_i and X_j at the curve parameter ``c = 0, 1, ...``;
+        ``p + q = c``, both start at 0 and end at ``Ti - 1`` and ``Tj - 1``, and (when both
+        fragments have two frames or more) both increase strictly, at rates whose ratio
+        stays within ``MAX_WARP_SLOPE`` (or what the lengths need).
+    """
+    w = np.asarray(path)
+    if w.ndim != 2 or w.shape[1] != 2 or w.shape[0] < 1:
+        raise ShapeError(f"path must have shape (L, 2), got {w.shape}")
+    return _fit_curve(_as_path(w, int(w[-1, 0]) + 1, int(w[-1, 1]) + 1))
+
+
 def _warp(w: np.ndarray, alpha: float) -> tuple[np.ndarray, np.ndarray]:
     """Fractional frame times (s_i, s_j) of the alpha-timing, each (T_alpha,)."""
     Ti, Tj = int(w[-1, 0]) + 1, int(w[-1, 1]) + 1
-    L = w.shape[0]
+    p, q = _fit_curve(w)
+    N = p.shape[0]
     T_alpha = max(2, int(round((1.0 - alpha) * Ti + alpha * Tj)))
-    n0, n1 = _run_midpoints(w[:, 0]), _run_midpoints(w[:, 1])
+    n0, n1 = _curve_timings(p, Ti), _curve_timings(q, Tj)
     u = np.linspace(0.0, 1.0, T_alpha)
     a0 = np.interp(u * (Ti - 1), np.arange(Ti), n0)
     a1 = np.interp(u * (Tj - 1), np.arange(Tj), n1)
     n = (1.0 - alpha) * a0 + alpha * a1
-    if L > 1:
-        n = _keep_monotone(n, a0, a1, L)
+    if N > 1:
+        n = _keep_monotone(n, a0, a1, N)
     else:
         n = np.zeros(T_alpha)
-    grid = np.arange(L, dtype=np.float64)
-    return np.interp(n, grid, w[:, 0]), np.interp(n, grid, w[:, 1])
+    grid = np.arange(N, dtype=np.float64)
+    return np.interp(n, grid, p), np.interp(n, grid, q)
 
 
 def _keep_monotone(n: np.ndarray, a0: np.ndarray, a1: np.ndarray, L: int) -> np.ndarray:
-    """Clip the ends of the warp to [0, L-1] and keep every step positive (module notes)."""
+    """Clip the ends of the warp to [0, L-1] and keep every step positive (module notes).
+
+    ``L`` is the number of samples of the warp curve.
+    """
     steps = np.diff(n)
     mins = [np.diff(a).min() for a in (a0, a1) if np.diff(a).min() > 0.0]
     floor = MIN_STEP_FRACTION * min(mins) if mins else 0.0
@@ -357,7 +453,8 @@ def space_time_warp(path, alpha: float) -> tuple[np.ndarray, np.ndarray]:
     Returns
     -------
     s_i, s_j : numpy.ndarray, each shape (T_alpha,)
-        ``p*(n_alpha_k)`` and ``q*(n_alpha_k)``: non-decreasing frame times in [0, Ti-1]
+        ``p(n_alpha_k)`` and ``q(n_alpha_k)`` on the fitted curve (:func:`warp_curve`):
+        non-decreasing frame times in [0, Ti-1]
         and [0, Tj-1]; ``T_alpha = max(2, round((1 - alpha) Ti + alpha Tj))``.
     """
     a = _as_alpha(alpha)

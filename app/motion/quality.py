@@ -11,7 +11,9 @@ unit (Bandai: cm) and seconds.
 - **Foot skating**: mean horizontal speed (units/s) of the feet over their contact frames.
 - **Jitter**: RMS over joints and frames of the second difference of positions times
   ``fps**2`` (an acceleration, units/s^2): the high-frequency energy; ``jerk`` is the same
-  with the third difference (units/s^3), more sensitive to pops.
+  with the third difference (units/s^3), more sensitive to pops. ``frame_jerk`` gives the
+  jerk per frame (the mean over joints of its magnitude), whose 95th percentile compares
+  the roughness of a blend with that of its seeds without a few frames dominating.
 - **Joint-speed outliers**: speed samples that are one-step spikes (``SPIKE_RATIO`` times
   both neighbours plus a slack: pops and glitches) or above an absolute limit of
   ``SPEED_LIMIT_SCALES_PER_S`` figure scales per second, as a fraction of all samples;
@@ -45,6 +47,7 @@ __all__ = [
     "foot_skating",
     "jitter",
     "jerk",
+    "frame_jerk",
     "speed_outliers",
     "quality_report",
     "compare_to_seeds",
@@ -202,6 +205,18 @@ def jerk(positions, fps: float) -> float:
         return 0.0
     j = np.diff(p, n=3, axis=0) * _fps(fps) ** 3
     return float(np.sqrt(np.mean(np.sum(j * j, axis=-1))))
+
+
+def frame_jerk(positions, fps: float) -> np.ndarray:
+    """Per-frame jerk (F - 3,): the mean over joints of ``|third difference| * fps**3``.
+
+    Units/s^3; empty below 4 frames. Sample ``t`` covers frames ``t .. t + 3``.
+    """
+    p = _positions(positions)
+    if p.shape[0] < 4:
+        return np.zeros(0)
+    j = np.linalg.norm(np.diff(p, n=3, axis=0), axis=-1) * _fps(fps) ** 3
+    return j.mean(axis=1)
 
 
 def speed_outliers(

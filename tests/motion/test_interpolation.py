@@ -21,8 +21,10 @@ from app.motion.interpolation import (
     space_time_interpolate,
     space_time_warp,
     to_chart,
+    warp_curve,
 )
 from app.motion.kinematics import forward_kinematics
+from app.motion.quality import frame_jerk, jerk
 from app.motion.rotations import expmap_to_matrix
 
 ALPHAS = np.round(np.arange(-0.25, 1.2501, 0.125), 3)
@@ -144,6 +146,80 @@ def test_warps_are_monotone_and_in_range(alpha):
         assert 0 <= s_j.min() and s_j.max() <= len(Xj) - 1
         # the warp advances: neither fragment is frozen for the whole blend
         assert s_i[-1] > s_i[0] and s_j[-1] > s_j[0]
+
+
+def gait_pair(Ti: int = 160, Tj: int = 290, steps_i: int = 10, steps_j: int = 10):
+    """Two 'walks' of a foot-like coordinate: the same step shape at different cadences.
+
+    Each is a smooth periodic swing (a sharp forward stroke, a slow stance) plus a steady
+    forward travel; ``steps_j > steps_i`` gives X_j steps that X_i does not have.
+    """
+
+    def make(T, steps, amp):
+        phase = 2 * np.pi * steps * np.arange(T) / T
+        swing = np.sin(phase) + 0.4 * np.sin(2 * phase + 0.5)
+        travel = np.arange(T) * (40.0 / T)
+        return np.stack([amp * swing, 0.3 * amp * np.cos(phase), travel], axis=1)
+
+    return make(Ti, steps_i, 1.0), make(Tj, steps_j, 0.8)
+
+
+def p95_jerk(X) -> float:
+    """95th percentile of the per-frame third difference (columns as one joint's x, y, z)."""
+    return float(np.percentile(frame_jerk(np.asarray(X)[:, None, :], 1.0), 95))
+
+
+@pytest.mark.parametrize("alpha", [0.25, 0.5, 0.75])
+def test_blend_of_two_cadences_is_as_smooth_as_its_seeds(alpha):
+    # one take 1.8 times slower: the DTW path is a staircase of diagonal steps and held runs;
+    # playing its corners switches each take's rate between 0 and 2 within a frame
+    Xi, Xj = gait_pair()
+    _, w = dtw.ssd_path(Xi[:, :2], Xj[:, :2])
+    assert (np.diff(w[:, 0]) == 0).sum() > 50  # the staircase is there
+    Y = space_time_interpolate(Xi, Xj, alpha, w)
+    assert p95_jerk(Y) <= 1.25 * max(p95_jerk(Xi), p95_jerk(Xj))
+
+
+@pytest.mark.parametrize("alpha", [0.25, 0.5, 0.75])
+def test_a_long_held_run_is_not_swept_through_in_a_few_frames(alpha):
+    # X_j has one step cycle more than X_i: the path holds X_i while X_j plays it (60 frames)
+    w = ([[p, p] for p in range(30)] + [[29, 30 + q] for q in range(60)]
+         + [[29 + p, 89 + p] for p in range(1, 41)])  # fmt: skip
+    s_i, s_j = space_time_warp(w, alpha)
+    # rates stay within MAX_WARP_SLOPE of each other (plus the lengths' ratio), far from the
+    # 10-25 frames per output frame that sweeping the run meant
+    assert np.diff(s_j).max() < 3.0 and np.diff(s_i).max() < 3.0
+    assert np.all(np.diff(s_i) > 0) and np.all(np.diff(s_j) > 0)
+    # and the rates change gradually: no corner switches a rate within one frame
+    assert np.abs(np.diff(s_j, n=2)).max() < 0.2 and np.abs(np.diff(s_i, n=2)).max() < 0.2
+
+
+def test_warp_curve_fits_the_path_and_is_strictly_increasing():
+    Xi, Xj = gait_pair(Ti=120, Tj=200, steps_i=6, steps_j=7)
+    _, w = dtw.ssd_path(Xi[:, :2], Xj[:, :2])
+    p, q = warp_curve(w)
+    Ti, Tj = len(Xi), len(Xj)
+    c = np.arange(Ti + Tj - 1)
+    assert p.shape == q.shape == c.shape
+    np.testing.assert_allclose(p + q, c, atol=1e-9)
+    assert (p[0], q[0]) == (0.0, 0.0) and p[-1] == Ti - 1 and q[-1] == pytest.approx(Tj - 1)
+    dp, dq = np.diff(p), np.diff(q)
+    assert dp.min() > 0 and dq.min() > 0
+    assert (dq / dp).max() <= interpolation.MAX_WARP_SLOPE + 1e-9
+    assert (dp / dq).max() <= interpolation.MAX_WARP_SLOPE + 1e-9
+    # the swapped pair gives the mirror image
+    p2, q2 = warp_curve(w[:, ::-1])
+    np.testing.assert_allclose(p2, q, atol=1e-9)
+    np.testing.assert_allclose(q2, p, atol=1e-9)
+    # a path without long runs is followed to within a few frames
+    _, w = dtw.ssd_path(*smooth_pair(2, Ti=60, Tj=85))
+    p, _ = warp_curve(w)
+    assert np.abs(p[w.sum(axis=1)] - w[:, 0]).max() < 3.0
+    # the diagonal is kept exactly, and a one-frame take needs no fit
+    p, q = warp_curve([[k, k] for k in range(20)])
+    np.testing.assert_allclose(p, np.arange(39) / 2.0, atol=1e-9)
+    p, q = warp_curve([[0, k] for k in range(5)])
+    assert p.tolist() == [0.0] * 5 and q.tolist() == [0.0, 1.0, 2.0, 3.0, 4.0]
 
 
 def test_warp_on_a_pathological_path_stays_monotone():
@@ -359,6 +435,28 @@ def test_blend_motions_endpoints_on_a_tiny_skeleton():
     b1 = blend_motions(m1, m2, 1.0)
     assert b1.n_frames == 17
     np.testing.assert_allclose(pose.encode(b1)[1:, :], pose.encode(m2)[1:, :], atol=1e-8)
+
+
+WALK_PAIRS = [
+    ("normal_001", "sad_002"),  # 12 steps against 14: an 81-frame held run
+    ("happy_001", "sad_001"),
+    ("happy_002", "sad_002"),  # 10 against 14
+    ("angry_001", "old_001"),
+    ("proud_002", "tired_002"),
+]
+
+
+@pytest.mark.realdata
+@pytest.mark.parametrize(("a", "b"), WALK_PAIRS)
+def test_walk_blends_are_as_smooth_as_the_rougher_seed(bandai_dir, a, b):
+    mi, mj = (bvh.parse((bandai_dir / f"dataset-1_walk_{n}.bvh").read_text()) for n in (a, b))
+    fk_i, fk_j = forward_kinematics(mi), forward_kinematics(mj)
+    p95 = max(np.percentile(frame_jerk(fk, mi.fps), 95) for fk in (fk_i, fk_j))
+    rms = max(jerk(fk, mi.fps) for fk in (fk_i, fk_j))
+    for alpha in (0.25, 0.5, 0.75):
+        fk = forward_kinematics(blend_motions(mi, mj, alpha))
+        assert np.percentile(frame_jerk(fk, mi.fps), 95) <= 1.25 * p95, alpha
+        assert jerk(fk, mi.fps) <= 1.25 * rms, alpha  # nor a few frames of sweep
 
 
 @pytest.fixture(scope="module")

@@ -157,6 +157,18 @@ def test_metric_functions_on_known_signals():
     assert quality.jitter(p[:2], fps) == 0.0 and quality.jerk(p[:3], fps) == 0.0
 
 
+def test_frame_jerk_is_the_mean_joint_jerk_per_frame():
+    fps = 10.0
+    t = np.arange(20) / fps
+    p = np.zeros((20, 2, 3))
+    p[:, 0, 0] = 2.0 * t**3  # jerk 12 units/s^3
+    p[:, 1, 2] = -(t**3)  # jerk 6 units/s^3, other direction
+    fj = quality.frame_jerk(p, fps)
+    assert fj.shape == (17,)
+    np.testing.assert_allclose(fj, 9.0)
+    assert quality.frame_jerk(p[:3], fps).shape == (0,)
+
+
 def test_foot_fallback_by_shape_and_contacts_on_a_toy():
     skel = Skeleton((
         Joint("pelvis", -1, (0, 0, 0), ("Xposition", "Yposition", "Zposition")),
