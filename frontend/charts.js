@@ -132,3 +132,51 @@ export function lineChart({ x, series, title, xLabel = "", yRange = [-3, 3] }) {
   legend(root, keys, 10);
   return root;
 }
+
+/**
+ * Range chart: one row per item, one column per factor; each cell draws a range bar on a shared
+ * axis with a target tick and a value dot. Rows flagged `out` are shaded and labelled.
+ * @param {{rows: {label: string, out: boolean, note?: string,
+ *          cells: {min: number, max: number, target: number, value?: number}[]}[],
+ *          factors: string[], title: string, range?: [number, number]}} spec
+ */
+export function rangeChart({ rows, factors, title, range = [-3, 3] }) {
+  const W = 640, L = 40, R = 96, T = 28, ROW = 22, gap = 12;
+  const H = T + rows.length * ROW + 20;
+  const root = svg("svg", { viewBox: `0 0 ${W} ${H}`, role: "img", "aria-label": title, class: "chart range-chart" });
+  root.append(svg("title", {}, title));
+  const cw = (W - L - R - gap * (factors.length - 1)) / factors.length;
+  const [lo, hi] = range;
+  const px = (c, v) => L + c * (cw + gap) + (cw * (Math.max(lo, Math.min(hi, v)) - lo)) / (hi - lo);
+  factors.forEach((f, c) => {
+    root.append(svg("text", { x: L + c * (cw + gap) + cw / 2, y: 14, "text-anchor": "middle", "font-size": 12 }, f));
+    for (const v of [lo, 0, hi]) {
+      root.append(svg("line", { x1: px(c, v), x2: px(c, v), y1: T - 6, y2: H - 16, stroke: v === 0 ? "#aab" : "#e1e4ea" }));
+      root.append(svg("text", { x: px(c, v), y: H - 4, "text-anchor": "middle", "font-size": 10 }, String(v)));
+    }
+  });
+  rows.forEach((r, i) => {
+    const y = T + i * ROW;
+    const g = svg("g", { class: r.out ? "range-row out" : "range-row", "data-row": i });
+    if (r.out) g.append(svg("rect", { x: 0, y: y - 2, width: W, height: ROW - 2, fill: "#fdecea" }));
+    g.append(svg("text", { x: L - 6, y: y + 13, "text-anchor": "end", "font-size": 11 }, r.label));
+    r.cells.forEach((cell, c) => {
+      const x0 = px(c, cell.min), x1 = px(c, cell.max);
+      const bar = svg("rect", { x: x0, y: y + 4, width: Math.max(x1 - x0, 2), height: ROW - 12,
+        fill: PALETTE[c % PALETTE.length], opacity: 0.45, class: "reach-bar" });
+      bar.append(svg("title", {}, `${factors[c]}: reachable ${cell.min.toFixed(2)} to ${cell.max.toFixed(2)}, ` +
+        `target ${cell.target.toFixed(2)}`));
+      g.append(bar);
+      g.append(svg("line", { x1: px(c, cell.target), x2: px(c, cell.target), y1: y, y2: y + ROW - 4,
+        stroke: "#222", "stroke-width": 2, class: "target-mark" }));
+      if (cell.value !== undefined && cell.value !== null) {
+        g.append(svg("circle", { cx: px(c, cell.value), cy: y + ROW / 2 - 2, r: 3, fill: "#222", class: "value-dot" }));
+      }
+    });
+    if (r.note) {
+      g.append(svg("text", { x: W - R + 6, y: y + 13, "font-size": 11, fill: r.out ? "#b03a2e" : "#5d6675" }, r.note));
+    }
+    root.append(g);
+  });
+  return root;
+}

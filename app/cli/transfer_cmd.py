@@ -54,6 +54,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--contacts", choices=("output", "input"), default="output",
                         help="detect foot contacts on the output (default) or the input")
     parser.add_argument("--no-feet", action="store_true", help="skip the foot-skate clean-up")
+    parser.add_argument("--clip-to-reach", action="store_true",
+                        help="clamp each snippet's target into the range its blends reach")
     parser.add_argument("--quiet", action="store_true", help="no progress on stderr")
     parser.set_defaults(func=run)
 
@@ -154,7 +156,8 @@ def format_report_table(report: dict) -> str:
         pred = " ".join(f"{s['predicted'][f]:+.2f}" for f in FACTORS)
         tgt = " ".join(f"{s['target'][f]:+.2f}" for f in FACTORS)
         pair = f"{s['pair'][0]}, {s['pair'][1]}"
-        flag = "  FAR" if s.get("far") else ""
+        flag = ("  FAR" if s.get("far") else "") + (
+            "  OUT OF REACH" if s.get("unreachable") else "")
         lines.append(
             f"{s['input_start']:>5}-{s['input_end']:<5}  {str(s['fragment'])[:20]:<20} "
             f"{pair[:41]:<41} {s['alpha']:>6.3f}  {pred:>19}  {tgt:>19}  "
@@ -210,6 +213,7 @@ def run(args: argparse.Namespace) -> int:
         timing=args.timing,
         clean_feet=not args.no_feet,
         contacts=args.contacts,
+        clip_to_reach=args.clip_to_reach,
         progress=progress,
     )
     args.output.write_text(bvh.dumps(result.motion))

@@ -35,6 +35,12 @@ class TransferCreate(BaseModel):
     take_id: int = Field(ge=1, le=2**31 - 1)
     target: EffortTarget | None = None
     keyframes: list[EffortKeyframe] | None = Field(None, min_length=1, max_length=1000)
+    clip_to_reach: bool = Field(
+        False,
+        description="clamp each snippet's target, factor by factor, into the range its "
+        "candidate blends reach before choosing the blend (see the report's reachable_min "
+        "and reachable_max)",
+    )
 
     @model_validator(mode="after")
     def _one_goal(self) -> TransferCreate:
@@ -47,6 +53,63 @@ class TransferCreate(BaseModel):
         return self
 
 
+class EffortValues(BaseModel):
+    flow: float | None
+    weight: float | None
+    time: float | None
+
+
+class SnippetReportRead(BaseModel):
+    """One input snippet of a transfer report (``app.style.transfer.report``)."""
+
+    model_config = ConfigDict(extra="allow")
+
+    input_start: int
+    input_end: int
+    output_start: int
+    output_end: int
+    fragment: Any
+    pair: list[Any]
+    alpha: float | None
+    predicted: EffortValues
+    target: EffortValues = Field(description="the target the blend was chosen for")
+    distance: float | None = Field(description="from the predicted Effort to ``target``")
+    content_ssd: float | None
+    far: bool
+    requested_target: EffortValues | None = Field(
+        None, description="the target asked for (``target`` unless clipped to the reach)"
+    )
+    reachable_min: EffortValues | None = Field(
+        None, description="per factor the least predicted Effort of the candidates' blends"
+    )
+    reachable_max: EffortValues | None = Field(
+        None, description="per factor the greatest predicted Effort of the candidates' blends"
+    )
+    target_distance: float | None = Field(
+        None, description="distance of the requested target from the reachable set"
+    )
+    unreachable: bool = Field(
+        False, description="target_distance exceeds the report's reach_tolerance"
+    )
+
+
+class TransferReportRead(BaseModel):
+    """The report of a finished transfer; reports stored before a field existed lack it."""
+
+    model_config = ConfigDict(extra="allow")
+
+    snippets: list[SnippetReportRead]
+    predicted: EffortValues
+    output_frames: int
+    input_frames: int
+    warnings: list[str] = Field(default_factory=list)
+    unreachable_snippets: list[int] = Field(
+        default_factory=list, description="indices of the snippets whose target is out of reach"
+    )
+    reach_tolerance: float | None = None
+    clip_to_reach: bool = False
+
+
 class TransferRead(BaseModel):
     model_config = ConfigDict(from_attributes=True)
 
@@ -57,7 +120,7 @@ class TransferRead(BaseModel):
     keyframes: list[dict[str, float]] | None
     result_take_id: int | None
     job_id: int | None
-    report: dict[str, Any] | None
+    report: TransferReportRead | None
     created_at: datetime
 
 

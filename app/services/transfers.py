@@ -58,13 +58,15 @@ def create_transfer(
     take_id: int,
     target: dict[str, float] | None = None,
     keyframes: list[dict[str, float]] | None = None,
+    clip_to_reach: bool = False,
     created_by_id: int | None = None,
     idempotency_key: str | None = None,
 ) -> tuple[Transfer, Job]:
     """Insert a queued transfer and its job (one transaction, committed); returns both.
 
-    Raises :class:`NotFound` for an unknown take, :class:`Conflict` when no model is active
-    or the take is on another skeleton or frame rate than the model's fragments.
+    ``clip_to_reach`` travels in the job payload (a retry runs with it too). Raises
+    :class:`NotFound` for an unknown take, :class:`Conflict` when no model is active or the
+    take is on another skeleton or frame rate than the model's fragments.
     """
     idempotency_key = scoped_key(TRANSFER_TASK, created_by_id, idempotency_key)
     earlier = find_job_result_row(session, idempotency_key, Transfer)
@@ -102,7 +104,7 @@ def create_transfer(
     job = enqueue_job(
         session,
         TRANSFER_TASK,
-        {"transfer_id": row.id, "model_id": model.id},
+        {"transfer_id": row.id, "model_id": model.id, "clip_to_reach": bool(clip_to_reach)},
         priority=TRANSFER_PRIORITY,
         idempotency_key=idempotency_key,
         created_by_id=created_by_id,
@@ -176,8 +178,15 @@ def run_transfer(ctx: TaskContext, payload: dict) -> dict:
         ctx.progress(0.1 + 0.8 * fraction, message)
 
     result = restyle(
-        Y, fragments, artifact.model, target, keyframes=keyframes, progress=_progress
+        Y, fragments, artifact.model, target, keyframes=keyframes,
+        clip_to_reach=bool(payload.get("clip_to_reach", False)), progress=_progress,
     )
+    unreachable = list(result.report.unreachable_snippets)
+    if unreachable:
+        logger.warning(
+            "transfer %s: target out of reach of the database's blends in %d of %d snippets",
+            row.id, len(unreachable), len(result.report.snippets),
+        )
     take = get_take(session, row.input_take_id)
     out = add_take_from_motion(
         session,
@@ -194,7 +203,8 @@ def run_transfer(ctx: TaskContext, payload: dict) -> dict:
     row.report = report
     row.status = "succeeded"
     session.flush()
-    return {"transfer_id": row.id, "result_take_id": out.id, "reused": False}
+    return {"transfer_id": row.id, "result_take_id": out.id, "reused": False,
+            "unreachable_snippets": unreachable, "warnings": list(result.report.warnings)}
 
 
 def _read(session: Session, row: Transfer) -> dict[str, Any]:

@@ -11,7 +11,9 @@ sample of each pair brackets a golden-section search that refines alpha. Refinem
 on the ``n_refine`` best pairs at once (one ``predict`` call per golden-section step), so
 the runner-ups are refined too and the best refined pair wins.
 
-:func:`style_curves` evaluates f along alpha for chosen pairs (Figure 1).
+:func:`predict_grid` is that first stage alone (every ordered pair, M values of alpha); the
+reach of a candidate set (`app.style.reach`) is read off it, and `invert_style` accepts
+it precomputed. :func:`style_curves` evaluates f along alpha for chosen pairs (Figure 1).
 """
 
 from __future__ import annotations
@@ -26,7 +28,9 @@ __all__ = [
     "ALPHA_RANGE",
     "Candidate",
     "InversionResult",
+    "PairGrid",
     "invert_style",
+    "predict_grid",
     "style_curves",
 ]
 
@@ -94,6 +98,46 @@ def _check_candidates(C, E) -> tuple[np.ndarray, np.ndarray]:
     return C, E
 
 
+@dataclass(frozen=True)
+class PairGrid:
+    """Predicted Effort of every ordered candidate pair at evenly spaced alpha.
+
+    Attributes
+    ----------
+    k, l : (P,) int
+        The ordered pairs ``k != l`` (indices into the candidate arrays).
+    alphas : (M,) float64
+    effort : (P, M, 3) float64
+        ``f(z^alpha_{k,l})``.
+    """
+
+    k: np.ndarray
+    l: np.ndarray
+    alphas: np.ndarray
+    effort: np.ndarray
+
+
+def predict_grid(
+    model, C, E, *, n_alpha: int = 31, alpha_range: tuple[float, float] = ALPHA_RANGE
+) -> PairGrid:
+    """f at ``n_alpha`` values of alpha in ``alpha_range`` for every ordered pair of the K
+    candidates, in one ``predict`` call on K (K - 1) M rows."""
+    C, E = _check_candidates(C, E)
+    lo, hi = float(alpha_range[0]), float(alpha_range[1])
+    if not lo < hi:
+        raise ShapeError(f"alpha_range must be increasing, got {alpha_range}")
+    if n_alpha < 3:
+        raise ShapeError(f"n_alpha must be >= 3, got {n_alpha}")
+    K = C.shape[0]
+    kk, ll = np.nonzero(~np.eye(K, dtype=bool))  # ordered pairs k != l, (P,)
+    alphas = np.linspace(lo, hi, n_alpha)
+    rows_k = np.repeat(kk, n_alpha)
+    rows_l = np.repeat(ll, n_alpha)
+    rows_a = np.tile(alphas, kk.size)
+    pred = np.asarray(model.predict(_z_rows(C, E, rows_k, rows_l, rows_a)), dtype=np.float64)
+    return PairGrid(kk, ll, alphas, pred.reshape(kk.size, n_alpha, 3))
+
+
 def invert_style(
     model,
     target,
@@ -106,6 +150,7 @@ def invert_style(
     n_runner_ups: int = 3,
     tol: float = 1e-5,
     max_iter: int = 60,
+    grid: PairGrid | None = None,
 ) -> InversionResult:
     """Solve eq. 12 for one target style.
 
@@ -131,6 +176,9 @@ def invert_style(
         Golden-section stopping width in alpha.
     max_iter : int
         Golden-section iteration cap.
+    grid : PairGrid, optional
+        `predict_grid` of the same model and candidates, when already computed (its
+        alphas replace ``n_alpha`` and ``alpha_range``).
 
     Returns
     -------
@@ -140,20 +188,15 @@ def invert_style(
     tgt = np.asarray(target, dtype=np.float64)
     if tgt.shape != (3,) or not np.all(np.isfinite(tgt)):
         raise ShapeError(f"target must be 3 finite numbers (flow, weight, time), got {tgt.shape}")
-    lo, hi = float(alpha_range[0]), float(alpha_range[1])
-    if not lo < hi:
-        raise ShapeError(f"alpha_range must be increasing, got {alpha_range}")
-    if n_alpha < 3:
-        raise ShapeError(f"n_alpha must be >= 3, got {n_alpha}")
-    K = C.shape[0]
-    kk, ll = np.nonzero(~np.eye(K, dtype=bool))  # ordered pairs k != l, (P,)
-    P = kk.size
-    alphas = np.linspace(lo, hi, n_alpha)
-    rows_k = np.repeat(kk, n_alpha)
-    rows_l = np.repeat(ll, n_alpha)
-    rows_a = np.tile(alphas, P)
-    pred = np.asarray(model.predict(_z_rows(C, E, rows_k, rows_l, rows_a)), dtype=np.float64)
-    n_pred = len(rows_a)
+    if grid is None:
+        grid = predict_grid(model, C, E, n_alpha=n_alpha, alpha_range=alpha_range)
+        n_pred = grid.effort.shape[0] * grid.effort.shape[1]
+    else:
+        n_pred = 0
+    kk, ll, alphas = grid.k, grid.l, grid.alphas
+    P, n_alpha = grid.effort.shape[:2]
+    lo, hi = float(alphas[0]), float(alphas[-1])
+    pred = grid.effort.reshape(P * n_alpha, 3)
     dist = np.linalg.norm(pred - tgt, axis=1).reshape(P, n_alpha)
     best_m = dist.argmin(1)  # (P,)
     best_d = dist[np.arange(P), best_m]

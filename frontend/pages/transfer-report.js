@@ -1,6 +1,9 @@
 // The per-snippet report of a transfer: segments for the timeline and a table.
 
+import { rangeChart } from "../charts.js";
 import { fmt, h } from "../ui.js";
+
+const FACTORS = ["flow", "weight", "time"];
 
 const effort = (e) => (e ? `F ${fmt(e.flow, 1)} W ${fmt(e.weight, 1)} T ${fmt(e.time, 1)}` : "—");
 
@@ -17,7 +20,8 @@ export function snippetSegments(transfer, inputFrames, masterFrames) {
     label: String(i + 1),
     title: `Snippet ${i + 1}: input frames ${s.input_start}–${s.input_end}, fragment #${s.fragment}, ` +
       `α ${fmt(s.alpha)}; predicted ${effort(s.predicted)}; target ${effort(s.target)}; ` +
-      `distance ${fmt(s.distance, 3)}`,
+      `distance ${fmt(s.distance, 3)}` +
+      (s.unreachable ? `; target out of reach (${fmt(s.target_distance, 2)} from every blend)` : ""),
   }));
 }
 
@@ -34,4 +38,40 @@ export function reportTable(transfer) {
       h("td", {}, Array.isArray(s.pair) ? s.pair.map((p) => `#${p}`).join(" + ") : String(s.pair ?? "—")),
       h("td", {}, fmt(s.alpha)), h("td", {}, effort(s.predicted)), h("td", {}, effort(s.target)),
       h("td", {}, fmt(s.distance, 3)), h("td", {}, fmt(s.content_ssd, 3))))));
+}
+
+/**
+ * Reach of each snippet: per factor the range its candidate blends are predicted to reach, the
+ * requested target (tick) and the chosen blend's predicted Effort (dot); snippets whose target
+ * is out of reach are shaded and named in a warning above the chart.
+ */
+export function reachPanel(transfer) {
+  const report = transfer.report || {};
+  const snippets = (report.snippets || []).filter((s) => s.reachable_min && s.reachable_max);
+  if (!snippets.length) return null;
+  const out = (report.snippets || []).map((s, i) => ({ s, i })).filter(({ s }) => s.unreachable);
+  const goal = (s) => s.requested_target || s.target;
+  const warning = out.length
+    ? h("p", { class: "warn reach-warning", role: "status" },
+      `Target out of reach in ${out.length} of ${report.snippets.length} snippets ` +
+      `(${out.map(({ s, i }) => `#${i + 1}, ${fmt(s.target_distance, 2)} away`).join("; ")}): ` +
+      "no blend of their content-neighbours is predicted that close, so they get the nearest reachable style" +
+      (report.clip_to_reach ? " of the target clamped to their range." : "."))
+    : h("p", { class: "muted reach-warning" }, "The target is within reach of every snippet's blends.");
+  const chart = rangeChart({
+    title: "Reachable Effort per snippet (bar), target (tick) and chosen blend (dot)",
+    factors: FACTORS.map((f) => f[0].toUpperCase() + f.slice(1)),
+    rows: report.snippets.map((s, i) => ({
+      label: `#${i + 1}`,
+      out: Boolean(s.unreachable),
+      note: s.unreachable ? `out of reach (${fmt(s.target_distance, 2)})` : `${fmt(s.target_distance, 2)} away`,
+      cells: FACTORS.map((f) => ({
+        min: s.reachable_min ? s.reachable_min[f] : -3,
+        max: s.reachable_max ? s.reachable_max[f] : 3,
+        target: goal(s)[f],
+        value: s.predicted ? s.predicted[f] : undefined,
+      })),
+    })),
+  });
+  return h("div", { class: "reach-panel", id: "transfer-reach" }, h("h3", {}, "Reach of the database"), warning, chart);
 }

@@ -7,7 +7,7 @@ import { EffortSliders } from "../effort.js";
 import { drawMarkers, drawSegments } from "../timeline.js";
 import { errorArea, fmt, guarded, h, jobProgress, replace, shortTime } from "../ui.js";
 import { Player, SkeletonView } from "../viewer.js";
-import { reportTable, snippetSegments } from "./transfer-report.js";
+import { reachPanel, reportTable, snippetSegments } from "./transfer-report.js";
 
 export const title = "Transfer";
 
@@ -114,6 +114,7 @@ export async function mount(root) {
       h("h2", {}, `Transfer #${transfer.id}: ${transfer.status}`),
       done ? h("a", { class: "button primary", id: "transfer-download", href: `${API_ROOT}/transfers/${transfer.id}/bvh`,
         download: `transfer-${transfer.id}.bvh` }, "Download the result BVH") : null,
+      reachPanel(transfer),
       reportTable(transfer));
     root.querySelector(".transfer-page").dataset.transfer = String(transfer.id);
   }
@@ -123,6 +124,7 @@ export async function mount(root) {
     const body = modeKeys.checked
       ? { take_id: take.id, keyframes }
       : { take_id: take.id, target: sliders.values };
+    body.clip_to_reach = clipBox.checked;
     if (modeKeys.checked && !keyframes.length) return errors.show("Add at least one keyframe.");
     const answer = await guarded(errors, () => post("/transfers", body,
       { headers: { "Idempotency-Key": idempotencyKey() } }));
@@ -147,6 +149,10 @@ export async function mount(root) {
       : h("p", { class: "muted" }, "No transfers yet."));
   }
 
+  const clipBox = h("input", { type: "checkbox", id: "transfer-clip" });
+  const clipRow = h("div", { class: "row" }, clipBox, h("label", { for: "transfer-clip",
+    title: "Clamp each snippet's target, factor by factor, into the range its blends reach" },
+  " clip the target to what the database reaches"));
   const runBtn = h("button", { type: "button", class: "primary", id: "transfer-run", onClick: () => run() }, "Run transfer");
   root.append(h("div", { class: "transfer-page" },
     h("section", { class: "main-col", "aria-label": "Input and result" }, stage, controls, resultBox),
@@ -157,7 +163,7 @@ export async function mount(root) {
       h("fieldset", { class: "mode" }, h("legend", {}, "Target"),
         modeConstant, h("label", { for: "mode-constant" }, " one style for the whole take "),
         modeKeys, h("label", { for: "mode-keys" }, " keyframes on the timeline")),
-      sliders.el, keyBox,
+      sliders.el, keyBox, clipRow,
       h("div", { class: "actions" }, runBtn), jobSlot, errors.el, historyBox)));
   await loadTakes();
   await loadHistory();

@@ -48,6 +48,20 @@ def test_submit_read_download(client, client_user, admin, prepared, session_fact
     assert_succeeded(run_jobs(session_factory, test_settings, prepared))
     done = client.get(f"{URL}/{transfer['id']}", headers=client_user.headers).json()
     assert done["status"] == "succeeded" and done["report"]["snippets"]
+    report = done["report"]
+    assert {"unreachable_snippets", "reach_tolerance", "clip_to_reach"} <= set(report)
+    assert report["clip_to_reach"] is False
+    for n, s in enumerate(report["snippets"]):
+        assert {"reachable_min", "reachable_max", "target_distance", "unreachable",
+                "requested_target"} <= set(s)
+        for f in ("flow", "weight", "time"):
+            assert s["reachable_min"][f] <= s["predicted"][f] + 1e-9
+            assert s["predicted"][f] <= s["reachable_max"][f] + 1e-9
+        assert s["target_distance"] <= s["distance"] + 1e-9
+        assert s["unreachable"] == (s["target_distance"] > report["reach_tolerance"])
+        assert s["unreachable"] == (n in report["unreachable_snippets"])
+    assert bool(report["unreachable_snippets"]) == any(
+        "out of reach" in w for w in report["warnings"])
     r = client.get(f"{URL}/{transfer['id']}/bvh", headers=client_user.headers)
     assert r.status_code == 200
     assert bvh.parse(r.text).n_frames == done["report"]["output_frames"]
@@ -59,6 +73,24 @@ def test_submit_read_download(client, client_user, admin, prepared, session_fact
     assert client.get(f"{URL}/{transfer['id']}/bvh", headers=other.headers).status_code == 404
     assert client.get(URL, headers=other.headers).json()["total"] == 0
     assert count(prepared, Transfer) == 1
+
+
+def test_clip_to_reach(client, client_user, prepared, session_factory, test_settings):
+    far = {"flow": 3.0, "weight": -3.0, "time": 3.0}
+    r = client.post(URL, json={"take_id": _take(prepared), "target": far, "clip_to_reach": True},
+                    headers=client_user.headers)
+    assert r.status_code == 202, r.text
+    jobs = run_jobs(session_factory, test_settings, prepared)
+    assert_succeeded(jobs)
+    done = client.get(f"{URL}/{r.json()['transfer']['id']}", headers=client_user.headers).json()
+    report = done["report"]
+    assert report["clip_to_reach"] is True and report["unreachable_snippets"]
+    assert jobs[-1].result["unreachable_snippets"] == report["unreachable_snippets"]
+    for s in report["snippets"]:
+        assert s["requested_target"] == far
+        for f in ("flow", "weight", "time"):
+            lo, hi = s["reachable_min"][f], s["reachable_max"][f]
+            assert s["target"][f] == pytest.approx(min(max(far[f], lo), hi))
 
 
 def test_keyframes(client, client_user, prepared):

@@ -236,7 +236,25 @@ def test_far_input_is_flagged(setup, caplog):
     assert res.report.to_dict()["snippets"][0]["far"] is True
     # the unmodified clip is not flagged
     plain = transfer_style(Y, setup["db"], setup["model"], TARGET, clean_feet=False)
-    assert not any(s.far for s in plain.report.snippets) and not plain.report.warnings
+    assert not any(s.far for s in plain.report.snippets)
+    assert not any("matching threshold" in w for w in plain.report.warnings)
+
+
+def test_reach_is_reported_and_clipping_meets_the_reachable_factors(setup, result):
+    rep = result.report
+    for s in rep.snippets:
+        assert np.all(np.array(s.reachable_min) <= np.array(s.predicted) + 1e-9)
+        assert np.all(np.array(s.predicted) <= np.array(s.reachable_max) + 1e-9)
+        assert s.target_distance <= s.distance + 1e-9 and s.requested_target == s.target
+        assert s.unreachable == (s.target_distance > rep.reach_tolerance)
+    assert rep.unreachable_snippets == [n for n, s in enumerate(rep.snippets) if s.unreachable]
+    far = (3.0, -3.0, 3.0)
+    clipped = transfer_style(setup["Y"], setup["db"], setup["model"], far, clip_to_reach=True,
+                             clean_feet=False).report
+    assert clipped.unreachable_snippets and "out of reach" in clipped.warnings[-1]
+    for s in clipped.snippets:
+        assert s.requested_target == far
+        np.testing.assert_allclose(s.target, np.clip(far, s.reachable_min, s.reachable_max))
 
 
 def test_short_input_falls_back_to_unbounded_segmentation(setup):

@@ -10,6 +10,7 @@ fragments their adapters loaded (`database.database_from_table`) and runs `trans
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import time
 from collections.abc import Callable
@@ -22,7 +23,8 @@ from app.motion.errors import MotionError, ShapeError, SkeletonMismatch
 from app.motion.interpolation import from_chart, to_chart
 from app.motion.segmentation import DEFAULT_MIN_RATIO, segment
 from app.motion.skeleton import Motion
-from app.style.inversion import invert_style
+from app.style.inversion import invert_style, predict_grid
+from app.style.reach import DEFAULT_REACH_TOLERANCE, reach
 from app.style.transfer.database import FragmentTable, TransferDatabase, database_from_table
 from app.style.transfer.feet import detect_contacts, foot_cleanup, map_contacts, skating_speed
 from app.style.transfer.joins import join_speed_ratio, joint_speeds, smooth_joins
@@ -39,6 +41,7 @@ __all__ = [
     "DEFAULT_MAX_JOIN_FRAMES",
     "DEFAULT_MAX_RATIO",
     "TIMINGS",
+    "reach_warning",
     "restyle",
     "transfer_style",
 ]
@@ -57,6 +60,24 @@ TIMINGS = ("blend", "input")
 CONTACT_SOURCES = ("output", "input")
 
 Progress = Callable[[float, str], None]
+
+
+def reach_warning(
+    snippets: list[SnippetReport], out_of_reach: list[int], tolerance: float, clipped: bool
+) -> str:
+    """One warning naming every snippet whose target the database's blends cannot reach."""
+    parts = [
+        f"#{n + 1} (input frames {snippets[n].input_start}-{snippets[n].input_end}, "
+        f"{snippets[n].target_distance:.2f} away)"
+        for n in out_of_reach
+    ]
+    return (
+        f"the target is out of reach of the database's blends in {len(out_of_reach)} of "
+        f"{len(snippets)} snippets (predicted Effort of every blend of their candidates "
+        f"more than {tolerance:g} from it): {', '.join(parts)}; those snippets get the "
+        "nearest reachable style"
+        + (" of the target clamped to their reachable range" if clipped else "")
+    )
 
 
 def restyle(
@@ -89,6 +110,8 @@ def transfer_style(
     clean_feet: bool = True,
     contacts: str = "output",
     n_alpha: int = 31,
+    clip_to_reach: bool = False,
+    reach_tolerance: float = DEFAULT_REACH_TOLERANCE,
     progress: Progress | None = None,
 ) -> TransferResult:
     """Restyle ``Y`` to a target Effort by piecewise synthesis (sec. 7).
@@ -136,7 +159,15 @@ def transfer_style(
         snippet (`map_contacts`), keeping the input's planting where the blend's timing
         follows it closely. Skating before and after is measured on the same contacts.
     n_alpha : int
-        Alpha samples per pair in eq. 12.
+        Alpha samples per pair in eq. 12 (and of the reach, `app.style.reach`).
+    clip_to_reach : bool
+        Clamp each snippet's target factor by factor into the range its candidates'
+        blends reach before eq. 12, so the factors that can be met are met and only the
+        out-of-range ones give way (moving the target to its nearest reachable point
+        would change nothing: eq. 12 already picks that point).
+    reach_tolerance : float
+        Distance of a target from the reachable set above which its snippet is flagged
+        as out of reach (reported and logged as a warning).
     progress : callable(fraction, message), optional
         Called as work advances (fraction in [0, 1]).
 
@@ -247,13 +278,11 @@ def transfer_style(
         content = float(ssd(feats_in[s.input_start : s.input_end], database.features[i]))
         neigh = database.neighbours(i, k_neighbours)
         t1 = time.perf_counter()
-        inv = invert_style(
-            model,
-            targets[n],
-            database.coefficients[neigh],
-            database.effort[neigh],
-            n_alpha=n_alpha,
-        )
+        C_n, E_n = database.coefficients[neigh], database.effort[neigh]
+        grid = predict_grid(model, C_n, E_n, n_alpha=n_alpha)
+        reached = reach(grid, targets[n])
+        goal = reached.clip(targets[n]) if clip_to_reach else targets[n]
+        inv = invert_style(model, goal, C_n, E_n, grid=grid)
         t2 = time.perf_counter()
         a, b = int(neigh[inv.k]), int(neigh[inv.l])
         piece = blend_piece(
@@ -273,7 +302,7 @@ def transfer_style(
             )
             warnings.append(msg)
             log.warning(msg)
-        reports.append((s, i, a, b, inv, content, far, targets[n]))
+        reports.append((s, i, a, b, inv, content, far, targets[n], goal, reached))
         report_progress(0.2 + 0.6 * (n + 1) / n_snip, f"synthesized snippet {n + 1}/{n_snip}")
 
     # 5. concatenation with smooth joins, decoded once
@@ -318,7 +347,7 @@ def transfer_style(
     snippet_reports = []
     weights = []
     preds = []
-    for (s, i, a, b, inv, content, far, tg), o0, o1 in zip(
+    for (s, i, a, b, inv, content, far, tg, goal, reached), o0, o1 in zip(
         reports, starts[:-1], starts[1:], strict=True
     ):
         snippet_reports.append(
@@ -329,8 +358,15 @@ def transfer_style(
                 pair=(database.ids[a], database.ids[b]),
                 alpha=float(inv.alpha),
                 predicted=tuple(float(x) for x in inv.predicted),
-                target=tuple(float(x) for x in tg),
+                target=tuple(float(x) for x in goal),
                 distance=float(inv.distance),
+                requested_target=tuple(float(x) for x in tg),
+                reachable_min=tuple(float(x) for x in reached.minimum),
+                reachable_max=tuple(float(x) for x in reached.maximum),
+                target_distance=min(
+                    reached.distance, float(np.linalg.norm(inv.predicted - tg))
+                ),
+                unreachable=False,
                 content_ssd=content,
                 far=bool(far),
                 output_start=int(o0),
@@ -339,6 +375,15 @@ def transfer_style(
         )
         weights.append(int(o1 - o0))
         preds.append(inv.predicted)
+    snippet_reports = [
+        dataclasses.replace(r, unreachable=r.target_distance > reach_tolerance)
+        for r in snippet_reports
+    ]
+    out_of_reach = [n for n, r in enumerate(snippet_reports) if r.unreachable]
+    if out_of_reach:
+        msg = reach_warning(snippet_reports, out_of_reach, reach_tolerance, clip_to_reach)
+        warnings.append(msg)
+        log.warning(msg)
     overall = np.average(np.asarray(preds), axis=0, weights=np.asarray(weights, float))
     timings["total"] = time.perf_counter() - t_start
     report = TransferReport(
@@ -351,6 +396,9 @@ def transfer_style(
         foot_skating_before=skate_before,
         foot_skating_after=skate_after,
         match_threshold=threshold,
+        unreachable_snippets=out_of_reach,
+        reach_tolerance=float(reach_tolerance),
+        clip_to_reach=bool(clip_to_reach),
         warnings=warnings,
         timings_s=timings,
     )

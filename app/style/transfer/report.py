@@ -1,14 +1,28 @@
 """What a transfer reports: per snippet (`SnippetReport`) and for the whole output
 (`TransferReport`), JSON-ready through ``to_dict``; `TransferResult` pairs the report with
-the output motion."""
+the output motion.
+
+Per snippet, next to the eq. 12 choice: the target asked for (``requested_target``;
+``target`` is the one eq. 12 used, the same unless clipped to the reach), the per-factor
+range its candidates' blends reach (``reachable_min`` / ``reachable_max``), the distance of
+the requested target from that reachable set (``target_distance``) and ``unreachable``
+when it exceeds the report's ``reach_tolerance`` (see `app.style.reach`); the whole report
+lists those snippets in ``unreachable_snippets`` and in one of its ``warnings``.
+"""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from app.motion.skeleton import Motion
 
 __all__ = ["SnippetReport", "TransferReport", "TransferResult"]
+
+FACTORS = ("flow", "weight", "time")
+
+
+def _effort(values) -> dict | None:
+    return None if values is None else dict(zip(FACTORS, values, strict=True))
 
 
 @dataclass(frozen=True)
@@ -27,6 +41,11 @@ class SnippetReport:
     far: bool
     output_start: int
     output_end: int
+    requested_target: tuple[float, float, float] | None = None
+    reachable_min: tuple[float, float, float] | None = None
+    reachable_max: tuple[float, float, float] | None = None
+    target_distance: float | None = None
+    unreachable: bool = False
 
     def to_dict(self) -> dict:
         return {
@@ -42,6 +61,11 @@ class SnippetReport:
             "far": self.far,
             "output_start": self.output_start,
             "output_end": self.output_end,
+            "requested_target": _effort(self.requested_target),
+            "reachable_min": _effort(self.reachable_min),
+            "reachable_max": _effort(self.reachable_max),
+            "target_distance": self.target_distance,
+            "unreachable": self.unreachable,
         }
 
 
@@ -60,6 +84,9 @@ class TransferReport:
     match_threshold: float
     warnings: list[str]
     timings_s: dict[str, float]
+    unreachable_snippets: list[int] = field(default_factory=list)
+    reach_tolerance: float | None = None
+    clip_to_reach: bool = False
 
     def to_dict(self) -> dict:
         return {
@@ -73,6 +100,9 @@ class TransferReport:
             "match_threshold": self.match_threshold,
             "warnings": list(self.warnings),
             "timings_s": dict(self.timings_s),
+            "unreachable_snippets": list(self.unreachable_snippets),
+            "reach_tolerance": self.reach_tolerance,
+            "clip_to_reach": self.clip_to_reach,
         }
 
 
