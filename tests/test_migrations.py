@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 import sqlalchemy as sa
 from alembic.autogenerate import compare_metadata
@@ -68,3 +69,73 @@ def test_upgrade_downgrade_upgrade_and_no_autogenerate_diff(empty_db_url):
     assert _tables(url) <= {"alembic_version"}
     migrate(url)
     assert _diff(url) == []
+
+
+def test_0004_replaces_stale_estimates_by_a_recompute_job(empty_db_url, tmp_path):
+    """Estimates stored before 0004 are deleted at upgrade, a recompute job is queued, and
+    the worker stores estimates from the current descriptors for every item it can."""
+    from app.db import build_session_factory
+    from app.models import Job, Label, item_key
+    from app.services.estimates import RECOMPUTE_TASK, estimate_items
+    from app.services.labels import upsert_estimate
+    from app.settings import Settings
+    from tests import factories
+    from worker.loop import drain
+
+    url = empty_db_url
+    migrate(url, "0003")
+    engine = build_engine(url)
+    make_session = build_session_factory(engine)
+    stale = {"flow": 3.0, "weight": -3.0, "time": 3.0}
+    try:
+        with make_session() as s:
+            factories.bind(s)
+            try:
+                frag = factories.FragmentFactory(take=factories.TakeFactory(frames=40))
+                blend = factories.BlendFactory(fragment_i=frag)
+                short = factories.FragmentFactory(take=factories.TakeFactory(frames=3))
+            finally:
+                factories.bind(None)
+            items = [("fragment", frag.id), ("fragment", blend.fragment_j_id),
+                     ("blend", blend.id), ("fragment", short.id)]
+            for kind, number in items:
+                upsert_estimate(s, kind, number, stale)
+            s.commit()
+        migrate(url)
+        with make_session() as s:
+            assert s.scalar(sa.select(sa.func.count()).where(Label.source == "estimate")) == 0
+            job = s.scalars(sa.select(Job)).one()
+            assert (job.kind, job.status, job.idempotency_key) == (
+                RECOMPUTE_TASK, "queued", "estimates.recompute:0004"
+            )
+        settings = Settings(database_url=url, environment="test", var_dir=tmp_path / "var",
+                            in_process_worker=False, seed_demo=False)
+        assert drain(make_session, settings) == 1
+        with make_session() as s:
+            job = s.scalars(sa.select(Job)).one()
+            assert job.status == "succeeded", job.error
+            assert job.result["estimated"] == 3 and job.result["without_descriptors"] == 1
+            rows = {
+                lab.item_key: (lab.flow, lab.weight, lab.time)
+                for lab in s.scalars(sa.select(Label).where(Label.source == "estimate"))
+            }
+            keys = [item_key(kind, number) for kind, number in items]
+            assert set(rows) == set(keys[:3])  # the 3-frame fragment has no descriptors
+            np.testing.assert_allclose([rows[k] for k in keys[:3]], estimate_items(s, items[:3]))
+            assert rows[keys[0]] != tuple(stale.values())
+        downgrade(url)  # drops the job row; upgrading again queues a fresh one
+        migrate(url)
+        with make_session() as s:
+            assert s.scalars(sa.select(Job.status)).all() == ["queued"]
+    finally:
+        engine.dispose()
+
+
+def test_0004_queues_nothing_on_an_empty_database(empty_db_url):
+    migrate(empty_db_url)
+    engine = build_engine(empty_db_url)
+    try:
+        with engine.connect() as conn:
+            assert conn.execute(sa.text("SELECT COUNT(*) FROM jobs")).scalar() == 0
+    finally:
+        engine.dispose()

@@ -30,6 +30,7 @@ BUILTIN_TASKS: dict[str, str] = {
     "evaluations.run_splits": "app.services.evaluations:run_evaluation_splits",
     "demo.prepare": "app.services.demo:prepare_demo",
     "blends.generate": "app.services.blends:generate_blends",
+    "estimates.recompute": "app.services.estimates:recompute_estimates",
     "models.train": "app.services.training:train_model",
     "evaluations.run": "app.services.evaluations:run_evaluation",
     "transfers.run": "app.services.transfers:run_transfer",

@@ -7,6 +7,9 @@ from typing import Any
 
 from pydantic import AliasChoices, BaseModel, ConfigDict, Field, model_validator
 
+from app.schemas.common import EffortValues
+from app.schemas.fragments import ESTIMATE_DESCRIPTION
+
 ALPHA_LOW = -0.25
 ALPHA_HIGH = 1.25
 
@@ -46,6 +49,7 @@ class BlendRead(BaseModel):
     quality: dict[str, Any]
     flagged: bool
     created_at: datetime
+    estimate: EffortValues | None = Field(None, description=ESTIMATE_DESCRIPTION)
 
 
 class BlendList(BaseModel):

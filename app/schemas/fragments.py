@@ -7,10 +7,14 @@ from typing import Annotated
 
 from pydantic import BaseModel, Field, model_validator
 
-from app.schemas.common import ItemList, ORMModel
+from app.schemas.common import EffortValues, ItemList, ORMModel
 
 MAX_FRAME = 10**9
 ActionName = Annotated[str, Field(min_length=1, max_length=128)]
+ESTIMATE_DESCRIPTION = (
+    "the machine Effort estimate (the item's label with source = estimate), null while it "
+    "is missing; shown to admins always, to other users when the project shows estimates"
+)
 
 
 class FragmentCreate(BaseModel):
@@ -42,6 +46,7 @@ class FragmentRead(ORMModel):
     action: str
     cluster: int | None
     created_at: datetime
+    estimate: EffortValues | None = Field(None, description=ESTIMATE_DESCRIPTION)
 
 
 class FragmentList(ItemList[FragmentRead]):

@@ -9,8 +9,8 @@ job and handed out in slices to child jobs. A blend already stored for (pair, al
 reused, never duplicated.
 
 Each blend gets the quality metrics of the motion core and a flag when it is clearly worse
-than its two seeds (foot skating, jitter, speed outliers). With ``estimate`` in the payload
-the run also stores machine Effort estimates for the new blends (the demo corpus does).
+than its two seeds (foot skating, jitter, speed outliers), and its machine Effort estimate
+(:mod:`app.services.estimates`), computed with the blend before the first write.
 """
 
 from __future__ import annotations
@@ -287,13 +287,10 @@ def generate_blend_items(ctx: TaskContext, payload: dict, start: int, end: int) 
             new_rows.append((blend, motion))
         rows.append(blend)
         ctx.progress((k + 1) / max(len(plan), 1), f"blend {k + 1} of {len(plan)}")
-    values = None
-    if payload.get("estimate") and new_rows:
-        values = estimate_motions(session, [m for _, m in new_rows])
+    values = estimate_motions(session, [m for _, m in new_rows], partial=True)  # all new
     session.add_all([b for b, _ in new_rows])
     session.flush()
-    if values is not None:
-        store_estimate_values(session, [("blend", b.id) for b, _ in new_rows], values)
+    store_estimate_values(session, [("blend", b.id) for b, _ in new_rows], values)
     return {
         "created": len(new_rows),
         "reused": len(rows) - len(new_rows),

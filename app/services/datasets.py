@@ -15,7 +15,8 @@ test-retest repeats are not exported. The offline CLI reads the same folder.
 Import reads a zip of that layout into this database in one transaction: each fragment
 becomes a take of its own (``whole`` fragment), blends keep their alpha and stored motion
 (``method = "imported"``), labels keep their values and annotators (unknown annotators are
-created as expert accounts without a usable token; an admin rotates it to hand it out).
+created as expert accounts without a usable token; an admin rotates it to hand it out);
+items the zip gives no ``@estimate`` label get a machine estimate computed here.
 Anything malformed raises :class:`InvalidInput` naming the file and line; nothing is written.
 """
 
@@ -37,6 +38,7 @@ from app.models.blends import ALPHA_MAX, ALPHA_MIN
 from app.motion import bvh, quality
 from app.motion.errors import MotionError
 from app.services.blends import json_ready
+from app.services.estimates import store_motion_estimates
 from app.services.matching import UNNAMED_ACTION
 from app.services.motion_views import load_item_motion
 from app.services.skeletons import motion_to_npz
@@ -256,6 +258,18 @@ def import_dataset(
             flow=lab.flow, weight=lab.weight, time=lab.time,
         ))
     session.flush()
+    # every item without an imported estimate gets one (fitted on the expert labels so far)
+    imported = {lab.item_id for lab in ds.labels if lab.annotator == ESTIMATE_ANNOTATOR}
+    missing = [
+        (kind, ids[name], motions[name])
+        for kind, ids, motions in (
+            ("fragment", frag_ids, ds.fragments), ("blend", blend_ids, blend_motions)
+        )
+        for name in ids if name not in imported
+    ]
+    store_motion_estimates(
+        session, [(kind, number) for kind, number, _ in missing], [m for _, _, m in missing]
+    )
     session.commit()
     counts = {"fragments": len(frag_ids), "blends": len(blend_ids), "labels": len(ds.labels)}
     logger.info("dataset imported: %s", counts)

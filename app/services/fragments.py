@@ -1,4 +1,4 @@
-"""Fragments: frame ranges of takes, with an action name and a content cluster."""
+"""Fragments: frame ranges of takes, with an action name, a content cluster and an estimate."""
 
 from __future__ import annotations
 
@@ -22,7 +22,11 @@ def create_fragment(
     end: int | None = None,
     whole: bool = False,
 ) -> Fragment:
-    """Define frames ``[start, end)`` of a take (or the whole take) as a fragment."""
+    """Define frames ``[start, end)`` of a take (or the whole take) as a fragment, with its
+    machine Effort estimate (both in one commit)."""
+    # imported here: estimates reads item motions through motion_views, which imports us
+    from app.services.estimates import store_motion_estimates
+
     take = get_take(session, take_id)
     action = action.strip()
     if not action:
@@ -40,6 +44,9 @@ def create_fragment(
         )
     fragment = Fragment(take_id=take.id, start=start, end=end, action=action)
     session.add(fragment)
+    session.flush()
+    motion = motion_from_npz(take.motion_npz).slice(start, end)
+    store_motion_estimates(session, [("fragment", fragment.id)], [motion])
     session.commit()
     return fragment
 

@@ -118,13 +118,14 @@ def end_effectors(parents) -> np.ndarray:
 
 
 def body_root(parents) -> int:
-    """Walking down from the root while a joint has one child, the first with two or more."""
+    """Walking down from the root while a joint has one child, the first with two or more;
+    the root itself for an unbranched chain (as :func:`app.motion.pose.body_root`)."""
     par = np.asarray(parents, dtype=np.int64)
-    j = int(np.flatnonzero(par < 0)[0])
+    root = j = int(np.flatnonzero(par < 0)[0])
     while True:
         kids = np.flatnonzero(par == j)
         if len(kids) != 1:
-            return j
+            return j if len(kids) >= 2 else root
         j = int(kids[0])
 
 

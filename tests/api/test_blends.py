@@ -32,7 +32,8 @@ def test_generate_list_read(client, admin, expert, matched, session_factory, tes
     assert listed["total"] == 4
     blend = listed["items"][0]
     assert set(blend) == {"id", "fragment_i", "fragment_j", "alpha", "n_frames", "method",
-                          "quality", "flagged", "created_at"}
+                          "quality", "flagged", "created_at", "estimate"}
+    assert all(set(b["estimate"]) == {"flow", "weight", "time"} for b in listed["items"])
     assert 0.0 <= blend["alpha"] <= 1.0 and blend["method"] == "space_time"
     one = client.get(f"/api/v1/blends/{blend['id']}", headers=admin.headers).json()
     assert one == blend

@@ -25,7 +25,8 @@ def test_create_range_and_whole(client, admin, session):
     assert r.status_code == 201, r.text
     body = r.json()
     assert set(body) == {"id", "take_id", "start", "end", "n_frames", "action", "cluster",
-                         "created_at"}
+                         "created_at", "estimate"}
+    assert set(body["estimate"]) == {"flow", "weight", "time"}
     assert (body["take_id"], body["start"], body["end"], body["n_frames"]) == (take.id, 5, 20, 15)
     assert (body["action"], body["cluster"]) == ("wave", None)
     r = client.post(

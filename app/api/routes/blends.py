@@ -19,6 +19,7 @@ from app.schemas.common import ERROR_RESPONSES, DbId
 from app.schemas.jobs import JobRead
 from app.schemas.takes import MotionView
 from app.services import blends as blends_service
+from app.services.estimates import with_estimates
 from app.services.motion_views import item_bvh, item_motion_view
 
 router = APIRouter(prefix="/blends", tags=["blends"], responses=ERROR_RESPONSES)
@@ -39,7 +40,7 @@ def generate_blends(
 @router.get("", response_model=BlendList)
 def list_blends(
     session: SessionDep,
-    _admin: AdminUser,
+    admin: AdminUser,
     page: PageDep,
     fragment_id: Annotated[DbId | None, Query()] = None,
     flagged: Annotated[bool | None, Query()] = None,
@@ -47,12 +48,13 @@ def list_blends(
     items, total = blends_service.list_blends(
         session, fragment_id=fragment_id, flagged=flagged, limit=page.limit, offset=page.offset
     )
-    return {"items": items, "total": total}
+    return {"items": with_estimates(session, admin, "blend", items, BlendRead), "total": total}
 
 
 @router.get("/{blend_id}", response_model=BlendRead)
-def get_blend(blend_id: IdPath, session: SessionDep, _admin: AdminUser):
-    return blends_service.get_blend(session, blend_id)
+def get_blend(blend_id: IdPath, session: SessionDep, admin: AdminUser):
+    blend = blends_service.get_blend(session, blend_id)
+    return with_estimates(session, admin, "blend", [blend], BlendRead)[0]
 
 
 @router.get("/{blend_id}/motion", response_model=MotionView, response_model_exclude_none=True)

@@ -11,6 +11,7 @@ from app.schemas.common import ERROR_RESPONSES, DbId
 from app.schemas.fragments import FragmentList, FragmentRead
 from app.schemas.takes import MotionView
 from app.services import fragments as fragments_service
+from app.services.estimates import with_estimates
 from app.services.motion_views import item_bvh, item_motion_view
 
 router = APIRouter(prefix="/fragments", tags=["fragments"], responses=ERROR_RESPONSES)
@@ -19,7 +20,7 @@ router = APIRouter(prefix="/fragments", tags=["fragments"], responses=ERROR_RESP
 @router.get("", response_model=FragmentList)
 def list_fragments(
     session: SessionDep,
-    _user: CurrentUser,
+    user: CurrentUser,
     page: PageDep,
     take_id: Annotated[DbId | None, Query()] = None,
     action: Annotated[str | None, Query(max_length=128)] = None,
@@ -29,12 +30,13 @@ def list_fragments(
         session, take_id=take_id, action=action, cluster=cluster,
         limit=page.limit, offset=page.offset,
     )
-    return {"items": items, "total": total}
+    return {"items": with_estimates(session, user, "fragment", items, FragmentRead), "total": total}
 
 
 @router.get("/{fragment_id}", response_model=FragmentRead)
-def get_fragment(fragment_id: IdPath, session: SessionDep, _user: CurrentUser):
-    return fragments_service.get_fragment(session, fragment_id)
+def get_fragment(fragment_id: IdPath, session: SessionDep, user: CurrentUser):
+    fragment = fragments_service.get_fragment(session, fragment_id)
+    return with_estimates(session, user, "fragment", [fragment], FragmentRead)[0]
 
 
 @router.get(

@@ -14,6 +14,7 @@ from app.schemas.fragments import FragmentCreate, FragmentRead
 from app.schemas.takes import MotionView, TakeList, TakeRead
 from app.services import fragments as fragments_service
 from app.services import takes as takes_service
+from app.services.estimates import with_estimates
 from app.services.motion_views import motion_view
 
 router = APIRouter(prefix="/takes", tags=["takes"], responses=ERROR_RESPONSES)
@@ -59,6 +60,9 @@ def upload_take(
         created_by_id=user.id,
         max_bytes=settings.max_upload_bytes,
         max_frames=settings.max_frames,
+        max_joints=settings.max_joints,
+        max_frame_joints=settings.max_frame_joints,
+        fps_range=(settings.min_fps, settings.max_fps),
     )
 
 
@@ -119,7 +123,9 @@ def get_take_motion(
 @router.post(
     "/{take_id}/fragments", response_model=FragmentRead, status_code=status.HTTP_201_CREATED
 )
-def create_fragment(take_id: IdPath, body: FragmentCreate, session: SessionDep, _admin: Admin):
-    return fragments_service.create_fragment(
+def create_fragment(take_id: IdPath, body: FragmentCreate, session: SessionDep, admin: Admin):
+    """Admins. The fragment, with the machine Effort estimate computed for it."""
+    fragment = fragments_service.create_fragment(
         session, take_id, action=body.action, start=body.start, end=body.end, whole=body.whole
     )
+    return with_estimates(session, admin, "fragment", [fragment], FragmentRead)[0]
