@@ -19,6 +19,8 @@ Rules
 - The choice, the counts and the progress are computed in SQL by statements built once
   with bound parameters; a request reads a few rows, not every item and label. How many
   experts rated each item comes from ``label_counts``, which triggers on ``labels`` keep.
+- Undoing one's own rating (``delete_label``) hands the item back as the open assignment of
+  the kind it was handed out as, so a re-rated repeat stays a repeat and Skip skips it.
 - Each expert writes only their own rows; a resubmission revises the row under a row lock,
   and a concurrent double insert by the same expert turns into a revision. No update is
   lost. Every submission, revision and deletion is appended to ``label_events``.
@@ -645,12 +647,48 @@ def update_label(session: Session, user: User, label_id: int, values: dict[str, 
     return label
 
 
+_LAST_ASSIGNMENT_OF_ITEM = (
+    select(LabelAssignment)
+    .where(
+        LabelAssignment.annotator_id == _USER,
+        LabelAssignment.item_key == _ITEM_KEY,
+        LabelAssignment.is_repeat == bindparam("is_repeat"),
+    )
+    .order_by(LabelAssignment.id.desc())
+    .limit(1)
+)
+
+
+def _hand_back(session: Session, label: Label) -> None:
+    """Make the item of an undone expert label its annotator's open assignment again, as
+    the same kind (first rating or hidden repeat) it was handed out as: the next submission
+    then takes that label's place (a repeat stays a repeat, never a revision of the first
+    rating), and skipping it is skipping the clip on the expert's screen."""
+    params = {"user_id": label.annotator_id, "key": label.item_key, "is_repeat": label.is_repeat}
+    assignment = session.scalar(_LAST_ASSIGNMENT_OF_ITEM, params)
+    if assignment is None:  # labelled without being handed out (REST): hand it out now
+        kind, number = parse_item_key(label.item_key)
+        session.add(LabelAssignment(
+            annotator_id=label.annotator_id, is_repeat=label.is_repeat, created_at=utcnow(),
+            **_item_columns(kind, number),
+        ))
+    else:
+        assignment.completed_at = None
+        assignment.skipped_at = None
+
+
 def delete_label(session: Session, user: User, label_id: int) -> None:
-    """Undo one's own label (admins may delete any); the history keeps a ``delete`` event."""
+    """Undo one's own label (admins may delete any); the history keeps a ``delete`` event.
+
+    An expert undoing their own rating gets the item back as their open assignment
+    (:func:`_hand_back`); an admin deleting another annotator's label hands nothing out.
+    """
     label = _owned(session, user, label_id, lock=True)
     event = _event(label, "delete", user.id)
     event.label_id = None
     session.add(event)
+    if label.source == "expert" and label.annotator_id == user.id:
+        _hand_back(session, label)
     session.delete(label)
     session.commit()
 

@@ -182,8 +182,12 @@ export async function mount(root, ctx) {
     try {
       await post("/labels/skip", { item_type: was.item_type, item_id: was.item_id });
     } catch (err) {
-      errors.show(`Could not skip this clip: ${describe(err)}`);
-      return;
+      if (err.code !== "not_assigned") {
+        errors.show(`Could not skip this clip: ${describe(err)}`);
+        return;
+      }
+      // the server no longer holds this clip for you (e.g. another tab moved on): nothing
+      // to skip, so simply go on with the clip it holds
     }
     skipped.push(was);
     await loadNext();

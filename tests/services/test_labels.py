@@ -304,3 +304,61 @@ def test_request_paths_use_a_few_statements_whatever_the_item_count(session):
     # item exists, open assignment, own row; insert label, close the assignment, event
     assert created and submit.count("SELECT") == 3 and len(submit) == 6
     assert submit.count("INSERT") == 2 and submit.count("UPDATE") == 1
+
+
+def _open_assignments(session, user) -> list[tuple[str, bool]]:
+    return [tuple(r) for r in session.execute(
+        sa.select(LabelAssignment.item_key, LabelAssignment.is_repeat)
+        .where(LabelAssignment.annotator_id == user.id, LabelAssignment.completed_at.is_(None))
+        .order_by(LabelAssignment.id)
+    )]
+
+
+def test_undoing_a_hidden_repeat_keeps_the_first_rating_and_stores_the_repeat_again(session):
+    user = UserFactory()
+    frags = [FragmentFactory() for _ in range(5)]
+    update_project_settings(session, {"labels_per_item": 1, "repeat_share": 1.0})
+    for _ in range(4):
+        nxt = svc.next_item(session, user)
+        svc.submit_label(session, user, nxt.item_type, nxt.item_id, V)
+    repeat = svc.next_item(session, user)
+    key = f"f:{repeat.item_id}"
+    label, created = svc.submit_label(session, user, "fragment", repeat.item_id,
+                                      {**V, "flow": -2})
+    assert created and label.is_repeat
+    following = svc.next_item(session, user)
+    assert following.item_id != repeat.item_id
+
+    svc.delete_label(session, user, label.id)  # the expert presses U on the repeat
+    assert _open_assignments(session, user) == [(key, True), (f"f:{following.item_id}", False)]
+    again, created = svc.submit_label(session, user, "fragment", repeat.item_id,
+                                      {**V, "flow": 1.5})
+    assert created and again.is_repeat and again.flow == 1.5
+    rows = session.execute(sa.select(Label.is_repeat, Label.flow).where(
+        Label.item_key == key).order_by(Label.is_repeat)).all()
+    assert [tuple(r) for r in rows] == [(False, 0.5), (True, 1.5)]  # the first rating kept
+    # the clip handed out before the undo is next again
+    assert svc.next_item(session, user).item_id == following.item_id
+    assert len(frags) == 5
+
+
+def test_skip_after_undo_skips_the_undone_clip(session):
+    user = UserFactory()
+    a, b, c = FragmentFactory(), FragmentFactory(), FragmentFactory()
+    update_project_settings(session, {"labels_per_item": 1, "repeat_share": 0.0})
+    first = svc.next_item(session, user)
+    label, _ = svc.submit_label(session, user, first.item_type, first.item_id, V)
+    following = svc.next_item(session, user)
+    svc.delete_label(session, user, label.id)
+    svc.skip_item(session, user, first.item_type, first.item_id)  # was a 409 before
+    assert svc.next_item(session, user).item_id == following.item_id
+    assert session.scalar(sa.select(sa.func.count()).select_from(Label)) == 0
+    assert {a.id, b.id, c.id} >= {first.item_id, following.item_id}
+
+
+def test_an_admin_deleting_an_experts_label_hands_nothing_out(session):
+    expert, admin = UserFactory(), UserFactory(role="admin")
+    f = FragmentFactory()
+    label, _ = svc.submit_label(session, expert, "fragment", f.id, V)
+    svc.delete_label(session, admin, label.id)
+    assert _open_assignments(session, expert) == []

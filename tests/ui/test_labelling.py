@@ -68,6 +68,11 @@ def test_expert_labels_with_mouse_and_keyboard_and_progress_survives_reload(
     text = page.inner_text("main")
     assert "α" not in text and "alpha" not in text.lower() and "blend" not in text.lower()
     assert page.locator("#label-estimate").count() == 0  # the project hides estimates
+    # nothing the expert cannot act on: no empty reference viewer, no "none chosen" notice
+    page.wait_for_function("!(document.querySelector('.anchors-slot')?.textContent || '')"
+                           ".includes('Loading')")
+    assert not page.is_visible(".stage.reference")
+    assert "No reference clips" not in page.inner_text("main")
     # pole names with their LMA descriptions on hover, and in the sliders' accessible text
     assert page.get_attribute(".effort-row[data-factor='flow'] .pole.neg", "title") == (
         "Bound (−3): controlled, contained, restrained")
@@ -138,6 +143,25 @@ def test_undo_deletes_the_label_and_shows_the_clip_again(open_as, ui_server):
     page.keyboard.press("Enter")
     assert wait_for_new_item(page, item) == following  # back to the clip handed out before
     assert expert_labels(ui_server.db_url, expert.id)[item_key(item)] == (0.5, 1.0, -0.5)
+
+
+def test_skip_after_undo_skips_the_clip_on_screen(open_as, ui_server):
+    expert = ui_server.accounts["expert2"]
+    page = open_as("expert2", "label")
+    item = wait_for_new_item(page, "")
+    page.keyboard.press("Enter")
+    following = wait_for_new_item(page, item)
+    page.keyboard.press("u")
+    wait_for_new_item(page, following)
+    assert current_item(page) == item
+    with page.expect_response(lambda r: r.url.endswith("/api/v1/labels/skip")) as skipped:
+        page.keyboard.press("s")
+    assert skipped.value.status == 204, skipped.value.status
+    assert wait_for_new_item(page, item) == following
+    assert page.locator(".error:visible").count() == 0
+    assert item_key(item) not in expert_labels(ui_server.db_url, expert.id)
+    assert not page.console_errors, page.console_errors
+    assert not page.failed_requests, page.failed_requests
 
 
 def _wait_for_save_state(page, text: str, timeout_ms: int = 15_000) -> None:
