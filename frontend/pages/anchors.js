@@ -36,7 +36,9 @@ export function anchorsPanel(slot) {
   guarded(errors, async () => {
     const { items = [] } = await get("/anchors");
     if (!items.length) {
-      replace(list, h("span", { class: "muted" }, "No reference clips have been chosen yet."));
+      // nothing an expert can act on: the section appears once an admin chooses clips
+      replace(list);
+      slot.hidden = true;
       return;
     }
     const buttons = [];

@@ -55,6 +55,7 @@ def test_bad_token_and_logout(browser, ui_server):
         page = ctx.new_page()
         page.goto(f"{ui_server.url}/")
         page.wait_for_selector("main[data-page='login']")
+        assert not page.is_visible("#logout")  # `hidden` is not overridden by button styles
         page.fill("#login-token", "not-a-token")
         page.click("button[type='submit']")
         page.wait_for_selector(".error:not([hidden])")
