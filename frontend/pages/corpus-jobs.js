@@ -19,9 +19,10 @@ async function runJob(errors, slot, label, path, body) {
 export function clustersSection(errors, onDone) {
   const box = h("div", { class: "table-box" });
   const slot = h("div");
-  const nInput = h("input", { id: "match-n", type: "number", min: 1, step: 1, placeholder: "automatic" });
+  const nInput = h("input", { id: "match-n", type: "number", min: 1, step: 1, placeholder: "automatic",
+    title: "Fragments with an action name are grouped by that name; this number only splits the unnamed ones" });
   const form = h("form", { class: "row", "aria-label": "Run matching" },
-    h("label", { for: "match-n" }, "Clusters "), nInput,
+    h("label", { for: "match-n" }, "Clusters of unnamed fragments "), nInput,
     h("button", { type: "submit" }, "Run matching"), slot);
 
   async function load() {

@@ -69,7 +69,9 @@ def test_corpus_upload_fragment_by_dragging_matching_and_blends(open_as, ui_serv
     page.click("form[aria-label='Run matching'] button[type='submit']")
     page.wait_for_selector("form[aria-label='Run matching'] .job-progress[data-status='succeeded']",
                            timeout=120_000)
-    page.wait_for_selector("caption:text('Content clusters (3)')")
+    # every fragment has an action name: one cluster per action (five demo actions and
+    # "kick"); the number asked for splits only unnamed fragments
+    page.wait_for_selector("caption:text('Content clusters (6)')")
 
     page.fill("#blend-count", "2")
     page.fill("#blend-seed", "7")
