@@ -71,6 +71,9 @@ def test_body_size_counts_only_bones_below_the_body_root():
     assert body_size(far, HELPER_PARENTS) == pytest.approx(size, rel=1e-12)
     np.testing.assert_array_equal(body_joints(HELPER_PARENTS), [False, True, True, True, True])
     assert body_joints(PARENTS).all()
+    chain = np.array([-1, 0, 1])  # unbranched: every bone counts
+    p_chain = np.array([[[0, 0, 0], [0, 1, 0], [0, 3, 0]]] * 5, dtype=float)
+    assert body_size(p_chain, chain) == pytest.approx(3.0) and body_joints(chain).all()
 
 
 @pytest.mark.parametrize("degrees", [0.0, 37.0, -150.0])
