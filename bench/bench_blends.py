@@ -24,10 +24,12 @@ Measured (whole takes; table 2 covers 198 pairs, 66 per action):
   at alpha 0.25 for the faster seed first: normal_001 + sad_002 179,304 against 20,600
   and 9,146); gate 73 of 198 flagged (36.9 %: walk 47 of 66, bow 15, bye 11), on jerk
   59, max_joint_speed 27, jitter 26, speed_outlier_fraction 18, foot_skating 7.
-* after: table 1 median 0.53, max 0.80, none above 1.25; gate 6 of 198 (3.0 %: walk 0,
-  bow 6, bye 0), all six on foot_skating. Those six bows skate as much with the old warp
+* after: table 1 median 0.58, max 0.97, none above 1.25; gate 7 of 198 (3.5 %: walk 1,
+  bow 6, bye 0), all on foot_skating. The six bows skate as much with the old warp
   (4-5.5 cm/s against seeds of at most 0.9): both seeds stand still, and averaging joint
-  angles of two stances moves the feet; the warp does not cause it.
+  angles of two stances moves the feet; the warp does not cause it. Single gate blends
+  still reach p95 ratios of 1.8 (walk), 1.9 (bow) and 3.7 (bye) without being flagged
+  (before: 9.9, 6.9, 5.6).
 
 Run: ``.venv/bin/python -m bench.bench_blends [--quick] [--data DIR] [--seed 0]``
 (about three minutes; ``--quick`` runs table 1 only).

@@ -25,10 +25,11 @@ Let ``w*(n) = (p*(n), q*(n))``, ``n = 0..L-1``, be the optimal path of eq. 3
    follows the path to within a few frames where it has no long runs, and is the mirror
    image for the swapped pair. A held run longer than the rate limit allows becomes a
    stretch where the takes drift out of phase (the extra cycle is spread over a few steps
-   instead of being swept through): feet of the two takes then disagree a little more
-   (foot skating of walk blends about 1.2 times the seeds', against 0.9 before), which
-   the quality gate tolerates; cutting takes into gait cycles before blending would avoid
-   it.
+   instead of being swept through). On 60 Bandai walk pairs at alpha 0.5 the two warped
+   takes lead with opposite feet in 7 % of frames when their step counts agree (6 %
+   with the raw path) and 20 % when they differ (9 % with the raw path, which holds one
+   take instead); a tighter limit (3) gave 18 % and 35 %, a looser one (12) let blends
+   jerk again. Cutting takes into gait cycles before blending would avoid the trade.
 2. **Timing of i and of j.** ``n0_k`` (``k = 0..Ti-1``) solves ``p(n0_k) = k`` and ``n1_k``
    (``k = 0..Tj-1``) solves ``q(n1_k) = k`` on the fitted curve; both curves are strictly
    increasing, so every frame has exactly one solution and both timings are strictly
@@ -110,8 +111,9 @@ MIN_STEP_FRACTION = 0.5
 #: parameter ``c = p + q`` (8 steps: about 4 frames of each take, a quarter of a walking
 #: step at 30 fps); it removes the DTW path's staircase (module notes, step 1).
 WARP_SMOOTHING = 8.0
-#: Largest ratio of the two takes' playback rates along the warp curve.
-MAX_WARP_SLOPE = 3.0
+#: Largest ratio of the two takes' playback rates along the warp curve (module notes,
+#: step 1: the trade between smooth rates and steps kept in phase).
+MAX_WARP_SLOPE = 8.0
 
 
 # --------------------------------------------------------------------------- validation

@@ -186,12 +186,12 @@ def test_a_long_held_run_is_not_swept_through_in_a_few_frames(alpha):
     w = ([[p, p] for p in range(30)] + [[29, 30 + q] for q in range(60)]
          + [[29 + p, 89 + p] for p in range(1, 41)])  # fmt: skip
     s_i, s_j = space_time_warp(w, alpha)
-    # rates stay within MAX_WARP_SLOPE of each other (plus the lengths' ratio), far from the
-    # 10-25 frames per output frame that sweeping the run meant
-    assert np.diff(s_j).max() < 3.0 and np.diff(s_i).max() < 3.0
     assert np.all(np.diff(s_i) > 0) and np.all(np.diff(s_j) > 0)
-    # and the rates change gradually: no corner switches a rate within one frame
-    assert np.abs(np.diff(s_j, n=2)).max() < 0.2 and np.abs(np.diff(s_i, n=2)).max() < 0.2
+    # X_j's rate stays within MAX_WARP_SLOPE times X_i's (with the timing's length factor),
+    # not the 5-20 frames per output frame of a run swept through in a few frames ...
+    assert np.diff(s_j).max() < interpolation.MAX_WARP_SLOPE and np.diff(s_i).max() < 1.0
+    # ... and changes gradually: no corner switches a rate within one frame
+    assert np.abs(np.diff(s_j, n=2)).max() < 1.5 and np.abs(np.diff(s_i, n=2)).max() < 0.2
 
 
 def test_warp_curve_fits_the_path_and_is_strictly_increasing():
