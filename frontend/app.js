@@ -46,7 +46,7 @@ function renderNav(current) {
 
 async function loadUser() {
   try {
-    state.user = await get("/auth/me");
+    state.user = (await get("/auth/session")).user;
   } catch (err) {
     if (!(err instanceof ApiError) || err.status !== 401) showAppError(err);
     state.user = null;

@@ -44,12 +44,16 @@ SessionDep = Annotated[Session, Depends(get_session)]
 SettingsDep = Annotated[Settings, Depends(get_app_settings)]
 
 
-async def get_token(
+async def optional_token(
     bearer: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)],
     cookie: Annotated[str | None, Depends(_cookie)],
-) -> str:
+) -> str | None:
+    """The Bearer token, else the session cookie, else None."""
+    return bearer.credentials if bearer is not None else cookie
+
+
+async def get_token(token: Annotated[str | None, Depends(optional_token)]) -> str:
     """The Bearer token, else the session cookie; 401 when there is neither."""
-    token = bearer.credentials if bearer is not None else cookie
     if not token:
         raise Unauthorized(
             "authentication required: send 'Authorization: Bearer <token>' or log in"

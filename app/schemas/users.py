@@ -25,6 +25,10 @@ class UserRead(ORMModel):
     created_at: datetime
 
 
+class SessionRead(BaseModel):
+    user: UserRead | None = Field(description="the logged-in user, null when nobody is")
+
+
 class UserCreated(BaseModel):
     user: UserRead
     token: str = Field(description="the API token; shown only in this answer")

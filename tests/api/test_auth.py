@@ -59,3 +59,16 @@ def test_token_is_stored_hashed(session, expert):
     stored = session.scalar(sa.select(User.token_hash).where(User.id == expert.id))
     assert stored == hash_token(expert.token)
     assert expert.token not in stored
+
+
+def test_session_answers_200_whoever_asks(client, expert):
+    """What the page asks on load: nobody logged in is an answer, not an error."""
+    assert client.get("/api/v1/auth/session").json() == {"user": None}
+    r = client.get("/api/v1/auth/session", headers={"Authorization": "Bearer nope"})
+    assert (r.status_code, r.json()) == (200, {"user": None})
+    client.cookies.set("motionstyle_session", "stale-or-revoked")
+    assert client.get("/api/v1/auth/session").json() == {"user": None}
+    client.cookies.clear()
+    r = client.get("/api/v1/auth/session", headers=expert.headers)
+    assert r.status_code == 200
+    assert (r.json()["user"]["id"], r.json()["user"]["role"]) == (expert.id, "expert")

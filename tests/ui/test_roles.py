@@ -53,9 +53,12 @@ def test_bad_token_and_logout(browser, ui_server):
     ctx = browser.new_context(viewport={"width": 1280, "height": 800})
     try:
         page = ctx.new_page()
+        console_errors: list[str] = []
+        page.on("console", lambda m: m.type == "error" and console_errors.append(m.text))
         page.goto(f"{ui_server.url}/")
         page.wait_for_selector("main[data-page='login']")
         assert not page.is_visible("#logout")  # `hidden` is not overridden by button styles
+        assert console_errors == []  # a logged-out visit is no error (was a 401 from /auth/me)
         page.fill("#login-token", "not-a-token")
         page.click("button[type='submit']")
         page.wait_for_selector(".error:not([hidden])")

@@ -1,12 +1,19 @@
-"""Browser login with an API token (sets the session cookie), logout and ``me``."""
+"""Browser login with an API token (sets the session cookie), logout, ``me`` and ``session``.
+
+``GET /auth/me`` is for API clients (401 without a valid token). ``GET /auth/session`` is
+what a page asks on load: 200 whether or not anyone is logged in, so a logged-out visit
+shows the login page without an error in the browser's console.
+"""
 
 from __future__ import annotations
 
-from fastapi import APIRouter, Response, status
+from fastapi import APIRouter, Depends, Response, status
+from fastapi.concurrency import run_in_threadpool
 
-from app.api.deps import SESSION_COOKIE, CurrentUser, SessionDep, SettingsDep
+from app.api.deps import SESSION_COOKIE, CurrentUser, SessionDep, SettingsDep, optional_token
+from app.errors import Unauthorized
 from app.schemas.common import ERROR_RESPONSES
-from app.schemas.users import LoginRequest, UserRead
+from app.schemas.users import LoginRequest, SessionRead, UserRead
 from app.services import users as users_service
 
 router = APIRouter(prefix="/auth", tags=["auth"], responses=ERROR_RESPONSES)
@@ -38,3 +45,23 @@ def logout(_user: CurrentUser) -> Response:
 @router.get("/me", response_model=UserRead)
 def me(user: CurrentUser):
     return user
+
+
+def _session_user(session, token: str | None):
+    if not token:
+        return None
+    try:
+        user = users_service.authenticate(session, token)
+    except Unauthorized:
+        return None
+    session.commit()
+    return user
+
+
+@router.get("/session", response_model=SessionRead)
+async def current_session(
+    session: SessionDep, token: str | None = Depends(optional_token)
+) -> SessionRead:
+    """Who is logged in: ``{"user": ...}``, or ``{"user": null}`` (never 401)."""
+    user = await run_in_threadpool(_session_user, session, token)
+    return SessionRead(user=UserRead.model_validate(user) if user is not None else None)
