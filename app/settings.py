@@ -9,7 +9,7 @@ from __future__ import annotations
 from functools import lru_cache
 from pathlib import Path
 
-from pydantic import Field, field_validator
+from pydantic import Field, field_validator, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
@@ -31,6 +31,12 @@ class Settings(BaseSettings):
     # Upload limits
     max_upload_bytes: int = Field(20 * 1024 * 1024, gt=0)
     max_frames: int = Field(100_000, gt=0)
+    max_joints: int = Field(500, gt=0, description="joints of an uploaded take")
+    max_frame_joints: int = Field(
+        2_000_000, gt=0, description="frames x joints of an uploaded take (parse memory)"
+    )
+    min_fps: float = Field(1.0, gt=0, description="lowest frame rate of an uploaded take")
+    max_fps: float = Field(1000.0, gt=0, description="highest frame rate of an uploaded take")
 
     # Worker
     in_process_worker: bool = True
@@ -65,6 +71,12 @@ class Settings(BaseSettings):
         elif value.startswith("postgresql://"):
             value = "postgresql+psycopg://" + value[len("postgresql://") :]
         return value
+
+    @model_validator(mode="after")
+    def _check_fps_range(self) -> Settings:
+        if self.min_fps > self.max_fps:
+            raise ValueError(f"min_fps ({self.min_fps}) is above max_fps ({self.max_fps})")
+        return self
 
     @property
     def resolved_database_url(self) -> str:

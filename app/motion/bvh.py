@@ -9,7 +9,17 @@ component). Rotation channels are converted to exponential maps made continuous 
 (:func:`app.motion.rotations.expmap_continuous`).
 
 Anything malformed raises :class:`~app.motion.errors.BVHError` naming the line; nothing
-is returned half-built.
+is returned half-built. Numbers are ASCII decimal notation only (``1.5``, ``-2e3``; not
+``1_0``, ``0x10`` or non-ASCII digits), every OFFSET and frame value lies within
+``MAX_ABS_VALUE`` (file units or degrees), and the frame time gives a finite frame rate.
+
+Size limits are checked before anything of that size is allocated: the joint count
+(``max_joints``) while the hierarchy is read, token by token (a 50,000-deep nesting is
+refused after reading ``_MAX_DEPTH`` joints, not after tokenising the whole file), and
+frames x joints (``max_frame_joints``) from the ``Frames:`` line, before the frame lines
+are read. Parsing needs about 180 bytes per frame x joint (measured with tracemalloc), so
+the default of 2,000,000 keeps a parse under about 400 MB; frames x channels is bounded
+with it (a joint has at most 6 channels).
 
 Writing (:func:`dumps`) produces the layout Blender's importer and other readers expect:
 ``HIERARCHY`` / ``ROOT`` / ``JOINT`` / ``End Site`` blocks indented with tabs, then
@@ -22,7 +32,6 @@ from __future__ import annotations
 
 import logging
 import re
-from itertools import chain
 
 import numpy as np
 
@@ -36,53 +45,94 @@ from app.motion.rotations import (
 )
 from app.motion.skeleton import CHANNEL_NAMES, Joint, Motion, Skeleton
 
-__all__ = ["parse", "dumps", "channel_values", "DEFAULT_PRECISION"]
+__all__ = [
+    "parse",
+    "dumps",
+    "channel_values",
+    "DEFAULT_PRECISION",
+    "DEFAULT_MAX_JOINTS",
+    "DEFAULT_MAX_FRAME_JOINTS",
+    "MAX_ABS_VALUE",
+]
 
 logger = logging.getLogger(__name__)
 
 DEFAULT_PRECISION = 6
 _CHANNEL_LOOKUP = {c.lower(): c for c in CHANNEL_NAMES}
-_FRAMES_RE = re.compile(r"^frames\s*:\s*(\S*)\s*$", re.IGNORECASE)
-_FRAME_TIME_RE = re.compile(r"^frame\s*time\s*:\s*(\S*)\s*$", re.IGNORECASE)
+DEFAULT_MAX_JOINTS = 500
+DEFAULT_MAX_FRAME_JOINTS = 2_000_000
+MAX_ABS_VALUE = 1e6  # largest |OFFSET|, |position| (file units) and |angle| (degrees)
+_FRAMES_RE = re.compile(r"^frames\s*:\s*(\S*)\s*$", re.IGNORECASE | re.ASCII)
+_FRAME_TIME_RE = re.compile(r"^frame\s*time\s*:\s*(\S*)\s*$", re.IGNORECASE | re.ASCII)
 _MAX_DEPTH = 1000
 _NAME_RE = re.compile(r"^[^\s{}]+$")
 _NUMBER_RE = re.compile(  # ASCII decimal notation only (Python's float() takes more)
-    r"^[+-]?(([0-9]+\.?[0-9]*|\.[0-9]+)([eE][+-]?[0-9]+)?|nan|inf|infinity)$", re.IGNORECASE
+    r"^[+-]?(([0-9]+\.?[0-9]*|\.[0-9]+)([eE][+-]?[0-9]+)?|nan|inf|infinity)$",
+    re.IGNORECASE | re.ASCII,  # re.ASCII: no dotless i matching "inf", no Kelvin sign
 )
+_COUNT_RE = re.compile(r"^[0-9]{1,15}$")  # ASCII digits only (int() takes any script)
+
+
+def _ascii_upper(tok: str) -> str:
+    """``tok`` upper-cased if it is ASCII (so "jo\u0131nt" is not the keyword JOINT)."""
+    return tok.upper() if tok.isascii() else tok
 
 
 # --------------------------------------------------------------------------- reading
 
 
 class _Tokens:
-    """Whitespace-separated tokens of the hierarchy with their 1-based line numbers."""
+    """Whitespace-separated tokens of the hierarchy with their 1-based line numbers.
 
-    def __init__(self, lines: list[str], end: int) -> None:
-        toks: list[tuple[str, int]] = []
-        for n in range(end):
-            for t in lines[n].split():
-                toks.append((t, n + 1))
-        self.toks = toks
-        self.pos = 0
-        self.end_line = max(end, 1)  # last line of the hierarchy (1-based)
+    The hierarchy ends before the first line whose first token is ``MOTION`` (then
+    ``motion_at`` is its 0-based index; -1 when there is none). Lines are split as the
+    parser reaches them, so an error (too deep, too many joints) is raised without reading
+    the rest of the file.
+    """
+
+    def __init__(self, lines: list[str]) -> None:
+        self._lines = lines
+        self._line = 0  # next line to split
+        self._buf: list[str] = []  # tokens of the current line, reversed
+        self._buf_line = 0
+        self._done = False
+        self.motion_at = -1
+
+    @property
+    def end_line(self) -> int:
+        """Last line of the hierarchy (1-based), once the tokens have run out."""
+        return max(self._line if self.motion_at < 0 else self.motion_at, 1)
+
+    def _fill(self) -> bool:
+        while not self._buf:
+            if self._done or self._line >= len(self._lines):
+                self._done = True
+                return False
+            toks = self._lines[self._line].split()
+            if toks and _ascii_upper(toks[0]) == "MOTION":
+                self.motion_at = self._line
+                self._done = True
+                return False
+            self._buf = toks[::-1]
+            self._line += 1
+            self._buf_line = self._line
+        return True
 
     def peek(self) -> tuple[str | None, int]:
-        if self.pos < len(self.toks):
-            return self.toks[self.pos]
+        if self._fill():
+            return self._buf[-1], self._buf_line
         return None, self.end_line
 
     def next(self, what: str) -> tuple[str, int]:
-        if self.pos >= len(self.toks):
+        if not self._fill():
             raise BVHError(f"expected {what}, found the end of the hierarchy", self.end_line)
-        tok = self.toks[self.pos]
-        self.pos += 1
-        return tok
+        return self._buf.pop(), self._buf_line
 
     def keyword(self, *expected: str) -> tuple[str, int]:
         tok, line = self.next(" or ".join(expected))
-        if tok.upper() not in expected:
+        if _ascii_upper(tok) not in expected:
             raise BVHError(f"expected {' or '.join(expected)}, found {tok!r}", line)
-        return tok.upper(), line
+        return _ascii_upper(tok), line
 
     def number(self, what: str) -> float:
         tok, line = self.next(what)
@@ -91,12 +141,14 @@ class _Tokens:
         value = float(tok)
         if not np.isfinite(value):
             raise BVHError(f"{what} must be finite, found {tok!r}", line)
+        if abs(value) > MAX_ABS_VALUE:
+            raise BVHError(f"{what} is {tok}, beyond the limit of +-{MAX_ABS_VALUE:g}", line)
         return value
 
 
-def _parse_hierarchy(tokens: _Tokens) -> Skeleton:
+def _parse_hierarchy(tokens: _Tokens, max_joints: int | None) -> Skeleton:
     tokens.keyword("HIERARCHY")
-    tokens.keyword("ROOT")
+    _, root_line = tokens.keyword("ROOT")
     joints: list[dict] = []
     names: dict[str, int] = {}
 
@@ -106,20 +158,21 @@ def _parse_hierarchy(tokens: _Tokens) -> Skeleton:
             raise BVHError(f"expected a joint name, found {name!r}", nline)
         if name in names:
             raise BVHError(f"duplicate joint name {name!r}", nline)
+        if max_joints is not None and len(joints) >= max_joints:
+            raise BVHError(f"more than {max_joints} joints (the limit)", nline)
         tokens.keyword("{")
         tokens.keyword("OFFSET")
         offset = tuple(tokens.number(f"the OFFSET of {name!r}") for _ in range(3))
         channels: tuple[str, ...] = ()
         tok, _ = tokens.peek()
-        if tok is not None and tok.upper() == "CHANNELS":
+        if tok is not None and _ascii_upper(tok) == "CHANNELS":
             tokens.next("CHANNELS")
             count_tok, cline = tokens.next("a channel count")
-            try:
-                count = int(count_tok)
-            except ValueError:
+            if not _COUNT_RE.match(count_tok):
                 raise BVHError(
                     f"expected a channel count for {name!r}, found {count_tok!r}", cline
-                ) from None
+                )
+            count = int(count_tok)
             if not 0 <= count <= 6:
                 raise BVHError(f"joint {name!r} declares {count} channels (0 to 6 allowed)",
                                cline)
@@ -141,7 +194,6 @@ def _parse_hierarchy(tokens: _Tokens) -> Skeleton:
         )
         return len(joints) - 1
 
-    root_line = tokens.toks[tokens.pos - 1][1]
     stack = [open_joint(-1, root_line)]
     while stack:
         if tokens.peek()[0] is None:
@@ -150,7 +202,7 @@ def _parse_hierarchy(tokens: _Tokens) -> Skeleton:
                 f"closed before the end of the hierarchy: unbalanced braces", tokens.end_line
             )
         tok, line = tokens.next("JOINT, End Site or '}'")
-        up = tok.upper()
+        up = _ascii_upper(tok)
         if up == "}":
             stack.pop()
         elif up == "JOINT":
@@ -182,7 +234,7 @@ def _parse_hierarchy(tokens: _Tokens) -> Skeleton:
             raise BVHError(f"expected JOINT, End Site or '}}', found {tok!r}", line)
     tok, line = tokens.peek()
     if tok is not None:
-        if tok.upper() == "ROOT":
+        if _ascii_upper(tok) == "ROOT":
             raise BVHError("more than one ROOT is not supported", line)
         if tok == "}":
             raise BVHError("unbalanced braces: '}' after the root joint was closed", line)
@@ -199,21 +251,18 @@ def _parse_hierarchy(tokens: _Tokens) -> Skeleton:
     return skel
 
 
-def _find_motion_line(lines: list[str]) -> int:
-    for n, line in enumerate(lines):
-        s = line.strip()
-        if s and s.split(None, 1)[0].upper() == "MOTION":
-            return n
-    return -1
-
-
 def _next_nonblank(lines: list[str], n: int) -> int:
     while n < len(lines) and not lines[n].strip():
         n += 1
     return n
 
 
-def _parse_header(lines: list[str], motion_at: int, max_frames: int | None):
+def _parse_header(
+    lines: list[str],
+    motion_at: int,
+    max_frames: int | None,
+    fps_range: tuple[float, float] | None,
+):
     first = lines[motion_at].split()
     if len(first) > 1:
         raise BVHError(f"unexpected text after MOTION: {' '.join(first[1:])!r}", motion_at + 1)
@@ -223,10 +272,10 @@ def _parse_header(lines: list[str], motion_at: int, max_frames: int | None):
     m = _FRAMES_RE.match(lines[n].strip())
     if not m:
         raise BVHError(f"expected 'Frames: N', found {lines[n].strip()[:40]!r}", n + 1)
-    try:
-        n_frames = int(m.group(1))
-    except ValueError:
-        raise BVHError(f"'Frames:' needs an integer, found {m.group(1)!r}", n + 1) from None
+    if not _COUNT_RE.match(m.group(1)):
+        raise BVHError(f"'Frames:' needs an integer, found {m.group(1)[:40]!r}", n + 1)
+    n_frames = int(m.group(1))
+    frames_line = n + 1
     if n_frames <= 0:
         raise BVHError(f"the file has {n_frames} frames; at least one is needed", n + 1)
     if max_frames is not None and n_frames > max_frames:
@@ -237,13 +286,31 @@ def _parse_header(lines: list[str], motion_at: int, max_frames: int | None):
     m = _FRAME_TIME_RE.match(lines[n].strip())
     if not m:
         raise BVHError(f"expected 'Frame Time: x', found {lines[n].strip()[:40]!r}", n + 1)
-    try:
-        frame_time = float(m.group(1))
-    except ValueError:
-        raise BVHError(f"'Frame Time:' needs a number, found {m.group(1)!r}", n + 1) from None
-    if not np.isfinite(frame_time) or frame_time <= 0:
-        raise BVHError(f"'Frame Time:' must be finite and > 0, found {m.group(1)!r}", n + 1)
-    return n_frames, frame_time, n + 1
+    if not _NUMBER_RE.match(m.group(1)):
+        raise BVHError(f"'Frame Time:' needs a number, found {m.group(1)[:40]!r}", n + 1)
+    frame_time = float(m.group(1))
+    if not np.isfinite(frame_time) or frame_time <= 0 or not np.isfinite(1.0 / frame_time):
+        raise BVHError(
+            f"'Frame Time:' must be finite and > 0 with a finite frame rate, found "
+            f"{m.group(1)!r}", n + 1
+        )
+    if fps_range is not None:
+        lo, hi = fps_range
+        if not lo <= 1.0 / frame_time <= hi:
+            raise BVHError(
+                f"'Frame Time: {m.group(1)}' is {1.0 / frame_time:.6g} frames per second, "
+                f"outside the accepted {lo:g} to {hi:g}", n + 1
+            )
+    return n_frames, frame_time, n + 1, frames_line
+
+
+def _check_size(skel: Skeleton, n_frames: int, max_frame_joints: int | None, line: int) -> None:
+    """Refuse frames x joints above the limit before the arrays of that size exist."""
+    if max_frame_joints is not None and n_frames * skel.n_joints > max_frame_joints:
+        raise BVHError(
+            f"{n_frames} frames x {skel.n_joints} joints is {n_frames * skel.n_joints} "
+            f"frame-joints, more than the limit of {max_frame_joints}", line
+        )
 
 
 def _parse_values(lines: list[str], start: int, n_frames: int, n_channels: int) -> np.ndarray:
@@ -273,24 +340,35 @@ def _parse_values(lines: list[str], start: int, n_frames: int, n_channels: int) 
             f"non-finite value {rows[k][1].split()[c]!r} in frame {k + 1}, channel {c + 1}",
             rows[k][0] + 1,
         )
+    big = np.abs(values) > MAX_ABS_VALUE
+    if big.any():
+        k, c = np.argwhere(big)[0]
+        raise BVHError(
+            f"value {rows[k][1].split()[c]!r} in frame {k + 1}, channel {c + 1} is beyond "
+            f"the limit of +-{MAX_ABS_VALUE:g} (file units or degrees)", rows[k][0] + 1,
+        )
     return values
 
 
 def _parse_values_slowly(rows: list[tuple[int, str]], n_channels: int) -> np.ndarray:
-    """Token by token, to name the line of a problem (or read what numpy refused)."""
-    split = [(n, line.split()) for n, line in rows]
-    for k, (n, vals) in enumerate(split):
-        if len(vals) != n_channels:
+    """Line by line, to name the line of a problem (or read what numpy refused); holds one
+    line's tokens at a time."""
+    # frame-count errors first, whatever the values: cheap and the likelier mistake
+    for k, (n, line) in enumerate(rows):
+        count = len(line.split())
+        if count != n_channels:
             raise BVHError(
-                f"frame {k + 1} has {len(vals)} values, expected {n_channels} (one per channel)",
+                f"frame {k + 1} has {count} values, expected {n_channels} (one per channel)",
                 n + 1,
             )
-    for n, vals in split:
+    values = np.empty((len(rows), n_channels))
+    for k, (n, line) in enumerate(rows):
+        vals = line.split()
         for v in vals:
             if not _NUMBER_RE.match(v):
-                raise BVHError(f"non-numeric value {v!r} in the motion data", n + 1)
-    flat = list(chain.from_iterable(v for _, v in split))
-    return np.array(flat, dtype=np.float64).reshape(len(split), n_channels)
+                raise BVHError(f"non-numeric value {v[:40]!r} in the motion data", n + 1)
+        values[k] = [float(v) for v in vals]
+    return values
 
 
 def _motion_from_values(skel: Skeleton, frame_time: float, values: np.ndarray) -> Motion:
@@ -334,7 +412,15 @@ def _full_order(axes: str) -> tuple[str, list[int]]:
     return axes + missing, [0]
 
 
-def parse(text: str, *, max_bytes: int | None = None, max_frames: int | None = None) -> Motion:
+def parse(
+    text: str,
+    *,
+    max_bytes: int | None = None,
+    max_frames: int | None = None,
+    max_joints: int | None = DEFAULT_MAX_JOINTS,
+    max_frame_joints: int | None = DEFAULT_MAX_FRAME_JOINTS,
+    fps_range: tuple[float, float] | None = None,
+) -> Motion:
     """Parse BVH text into a :class:`Motion`.
 
     Parameters
@@ -345,6 +431,15 @@ def parse(text: str, *, max_bytes: int | None = None, max_frames: int | None = N
         Refuse text larger than this many bytes (UTF-8).
     max_frames : int, optional
         Refuse files declaring more frames than this.
+    max_joints : int or None
+        Refuse hierarchies with more joints than this (None: no limit).
+    max_frame_joints : int or None
+        Refuse files whose frames x joints exceeds this (None: no limit), before the frame
+        lines are read.
+    fps_range : (float, float), optional
+        Refuse a ``Frame Time`` whose frame rate (1 / frame time) is outside
+        ``[low, high]`` frames per second. Without it only a frame rate that is not finite
+        (``Frame Time: 1e-320``) is refused.
 
     Returns
     -------
@@ -397,14 +492,20 @@ def parse(text: str, *, max_bytes: int | None = None, max_frames: int | None = N
     lines = text.replace("\r\n", "\n").replace("\r", "\n").split("\n")
     while lines and not lines[-1].strip():
         lines.pop()
-    motion_at = _find_motion_line(lines)
-    tokens = _Tokens(lines, motion_at if motion_at >= 0 else len(lines))
-    skel = _parse_hierarchy(tokens)
+    tokens = _Tokens(lines)
+    skel = _parse_hierarchy(tokens, max_joints)  # reads up to the MOTION line
+    motion_at = tokens.motion_at
     if motion_at < 0:
         raise BVHError("missing MOTION section", len(lines))
-    n_frames, frame_time, data_start = _parse_header(lines, motion_at, max_frames)
+    n_frames, frame_time, data_start, frames_line = _parse_header(
+        lines, motion_at, max_frames, fps_range
+    )
+    _check_size(skel, n_frames, max_frame_joints, frames_line)
     values = _parse_values(lines, data_start, n_frames, skel.n_channels)
-    return _motion_from_values(skel, frame_time, values)
+    motion = _motion_from_values(skel, frame_time, values)
+    if not (np.isfinite(motion.rotations).all() and np.isfinite(motion.translations).all()):
+        raise BVHError("the motion has non-finite rotations or translations")  # defensive
+    return motion
 
 
 # --------------------------------------------------------------------------- writing

@@ -78,6 +78,9 @@ def create_take(
     created_by_id: int | None = None,
     max_bytes: int | None = None,
     max_frames: int | None = None,
+    max_joints: int | None = bvh.DEFAULT_MAX_JOINTS,
+    max_frame_joints: int | None = bvh.DEFAULT_MAX_FRAME_JOINTS,
+    fps_range: tuple[float, float] | None = None,
 ) -> Take:
     """Parse an uploaded BVH file and store it (original bytes kept byte-for-byte).
 
@@ -86,14 +89,22 @@ def create_take(
     PayloadTooLarge
         ``data`` is longer than ``max_bytes``.
     app.motion.errors.BVHError
-        The file is not valid BVH (the message names the line), or it has more than
-        ``max_frames`` frames. Nothing is written.
+        The file is not valid BVH (the message names the line), or it is beyond a limit
+        (``max_frames``, ``max_joints``, ``max_frame_joints``, a frame rate outside
+        ``fps_range``; see :func:`app.motion.bvh.parse`). Nothing is written.
     """
     if max_bytes is not None and len(data) > max_bytes:
         raise PayloadTooLarge(f"the file has {len(data)} bytes; the limit is {max_bytes}")
     if not data.strip():
         raise InvalidInput("the file is empty", code="invalid_motion")
-    motion = bvh.parse(decode_bvh_bytes(data), max_bytes=max_bytes, max_frames=max_frames)
+    motion = bvh.parse(
+        decode_bvh_bytes(data),
+        max_bytes=max_bytes,
+        max_frames=max_frames,
+        max_joints=max_joints,
+        max_frame_joints=max_frame_joints,
+        fps_range=fps_range,
+    )
     take = _new_take(
         session,
         motion,

@@ -258,6 +258,62 @@ def test_number_syntax_is_strict(token):
     assert err.line == 17 and "expected a number" in str(err)
 
 
+@pytest.mark.parametrize(
+    "token", ["1e-320", "5e-324", "\u0661", "\u0660.\u0660\u0663", "1_0", "0x1p-4", "\u0131nf",
+              "nan", "inf", "0", "-0.04", ""]
+)
+def test_frame_time_is_an_ascii_decimal_with_a_finite_rate(token):
+    err = error_of(TINY.replace("Frame Time: 0.0333333", f"Frame Time: {token}"))
+    assert err.line == 27 and "'Frame Time:'" in str(err), str(err)
+
+
+def test_frame_rate_range():
+    fast = TINY.replace("Frame Time: 0.0333333", "Frame Time: 1e-4")
+    assert bvh.parse(fast).fps == pytest.approx(10_000)  # no range given: any finite rate
+    err = error_of(fast, fps_range=(1, 1000))
+    assert str(err) == ("line 27: 'Frame Time: 1e-4' is 10000 frames per second, outside "
+                        "the accepted 1 to 1000")
+    slow = TINY.replace("Frame Time: 0.0333333", "Frame Time: 1e308")
+    assert bvh.parse(slow).fps == pytest.approx(1e-308)  # finite: only a range refuses it
+    assert "1e-308 frames per second, outside" in str(error_of(slow, fps_range=(1, 1000)))
+    assert bvh.parse(TINY, fps_range=(30, 30.1)).n_frames == 3
+    assert error_of(TINY, fps_range=(1, 29.9)).line == 27
+
+
+@pytest.mark.parametrize("token", ["\u0663", "\uff13", "1_0", "3.0", "9" * 30])
+def test_counts_are_ascii_integers(token):
+    err = error_of(TINY.replace("Frames: 3", f"Frames: {token}"))
+    assert err.line == 26 and "'Frames:' needs an integer" in str(err)
+    err = error_of(TINY.replace("CHANNELS 3 Zrotation", f"CHANNELS {token} Zrotation", 1))
+    assert err.line == 9 and "expected a channel count" in str(err)
+
+
+def test_keywords_are_ascii():
+    assert "expected JOINT" in str(error_of(TINY.replace("JOINT Leg", "JO\u0131NT Leg")))
+
+
+@pytest.mark.parametrize("token", ["1e308", "-1e308", "1000000.5", "-2e6", "1" * 400])
+def test_values_beyond_the_magnitude_limit_are_refused(token):
+    for row, col in ((0, 0), (2, 7)):  # a root position and a rotation
+        lines = TINY.split("\n")
+        vals = lines[27 + row].split()
+        vals[col] = token
+        lines[27 + row] = " ".join(vals)
+        err = error_of("\n".join(lines))
+        assert err.line == 28 + row, str(err)
+        assert "beyond the limit of +-1e+06" in str(err) or "non-finite" in str(err), str(err)
+    err = error_of(TINY.replace("OFFSET 3 -2 0", f"OFFSET 3 {token} 0"))
+    assert err.line == 17 and "beyond the limit" in str(err) or "must be finite" in str(err)
+
+
+def test_values_at_the_magnitude_limit_parse():
+    text = TINY.replace("1 90 2 0 0 0", "1000000 -1e6 2 0 0 720000").replace(
+        "OFFSET 3 -2 0", "OFFSET 1e6 -2 0")
+    m = bvh.parse(text)
+    assert m.translations[0, 0, 0] == 1e6 and m.skeleton.joints[2].offset[0] == 1e6
+    assert np.isfinite(m.rotations).all()
+
+
 def test_numbers_in_any_standard_notation():
     text = TINY.replace("2 91 3 10 0 0", "+2 9.1E1 3. 1e1 -0 .0")
     m = bvh.parse(text)
