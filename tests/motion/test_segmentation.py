@@ -264,9 +264,10 @@ def bandai_features(bandai_dir):
 
 
 def _held_out_recovery(poses, features, *, learned_metric: bool) -> tuple[int, int]:
-    """(right content sequences, right sequences with every boundary within 2 frames) over
-    the 12 held-out styles x 2 orders."""
+    """(right content sequences, right sequences with every boundary right by
+    `app.motion.segmentation_scoring`) over the 12 held-out styles x 2 orders."""
     from app.motion.content_metric import learn_content_metric
+    from app.motion.segmentation_scoring import boundary_windows, score_segmentation
 
     orders = (("bow", "bye", "guide"), ("guide", "bow", "bye", "bow"))
     right_sequence = right_boundaries = 0
@@ -279,22 +280,21 @@ def _held_out_recovery(poses, features, *, learned_metric: bool) -> tuple[int, i
         db = [np.ascontiguousarray(X @ T) for X in db]
         for order in orders:
             pieces = [poses[c, held_out] for c in order]
-            Y = np.ascontiguousarray(features(np.concatenate(pieces)) @ T)
-            bounds = np.cumsum([0] + [len(p) for p in pieces])
+            clips = [features(p) for p in pieces]
+            Y = np.ascontiguousarray(np.concatenate(clips) @ T)
             seg = segment(Y, db, max_ratio=TRANSFER_MAX_RATIO)
-            if [keys[s.fragment][0] for s in seg.snippets] != list(order):
-                continue
-            right_sequence += 1
-            right_boundaries += all(
-                abs(s.input_start - a) <= 2 and abs(s.input_end - b) <= 2
-                for s, a, b in zip(seg.snippets, bounds[:-1], bounds[1:], strict=True)
+            score = score_segmentation(
+                [keys[s.fragment][0] for s in seg.snippets], seg.boundaries, order,
+                boundary_windows(clips),
             )
+            right_sequence += score.right_sequence
+            right_boundaries += score.right_boundaries
     return right_sequence, right_boundaries
 
 
 @pytest.mark.realdata
 @pytest.mark.parametrize(("learned_metric", "sequences", "boundaries"),
-                         [(False, 13, 5), (True, 19, 8)])
+                         [(False, 13, 9), (True, 19, 13)])
 def test_recovers_bandai_clips_of_a_held_out_style(
     bandai_features, learned_metric, sequences, boundaries
 ):
@@ -302,12 +302,15 @@ def test_recovers_bandai_clips_of_a_held_out_style(
 
     All 12 held-out styles in two orders (bow-bye-guide and guide-bow-bye-bow), 24
     inputs, with the transfer's length bounds (snippets up to 3 times their fragment: a
-    style changes a clip's duration by up to about 3 times). Measured with the plain
-    charted features: 13 of 24 get the right content sequence and 5 of 24 also every
-    boundary within 2 frames (with the segmentation default of at most 2 times: 12 and
-    4). With the content metric learned from the database's labels
-    (`app.motion.content_metric`, what the transfer uses when fragments have action
-    names): 19 and 8.
+    style changes a clip's duration by up to about 3 times). Scored by
+    `app.motion.segmentation_scoring`: the content sequence must be right, and each
+    boundary must lie in the standing pause between two clips (the rest frames ending one
+    and starting the next, every joint within 0.1 rad of the clip's last / first pose)
+    or within 3 frames of it. Measured with the plain charted features: 13 of 24 right
+    content sequences, 9 of 24 also every boundary right. With the content metric
+    learned from the database's labels (`app.motion.content_metric`, what the transfer
+    uses when fragments have action names): 19 and 13. (Under the earlier rule, every
+    boundary within 2 frames of the file cut: 13 / 5 and 19 / 8.)
 
     The misses are a wrong content label (an angry or not-confident bye matched to a
     bow, a feminine bye split into several) or a boundary moved through the standing
