@@ -14,6 +14,7 @@ from app.api.deps import (
     PageDep,
     SessionDep,
 )
+from app.api.downloads import attachment_headers
 from app.schemas.blends import BlendGenerateRequest, BlendList, BlendRead
 from app.schemas.common import ERROR_RESPONSES, DbId
 from app.schemas.jobs import JobRead
@@ -71,5 +72,5 @@ def get_blend_bvh(blend_id: IdPath, session: SessionDep, _user: CurrentUser) -> 
     return Response(
         content=item_bvh(session, "blend", blend_id),
         media_type="text/plain",
-        headers={"Content-Disposition": f'attachment; filename="blend-{blend_id}.bvh"'},
+        headers=attachment_headers(f"blend-{blend_id}.bvh"),
     )

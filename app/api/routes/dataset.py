@@ -7,6 +7,7 @@ from typing import Annotated
 from fastapi import APIRouter, File, Response, UploadFile, status
 
 from app.api.deps import AdminUser, SessionDep, SettingsDep
+from app.api.downloads import attachment_headers
 from app.api.routes.takes import read_capped
 from app.schemas.common import ERROR_RESPONSES
 from app.schemas.dataset import DatasetImportResult
@@ -25,7 +26,7 @@ def export_dataset(session: SessionDep, _admin: AdminUser) -> Response:
     return Response(
         content=data,
         media_type="application/zip",
-        headers={"Content-Disposition": 'attachment; filename="motionstyle-dataset.zip"'},
+        headers=attachment_headers("motionstyle-dataset.zip"),
     )
 
 

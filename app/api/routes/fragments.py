@@ -7,6 +7,7 @@ from typing import Annotated, Literal
 from fastapi import APIRouter, Query, Response, status
 
 from app.api.deps import AdminUser, CurrentUser, IdPath, PageDep, SessionDep
+from app.api.downloads import attachment_headers
 from app.schemas.common import ERROR_RESPONSES, DbId
 from app.schemas.fragments import FragmentList, FragmentRead
 from app.schemas.takes import MotionView
@@ -61,7 +62,7 @@ def get_fragment_bvh(fragment_id: IdPath, session: SessionDep, _user: CurrentUse
     return Response(
         content=text,
         media_type="text/plain",
-        headers={"Content-Disposition": f'attachment; filename="fragment-{fragment_id}.bvh"'},
+        headers=attachment_headers(f"fragment-{fragment_id}.bvh"),
     )
 
 

@@ -7,6 +7,7 @@ from typing import Annotated, Literal
 from fastapi import APIRouter, Depends, File, Form, Query, Response, UploadFile, status
 
 from app.api.deps import CurrentUser, IdPath, PageDep, SessionDep, SettingsDep, require_roles
+from app.api.downloads import attachment_headers
 from app.errors import PayloadTooLarge
 from app.models.users import User
 from app.schemas.common import ERROR_RESPONSES, DbId
@@ -103,7 +104,7 @@ def get_take_bvh(take_id: IdPath, session: SessionDep, _user: CurrentUser) -> Re
     return Response(
         content=data,
         media_type="text/plain",
-        headers={"Content-Disposition": f'attachment; filename="{filename}"'},
+        headers=attachment_headers(filename),
     )
 
 

@@ -7,6 +7,7 @@ from typing import Annotated
 from fastapi import APIRouter, Query, Response, status
 
 from app.api.deps import ClientUser, IdempotencyKey, IdPath, PageDep, SessionDep
+from app.api.downloads import attachment_headers
 from app.schemas.common import ERROR_RESPONSES, DbId
 from app.schemas.jobs import JobRead
 from app.schemas.transfers import TransferCreate, TransferCreated, TransferList, TransferRead
@@ -60,5 +61,5 @@ def get_transfer_bvh(transfer_id: IdPath, session: SessionDep, user: ClientUser)
     return Response(
         content=data,
         media_type="text/plain",
-        headers={"Content-Disposition": f'attachment; filename="{filename}"'},
+        headers=attachment_headers(filename),
     )
