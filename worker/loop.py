@@ -231,13 +231,19 @@ class Worker:
             self._heartbeat.join(timeout=5)
             self._heartbeat = None
         self._state = "stopped"
+        self._report_state(None)
+        logger.info("worker %s stopped after %d jobs", self.worker_id, self.processed)
+
+    def _report_state(self, current_job_id: int | None) -> None:
+        """Write this worker's state to its heartbeat row now, not at the next beat (so the
+        jobs page never shows a finished job next to a worker still busy with it)."""
         try:
             with self.session_factory() as session:
-                self._write_heartbeat(session.connection(), utcnow(), None)
+                self._write_heartbeat(session.connection(), utcnow(), current_job_id)
                 session.commit()
-        except SQLAlchemyError:
-            logger.warning("could not mark worker %s stopped", self.worker_id)
-        logger.info("worker %s stopped after %d jobs", self.worker_id, self.processed)
+        except SQLAlchemyError as exc:
+            logger.warning("could not record worker %s as %s (%s)", self.worker_id,
+                           self._state, exc)
 
     def request_stop(self, *, release: bool = False) -> None:
         """Stop after the current job; with ``release`` also give the current job back."""
@@ -339,6 +345,8 @@ class Worker:
         self._state = "busy"
         if self._heartbeat is not None:
             self._heartbeat.set_current(job, ctx)
+            self._report_state(job.id)
+        outcome = "lost"
         try:
             try:
                 fn = self.tasks.resolve(job.kind)
@@ -357,9 +365,11 @@ class Worker:
                 outcome = self._fail(job, exc)
         finally:
             session.close()
+            self._state = "idle"
             if self._heartbeat is not None:
                 self._heartbeat.set_current(None)
-            self._state = "idle"
+                if outcome not in ("succeeded", "waiting"):  # those wrote it with the job
+                    self._report_state(None)
         log.info("-> %s in %.3f s", outcome, time.perf_counter() - started)
         return outcome
 
@@ -413,6 +423,9 @@ class Worker:
             return self._after_lost_completion(job)
         if values["status"] == "succeeded" and job.parent_id is not None:
             settle_parent(session, job.parent_id, now)
+        if self._heartbeat is not None:  # free in the same commit that finishes the job
+            self._state = "idle"
+            self._write_heartbeat(session.connection(), now, None)
         session.commit()
         return values["status"]
 

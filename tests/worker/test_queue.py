@@ -340,6 +340,30 @@ def test_worker_heartbeat_row_and_lease_extension(
         assert hb.state == "stopped" and hb.current_job_id is None
 
 
+def test_a_finished_job_and_its_worker_never_disagree(
+    session_factory, wsettings, registry, enqueue
+):
+    """Whoever sees the job succeeded sees its worker free: both change in one commit."""
+    job_id = enqueue("test.sleep_and_mark", {"sleep_s": 0.6, "key": "free"})
+    worker = Worker(session_factory, wsettings, tasks=registry, worker_id="free-worker")
+    thread = threading.Thread(target=worker.run_forever)
+    thread.start()
+
+    def snapshot():
+        with session_factory() as s:  # one read transaction: the job and the worker row
+            job = s.get(Job, job_id)
+            hb = s.get(WorkerHeartbeat, "free-worker")
+            return job.status, (hb.state, hb.current_job_id) if hb is not None else None
+
+    try:
+        status, row = wait_until(
+            lambda: (snap := snapshot())[0] == "succeeded" and snap, 15, "the job to finish")
+        assert row == ("idle", None)
+    finally:
+        worker.request_stop()
+        thread.join(10)
+
+
 def test_claim_skips_jobs_that_are_not_queued(session_factory, enqueue):
     job_id = enqueue("test.record")
     with session_factory() as s:
