@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 from sqlalchemy import func, or_, select
 from sqlalchemy.orm import Session
 
@@ -24,12 +26,8 @@ def create_fragment(
 ) -> Fragment:
     """Define frames ``[start, end)`` of a take (or the whole take) as a fragment, with its
     machine Effort estimate (both in one commit)."""
-    # imported here: estimates reads item motions through motion_views, which imports us
-    from app.services.estimates import store_motion_estimates
-
     take = get_take(session, take_id)
-    action = action.strip()
-    if not action:
+    if not action.strip():
         raise InvalidInput("action must not be empty")
     if whole:
         if start is not None or end is not None:
@@ -37,18 +35,41 @@ def create_fragment(
         start, end = 0, take.n_frames
     if start is None or end is None:
         raise InvalidInput("start and end are required unless whole=true")
-    if not 0 <= start < end <= take.n_frames:
-        raise InvalidInput(
-            f"frame range [{start}, {end}) is not inside take {take.id} "
-            f"(0 <= start < end <= {take.n_frames})"
-        )
-    fragment = Fragment(take_id=take.id, start=start, end=end, action=action)
-    session.add(fragment)
+    return create_fragments(session, take_id, action=action, ranges=[(start, end)])[0]
+
+
+def create_fragments(
+    session: Session, take_id: int, *, action: str, ranges: Sequence[tuple[int, int]]
+) -> list[Fragment]:
+    """Define frame ranges ``[start, end)`` of a take as fragments named ``action``, each
+    with its machine Effort estimate, all in one commit (nothing is written when one range
+    is invalid)."""
+    # imported here: estimates reads item motions through motion_views, which imports us
+    from app.services.estimates import store_motion_estimates
+
+    take = get_take(session, take_id)
+    action = action.strip()
+    if not action:
+        raise InvalidInput("action must not be empty")
+    if not ranges:
+        raise InvalidInput("give at least one frame range")
+    for start, end in ranges:
+        if not 0 <= start < end <= take.n_frames:
+            raise InvalidInput(
+                f"frame range [{start}, {end}) is not inside take {take.id} "
+                f"(0 <= start < end <= {take.n_frames})"
+            )
+    fragments = [Fragment(take_id=take.id, start=s, end=e, action=action) for s, e in ranges]
+    session.add_all(fragments)
     session.flush()
-    motion = motion_from_npz(take.motion_npz).slice(start, end)
-    store_motion_estimates(session, [("fragment", fragment.id)], [motion])
+    motion = motion_from_npz(take.motion_npz)
+    store_motion_estimates(
+        session,
+        [("fragment", f.id) for f in fragments],
+        [motion.slice(f.start, f.end) for f in fragments],
+    )
     session.commit()
-    return fragment
+    return fragments
 
 
 def get_fragment(session: Session, fragment_id: int) -> Fragment:

@@ -11,9 +11,16 @@ from app.api.downloads import attachment_headers
 from app.errors import PayloadTooLarge
 from app.models.users import User
 from app.schemas.common import ERROR_RESPONSES, DbId
-from app.schemas.fragments import FragmentCreate, FragmentRead
+from app.schemas.fragments import FragmentCreate, FragmentList, FragmentRead
+from app.schemas.gait import (
+    FragmentsFromSuggestions,
+    GaitFoot,
+    GaitUnit,
+    SuggestedFragmentList,
+)
 from app.schemas.takes import MotionView, TakeList, TakeRead
 from app.services import fragments as fragments_service
+from app.services import gait as gait_service
 from app.services import takes as takes_service
 from app.services.estimates import with_estimates
 from app.services.motion_views import motion_view
@@ -130,3 +137,45 @@ def create_fragment(take_id: IdPath, body: FragmentCreate, session: SessionDep, 
         session, take_id, action=body.action, start=body.start, end=body.end, whole=body.whole
     )
     return with_estimates(session, admin, "fragment", [fragment], FragmentRead)[0]
+
+
+@router.get("/{take_id}/suggested-fragments", response_model=SuggestedFragmentList)
+def suggest_fragments(
+    take_id: IdPath,
+    session: SessionDep,
+    _user: CurrentUser,
+    unit: Annotated[GaitUnit, Query(description="stride (same foot) or step")] = "stride",
+    foot: Annotated[GaitFoot, Query(description="auto: one foot's strides; every step")] = "auto",
+    min_duration: Annotated[float | None, Query(gt=0, le=60, description="seconds")] = None,
+    max_duration: Annotated[float | None, Query(gt=0, le=60, description="seconds")] = None,
+):
+    """Gait cycles found from the take's foot contacts, offered as fragments."""
+    return gait_service.suggest_fragments(
+        session, take_id, unit=unit, foot=foot,
+        min_duration=min_duration, max_duration=max_duration,
+    )
+
+
+@router.post(
+    "/{take_id}/fragments/from-suggestions",
+    response_model=FragmentList,
+    status_code=status.HTTP_201_CREATED,
+    responses={409: {"description": "a fragment with that range and action exists"}},
+)
+def create_fragments_from_suggestions(
+    take_id: IdPath, body: FragmentsFromSuggestions, session: SessionDep, admin: Admin
+):
+    """Admins. The chosen suggestions (all when ``ranges`` is null) as fragments named
+    ``action``, in one transaction, each with its machine Effort estimate."""
+    fragments = gait_service.create_fragments_from_suggestions(
+        session,
+        take_id,
+        action=body.action,
+        unit=body.unit,
+        foot=body.foot,
+        min_duration=body.min_duration,
+        max_duration=body.max_duration,
+        ranges=None if body.ranges is None else [(r.start, r.end) for r in body.ranges],
+    )
+    items = with_estimates(session, admin, "fragment", fragments, FragmentRead)
+    return {"items": items, "total": len(items)}
