@@ -10,7 +10,6 @@ from datetime import datetime
 from sqlalchemy import (
     Boolean,
     CheckConstraint,
-    DateTime,
     Float,
     ForeignKey,
     Integer,
@@ -19,7 +18,7 @@ from sqlalchemy import (
 )
 from sqlalchemy.orm import Mapped, mapped_column
 
-from app.models.base import Base, utcnow
+from app.models.base import Base, UTCDateTime, utcnow
 
 
 class Fragment(Base):
@@ -32,7 +31,7 @@ class Fragment(Base):
     action: Mapped[str] = mapped_column(String(128), index=True)
     cluster: Mapped[int | None] = mapped_column(Integer, index=True)
     is_medoid: Mapped[bool] = mapped_column(Boolean, default=False)
-    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utcnow)
 
     __table_args__ = (
         CheckConstraint('start >= 0 AND "end" > start', name="frame_range"),
@@ -57,7 +56,7 @@ class ContentMatch(Base):
     )
     ssd: Mapped[float] = mapped_column(Float)
     matched: Mapped[bool] = mapped_column(Boolean, default=False)  # same content cluster
-    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utcnow)
 
     __table_args__ = (
         UniqueConstraint("fragment_i_id", "fragment_j_id"),

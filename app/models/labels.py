@@ -24,7 +24,6 @@ from datetime import datetime
 from sqlalchemy import (
     Boolean,
     CheckConstraint,
-    DateTime,
     Float,
     ForeignKey,
     Index,
@@ -35,7 +34,7 @@ from sqlalchemy import (
 )
 from sqlalchemy.orm import Mapped, mapped_column
 
-from app.models.base import Base, TimestampMixin, utcnow
+from app.models.base import Base, TimestampMixin, UTCDateTime, utcnow
 
 FACTORS = ("flow", "weight", "time")
 LABEL_SOURCES = ("expert", "estimate")
@@ -147,7 +146,7 @@ class LabelEvent(_ItemMixin, Base):
     source: Mapped[str] = mapped_column(String(16), default="expert")
     is_repeat: Mapped[bool] = mapped_column(Boolean, default=False)
     time_spent_s: Mapped[float | None] = mapped_column(Float)
-    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utcnow)
 
     __table_args__ = (
         CheckConstraint("kind IN ('submit', 'revise', 'repeat', 'delete')", name="kind"),
@@ -176,9 +175,9 @@ class LabelAssignment(_ItemMixin, Base):
     )
     blend_id: Mapped[int | None] = mapped_column(ForeignKey("blends.id", ondelete="CASCADE"))
     is_repeat: Mapped[bool] = mapped_column(Boolean, default=False)
-    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
-    completed_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True))
-    skipped_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True))
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utcnow)
+    completed_at: Mapped[datetime | None] = mapped_column(UTCDateTime())
+    skipped_at: Mapped[datetime | None] = mapped_column(UTCDateTime())
 
     __table_args__ = (
         CheckConstraint(_EXACTLY_ONE_ITEM, name="one_item"),

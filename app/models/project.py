@@ -7,7 +7,6 @@ from datetime import datetime
 from sqlalchemy import (
     Boolean,
     CheckConstraint,
-    DateTime,
     Float,
     ForeignKey,
     Integer,
@@ -16,7 +15,7 @@ from sqlalchemy import (
 )
 from sqlalchemy.orm import Mapped, mapped_column
 
-from app.models.base import Base, utcnow
+from app.models.base import Base, UTCDateTime, utcnow
 
 PROJECT_ROW_ID = 1
 DEFAULT_LABELS_PER_ITEM = 2
@@ -33,7 +32,7 @@ class ProjectSettings(Base):
     labels_per_item: Mapped[int] = mapped_column(Integer, default=DEFAULT_LABELS_PER_ITEM)
     repeat_share: Mapped[float] = mapped_column(Float, default=DEFAULT_REPEAT_SHARE)
     updated_at: Mapped[datetime] = mapped_column(
-        DateTime(timezone=True), default=utcnow, onupdate=utcnow
+        UTCDateTime(), default=utcnow, onupdate=utcnow
     )
 
     __table_args__ = (
@@ -55,7 +54,7 @@ class Anchor(Base):
     fragment_id: Mapped[int | None] = mapped_column(ForeignKey("fragments.id", ondelete="CASCADE"))
     blend_id: Mapped[int | None] = mapped_column(ForeignKey("blends.id", ondelete="CASCADE"))
     updated_at: Mapped[datetime] = mapped_column(
-        DateTime(timezone=True), default=utcnow, onupdate=utcnow
+        UTCDateTime(), default=utcnow, onupdate=utcnow
     )
 
     __table_args__ = (
