@@ -5,6 +5,7 @@ import { del, get, post, upload } from "../api.js";
 import { rangeSelector } from "../timeline.js";
 import { errorArea, guarded, h, replace } from "../ui.js";
 import { Player, SkeletonView } from "../viewer.js";
+import { gaitSection } from "./corpus-gait.js";
 import { blendsForm, clustersSection } from "./corpus-jobs.js";
 
 export const title = "Corpus";
@@ -36,6 +37,7 @@ export async function mount(root) {
   startInput.addEventListener("input", syncRange);
   endInput.addEventListener("input", syncRange);
   const takeTitle = h("h2", {}, "Open a take above to see it and define fragments");
+  const gait = gaitSection(errors, player, { getTake: () => take, onAdded: () => loadFragments() });
 
   const fragmentForm = h("form", { class: "row wrap", "aria-label": "Define a fragment" },
     startLabel, startInput, endLabel, endInput,
@@ -64,6 +66,7 @@ export async function mount(root) {
     view.setMotion(motion);
     player.reset();
     range.clear();
+    gait.reset();
     startInput.max = String(t.n_frames - 1);
     endInput.max = String(t.n_frames);
     endInput.value = String(t.n_frames);
@@ -133,7 +136,7 @@ export async function mount(root) {
     h("section", { class: "card" }, h("h2", {}, "Takes"), takesBox),
     h("section", { class: "card" }, takeTitle, stage, controls,
       h("p", { class: "muted" }, "Drag on the timeline above the slider to select the frames of a fragment."),
-      fragmentForm, fragmentsBox),
+      fragmentForm, gait.el, fragmentsBox),
     clusters.el,
     h("section", { class: "card" }, h("h2", {}, "Generate blends"), blendsForm(errors))));
   await loadTakes();
