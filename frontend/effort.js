@@ -8,23 +8,27 @@ export const MAX = 3;
 export const FACTORS = [
   {
     key: "flow", name: "Flow",
-    about: "Flow: the continuity of the movement.",
+    definition: "how the mover handles the movement's ongoing energy: holding it back or letting it go on",
     neg: { pole: "bound", name: "Bound", about: "controlled, contained, restrained" },
-    pos: { pole: "free", name: "Free", about: "fluid, released" },
+    pos: { pole: "free", name: "Free", about: "released, outpouring, fluid" },
   },
   {
     key: "weight", name: "Weight",
-    about: "Weight: the relationship of the movement to gravity.",
-    neg: { pole: "light", name: "Light", about: "gentle, delicate, fine touch" },
-    pos: { pole: "strong", name: "Strong", about: "powerful, forceful, firm touch" },
+    definition: "the mover's intention in using body weight: a fine touch or a forceful impact",
+    neg: { pole: "light", name: "Light", about: "delicate, buoyant, fine touch" },
+    pos: { pole: "strong", name: "Strong", about: "forceful, powerful, firm" },
   },
   {
     key: "time", name: "Time",
-    about: "Time: the mover's inner attitude toward the time available, not how long it takes.",
-    neg: { pole: "sustained", name: "Sustained", about: "stretching the time, indulging" },
-    pos: { pole: "sudden", name: "Sudden", about: "urgent, quick" },
+    definition: "the mover's inner attitude toward time, not the tempo: lingering or urgent",
+    neg: { pole: "sustained", name: "Sustained", about: "lingering, leisurely, indulging in time" },
+    pos: { pole: "sudden", name: "Sudden", about: "urgent, quick, staccato" },
   },
 ];
+for (const f of FACTORS) f.about = `${f.name}: ${f.definition}.`;
+
+/** The tick marks under each slider: value and visible label. */
+const MARKS = [[MIN, "−3"], [0, "0"], [MAX, "+3"]];
 
 const FINE_STEP = 0.1; // the inputs accept 0.1; mouse input snaps to the chosen step
 const clamp = (v) => Math.min(MAX, Math.max(MIN, v));
@@ -37,25 +41,34 @@ const round1 = (v) => Math.round(v * 10) / 10;
  *          keyboard?: boolean}} opts
  *   `keys`: the shortcut keys to show next to each factor (e.g. ["1", "2", "3"]);
  *   `keyboard`: arrow keys on a focused slider move it by the step (Shift: 0.1), Home/End go
- *   to the poles; turn off when the page handles the keys itself.
+ *   to the poles; turn off when the page handles the keys itself;
+ *   `legend`, `help`: the group's title and an optional one-line instruction under it.
+ * Each factor shows its name, a one-line definition, the slider with −3 / 0 / +3 marks, the
+ * current value and both poles with their short LMA description (all visible, and as titles).
  */
 export class EffortSliders {
   constructor(container, {
     idPrefix = "effort", step = 0.5, onChange = () => {}, keys = null, keyboard = true,
+    legend = "Effort", help = null,
   } = {}) {
     this.step = step;
     this.onChange = onChange;
     this.selected = 0;
     this.inputs = {};
     this.outputs = {};
+    this.leans = {};
     this.rows = [];
-    this.el = h("fieldset", { class: "effort" }, h("legend", {}, "Effort"));
+    this.el = h("fieldset", { class: "effort" }, h("legend", {}, legend),
+      help ? h("p", { class: "effort-help" }, help) : null);
     FACTORS.forEach((f, i) => {
       const id = `${idPrefix}-${f.key}`;
       const negTip = `${f.neg.name} (−3): ${f.neg.about}`;
       const posTip = `${f.pos.name} (+3): ${f.pos.about}`;
+      const marks = h("datalist", { id: `${id}-marks` },
+        MARKS.map(([v, text]) => h("option", { value: v, label: text })));
       const input = h("input", {
         type: "range", id, name: f.key, min: MIN, max: MAX, step: FINE_STEP, value: 0,
+        list: `${id}-marks`,
         title: `${f.about} ${negTip}. ${posTip}.`,
         "aria-label": `${f.name}: ${f.neg.name} (−3) to ${f.pos.name} (+3)`,
         "aria-describedby": `${id}-about`,
@@ -64,17 +77,28 @@ export class EffortSliders {
         onKeydown: keyboard ? (e) => this._key(e, i) : null,
       });
       const output = h("output", { for: id, class: "value" }, "0.0");
+      const lean = h("span", { class: "lean" }, "neutral");
+      const pole = (p, side, tip) => h("span", { class: `pole ${side}`, title: tip },
+        h("span", { class: "pole-name" }, p.name),
+        h("span", { class: "pole-about" }, p.about));
       const row = h("div", { class: "effort-row", dataset: { factor: f.key } },
         h("label", { for: id, class: "factor", title: f.about },
           keys ? h("kbd", {}, keys[i]) : null, ` ${f.name}`),
-        h("span", { class: "pole neg", title: negTip }, f.neg.name),
-        input,
-        h("span", { class: "pole pos", title: posTip }, f.pos.name),
-        output,
+        h("span", { class: "reading" }, lean, output),
+        h("p", { class: "definition" }, f.definition),
+        input, marks,
+        h("div", { class: "ticks", "aria-hidden": "true" },
+          MARKS.map(([v, text]) => h("span", {
+            class: "tick", dataset: { value: v },
+            // centred under the thumb's position for that value (the thumb is about 16 px wide)
+            style: { left: `calc(8px + (100% - 16px) * ${(v - MIN) / (MAX - MIN)})` } }, text))),
+        pole(f.neg, "neg", negTip),
+        pole(f.pos, "pos", posTip),
         h("span", { id: `${id}-about`, class: "sr-only" },
           `${f.about} ${negTip}. ${posTip}.`));
       this.inputs[f.key] = input;
       this.outputs[f.key] = output;
+      this.leans[f.key] = lean;
       this.rows.push(row);
       this.el.append(row);
     });
@@ -134,7 +158,10 @@ export class EffortSliders {
   }
 
   _render(key) {
-    this.outputs[key].textContent = Number(this.inputs[key].value).toFixed(1);
+    const v = Number(this.inputs[key].value);
+    this.outputs[key].textContent = v.toFixed(1);
+    const f = FACTORS.find((x) => x.key === key);
+    this.leans[key].textContent = v === 0 ? "neutral" : `toward ${(v < 0 ? f.neg : f.pos).name}`;
   }
 
   _changed(key) {

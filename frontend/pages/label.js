@@ -39,9 +39,12 @@ export async function mount(root, ctx) {
   let disposed = false;
   let anchors = null;
   let lastProgress = null; // the server's last word, adjusted locally between answers
+  let savedCount = 0; // labels this visit sent to the server ("All labels saved" needs one)
 
   const sliders = new EffortSliders(h("div"), {
     idPrefix: "label", keys: ["1", "2", "3"], keyboard: false,
+    legend: "Effort of this clip",
+    help: "Move each slider toward the quality you see; 0 when neither pole stands out.",
   });
   const stepSelect = h("select", { id: "label-step", onChange: () => sliders.setStep(Number(stepSelect.value)) },
     h("option", { value: "0.5", selected: true }, "0.5"), h("option", { value: "0.1" }, "0.1"));
@@ -56,6 +59,7 @@ export async function mount(root, ctx) {
   const queue = new LabelQueue(`${userKey}.pendingLabels`, {
     onChange: () => renderSaveState(),
     onSaved: (entry, label) => {
+      savedCount += 1;
       history.saved(entry.uid, label.id);
       if (!current && !busy && queue.waiting.length === 0) loadNext();
     },
@@ -75,8 +79,9 @@ export async function mount(root, ctx) {
       parts.push(h("div", { class: "error" }, `The server refused a label: ${r.rejected} `,
         h("button", { type: "button", onClick: () => queue.remove(r.uid) }, "Discard")));
     }
-    if (!parts.length) parts.push(h("span", { class: "ok" }, "All labels saved."));
+    if (!parts.length && savedCount) parts.push(h("span", { class: "ok" }, "All labels saved."));
     replace(saveState, parts);
+    saveState.hidden = !parts.length;
   }
 
   function renderProgress(progress) {
@@ -88,10 +93,11 @@ export async function mount(root, ctx) {
         h("label", { for: "label-progress" }, `${progress.labelled} / ${progress.total} labelled`),
         h("progress", { id: "label-progress", max: progress.total || 1, value: progress.labelled })),
       clusters.length ? h("details", { class: "clusters" },
-        h("summary", {}, `Per content cluster (${clusters.length})`),
-        h("ul", {}, clusters.map((c) => h("li", { dataset: { cluster: c.cluster } },
-          h("span", {}, `Cluster ${c.cluster}: ${c.labelled} / ${c.total}`),
-          h("progress", { max: c.total || 1, value: c.labelled, "aria-label": `Cluster ${c.cluster} progress` }))))) : null);
+        h("summary", {}, `Per kind of movement (${clusters.length})`),
+        h("p", { class: "muted help" }, "Clips are grouped by the movement they show (e.g. walking, reaching)."),
+        h("ul", {}, clusters.map((c, k) => h("li", { dataset: { cluster: c.cluster } },
+          h("span", {}, `Movement ${k + 1}: ${c.labelled} / ${c.total}`),
+          h("progress", { max: c.total || 1, value: c.labelled, "aria-label": `Movement ${k + 1} progress` }))))) : null);
     progressEl.dataset.labelled = String(progress.labelled);
     progressEl.dataset.total = String(progress.total);
   }
