@@ -47,4 +47,5 @@ ERROR_RESPONSES: dict[int | str, dict] = {
     404: {"model": ErrorRead, "description": "unknown id"},
     409: {"model": ErrorRead, "description": "conflict"},
     422: {"model": ErrorRead, "description": "invalid input"},
+    503: {"model": ErrorRead, "description": "the database could not complete the request"},
 }

@@ -5,11 +5,14 @@ from __future__ import annotations
 from fastapi import APIRouter
 
 from app.api.deps import AdminUser, CurrentUser, SessionDep
+from app.api.routing import AppRoute
 from app.schemas.common import ERROR_RESPONSES
 from app.schemas.project import AnchorList, AnchorRead, AnchorSet
 from app.services import project as project_service
 
-router = APIRouter(prefix="/anchors", tags=["anchors"], responses=ERROR_RESPONSES)
+router = APIRouter(
+    prefix="/anchors", tags=["anchors"], responses=ERROR_RESPONSES, route_class=AppRoute
+)
 
 
 def _read(anchor) -> AnchorRead:

@@ -11,12 +11,13 @@ from fastapi import APIRouter, Depends, Response, status
 from fastapi.concurrency import run_in_threadpool
 
 from app.api.deps import SESSION_COOKIE, CurrentUser, SessionDep, SettingsDep, optional_token
+from app.api.routing import AppRoute
 from app.errors import Unauthorized
 from app.schemas.common import ERROR_RESPONSES
 from app.schemas.users import LoginRequest, SessionRead, UserRead
 from app.services import users as users_service
 
-router = APIRouter(prefix="/auth", tags=["auth"], responses=ERROR_RESPONSES)
+router = APIRouter(prefix="/auth", tags=["auth"], responses=ERROR_RESPONSES, route_class=AppRoute)
 COOKIE_MAX_AGE_S = 30 * 24 * 3600
 
 

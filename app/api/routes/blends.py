@@ -15,6 +15,7 @@ from app.api.deps import (
     SessionDep,
 )
 from app.api.downloads import attachment_headers
+from app.api.routing import AppRoute
 from app.schemas.blends import BlendGenerateRequest, BlendList, BlendRead
 from app.schemas.common import ERROR_RESPONSES, DbId
 from app.schemas.jobs import JobRead
@@ -23,7 +24,9 @@ from app.services import blends as blends_service
 from app.services.estimates import with_estimates
 from app.services.motion_views import item_bvh, item_motion_view
 
-router = APIRouter(prefix="/blends", tags=["blends"], responses=ERROR_RESPONSES)
+router = APIRouter(
+    prefix="/blends", tags=["blends"], responses=ERROR_RESPONSES, route_class=AppRoute
+)
 
 
 @router.post("/generate", response_model=JobRead, status_code=status.HTTP_202_ACCEPTED)

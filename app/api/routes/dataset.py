@@ -9,11 +9,14 @@ from fastapi import APIRouter, File, Response, UploadFile, status
 from app.api.deps import AdminUser, SessionDep, SettingsDep
 from app.api.downloads import attachment_headers
 from app.api.routes.takes import read_capped
+from app.api.routing import AppRoute
 from app.schemas.common import ERROR_RESPONSES
 from app.schemas.dataset import DatasetImportResult
 from app.services import datasets as datasets_service
 
-router = APIRouter(prefix="/dataset", tags=["dataset"], responses=ERROR_RESPONSES)
+router = APIRouter(
+    prefix="/dataset", tags=["dataset"], responses=ERROR_RESPONSES, route_class=AppRoute
+)
 
 
 @router.get(

@@ -7,12 +7,15 @@ from typing import Annotated
 from fastapi import APIRouter, Query, Response, status
 
 from app.api.deps import AdminUser, CurrentUser, IdempotencyKey, IdPath, PageDep, SessionDep
+from app.api.routing import AppRoute
 from app.schemas.common import ERROR_RESPONSES
 from app.schemas.evaluations import EvaluationCreate, EvaluationList, EvaluationRead
 from app.schemas.jobs import JobRead
 from app.services import evaluations as evaluations_service
 
-router = APIRouter(prefix="/evaluations", tags=["evaluations"], responses=ERROR_RESPONSES)
+router = APIRouter(
+    prefix="/evaluations", tags=["evaluations"], responses=ERROR_RESPONSES, route_class=AppRoute
+)
 
 
 @router.post("", response_model=JobRead, status_code=status.HTTP_202_ACCEPTED)

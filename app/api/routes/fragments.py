@@ -8,6 +8,7 @@ from fastapi import APIRouter, Query, Response, status
 
 from app.api.deps import AdminUser, CurrentUser, IdPath, PageDep, SessionDep
 from app.api.downloads import attachment_headers
+from app.api.routing import AppRoute
 from app.schemas.common import ERROR_RESPONSES, DbId
 from app.schemas.fragments import FragmentList, FragmentRead
 from app.schemas.takes import MotionView
@@ -15,7 +16,9 @@ from app.services import fragments as fragments_service
 from app.services.estimates import with_estimates
 from app.services.motion_views import item_bvh, item_motion_view
 
-router = APIRouter(prefix="/fragments", tags=["fragments"], responses=ERROR_RESPONSES)
+router = APIRouter(
+    prefix="/fragments", tags=["fragments"], responses=ERROR_RESPONSES, route_class=AppRoute
+)
 
 
 @router.get("", response_model=FragmentList)

@@ -7,11 +7,12 @@ from typing import Annotated
 from fastapi import APIRouter, Query
 
 from app.api.deps import CurrentUser, IdPath, PageDep, SessionDep
+from app.api.routing import AppRoute
 from app.schemas.common import ERROR_RESPONSES
 from app.schemas.jobs import JobList, JobRead, JobStatus
 from app.services import jobs as jobs_service
 
-router = APIRouter(prefix="/jobs", tags=["jobs"], responses=ERROR_RESPONSES)
+router = APIRouter(prefix="/jobs", tags=["jobs"], responses=ERROR_RESPONSES, route_class=AppRoute)
 
 
 @router.get("", response_model=JobList)

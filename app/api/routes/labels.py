@@ -17,6 +17,7 @@ from app.api.deps import (
     Token,
     authenticate_here,
 )
+from app.api.routing import AppRoute
 from app.schemas.common import ERROR_RESPONSES, DbId, ItemType
 from app.schemas.labels import (
     AgreementRead,
@@ -30,7 +31,9 @@ from app.schemas.labels import (
 from app.services import agreement as agreement_service
 from app.services import labels as labels_service
 
-router = APIRouter(prefix="/labels", tags=["labels"], responses=ERROR_RESPONSES)
+router = APIRouter(
+    prefix="/labels", tags=["labels"], responses=ERROR_RESPONSES, route_class=AppRoute
+)
 
 
 @router.get(

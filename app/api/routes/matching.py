@@ -5,12 +5,13 @@ from __future__ import annotations
 from fastapi import APIRouter, status
 
 from app.api.deps import AdminUser, CurrentUser, IdempotencyKey, PageDep, SessionDep
+from app.api.routing import AppRoute
 from app.schemas.common import ERROR_RESPONSES
 from app.schemas.jobs import JobRead
 from app.schemas.matching import ClusterList, MatchingRequest
 from app.services import matching as matching_service
 
-router = APIRouter(tags=["matching"], responses=ERROR_RESPONSES)
+router = APIRouter(tags=["matching"], responses=ERROR_RESPONSES, route_class=AppRoute)
 
 
 @router.post("/matching", response_model=JobRead, status_code=status.HTTP_202_ACCEPTED)

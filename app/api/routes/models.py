@@ -7,13 +7,16 @@ from typing import Annotated
 from fastapi import APIRouter, Query, status
 
 from app.api.deps import AdminUser, CurrentUser, IdempotencyKey, IdPath, PageDep, SessionDep
+from app.api.routing import AppRoute
 from app.schemas.common import ERROR_RESPONSES, DbId
 from app.schemas.jobs import JobRead
 from app.schemas.models import CurveRead, ModelKind, ModelList, ModelRead, TrainRequest
 from app.services import models as models_service
 from app.services import training as training_service
 
-router = APIRouter(prefix="/models", tags=["models"], responses=ERROR_RESPONSES)
+router = APIRouter(
+    prefix="/models", tags=["models"], responses=ERROR_RESPONSES, route_class=AppRoute
+)
 
 
 @router.post("/train", response_model=JobRead, status_code=status.HTTP_202_ACCEPTED)

@@ -5,11 +5,14 @@ from __future__ import annotations
 from fastapi import APIRouter
 
 from app.api.deps import AdminUser, CurrentUser, SessionDep
+from app.api.routing import AppRoute
 from app.schemas.common import ERROR_RESPONSES
 from app.schemas.project import ProjectRead, ProjectUpdate
 from app.services import project as project_service
 
-router = APIRouter(prefix="/project", tags=["project"], responses=ERROR_RESPONSES)
+router = APIRouter(
+    prefix="/project", tags=["project"], responses=ERROR_RESPONSES, route_class=AppRoute
+)
 
 
 @router.get("", response_model=ProjectRead)

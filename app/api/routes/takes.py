@@ -8,6 +8,7 @@ from fastapi import APIRouter, Depends, File, Form, Query, Response, UploadFile,
 
 from app.api.deps import CurrentUser, IdPath, PageDep, SessionDep, SettingsDep, require_roles
 from app.api.downloads import attachment_headers
+from app.api.routing import AppRoute
 from app.errors import PayloadTooLarge
 from app.models.users import User
 from app.schemas.common import ERROR_RESPONSES, DbId
@@ -25,7 +26,7 @@ from app.services import takes as takes_service
 from app.services.estimates import with_estimates
 from app.services.motion_views import motion_view
 
-router = APIRouter(prefix="/takes", tags=["takes"], responses=ERROR_RESPONSES)
+router = APIRouter(prefix="/takes", tags=["takes"], responses=ERROR_RESPONSES, route_class=AppRoute)
 Uploader = Annotated[User, Depends(require_roles("admin", "client"))]
 Admin = Annotated[User, Depends(require_roles("admin"))]
 READ_CHUNK_BYTES = 1 << 20

@@ -8,12 +8,15 @@ from fastapi import APIRouter, Query, Response, status
 
 from app.api.deps import ClientUser, IdempotencyKey, IdPath, PageDep, SessionDep
 from app.api.downloads import attachment_headers
+from app.api.routing import AppRoute
 from app.schemas.common import ERROR_RESPONSES, DbId
 from app.schemas.jobs import JobRead
 from app.schemas.transfers import TransferCreate, TransferCreated, TransferList, TransferRead
 from app.services import transfers as transfers_service
 
-router = APIRouter(prefix="/transfers", tags=["transfers"], responses=ERROR_RESPONSES)
+router = APIRouter(
+    prefix="/transfers", tags=["transfers"], responses=ERROR_RESPONSES, route_class=AppRoute
+)
 
 
 @router.post("", response_model=TransferCreated, status_code=status.HTTP_202_ACCEPTED)

@@ -7,11 +7,12 @@ from typing import Annotated
 from fastapi import APIRouter, Query, status
 
 from app.api.deps import AdminUser, PageDep, SessionDep
+from app.api.routing import AppRoute
 from app.schemas.common import ERROR_RESPONSES
 from app.schemas.users import Role, UserCreate, UserCreated, UserList, UserRead
 from app.services import users as users_service
 
-router = APIRouter(prefix="/users", tags=["users"], responses=ERROR_RESPONSES)
+router = APIRouter(prefix="/users", tags=["users"], responses=ERROR_RESPONSES, route_class=AppRoute)
 
 
 @router.post("", response_model=UserCreated, status_code=status.HTTP_201_CREATED)

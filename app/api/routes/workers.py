@@ -5,11 +5,14 @@ from __future__ import annotations
 from fastapi import APIRouter
 
 from app.api.deps import AdminUser, PageDep, SessionDep, SettingsDep
+from app.api.routing import AppRoute
 from app.schemas.common import ERROR_RESPONSES
 from app.schemas.jobs import WorkerList
 from app.services import jobs as jobs_service
 
-router = APIRouter(prefix="/workers", tags=["workers"], responses=ERROR_RESPONSES)
+router = APIRouter(
+    prefix="/workers", tags=["workers"], responses=ERROR_RESPONSES, route_class=AppRoute
+)
 
 
 @router.get("", response_model=WorkerList)
