@@ -26,15 +26,25 @@ from app.motion.errors import ShapeError
 
 __all__ = [
     "ALPHA_RANGE",
+    "EXTRAPOLATION_PENALTY",
     "Candidate",
     "InversionResult",
     "PairGrid",
+    "extrapolation_cost",
     "invert_style",
     "predict_grid",
     "style_curves",
 ]
 
 ALPHA_RANGE = (-0.25, 1.25)
+#: Extrapolation guard of eq. 12 (Effort units per alpha^2 beyond [0, 1]): the choice
+#: minimises ``|| e_bar - f(z) || + penalty * excess(alpha)^2``, excess the distance of
+#: alpha outside [0, 1]. The model is least reliable there: its mean distance from the
+#: noise-free simulated rating of 25 same-content Bandai blends (bench_transfer) was 0.43
+#: at alpha 0, 0.47 at 1, 0.63 at -0.25 and 0.67 at 1.25, about ``0.2`` more at an excess
+#: of 0.25 (``3.2 * 0.25^2``), so a blend out there must be predicted that much closer to
+#: win; 0 switches the guard off (the paper's plain eq. 12).
+EXTRAPOLATION_PENALTY = 3.2
 _INV_PHI = (np.sqrt(5.0) - 1.0) / 2.0  # 0.618...
 
 
@@ -138,6 +148,13 @@ def predict_grid(
     return PairGrid(kk, ll, alphas, pred.reshape(kk.size, n_alpha, 3))
 
 
+def extrapolation_cost(alpha, penalty: float) -> np.ndarray:
+    """``penalty * excess^2``, excess how far ``alpha`` lies outside [0, 1]."""
+    a = np.asarray(alpha, dtype=np.float64)
+    excess = np.maximum(0.0, np.maximum(-a, a - 1.0))
+    return penalty * excess**2
+
+
 def invert_style(
     model,
     target,
@@ -151,6 +168,7 @@ def invert_style(
     tol: float = 1e-5,
     max_iter: int = 60,
     grid: PairGrid | None = None,
+    extrapolation_penalty: float = 0.0,
 ) -> InversionResult:
     """Solve eq. 12 for one target style.
 
@@ -179,6 +197,10 @@ def invert_style(
     grid : PairGrid, optional
         `predict_grid` of the same model and candidates, when already computed (its
         alphas replace ``n_alpha`` and ``alpha_range``).
+    extrapolation_penalty : float
+        Guard against the model's extrapolation: pairs and alphas are chosen by
+        ``distance + extrapolation_cost(alpha, penalty)`` (see `EXTRAPOLATION_PENALTY`);
+        the reported distances stay ``|| e_bar - f ||``. 0 (default) is plain eq. 12.
 
     Returns
     -------
@@ -197,9 +219,12 @@ def invert_style(
     P, n_alpha = grid.effort.shape[:2]
     lo, hi = float(alphas[0]), float(alphas[-1])
     pred = grid.effort.reshape(P * n_alpha, 3)
+    if extrapolation_penalty < 0 or not np.isfinite(extrapolation_penalty):
+        raise ShapeError(f"extrapolation_penalty must be >= 0, got {extrapolation_penalty}")
     dist = np.linalg.norm(pred - tgt, axis=1).reshape(P, n_alpha)
-    best_m = dist.argmin(1)  # (P,)
-    best_d = dist[np.arange(P), best_m]
+    cost = dist + extrapolation_cost(alphas, extrapolation_penalty)[None, :]
+    best_m = cost.argmin(1)  # (P,)
+    best_d = cost[np.arange(P), best_m]
     order = np.argsort(best_d, kind="stable")
     n_keep = max(1, n_refine, n_runner_ups + 1)
     top = order[: min(P, n_keep)]
@@ -213,7 +238,7 @@ def invert_style(
 
     def objective(x):
         p = np.asarray(model.predict(_z_rows(C, E, rk, rl, x)), dtype=np.float64)
-        return np.linalg.norm(p - tgt, axis=1), p
+        return np.linalg.norm(p - tgt, axis=1) + extrapolation_cost(x, extrapolation_penalty), p
 
     x1 = b - _INV_PHI * (b - a)
     x2 = a + _INV_PHI * (b - a)
@@ -236,37 +261,27 @@ def invert_style(
     d_ref, p_ref = objective(x_ref)
     n_pred += len(refine)
 
-    cands: list[Candidate] = []
+    scored: list[tuple[float, Candidate]] = []  # (guarded objective, candidate)
     for r, pidx in enumerate(refine):
         m = best_m[pidx]
-        if dist[pidx, m] < d_ref[r]:  # the grid sample beat the refinement (flat objective)
-            cands.append(
-                Candidate(
-                    int(kk[pidx]),
-                    int(ll[pidx]),
-                    float(alphas[m]),
-                    pred[pidx * n_alpha + m].copy(),
-                    float(dist[pidx, m]),
-                )
-            )
+        if cost[pidx, m] < d_ref[r]:  # the grid sample beat the refinement (flat objective)
+            scored.append((float(cost[pidx, m]), Candidate(
+                int(kk[pidx]), int(ll[pidx]), float(alphas[m]),
+                pred[pidx * n_alpha + m].copy(), float(dist[pidx, m]),
+            )))  # fmt: skip
         else:
-            cands.append(
-                Candidate(
-                    int(kk[pidx]), int(ll[pidx]), float(x_ref[r]), p_ref[r].copy(), float(d_ref[r])
-                )
-            )
+            raw = float(np.linalg.norm(p_ref[r] - tgt))
+            scored.append((float(d_ref[r]), Candidate(
+                int(kk[pidx]), int(ll[pidx]), float(x_ref[r]), p_ref[r].copy(), raw
+            )))  # fmt: skip
     for pidx in top[len(refine) :]:
         m = best_m[pidx]
-        cands.append(
-            Candidate(
-                int(kk[pidx]),
-                int(ll[pidx]),
-                float(alphas[m]),
-                pred[pidx * n_alpha + m].copy(),
-                float(dist[pidx, m]),
-            )
-        )
-    cands.sort(key=lambda c: c.distance)
+        scored.append((float(cost[pidx, m]), Candidate(
+            int(kk[pidx]), int(ll[pidx]), float(alphas[m]),
+            pred[pidx * n_alpha + m].copy(), float(dist[pidx, m]),
+        )))  # fmt: skip
+    scored.sort(key=lambda sc: sc[0])
+    cands = [c for _, c in scored]
     best = cands[0]
     return InversionResult(
         alpha=best.alpha,

@@ -87,3 +87,43 @@ def test_errors_and_curves():
     assert cur["effort"].shape == (2, 11, 3)
     z = build_z(C, E, np.array([[2, 3]]), cur["alpha"][4])
     np.testing.assert_allclose(cur["effort"][1, 4], model.predict(z)[0])
+
+
+class LinearInAlpha:
+    """f(z) = (1 - alpha) e_k + alpha e_l: the style a pair reaches is a straight line."""
+
+    def predict(self, Z):
+        Z = np.asarray(Z)
+        a = Z[:, -1:]
+        e_k, e_l = Z[:, -7:-4], Z[:, -4:-1]
+        return (1 - a) * e_k + a * e_l
+
+
+def test_extrapolation_guard_prefers_interpolation_unless_it_costs_more():
+    from app.style.inversion import EXTRAPOLATION_PENALTY, extrapolation_cost
+
+    C = np.zeros((2, 1))
+    E = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]])
+    # target at 1.2 on the line: plain eq. 12 extrapolates to alpha 1.2 (pair 0 -> 1)
+    def excess(alpha):  # pair (1, 0) reaches the same line at 1 - alpha
+        return max(-alpha, alpha - 1.0)
+
+    plain = invert_style(LinearInAlpha(), [1.2, 0, 0], C, E)
+    assert excess(plain.alpha) == pytest.approx(0.2, abs=1e-3) and plain.distance < 1e-3
+    # guarded: 0.2 further is cheaper than the cost of the excess 0.2 (3.2 * 0.04 = 0.128)
+    # only partly, so alpha settles where the extra distance balances the cost
+    guarded = invert_style(
+        LinearInAlpha(), [1.2, 0, 0], C, E, extrapolation_penalty=EXTRAPOLATION_PENALTY
+    )
+    x = excess(guarded.alpha)
+    assert 0.0 < x < 0.2
+    # minimum of (0.2 - x) + p x^2 at x = 1 / (2 p)
+    assert x == pytest.approx(1 / (2 * EXTRAPOLATION_PENALTY), abs=2e-3)
+    # the reported distance stays the distance to the target, without the cost
+    assert guarded.distance == pytest.approx(np.linalg.norm(guarded.predicted - [1.2, 0, 0]))
+    # a target inside [0, 1] is not affected
+    inside = invert_style(LinearInAlpha(), [0.4, 0, 0], C, E, extrapolation_penalty=3.2)
+    assert inside.distance < 1e-3 and 0 <= inside.alpha <= 1
+    assert extrapolation_cost([-0.25, 0.5, 1.25], 3.2) == pytest.approx([0.2, 0, 0.2])
+    with pytest.raises(ShapeError, match="extrapolation_penalty"):
+        invert_style(LinearInAlpha(), [0, 0, 0], C, E, extrapolation_penalty=-1)

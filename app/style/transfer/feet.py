@@ -10,7 +10,38 @@ import numpy as np
 from app.motion.kinematics import forward_kinematics
 from app.motion.skeleton import Motion
 
-__all__ = ["detect_contacts", "foot_cleanup", "map_contacts", "skating_speed"]
+__all__ = [
+    "DEFAULT_MIN_CONTACT_FRAMES",
+    "DEFAULT_MIN_SLIDE",
+    "detect_contacts",
+    "foot_cleanup",
+    "map_contacts",
+    "real_contacts",
+    "skating_speed",
+]
+
+#: Shortest contact phase pinned (frames): a foot low and slow for less is passing.
+DEFAULT_MIN_CONTACT_FRAMES = 6
+#: Least horizontal travel of a foot within a contact phase (file units; Bandai: cm) for
+#: the phase to be pinned. Pinning a foot that hardly slides removes no visible skating but
+#: changes the leg's motion: on the 60 s bench input with per-snippet targets, the rating of
+#: walk slices moved 0.13-0.28 from their standalone blends with every contact pinned,
+#: 0.08-0.24 with this bound (skating after the clean-up 3.2 -> 3.8 cm/s).
+DEFAULT_MIN_SLIDE = 1.0
+
+
+def _own(feet, leg, parents) -> list[int]:
+    """Indices into ``feet`` of the leg's ankle, else of the foot joints below it."""
+    own = [k for k, j in enumerate(feet) if j == leg.ankle]
+    if own:
+        return own
+    for k, j in enumerate(feet):
+        while j >= 0 and j != leg.ankle:
+            j = int(parents[j])
+        if j == leg.ankle:
+            own.append(k)
+    return own
+
 
 log = logging.getLogger(__name__)
 
@@ -63,15 +94,47 @@ def map_contacts(
     return out
 
 
+def real_contacts(
+    flags: np.ndarray,
+    positions: np.ndarray,
+    feet,
+    fps: float = 30.0,
+    *,
+    min_frames: int = DEFAULT_MIN_CONTACT_FRAMES,
+    min_slide: float = DEFAULT_MIN_SLIDE,
+) -> np.ndarray:
+    """``flags`` (F, K) without the contact phases that are too short to be a planted foot
+    (fewer than ``min_frames`` frames) or in which the foot hardly slides (horizontal
+    travel from its mean position under ``min_slide`` file units): pinning those changes
+    the legs without removing visible skating."""
+    from app.motion.ik import contact_phases
+
+    out = np.zeros_like(flags, dtype=bool)
+    for k, j in enumerate(feet):
+        xz = positions[:, j][:, [0, 2]]
+        for s, e in contact_phases(flags[:, k]):
+            if e - s < min_frames:
+                continue
+            travel = np.linalg.norm(xz[s:e] - xz[s:e].mean(axis=0), axis=1).max()
+            if travel >= min_slide:
+                out[s:e, k] = True
+    return out
+
+
 def foot_cleanup(
-    motion: Motion, contacts_from: tuple[tuple[int, ...], np.ndarray] | None = None
+    motion: Motion,
+    contacts_from: tuple[tuple[int, ...], np.ndarray] | None = None,
+    *,
+    min_frames: int = DEFAULT_MIN_CONTACT_FRAMES,
+    min_slide: float = DEFAULT_MIN_SLIDE,
 ) -> tuple[Motion, float, float]:
     """Pin the feet during contacts and measure skating before/after.
 
     Contacts are detected on ``motion`` unless ``contacts_from`` gives ``(feet, flags)``.
     Each leg is pinned where its ankle joint is in contact (a toe-only contact, the heel
     lifting, is left free); legs whose ankle is not a foot joint use their other foot
-    joints' flags.
+    joints' flags. Only real contacts are pinned (`real_contacts`: at least ``min_frames``
+    long, the foot sliding at least ``min_slide``); skating is measured on all of them.
     """
     from app.motion import ik
 
@@ -83,17 +146,17 @@ def foot_cleanup(
         return motion, before, before
     per_leg = np.zeros((motion.n_frames, len(legs)), dtype=bool)
     parents = motion.skeleton.parents
+    pin = real_contacts(
+        np.asarray(contacts, dtype=bool),
+        forward_kinematics(motion),
+        feet,
+        motion.fps,
+        min_frames=min_frames,
+        min_slide=min_slide,
+    )
     for n, leg in enumerate(legs):
-        own = [k for k, j in enumerate(feet) if j == leg.ankle]
-        if not own:
-            own = []
-            for k, j in enumerate(feet):
-                while j >= 0 and j != leg.ankle:
-                    j = int(parents[j])
-                if j == leg.ankle:
-                    own.append(k)
-        if own:
-            per_leg[:, n] = contacts[:, own].any(axis=1)
+        own = _own(feet, leg, parents)
+        per_leg[:, n] = pin[:, own].any(axis=1) if own else False
     fixed = ik.remove_foot_skating(motion, per_leg, legs=legs)
     after = skating_speed(fixed, feet, contacts)
     return fixed, before, after

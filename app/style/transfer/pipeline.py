@@ -23,14 +23,19 @@ from app.motion.errors import MotionError, ShapeError, SkeletonMismatch
 from app.motion.interpolation import from_chart, to_chart
 from app.motion.segmentation import DEFAULT_MIN_RATIO, segment
 from app.motion.skeleton import Motion
-from app.style.inversion import invert_style, predict_grid
+from app.style.inversion import EXTRAPOLATION_PENALTY, invert_style, predict_grid
 from app.style.reach import DEFAULT_REACH_TOLERANCE, reach
 from app.style.transfer.database import FragmentTable, TransferDatabase, database_from_table
 from app.style.transfer.feet import detect_contacts, foot_cleanup, map_contacts, skating_speed
-from app.style.transfer.joins import join_speed_ratio, joint_speeds, smooth_joins
+from app.style.transfer.joins import (
+    DEFAULT_MAX_SHARE,
+    join_speed_ratio,
+    joint_speeds,
+    smooth_joins,
+)
 from app.style.transfer.pieces import blend_piece
 from app.style.transfer.report import SnippetReport, TransferReport, TransferResult
-from app.style.transfer.targets import interpolate_keyframes
+from app.style.transfer.targets import interpolate_keyframes, snippet_targets
 
 log = logging.getLogger(__name__)
 
@@ -47,8 +52,12 @@ __all__ = [
 ]
 
 DEFAULT_K_NEIGHBOURS = 5
-DEFAULT_JOIN_FRAMES = 6
-DEFAULT_MAX_JOIN_FRAMES = 30
+#: Join spread, least and most frames per side. Wider spreads add less motion to the
+#: pieces; measured with per-snippet targets on the 60 s bench input, the largest distance
+#: of an output slice's rating from its standalone blend's (foot clean-up off) was 0.19 at
+#: 6 / 30, 0.08 at 30 / 60; 20 / 40 keeps the joins' own skating near 6 / 30's.
+DEFAULT_JOIN_FRAMES = 20
+DEFAULT_MAX_JOIN_FRAMES = 40
 #: Longest input snippet relative to its matched fragment. A style changes a clip's
 #: duration far more than a time warp of the same take: Bandai's bye lasts 110 frames in
 #: the normal and angry takes and 328 in the feminine one. Measured on whole bow, bye and
@@ -102,6 +111,7 @@ def transfer_style(
     timing: str = "blend",
     join_frames: int = DEFAULT_JOIN_FRAMES,
     max_join_frames: int = DEFAULT_MAX_JOIN_FRAMES,
+    join_share: float = DEFAULT_MAX_SHARE,
     min_ratio: float | None = DEFAULT_MIN_RATIO,
     max_ratio: float | None = DEFAULT_MAX_RATIO,
     transition_penalty: float = 0.0,
@@ -110,6 +120,7 @@ def transfer_style(
     clean_feet: bool = True,
     contacts: str = "output",
     n_alpha: int = 31,
+    extrapolation_penalty: float = EXTRAPOLATION_PENALTY,
     clip_to_reach: bool = False,
     reach_tolerance: float = DEFAULT_REACH_TOLERANCE,
     progress: Progress | None = None,
@@ -124,8 +135,9 @@ def transfer_style(
         From `build_database`.
     model : fitted style model
         ``predict(Z) -> (n, 3)`` on z vectors built from ``database.coefficients``.
-    target : (3,) array_like, optional
-        One target Effort (flow, weight, time) for the whole input.
+    target : (3,) or (F_in, 3) array_like, optional
+        One target Effort (flow, weight, time) for the whole input, or a trajectory with
+        one per input frame; each snippet then aims at the mean of its frames' targets.
     keyframes : sequence of (time_s, (flow, weight, time)), optional
         Targets over the input's time line (seconds from its first frame), linearly
         interpolated; each snippet uses the value at its middle. Exactly one of
@@ -160,6 +172,9 @@ def transfer_style(
         follows it closely. Skating before and after is measured on the same contacts.
     n_alpha : int
         Alpha samples per pair in eq. 12 (and of the reach, `app.style.reach`).
+    extrapolation_penalty : float
+        Guard of eq. 12 against the model's extrapolation beyond alpha in [0, 1]
+        (`app.style.inversion.EXTRAPOLATION_PENALTY`; 0 is the paper's plain eq. 12).
     clip_to_reach : bool
         Clamp each snippet's target factor by factor into the range its candidates'
         blends reach before eq. 12, so the factors that can be met are met and only the
@@ -216,10 +231,8 @@ def transfer_style(
         )
     if (target is None) == (keyframes is None):
         raise ShapeError("give exactly one of target and keyframes")
-    if target is not None:
-        tgt = np.asarray(target, dtype=np.float64)
-        if tgt.shape != (3,) or not np.isfinite(tgt).all():
-            raise ShapeError(f"target must be 3 finite numbers (flow, weight, time), got {tgt}")
+    if target is not None:  # validated before the (slow) segmentation
+        snippet_targets(target, [(0, Y.n_frames)], Y.n_frames)
     if contacts not in CONTACT_SOURCES:
         raise ShapeError(f"contacts must be one of {CONTACT_SOURCES}, got {contacts!r}")
     if use_medoids and not database.medoids:
@@ -260,7 +273,9 @@ def transfer_style(
     if keyframes is not None:
         targets = interpolate_keyframes(keyframes, mids)
     else:
-        targets = np.tile(tgt, (len(seg.snippets), 1))
+        targets = snippet_targets(
+            target, [(s.input_start, s.input_end) for s in seg.snippets], Y.n_frames
+        )
     threshold = (
         database.default_threshold(k_neighbours)
         if match_threshold is None
@@ -282,7 +297,9 @@ def transfer_style(
         grid = predict_grid(model, C_n, E_n, n_alpha=n_alpha)
         reached = reach(grid, targets[n])
         goal = reached.clip(targets[n]) if clip_to_reach else targets[n]
-        inv = invert_style(model, goal, C_n, E_n, grid=grid)
+        inv = invert_style(
+            model, goal, C_n, E_n, grid=grid, extrapolation_penalty=extrapolation_penalty
+        )
         t2 = time.perf_counter()
         a, b = int(neigh[inv.k]), int(neigh[inv.l])
         piece = blend_piece(
@@ -311,7 +328,9 @@ def transfer_style(
     starts = np.concatenate([[0], np.cumsum(lengths)])
     P = np.concatenate(pieces, axis=0)  # joint columns relative to the charts: small
     joins = [int(x) for x in starts[1:-1]]
-    P, widths = smooth_joins(P, starts, join_frames, max_join_frames, J)
+    P, widths = smooth_joins(
+        P, starts, join_frames, max_join_frames, J, max_share=join_share
+    )
     # the first frame's root velocity is unused by decode; keep the start where Y starts
     out = pose_mod.decode(from_chart(P, database.charts), Y)
     t_synth += time.perf_counter() - t0
