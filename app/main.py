@@ -29,6 +29,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from app import __version__
 from app.api.errors import install_exception_handlers
+from app.api.headers import SecurityHeadersMiddleware
 from app.db import build_session_factory, engine_from_settings
 from app.settings import Settings, get_settings
 
@@ -325,6 +326,7 @@ def create_app(
     app.add_middleware(
         BodySizeLimitMiddleware, max_bytes=settings.max_upload_bytes + MULTIPART_OVERHEAD_BYTES
     )
+    app.add_middleware(SecurityHeadersMiddleware, frontend_dir=settings.frontend_dir)
     app.add_middleware(RequestContextMiddleware)
     from app.api.routes import health
 

@@ -17,6 +17,19 @@ from app.services.skeletons import get_or_create_skeleton, motion_from_npz, moti
 MAX_NAME_CHARS = 255
 
 
+LIKE_ESCAPE = "\\"
+
+
+def escape_like(text: str) -> str:
+    """``text`` as a literal inside a LIKE pattern (``%``, ``_`` and the escape itself
+    escaped with ``LIKE_ESCAPE``), so ``q=%`` matches a percent sign, not everything."""
+    return (
+        text.replace(LIKE_ESCAPE, LIKE_ESCAPE * 2)
+        .replace("%", LIKE_ESCAPE + "%")
+        .replace("_", LIKE_ESCAPE + "_")
+    )
+
+
 def decode_bvh_bytes(data: bytes) -> str:
     """BVH bytes as text: UTF-8 (with or without a byte-order mark), else Latin-1."""
     try:
@@ -173,12 +186,12 @@ def list_takes(
     if source is not None:
         query = query.where(Take.source == source)
     if q:
-        pattern = f"%{q.lower()}%"
+        pattern = f"%{escape_like(q.lower())}%"
         query = query.where(
             or_(
-                func.lower(Take.name).like(pattern),
-                func.lower(Take.performer).like(pattern),
-                func.lower(Take.description).like(pattern),
+                func.lower(Take.name).like(pattern, escape=LIKE_ESCAPE),
+                func.lower(Take.performer).like(pattern, escape=LIKE_ESCAPE),
+                func.lower(Take.description).like(pattern, escape=LIKE_ESCAPE),
             )
         )
     total = session.scalar(select(func.count()).select_from(query.subquery())) or 0
