@@ -64,7 +64,14 @@ def _read_motion(path: Path):
                 f"{path}: file is {size} bytes, over the limit of {settings.max_upload_bytes}"
             )
         text = path.read_text(encoding="utf-8", errors="replace")
-        return bvh.parse(text, max_bytes=settings.max_upload_bytes, max_frames=settings.max_frames)
+        return bvh.parse(
+            text,
+            max_bytes=settings.max_upload_bytes,
+            max_frames=settings.max_frames,
+            max_joints=settings.max_joints,
+            max_frame_joints=settings.max_frame_joints,
+            fps_range=(settings.min_fps, settings.max_fps),
+        )
     except MotionError as exc:
         raise _FileError(f"{path}: {exc}") from exc
     except OSError as exc:

@@ -75,6 +75,18 @@ def test_bad_files_exit_2_naming_the_file(tmp_path, capsys):
     assert not (tmp_path / "o.bvh").exists()
 
 
+def test_files_outside_the_upload_limits_exit_2(tmp_path, capsys):
+    from tests.hostile_bvh import VALID
+
+    fast = tmp_path / "fast.bvh"
+    fast.write_text(VALID.replace("Frame Time: 0.0333333", "Frame Time: 0.0001"))
+    ok = tmp_path / "ok.bvh"
+    ok.write_text(VALID)
+    assert main(["match", str(fast), str(ok)]) == 2
+    err = capsys.readouterr().err
+    assert str(fast) in err and "10000 frames per second, outside the accepted 1 to 1000" in err
+
+
 def test_match_needs_two_files(tmp_path, capsys):
     one = tmp_path / "a.bvh"
     one.write_text("x")
