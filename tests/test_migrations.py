@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from datetime import UTC, datetime
+
 import numpy as np
 import pytest
 import sqlalchemy as sa
@@ -77,7 +79,6 @@ def test_0004_replaces_stale_estimates_by_a_recompute_job(empty_db_url, tmp_path
     from app.db import build_session_factory
     from app.models import Job, Label, item_key
     from app.services.estimates import RECOMPUTE_TASK, estimate_items
-    from app.services.labels import upsert_estimate
     from app.settings import Settings
     from tests import factories
     from worker.loop import drain
@@ -98,8 +99,15 @@ def test_0004_replaces_stale_estimates_by_a_recompute_job(empty_db_url, tmp_path
                 factories.bind(None)
             items = [("fragment", frag.id), ("fragment", blend.fragment_j_id),
                      ("blend", blend.id), ("fragment", short.id)]
+            # the labels table as 0003 left it: plain SQL, not today's model
             for kind, number in items:
-                upsert_estimate(s, kind, number, stale)
+                s.execute(sa.text(
+                    "INSERT INTO labels (fragment_id, blend_id, item_key, flow, weight, time, "
+                    "source, is_repeat, created_at, updated_at) VALUES (:f, :b, :key, :flow, "
+                    ":weight, :time, 'estimate', :no, :now, :now)"
+                ), {"f": number if kind == "fragment" else None,
+                    "b": number if kind == "blend" else None, "key": item_key(kind, number),
+                    "no": False, "now": datetime.now(UTC), **stale})
             s.commit()
         migrate(url)
         with make_session() as s:
@@ -123,7 +131,7 @@ def test_0004_replaces_stale_estimates_by_a_recompute_job(empty_db_url, tmp_path
             assert set(rows) == set(keys[:3])  # the 3-frame fragment has no descriptors
             np.testing.assert_allclose([rows[k] for k in keys[:3]], estimate_items(s, items[:3]))
             assert rows[keys[0]] != tuple(stale.values())
-        downgrade(url)  # drops the job row; upgrading again queues a fresh one
+        downgrade(url, "0003")  # drops the job row; upgrading again queues a fresh one
         migrate(url)
         with make_session() as s:
             assert s.scalars(sa.select(Job.status)).all() == ["queued"]

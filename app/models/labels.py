@@ -103,6 +103,8 @@ class Label(_ItemMixin, TimestampMixin, Base):
     source: Mapped[str] = mapped_column(String(16), default="expert", index=True)
     time_spent_s: Mapped[float | None] = mapped_column(Float)
     is_repeat: Mapped[bool] = mapped_column(Boolean, default=False)
+    #: 1 when stored, one more at every revision (taken under the row's write lock)
+    version: Mapped[int] = mapped_column(Integer, default=1, server_default=text("1"))
 
     __table_args__ = (
         UniqueConstraint("annotator_id", "item_key", "source", "is_repeat"),

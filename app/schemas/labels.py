@@ -42,6 +42,8 @@ class LabelRead(ORMModel):
     source: Literal["expert", "estimate"]
     annotator_id: int | None
     time_spent_s: float | None
+    version: int = Field(description="1 when stored, one more at every revision; send it as "
+                         "If-Match to PUT /labels/{id} so an older copy cannot overwrite it")
     created_at: datetime
     updated_at: datetime
 

@@ -23,7 +23,9 @@ Rules
   the kind it was handed out as, so a re-rated repeat stays a repeat and Skip skips it.
 - Each expert writes only their own rows; a resubmission revises the row under a row lock,
   and a concurrent double insert by the same expert turns into a revision. No update is
-  lost. Every submission, revision and deletion is appended to ``label_events``.
+  lost, and the row always holds the last acknowledged write: its ``version`` counts
+  writes and its ``updated_at`` is read while the write lock is held. Every submission,
+  revision and deletion is appended to ``label_events``.
 """
 
 from __future__ import annotations
@@ -528,32 +530,31 @@ _CLOSE_OPEN_FOR_ITEM = (
     .where(*_OPEN_FOR_ITEM)
     .values(completed_at=bindparam("closed_at", type_=DateTime(timezone=True)))
 )
-_OWN_ROW = {
-    (is_repeat, lock): (
-        lambda q: q.with_for_update() if lock else q
-    )(
-        select(Label).where(
-            Label.annotator_id == _USER,
-            Label.item_key == _ITEM_KEY,
-            Label.source == "expert",
-            Label.is_repeat.is_(is_repeat),
-        )
+
+
+def _own_rating(is_repeat: bool) -> tuple[Any, ...]:
+    """The expert's own first rating (or hidden repeat) of the item."""
+    return (
+        Label.annotator_id == _USER,
+        Label.item_key == _ITEM_KEY,
+        Label.source == "expert",
+        Label.is_repeat.is_(is_repeat),
     )
+
+
+_OWN_ROW = {
+    is_repeat: select(Label)
+    .where(*_own_rating(is_repeat))
+    .execution_options(populate_existing=True)  # its version was just counted up in SQL
     for is_repeat in (False, True)
-    for lock in (False, True)
 }
-_HAS_FIRST_RATING = select(Label.id).where(
-    Label.annotator_id == _USER,
-    Label.item_key == _ITEM_KEY,
-    Label.source == "expert",
-    Label.is_repeat.is_(False),
-)
-
-
-def _find_own(
-    session: Session, user_id: int, key: str, *, is_repeat: bool, lock: bool
-) -> Label | None:
-    return session.scalar(_OWN_ROW[is_repeat, lock], {"user_id": user_id, "key": key})
+_HAS_FIRST_RATING = select(Label.id).where(*_own_rating(False))
+# The first write of a submission: counts the own row's version up and so takes its write
+# lock (PostgreSQL: the row; SQLite: the writer lock) before the time of the write is read.
+_BUMP_OWN = {
+    is_repeat: update(Label).where(*_own_rating(is_repeat)).values(version=Label.version + 1)
+    for is_repeat in (False, True)
+}
 
 
 def submit_label(
@@ -597,8 +598,11 @@ def _store_rating(
     is_repeat = any(open_repeats) and (
         session.connection().scalar(_HAS_FIRST_RATING, params) is not None
     )
+    session.connection().execute(_BUMP_OWN[is_repeat], params)
+    # read the clock only now, holding the write lock: the later of two concurrent writes
+    # is stored last *and* carries the later time and the higher version
     now = utcnow()
-    label = _find_own(session, user_id, key, is_repeat=is_repeat, lock=True)
+    label = session.scalar(_OWN_ROW[is_repeat], params)
     created = label is None
     if label is None:
         label = Label(
@@ -636,10 +640,35 @@ def _owned(session: Session, user: User, label_id: int, *, lock: bool = False) -
     return label
 
 
-def update_label(session: Session, user: User, label_id: int, values: dict[str, float]) -> Label:
-    """Revise one's own label (admins may revise any)."""
+def update_label(
+    session: Session,
+    user: User,
+    label_id: int,
+    values: dict[str, float],
+    *,
+    if_version: int | None = None,
+) -> Label:
+    """Revise one's own label (admins may revise any).
+
+    With ``if_version`` the revision is refused (:class:`Conflict`, ``version_mismatch``)
+    unless the label is still at that version, so a client holding an older copy cannot
+    overwrite a newer rating.
+    """
     values = _check_values(values)
-    label = _owned(session, user, label_id, lock=True)
+    label = _owned(session, user, label_id)
+    # compare and count up in one write, which also takes the row's write lock
+    bump = update(Label).where(Label.id == label_id).values(version=Label.version + 1)
+    if if_version is not None:
+        bump = bump.where(Label.version == if_version)
+    if session.execute(bump).rowcount != 1:
+        session.rollback()
+        current = session.get(Label, label_id, populate_existing=True)
+        raise Conflict(
+            f"label {label_id} was revised since version {if_version} (now version "
+            f"{current.version if current else '-'}); read it again before changing it",
+            code="version_mismatch",
+        )
+    session.refresh(label)
     label.flow, label.weight, label.time = values["flow"], values["weight"], values["time"]
     label.updated_at = utcnow()
     session.add(_event(label, "revise", user.id))

@@ -71,13 +71,16 @@ def test_submit_then_resubmit_revises(client, expert, session):
     assert r.status_code == 201
     body = r.json()
     assert set(body) == {"id", "item_type", "item_id", "flow", "weight", "time", "source",
-                         "annotator_id", "time_spent_s", "created_at", "updated_at"}
+                         "annotator_id", "time_spent_s", "version", "created_at",
+                         "updated_at"}
     assert (body["item_type"], body["item_id"], body["source"]) == ("fragment", frag.id, "expert")
     assert (body["flow"], body["weight"], body["time"]) == (1.0, -0.5, 2.0)
     assert body["annotator_id"] == expert.id and body["time_spent_s"] == 4.5
+    assert body["version"] == 1
     r2 = _submit(client, expert, "fragment", frag.id, flow=-3.0)
     assert r2.status_code == 200
     assert r2.json()["id"] == body["id"] and r2.json()["flow"] == -3.0
+    assert r2.json()["version"] == 2
     assert _count(session, Label) == 1
     kinds = session.scalars(sa.select(LabelEvent.kind).order_by(LabelEvent.id)).all()
     assert kinds == ["submit", "revise"]
@@ -416,3 +419,24 @@ def test_skipping_a_hidden_repeat_moves_on(client, admin, expert, session):
     nxt = client.get("/api/v1/labels/next", headers=expert.headers).json()["item"]
     assert nxt != repeat
     assert _count(session, Label, Label.is_repeat.is_(True)) == 0
+
+
+def test_a_revision_from_an_older_copy_is_refused(client, expert):
+    frag = FragmentFactory()
+    first = _submit(client, expert, "fragment", frag.id).json()
+    url = f"/api/v1/labels/{first['id']}"
+    values = {"flow": 0.5, "weight": 0.5, "time": 0.5}
+    r = client.put(url, json=values, headers={**expert.headers, "If-Match": '"1"'})
+    assert (r.status_code, r.json()["version"]) == (200, 2)
+    stale = client.put(url, json={**values, "flow": -2.0},
+                       headers={**expert.headers, "If-Match": "1"})
+    assert stale.status_code == 409 and stale.json()["code"] == "version_mismatch"
+    assert "now version 2" in stale.json()["detail"]
+    bad = client.put(url, json=values, headers={**expert.headers, "If-Match": "soon"})
+    assert bad.status_code == 422
+    kept = client.get("/api/v1/labels", params={"item_type": "fragment", "item_id": frag.id},
+                      headers=expert.headers).json()["items"]
+    assert [(x["flow"], x["version"]) for x in kept] == [(0.5, 2)]
+    # without If-Match a revision simply counts up
+    r = client.put(url, json={**values, "time": -1.0}, headers=expert.headers)
+    assert (r.status_code, r.json()["version"]) == (200, 3)

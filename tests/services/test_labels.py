@@ -301,9 +301,10 @@ def test_request_paths_use_a_few_statements_whatever_the_item_count(session):
     (label, created), submit = _statements(
         session, lambda: svc.submit_label(session, user, nxt.item_type, nxt.item_id, V)
     )
-    # item exists, open assignment, own row; insert label, close the assignment, event
-    assert created and submit.count("SELECT") == 3 and len(submit) == 6
-    assert submit.count("INSERT") == 2 and submit.count("UPDATE") == 1
+    # item exists, open assignment; count the own row's version up (takes the write lock
+    # before the clock is read), own row; insert label, close the assignment, event
+    assert created and submit.count("SELECT") == 3 and len(submit) == 7
+    assert submit.count("INSERT") == 2 and submit.count("UPDATE") == 2
 
 
 def _open_assignments(session, user) -> list[tuple[str, bool]]:
@@ -362,3 +363,42 @@ def test_an_admin_deleting_an_experts_label_hands_nothing_out(session):
     label, _ = svc.submit_label(session, expert, "fragment", f.id, V)
     svc.delete_label(session, admin, label.id)
     assert _open_assignments(session, expert) == []
+
+
+def test_concurrent_revisions_leave_the_newest_acknowledged_write(session_factory, session):
+    """Many threads of one expert revise one item: the stored row is the last write the
+    server acknowledged, by version and by time."""
+    user, frag = UserFactory(), FragmentFactory()
+    user_id, frag_id = user.id, frag.id
+    svc.submit_label(session, user, "fragment", frag_id, V)
+    acks: list[tuple[int, object, float]] = []
+    errors: list[BaseException] = []
+    start = threading.Barrier(6)
+
+    def revise(n: int) -> None:
+        try:
+            start.wait(10)
+            with session_factory() as s:
+                me = s.get(User, user_id)
+                for k in range(8):
+                    flow = round(-3 + (n * 8 + k) * 0.1, 1)
+                    label, _ = svc.submit_label(s, me, "fragment", frag_id, {**V, "flow": flow})
+                    acks.append((label.version, label.updated_at, flow))
+        except BaseException as exc:  # noqa: BLE001 - reported below
+            errors.append(exc)
+
+    threads = [threading.Thread(target=revise, args=(n,)) for n in range(6)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(60)
+    assert not errors, errors
+    assert len(acks) == 48
+    versions = sorted(a[0] for a in acks)
+    assert versions == list(range(2, 50))  # every write counted once, none lost
+    newest = max(acks)
+    assert newest[1] == max(a[1] for a in acks)  # the highest version has the latest time
+    session.expire_all()
+    row = session.scalar(sa.select(Label).where(Label.item_key == f"f:{frag_id}"))
+    assert (row.version, row.flow) == (newest[0], newest[2])
+    assert row.updated_at == newest[1]

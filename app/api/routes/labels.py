@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Annotated, Literal
 
-from fastapi import APIRouter, Query, Response, status
+from fastapi import APIRouter, Header, Query, Response, status
 
 from app.api.deps import (
     EXPERT_ROLES,
@@ -124,9 +124,27 @@ def agreement(session: SessionDep, _admin: AdminUser):
     return agreement_service.agreement_report(session)
 
 
-@router.put("/{label_id}", response_model=LabelRead)
-def update_label(label_id: IdPath, body: LabelUpdate, session: SessionDep, user: ExpertUser):
-    return labels_service.update_label(session, user, label_id, body.model_dump())
+@router.put(
+    "/{label_id}",
+    response_model=LabelRead,
+    responses={409: {"description": "If-Match names an older version than the stored one "
+                     "(code version_mismatch)"}},
+)
+def update_label(
+    label_id: IdPath,
+    body: LabelUpdate,
+    session: SessionDep,
+    user: ExpertUser,
+    if_match: Annotated[
+        str | None,
+        Header(description='the label\'s version as last read (3 or "3"); refused if it '
+                           "changed since", pattern=r'^(W/)?"?[0-9]{1,9}"?$'),
+    ] = None,
+):
+    version = int(if_match.removeprefix("W/").strip('"')) if if_match is not None else None
+    return labels_service.update_label(
+        session, user, label_id, body.model_dump(), if_version=version
+    )
 
 
 @router.delete("/{label_id}", status_code=status.HTTP_204_NO_CONTENT)
