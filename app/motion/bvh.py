@@ -232,13 +232,13 @@ def _parse_hierarchy(tokens: _Tokens, max_joints: int | None) -> Skeleton:
             raise BVHError("a second ROOT inside a joint (unbalanced braces?)", line)
         else:
             raise BVHError(f"expected JOINT, End Site or '}}', found {tok!r}", line)
-    tok, line = tokens.peek()
-    if tok is not None:
-        if _ascii_upper(tok) == "ROOT":
+    extra, line = tokens.peek()
+    if extra is not None:
+        if _ascii_upper(extra) == "ROOT":
             raise BVHError("more than one ROOT is not supported", line)
-        if tok == "}":
+        if extra == "}":
             raise BVHError("unbalanced braces: '}' after the root joint was closed", line)
-        raise BVHError(f"expected MOTION after the hierarchy, found {tok!r}", line)
+        raise BVHError(f"expected MOTION after the hierarchy, found {extra!r}", line)
     try:
         skel = Skeleton(tuple(
             Joint(j["name"], j["parent"], j["offset"], j["channels"], j["end_site"])
