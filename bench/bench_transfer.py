@@ -1,59 +1,76 @@
-"""End-to-end style transfer benchmark (paper sec. 7, `app.style.transfer.pipeline`).
+"""Style transfer benchmark (paper sec. 7, `app.style.transfer.pipeline`): does a transfer
+move the style towards what was asked, and how far can the figures be trusted?
 
 Database: the 60-fragment Bandai DATASET of ``bench.bench_style`` (walk, run, bow, bye,
 guide x 12 styles, first 120 frames of each ``_001`` take), labelled by the simulated
-annotator, and a kernel ridge model trained on its labelled blends (10-fold tuning).
-Input: 60 s at 30 fps (1,800 frames) of motion the database never saw (the ``_002`` walk
-takes and the bow/bye/guide frames after the first 120 of each ``_001`` take), in many
-styles, concatenated as one pose array and decoded once, so it is one recording.
-Target: Effort (2, -1, -1.5).
+annotator (noise 0.3), a kernel ridge model trained on its 105 labelled blends, a content
+metric learned from the fragments' contents (``--plain-features`` switches it off).
+Long input: 60 s at 30 fps of motion the database never saw (the ``_002`` walk takes and
+the bow/bye/guide frames after the first 120 of each ``_001`` take, 15 styles), decoded
+once as one recording. Every distance is Euclidean, in Effort units, from the noise-free
+simulated rating (`bench.bench_transfer_eval`); a *reachable* target is the noise-free
+rating of an actual blend of two same-content neighbours at alpha0 ~ U[0.1, 0.9].
+Parts (``--parts rater,model,a,b,c,d,speed``; figures of one run, seed 0):
 
-Prints the wall time of `transfer_style` (best of ``--repeats`` after a warm-up) with its
-breakdown (segmentation, neighbours, search, synthesis, clean-up), and the transfer's
-quality figures: snippets, join speed ratio, foot skating before/after, the model's
-predicted Effort of the output against the Effort of the input (the frame-weighted labels
-of the matched database fragments, the acceptance criterion), how many snippets put alpha at
-an end of its range, and the simulated annotator's rating of the input and of the output.
+* rater: moved 20 m the rating changes by 2.6e-13, turned 90 degrees by 3.3e-15 (no
+  artefact left); it is close to linear in alpha: seed ratings interpolated linearly vs
+  blend ratings (25 pairs x 7 alphas in [-0.25, 1.25]) R^2 0.96 / 0.98 / 0.98 (flow,
+  weight, time). Noise floor: a rating with the default noise 0.3 lies 0.48 from the
+  noise-free one on average (90th percentile 0.73), so with a noisy rater no distance
+  below ~0.5 can be told apart from a perfect hit.
+* model: held-out error (f against the noise-free rating of the blend, 25 same-content
+  pairs) by alpha -0.25: 0.63, -0.1: 0.47, 0: 0.43, 0.25: 0.39, 0.5: 0.38, 0.75: 0.41,
+  1: 0.47, 1.1: 0.46, 1.25: 0.67; interior 0.42, range ends 0.65. The excess at the ends
+  fits 3.2 * excess^2, the eq. 12 guard `app.style.inversion.EXTRAPOLATION_PENALTY`.
+* (a) eq. 12 on 60 reachable targets (one per fragment), chosen blend synthesized and
+  rated: with the guard 90 % within 0.5, median 0.22, mean 0.27, p90 0.49, alpha at an
+  end of the range 0 % (outside [0, 1] 15 %); plain eq. 12 87 %, 0.24, 0.33, 0.53, 8 %;
+  alpha restricted to [-0.1, 1.1] 90 %, 0.23, 0.27, 0.49, 7 % at its ends. Rated with
+  noise the median is 0.50 (floor 0.48); the model predicts a median distance of 0.10.
+  Acceptance (>= 80 %, median <= 0.35, ends <= 10 %) met.
+* (b) 60 s input, segmented once, a reachable target per snippet from its matched
+  fragment's neighbours, passed as an (F_in, 3) trajectory: frame-weighted distance of
+  each output slice's rating to its target 0.30 against the input snippets' 1.52 (0.20 x),
+  11 of 12 snippets closer (the one not: a bye already 0.24 away, 0.35 after); with noise
+  0.45. Plain eq. 12 0.31; no joins and no foot clean-up 0.27 (the standalone blends 0.27).
+  Acceptance (<= 0.5 x, >= 10 of 12) met.
+* joins keep each snippet's style (distance of a slice's rating from its standalone blend,
+  same pair and alpha, no joins/feet): frame-weighted 0.14, largest 0.24; bye and guide
+  slices 0.00-0.14, walks 0.11-0.24 (what is left comes from the foot clean-up of the
+  walks; join smoothing alone leaves <= 0.14). Before this bench's fixes (even split of
+  each jump, 6-30 frames, every contact pinned): 0.39, largest 1.46, bye 1.02-1.28 and
+  guide 1.46; join smoothing alone 1.16 / 0.83 / 1.25 for them. Spreading wider alone
+  (30-60 frames) brought them to 0.49 / 0.25 / 0.57; sharing each jump by width times the
+  pieces' activity (`joins._left_share`) to 0.00-0.19; longer IK fade-ins (8, 12 frames)
+  made the walks worse (0.57, 0.63), pinning only contacts where the foot slides >= 2 cm
+  better (<= 0.20) but left skating at 5.1 cm/s, so 1 cm (3.9 cm/s) is the default.
+  Target 0.15 met for the gestures and the run, not for 6 of 8 walks.
+* (c) whole walk/bow/bye takes of the three performers no fragment comes from (musical,
+  giant, chimpira) towards the rating of the same content's take by each of the 12
+  database styles (108 cases): output closer than the input in 76 %, mean distance
+  0.88 against 1.42 (0.62 x); walk 1.12 -> 0.72 (72 % closer), bow 1.37 -> 0.50 (97 %),
+  bye 1.77 -> 1.44 (58 %); with noise 1.06. Plain eq. 12: 74 %, 0.93 (0.65 x). Target
+  = rating of the take's first 120 frames (the database fragment itself): 78 % closer,
+  0.80 against 1.41 (0.56 x), bye 1.78 -> 1.20 (64 %). Acceptance (>= 90 % closer,
+  <= 0.6 x) NOT met: 76 % and 0.62 x; the byes and walks fall short (see below).
+* (d) target (2, -1, -1.5): all 12 snippets flagged unreachable, the 9 walk and run
+  snippets 2.11-5.54 from the reachable set (walks 3.82-3.89 but one at 2.11, the run
+  5.54), the bye and guide snippets 0.59-0.74; rated distance input 3.31, output 3.34.
+* speed: `transfer_style` on the 60 s input, best of 3 after a warm-up, 1.10 s
+  (segmentation 0.21, search 0.48, synthesis 0.10, clean-up 0.21) with the shared machine
+  at 14 GFLOP/s, 2.03 s in the next run at 8 GFLOP/s (loaded by other jobs); join speed
+  ratio 1.00, foot skating 8.07 -> 3.69 cm/s.
 
-The database learns a content metric from its fragments' contents
-(`app.motion.content_metric`, as the service does from action names; ``--plain-features``
-switches it off). Measured: input frames matched to a fragment of their own content 83 %
-with it, 34 % without (walks matched to bows and runs); with the action names the
-content-neighbours come from the fragment's own content first, so no chosen pair mixes two
-contents (1 of 12 did before). Right content costs style reach: predicted distance of the
-output to the target 2.50 against 3.41 for the input's matched fragments (plain: 1.34
-against 1.81), simulated rating of the whole output 2.71 and per snippet 2.27 against the
-input's 2.38 and 1.82 (plain: 2.67 and 1.64 against 2.38 and 1.90), alpha at an end of its
-range in 12 of 12 snippets (plain: 9). Other targets (``--target``; distances of the
-simulated rating of the whole motion, input -> output, and of the per-snippet rating): the
-database's mean Effort (0.09, 0.10, -0.16) 1.37 -> 1.63 and 2.07 -> 1.53; its 90th
-percentile per factor (1.5, 2.3, 2.65) 5.19 -> 5.46 and 5.72 -> 4.94; its 10th percentile
-(-1.59, -1.99, -2.43) 2.19 -> 1.95 and 2.17 -> 2.35. The per-snippet rating moves towards
-the target for two of the four targets, the whole-motion rating for one.
+What falls short and why (measured): (c) stays under 90 % because a whole take is
+matched as one or more 120-frame fragments and the output is made of blends of those
+first 120 frames while the target rates the whole take (bye takes run 110-328 frames; a
+style changes a clip's duration), so part of the target lies outside what the fragments'
+blends can reach; the model's own error (0.42 in [0, 1]) is also a large part of the
+0.88 left. With unreachable targets (d) the slices drift more from their standalone
+blends (0.39, largest 1.08): the chosen blends sit at alpha far apart from snippet to
+snippet, so the jumps at the joins are larger.
 
-Why the annotator's rating moves less than the prediction (measured with plain features,
-each suspect switched off alone; distances to the target of the whole output / the
-frame-weighted per-snippet rating, default 2.67 / 1.64, input 2.38 / 1.90):
-
-* foot clean-up off 2.60 / 1.61, join smoothing off 2.88 / 1.50: small either way;
-  rating the snippets' pooled descriptors without any derivative across a join gives
-  3.03 (input 2.78), so the joins are not what keeps the whole output far.
-* ``timing="input"`` 2.38 / 1.31, but only because resampling the 120-frame blends to
-  longer snippets slows them down, and the target (free, light, sustained) is slow
-  motion; the model does not see that change.
-* alpha range [0, 1] 2.64 / 1.58, [-1, 2] 3.33 / 2.55: alpha sits at an end of the
-  range in most snippets, where the model extrapolates; rating each raw blend alone
-  (no joins, no clean-up) gives a frame-weighted model error of 0.77 Effort units and
-  distance 2.22 where the model predicts 1.70.
-* reach: the best blend of the K = 5 neighbours on a 7-step alpha grid, rated by the
-  annotator, is at a mean per-snippet distance of 1.92 (the raw blends chosen 2.22,
-  the input snippets 2.40); a walk's neighbours reach no closer than 2.79 and a run's
-  than 6.03, and the whole-motion rating pools descriptors over all frames, so these
-  energetic snippets weigh most in it. K = 12 gives 2.47 / 1.51.
-* the input's later parts of takes are not in the 120-frame database fragments, so
-  several snippets are matched to another content (a happy walk to a run).
-
-Run: ``.venv/bin/python -m bench.bench_transfer [--repeats 3] [--seconds 60]
+Run: ``.venv/bin/python -m bench.bench_transfer [--parts ...] [--repeats 3] [--seconds 60]
 [--target F W T] [--plain-features]``.
 """
 
@@ -70,11 +87,11 @@ import numpy as np
 
 from app.motion import bvh, pose
 from app.style import dataset as dsmod
-from app.style.inversion import ALPHA_RANGE
+from app.style.inversion import ALPHA_RANGE, EXTRAPOLATION_PENALTY
 from app.style.models import make_model
-from app.style.simulated import SimulatedAnnotator
 from app.style.transfer.database import build_database
 from app.style.transfer.pipeline import transfer_style
+from bench import bench_transfer_eval as ev
 from bench.common import fmt_time, matmul_gflops, print_table
 
 REPO = Path(__file__).resolve().parent.parent
@@ -147,19 +164,267 @@ def build(data_dir: Path, seed: int, *, content_metric: bool = True):
     return db, model
 
 
+PARTS = ("rater", "model", "a", "b", "c", "d", "speed")
+
+
+def _f(x) -> str:
+    return f"{x:.2f}"
+
+
+def part_rater(db) -> None:
+    rc = ev.rater_checks(db)
+    print(
+        f"\n[rater] largest rating change, 60 fragments: moved 20 m {rc.move_change:.1e}, "
+        f"turned 90 deg {rc.turn_change:.1e}; linear in alpha (seed ratings interpolated "
+        f"vs blend ratings, 25 pairs x 7 alphas in [-0.25, 1.25]): R^2 flow/weight/time "
+        f"{rc.r2}, all {rc.r2_all:.3f}; noise floor (noise 0.3 per factor): a noisy rating "
+        f"lies {rc.noise_floor:.2f} from the noise-free one on average (90th pct "
+        f"{rc.noise_floor_p90:.2f})"
+    )
+
+
+def part_model(db, model) -> None:
+    alphas = (-0.25, -0.1, 0.0, 0.25, 0.5, 0.75, 1.0, 1.1, 1.25)
+    err = ev.model_error_by_alpha(db, model, alphas)
+    print(
+        "\n[model] held-out error by alpha (mean distance of f from the noise-free rating "
+        "of the blend, 25 same-content pairs): "
+        + ", ".join(f"{a:g}: {e:.2f}" for a, e in err.items())
+    )
+    inner = min(err[0.0], err[1.0])
+    fit = np.mean([(err[-0.25] - err[0.0]) / 0.0625, (err[1.25] - err[1.0]) / 0.0625])
+    print(
+        f"  interior [0, 1] {np.mean([err[a] for a in alphas if 0 <= a <= 1]):.2f}, "
+        f"range ends {np.mean([err[-0.25], err[1.25]]):.2f}; excess cost fitted as "
+        f"(err(end) - err(0|1)) / 0.25^2 = {fit:.1f} (EXTRAPOLATION_PENALTY "
+        f"{EXTRAPOLATION_PENALTY}; min interior {inner:.2f})"
+    )
+
+
+def part_a(db, model, seed: int) -> None:
+    print("\n[a] eq. 12 on 60 reachable targets (one per fragment), chosen blend rated:")
+    rows = []
+    for name, inv in (
+        ("guard (default)", {"extrapolation_penalty": EXTRAPOLATION_PENALTY}),
+        ("plain eq. 12", {}),
+        ("alpha in [-0.1, 1.1]", {"alpha_range": (-0.1, 1.1)}),
+    ):
+        r = ev.inversions(db, model, 60, seed, **inv)
+        lo, hi = inv.get("alpha_range", ALPHA_RANGE)
+        s = r.summary()
+        ends = np.mean([ev.at_end(a, lo, hi) for a in r.alphas])
+        rows.append(
+            [
+                name,
+                f"{s['within_0.5']:.0%}",
+                _f(s["median"]),
+                _f(s["mean"]),
+                _f(s["p90"]),
+                _f(s["median_noisy"]),
+                _f(s["median_predicted"]),
+                f"{ends:.0%}",
+                f"{s['alpha_outside_01']:.0%}",
+            ]
+        )
+    print_table(
+        [
+            "eq. 12",
+            "<= 0.5",
+            "median",
+            "mean",
+            "p90",
+            "median (noisy)",
+            "predicted",
+            "alpha at end",
+            "outside [0,1]",
+        ],
+        rows,
+    )
+    print(
+        "  acceptance: >= 80 % within 0.5, median <= 0.35, alpha at an end <= 10 %; "
+        "noisy = rated with noise 0.3, whose own floor is ~0.48"
+    )
+
+
+def _slices_line(name: str, sl) -> list:
+    d_in, d_out, drift = sl.d_in(), sl.d_out(), sl.join_drift()
+    return [
+        name,
+        _f(sl.weighted(d_in)),
+        _f(sl.weighted(d_out)),
+        _f(sl.weighted(d_out) / sl.weighted(d_in)),
+        f"{int((d_out < d_in).sum())}/{len(d_in)}",
+        _f(sl.weighted(np.linalg.norm(sl.r_out_noisy - sl.targets, axis=1))),
+        _f(sl.weighted(sl.d_alone())),
+        _f(sl.weighted(drift)),
+        _f(drift.max()),
+    ]
+
+
+SLICE_COLS = [
+    "run",
+    "input",
+    "output",
+    "ratio",
+    "closer",
+    "output (noisy)",
+    "alone",
+    "drift",
+    "max drift",
+]
+
+
+def part_b(db, model, Y, seed: int) -> None:
+    traj = ev.per_snippet_targets(db, Y, model, seed)
+    rows, last = [], None
+    for name, opts in (
+        ("default", {}),
+        ("plain eq. 12", {"extrapolation_penalty": 0.0}),
+        ("no joins, no feet", {"join_frames": 0, "clean_feet": False}),
+    ):
+        res = transfer_style(Y, db, model, traj, **opts)
+        sl = ev.slices(db, Y, res, "b")
+        rows.append(_slices_line(name, sl))
+        last = last or sl
+    print_table(
+        SLICE_COLS,
+        rows,
+        title="\n[b] 60 s input, a reachable target per snippet "
+        "(frame-weighted distance of each slice's rating to its target; alone = its "
+        "standalone blend, drift = slice vs standalone blend)",
+    )
+    print(
+        "  per snippet (default): "
+        + "; ".join(
+            f"{c} {a:.2f}->{b:.2f} (drift {d:.2f})"
+            for c, a, b, d in zip(
+                last.contents, last.d_in(), last.d_out(), last.join_drift(), strict=True
+            )
+        )
+    )
+    print("  acceptance: output <= 0.5 x input, >= 10 of 12 snippets closer; drift <= 0.15")
+
+
+def part_c(db, model, data_dir: Path) -> None:
+    rows = []
+    for name, opts in (
+        ("default", {}),
+        ("plain eq. 12", {"extrapolation_penalty": 0.0}),
+        ("target: first 120 frames", {"target_frames": DB_FRAMES}),
+    ):
+        s = ev.whole_take_summary(ev.whole_takes(db, model, data_dir, **opts))
+        rows.append(
+            [
+                name,
+                s["n"],
+                f"{s['closer']:.0%}",
+                _f(s["mean_in"]),
+                _f(s["mean_out"]),
+                _f(s["ratio"]),
+                _f(s["mean_out_noisy"]),
+                _f(s["drift"]),
+            ]
+            + [f"{i:.2f}->{o:.2f} ({c:.0%})" for i, o, c in s["by_content"].values()]
+        )
+    print_table(
+        [
+            "run",
+            "cases",
+            "closer",
+            "input",
+            "output",
+            "ratio",
+            "output (noisy)",
+            "drift",
+            *[f"{c} in->out (closer)" for c in s["by_content"]],
+        ],
+        rows,
+        title="\n[c] whole walk/bow/bye takes of musical, giant, chimpira -> the "
+        "rating of the same content by each of the 12 database styles",
+    )
+    print("  acceptance: closer in >= 90 %, mean output distance <= 0.6 x input's")
+
+
+def part_d(db, model, Y, contents) -> None:
+    res = transfer_style(Y, db, model, TARGET)
+    sl = ev.slices(db, Y, res, "d")
+    print(
+        f"\n[d] target {TARGET}: "
+        + "; ".join(
+            f"{c} {'UNREACHABLE' if u else 'reachable'} {r:.2f}"
+            for c, u, r in zip(sl.contents, sl.unreachable, sl.reach_distance, strict=True)
+        )
+    )
+    loco = [u for c, u in zip(sl.contents, sl.unreachable, strict=True) if c in ("walk", "run")]
+    print(
+        f"  walk/run snippets flagged unreachable: {sum(loco)} of {len(loco)}; rated "
+        f"distance input {sl.weighted(sl.d_in()):.2f}, output {sl.weighted(sl.d_out()):.2f}; "
+        f"drift {sl.weighted(sl.join_drift()):.2f} (max {sl.join_drift().max():.2f})"
+    )
+
+
+def part_speed(db, model, Y, contents, repeats: int, target) -> None:
+    transfer_style(Y, db, model, target)  # warm-up: numba caches, BLAS threads
+    best, result = np.inf, None
+    for _ in range(repeats):
+        t1 = time.perf_counter()
+        res = transfer_style(Y, db, model, target)
+        elapsed = time.perf_counter() - t1
+        if elapsed < best:
+            best, result = elapsed, res
+    rep = result.report
+    print_table(
+        ["stage", "seconds"],
+        [
+            [stage, f"{rep.timings_s[stage]:.3f}"]
+            for stage in ("segmentation", "neighbours", "search", "synthesis", "clean_up")
+        ]
+        + [["total", f"{best:.3f}"]],
+        title=(
+            f"\n[speed] transfer_style: best of {repeats} after warm-up ({fmt_time(best)}); "
+            f"machine matmul {matmul_gflops():.0f} GFLOP/s"
+        ),
+    )
+    print(
+        f"snippets {len(rep.snippets)}, output {rep.output_frames} frames, far snippets "
+        f"{sum(s.far for s in rep.snippets)}; input frames matched to a fragment of their "
+        f"own content {content_kept(rep, contents):.0%}; join speed ratio "
+        f"{rep.join_speed_ratio:.2f}; foot skating {rep.foot_skating_before:.2f} -> "
+        f"{rep.foot_skating_after:.2f} cm/s"
+    )
+
+
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="bench.bench_transfer",
-                                     description=__doc__.split("\n")[0])
+    parser = argparse.ArgumentParser(
+        prog="bench.bench_transfer", description=__doc__.split("\n")[0]
+    )
     parser.add_argument("--data", type=Path, default=BANDAI)
     parser.add_argument("--seconds", type=float, default=60.0)
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--target", type=float, nargs=3, default=TARGET,
-                        metavar=("FLOW", "WEIGHT", "TIME"), help="target Effort")
-    parser.add_argument("--plain-features", action="store_true",
-                        help="match on the unweighted content features (no learned metric)")
+    parser.add_argument(
+        "--target",
+        type=float,
+        nargs=3,
+        default=TARGET,
+        metavar=("FLOW", "WEIGHT", "TIME"),
+        help="target Effort of [speed]",
+    )
+    parser.add_argument(
+        "--plain-features",
+        action="store_true",
+        help="match on the unweighted content features (no learned metric)",
+    )
+    parser.add_argument(
+        "--parts",
+        default=",".join(PARTS),
+        help=f"comma-separated parts to run, of {','.join(PARTS)}",
+    )
     args = parser.parse_args(argv)
-    # far snippets are counted in the summary; one warning per repeat would only clutter it
+    parts = [p for p in args.parts.split(",") if p]
+    if unknown := set(parts) - set(PARTS):
+        parser.error(f"unknown parts {sorted(unknown)}; choose from {PARTS}")
+    # far and unreachable snippets are counted in the report; warnings would clutter it
     logging.basicConfig(level=logging.ERROR, format="%(asctime)s %(name)s %(message)s")
     if not args.data.is_dir():
         print(f"bench_transfer: corpus not found at {args.data}", file=sys.stderr)
@@ -168,62 +433,23 @@ def main(argv: list[str] | None = None) -> int:
     db, model = build(args.data, args.seed, content_metric=not args.plain_features)
     t_build = time.perf_counter() - t0
     Y, contents = build_input(args.data, args.seconds)
-    print(f"database: {db.n_fragments} fragments ({sum(m.n_frames for m in db.motions)} "
-          f"frames), model krr; built and trained in {t_build:.1f} s")
-    print(f"input: {Y.n_frames} frames ({Y.duration:.1f} s at {Y.fps:.0f} fps), target "
-          f"{tuple(args.target)}")
-
-    transfer_style(Y, db, model, args.target)  # warm-up: numba caches, BLAS threads
-    best, result = np.inf, None
-    for _ in range(args.repeats):
-        t1 = time.perf_counter()
-        res = transfer_style(Y, db, model, args.target)
-        elapsed = time.perf_counter() - t1
-        if elapsed < best:
-            best, result = elapsed, res
-    rep = result.report
-    print_table(
-        ["stage", "seconds"],
-        [[stage, f"{rep.timings_s[stage]:.3f}"]
-         for stage in ("segmentation", "neighbours", "search", "synthesis", "clean_up")]
-        + [["total", f"{best:.3f}"]],
-        title=(f"\ntransfer_style: best of {args.repeats} after warm-up ({fmt_time(best)}); "
-               f"machine matmul {matmul_gflops():.0f} GFLOP/s"),
+    print(
+        f"database: {db.n_fragments} fragments ({sum(m.n_frames for m in db.motions)} "
+        f"frames), model krr; built and trained in {t_build:.1f} s"
     )
-    ann = SimulatedAnnotator(seed=args.seed, noise_std=0.0)
-    e_in = ann.rate_motion("input", Y)
-    e_out = ann.rate_motion("output", result.motion)
-    tgt = np.asarray(args.target)
-    print(f"\nsnippets {len(rep.snippets)}, output {rep.output_frames} frames, "
-          f"far snippets {sum(s.far for s in rep.snippets)}")
-    print(f"input frames matched to a fragment of their own content: "
-          f"{content_kept(rep, contents):.0%}")
-    print(f"join speed ratio {rep.join_speed_ratio:.2f}; foot skating "
-          f"{rep.foot_skating_before:.2f} -> {rep.foot_skating_after:.2f} cm/s")
-    lengths = np.array([s.input_end - s.input_start for s in rep.snippets], float)
-    matched = np.array([db.effort[db.ids.index(s.fragment)] for s in rep.snippets])
-    e_match = np.average(matched, axis=0, weights=lengths)
-    print(f"predicted Effort of the output {np.round(rep.predicted, 2).tolist()} (distance "
-          f"to target {np.linalg.norm(np.subtract(rep.predicted, tgt)):.2f}); Effort of the "
-          f"input (matched fragments, frame-weighted) {np.round(e_match, 2).tolist()} "
-          f"(distance {np.linalg.norm(e_match - tgt):.2f})")
-    lo, hi = ALPHA_RANGE
-    at_end = sum(min(abs(s.alpha - lo), abs(s.alpha - hi)) < 1e-6 for s in rep.snippets)
-    print(f"alpha at an end of [{lo}, {hi}] in {at_end} of {len(rep.snippets)} snippets")
-    print(f"simulated rating of the whole motion: input {np.round(e_in, 2).tolist()} "
-          f"(distance to target {np.linalg.norm(e_in - tgt):.2f}), output "
-          f"{np.round(e_out, 2).tolist()} (distance {np.linalg.norm(e_out - tgt):.2f})")
-    # the whole-motion rating is dominated by the transitions between contents (jerk);
-    # rating each snippet alone compares the styles themselves
-    w = np.array([s.input_end - s.input_start for s in rep.snippets], float)
-    r_in = np.average([ann.rate_motion("in", Y.slice(s.input_start, s.input_end))
-                       for s in rep.snippets], axis=0, weights=w)
-    r_out = np.average([ann.rate_motion("out", result.motion.slice(s.output_start,
-                                                                   s.output_end))
-                        for s in rep.snippets], axis=0, weights=w)
-    print(f"simulated rating per snippet (frame-weighted mean): input "
-          f"{np.round(r_in, 2).tolist()} (distance {np.linalg.norm(r_in - tgt):.2f}), output "
-          f"{np.round(r_out, 2).tolist()} (distance {np.linalg.norm(r_out - tgt):.2f})")
+    print(f"input: {Y.n_frames} frames ({Y.duration:.1f} s at {Y.fps:.0f} fps)")
+    runs = {
+        "rater": lambda: part_rater(db),
+        "model": lambda: part_model(db, model),
+        "a": lambda: part_a(db, model, args.seed),
+        "b": lambda: part_b(db, model, Y, args.seed),
+        "c": lambda: part_c(db, model, args.data),
+        "d": lambda: part_d(db, model, Y, contents),
+        "speed": lambda: part_speed(db, model, Y, contents, args.repeats, args.target),
+    }
+    for part in PARTS:
+        if part in parts:
+            runs[part]()
     return 0
 
 
