@@ -36,8 +36,11 @@ export class OrbitController {
     this._listeners.push([type, fn, opts]);
   }
 
-  /** Frame a bounding box (THREE.Box3) and remember it as the home view. */
-  frame(box) {
+  /**
+   * Frame a bounding box (THREE.Box3) and remember it as the home view, seen from `azimuth`
+   * (radians about +Y; 0 looks from +Z) and `polar` (from straight above).
+   */
+  frame(box, { azimuth = Math.PI / 5, polar = Math.PI / 2.6 } = {}) {
     const size = box.getSize(new THREE.Vector3());
     const radius = Math.max(size.length() / 2, 1);
     box.getCenter(this.target);
@@ -49,9 +52,9 @@ export class OrbitController {
     this.camera.near = Math.max(radius / 100, 0.01);
     this.camera.far = radius * 100;
     this.camera.updateProjectionMatrix();
-    this.home = { target: this.target.clone(), distance: this.distance };
-    this.azimuth = Math.PI / 5;
-    this.polar = Math.PI / 2.6;
+    this.home = { target: this.target.clone(), distance: this.distance, azimuth, polar };
+    this.azimuth = azimuth;
+    this.polar = polar;
     this.update();
   }
 
@@ -59,8 +62,8 @@ export class OrbitController {
     if (!this.home) return;
     this.target.copy(this.home.target);
     this.distance = this.home.distance;
-    this.azimuth = Math.PI / 5;
-    this.polar = Math.PI / 2.6;
+    this.azimuth = this.home.azimuth;
+    this.polar = this.home.polar;
     this.update();
   }
 

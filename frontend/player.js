@@ -1,5 +1,6 @@
 // Playback for one or several SkeletonViews in sync, with its control bar: play/pause, loop,
-// speed, a scrub timeline and the frame number.
+// speed, a scrub timeline and the frame number. When a loop restarts, the frame number and a
+// "from the start" mark flash briefly, so the seam of the loop is not mistaken for movement.
 //
 // Time runs in seconds of the longest member (the "master"), at its own frame rate. Shorter
 // members are shown at the same phase (fraction of their length), so a blend and its two seeds,
@@ -38,13 +39,16 @@ export class Player {
       "aria-label": `${label} timeline (frame)`,
       onInput: () => this.seekFrame(Number(this.scrub.value)) });
     this.readout = h("output", { class: "frame-readout", "aria-live": "off" }, "frame 0 / 0");
+    this.loops = 0;
+    this.loopMark = h("span", { class: "loop-mark", "aria-hidden": "true",
+      onAnimationend: () => this._endFlash() }, "↻ from the start");
     this.track = h("div", { class: "track" }); // decorations drawn over the timeline
     this.el = h("div", { class: "player", role: "group", "aria-label": `${label} controls` },
       this.playButton,
       h("label", { class: "inline", for: `${id}-loop` }, this.loopBox, " loop"),
       h("label", { class: "inline", for: `${id}-speed` }, "speed ", this.speedSelect),
       h("div", { class: "timeline" }, this.track, this.scrub),
-      this.readout);
+      h("span", { class: "readout-box" }, this.loopMark, this.readout));
     container.append(this.el);
   }
 
@@ -120,8 +124,10 @@ export class Player {
     const duration = this.nFrames / this.fps;
     this.time += dt * this.speed;
     if (this.time >= duration) {
-      if (this.loop) this.time %= duration;
-      else {
+      if (this.loop) {
+        this.time %= duration;
+        this._flashLoop();
+      } else {
         this.time = (this.nFrames - 1) / this.fps;
         this._show();
         this.pause();
@@ -148,6 +154,22 @@ export class Player {
     this.readout.textContent = `frame ${frame + 1} / ${this.nFrames}`;
     this.el.dataset.frame = String(frame);
     for (const fn of this.listeners) fn(frame);
+  }
+
+  /** Mark the restart of the loop: the readout and the "from the start" mark flash. */
+  _flashLoop() {
+    this.loops += 1;
+    this.el.dataset.loops = String(this.loops);
+    for (const el of [this.loopMark, this.readout]) {
+      el.classList.remove("flash");
+      void el.offsetWidth; // restart the animation
+      el.classList.add("flash");
+    }
+  }
+
+  _endFlash() {
+    this.loopMark.classList.remove("flash");
+    this.readout.classList.remove("flash");
   }
 
   /** Subscribe to frame changes; returns an unsubscribe function. */

@@ -96,3 +96,52 @@ def test_the_factors_and_poles_read_without_hovering(open_as, viewport):
         assert not _overlap(neg, pos)
     save_artifact(page, f"expert-label-{viewport[0]}x{viewport[1]}")
     assert not page.console_errors, page.console_errors
+
+
+def test_the_figure_shows_its_facing_a_torso_hands_feet_and_a_legend(open_as):
+    page = open_as("expert1", "label")
+    wait_for_new_item(page, "")
+    viewer = page.locator(".label-page .viewer")
+    assert viewer.get_attribute("data-facing") == "nose"
+    assert set(viewer.get_attribute("data-body").split()) == {"torso", "ends"}
+    assert int(viewer.get_attribute("data-view-angle")) <= 45  # from the front
+    legend = page.locator(".label-page .viewer-legend")
+    assert legend.is_visible()
+    text = legend.inner_text()
+    for words in ("left", "right", "foot on the ground", "nose: facing"):
+        assert words in text, text
+    # the legend's swatches are the figure's colours
+    colours = page.eval_on_selector_all(
+        ".label-page .viewer-legend .swatch", "ss => ss.map(s => getComputedStyle(s).color)")
+    assert colours[:2] == ["rgb(59, 125, 216)", "rgb(224, 123, 57)"]
+    # the loop's restart is marked: the player counts it and the mark flashes
+    page.wait_for_function(
+        "() => Number(document.querySelector('.label-page .player').dataset.loops || 0) >= 1",
+        timeout=20_000)
+    save_artifact(page, "expert-figure-label")
+    assert not page.console_errors, page.console_errors
+
+
+def test_a_bow_is_seen_from_the_front(open_as, ui_server):
+    with ui_server.api("admin") as api:
+        frags = api.get("/fragments", params={"limit": 500}).json()["items"]
+        bow = next(f for f in frags if f["action"] == "bow" and f["take_id"] == ui_server.take_ids[0])
+        take = api.get(f"/takes/{bow['take_id']}").json()
+    page = open_as("admin1", "corpus")
+    page.wait_for_selector("text=Takes (")
+    page.click(f"button[aria-label='Open take {take['name']}']")
+    page.wait_for_function(
+        "() => Number(document.querySelector('.corpus-page .viewer').dataset.frame) >= 0")
+    page.click(".corpus-page .player .play")  # pause
+    deepest = (bow["start"] + bow["end"]) // 2
+    page.eval_on_selector(
+        ".corpus-page .scrub",
+        "(el, f) => { el.value = String(f); el.dispatchEvent(new Event('input')); }", deepest)
+    page.wait_for_function(
+        "f => document.querySelector('.corpus-page .viewer').dataset.frame === String(f)",
+        arg=deepest)
+    assert page.get_attribute(".corpus-page .viewer", "data-facing") == "nose"
+    # seen from the front (the camera within 30 degrees of the facing), not from behind
+    assert int(page.get_attribute(".corpus-page .viewer", "data-view-angle")) <= 30
+    page.locator(".corpus-page .viewer").scroll_into_view_if_needed()
+    save_artifact(page, "expert-figure-bow")

@@ -69,7 +69,7 @@ def test_expert_labels_with_mouse_and_keyboard_and_progress_survives_reload(
     assert "α" not in text and "alpha" not in text.lower() and "blend" not in text.lower()
     assert page.locator("#label-estimate").count() == 0  # the project hides estimates
     # nothing the expert cannot act on: no empty reference viewer, no "none chosen" notice
-    page.wait_for_function("!(document.querySelector('.anchors-slot')?.textContent || '')"
+    page.wait_for_function("() => !(document.querySelector('.anchors-slot')?.textContent || '')"
                            ".includes('Loading')")
     assert not page.is_visible(".stage.reference")
     assert "No reference clips" not in page.inner_text("main")

@@ -51,7 +51,7 @@ def test_viewer_draws_the_figure_and_plays_at_the_take_frame_rate(open_as, ui_se
     page.wait_for_selector("text=Takes (")
     blank = _canvas_image(page)  # the viewer before any motion: background only
     page.click(f"button[aria-label='Open take {take['name']}']")
-    page.wait_for_function("Number(document.querySelector('.viewer').dataset.draws) > 3")
+    page.wait_for_function("() => Number(document.querySelector('.viewer').dataset.draws) > 3")
     drawn = _canvas_image(page)
     changed = float((np.abs(drawn - blank).max(axis=-1) > 24).mean())
     assert changed > 0.01, f"only {changed:.2%} of the canvas changed after loading a take"
@@ -132,7 +132,7 @@ def test_viewer_draws_the_figure_and_plays_at_the_take_frame_rate(open_as, ui_se
     page.select_option(".player select", "2")
     page.click(".player .play")
     page.wait_for_function(
-        "document.querySelector('.player').dataset.playing === 'false'", timeout=5000
+        "() => document.querySelector('.player').dataset.playing === 'false'", timeout=5000
     )
     assert _frame(page) == n_frames - 1
     assert not page.console_errors, page.console_errors
