@@ -91,6 +91,16 @@ class ExpertAgreement(BaseModel):
     n_labels: int
     n_repeats: int
     retest: RetestRead
+    bias: RetestRead = Field(
+        description="offset per factor removed from this expert's labels before training"
+    )
+    scale: RetestRead = Field(
+        description="scale per factor this expert's labels are divided by before training"
+    )
+    n_shared: int = Field(description="items this expert shares with another expert")
+    calibrated: bool = Field(
+        description="false when too few shared items: labels are used uncorrected"
+    )
 
 
 class AgreementRead(BaseModel):

@@ -11,7 +11,11 @@ Statistics (numpy only):
 The report uses first ratings by experts (no machine estimates, no hidden repeats). ICC
 needs a complete block: starting from all experts, the one whose removal most increases the
 number of items rated by everyone left is dropped while that helps. Test-retest is the
-ICC(2,1) of (first rating, hidden repeat) pairs of one expert.
+ICC(2,1) of (first rating, hidden repeat) pairs of one expert. Each expert also shows the
+offset (bias) and scale per factor that training removes from their labels
+(:func:`app.services.training.combined_efforts`, the core's
+:func:`app.style.experts.fit_calibration`); an expert who shares too few items with another
+expert keeps bias 0 and scale 1 and is marked ``calibrated: false``.
 """
 
 from __future__ import annotations
@@ -24,8 +28,11 @@ from sqlalchemy.orm import Session
 
 from app.models.labels import FACTORS, Label
 from app.models.users import User
+from app.services.training import combined_efforts
 
 MIN_ITEMS = 2
+#: The calibration's ``min_shared`` default (:func:`app.style.experts.fit_calibration`).
+MIN_SHARED_FOR_CALIBRATION = 3
 
 
 def icc(ratings: np.ndarray, kind: str = "2,1") -> float:
@@ -177,6 +184,19 @@ def _factor_stats(matrix: np.ndarray) -> dict[str, Any]:
     }
 
 
+def _calibration_of(entry: dict | None, min_shared: int) -> dict[str, Any]:
+    """``{"bias": {factor: o}, "scale": {factor: s}, "calibrated", "n_shared"}`` of one expert."""
+    if entry is None:
+        entry = {"offset": [0.0] * 3, "scale": [1.0] * 3, "n_shared": 0}
+    return {
+        "bias": {f: round(float(v), 6) for f, v in zip(FACTORS, entry["offset"], strict=True)},
+        "scale": {f: round(float(v), 6) for f, v in zip(FACTORS, entry["scale"], strict=True)},
+        "n_shared": int(entry["n_shared"]),
+        "calibrated": bool(entry["n_shared"] >= min_shared and (
+            any(abs(v) > 0 for v in entry["offset"]) or any(v != 1.0 for v in entry["scale"]))),
+    }
+
+
 def agreement_report(session: Session) -> dict[str, Any]:
     """``{"factors": {factor: {icc, krippendorff_alpha, n_items, ...}}, "experts": [...]}``."""
     labels = [
@@ -196,6 +216,9 @@ def agreement_report(session: Session) -> dict[str, Any]:
             matrix[row[lb.item_key], col[cast(int, lb.annotator_id)]] = getattr(lb, factor)
         factors[factor] = _factor_stats(matrix)
     names = dict(session.execute(select(User.id, User.name).where(User.id.in_(annotators))).all())
+    calibration = combined_efforts(session).calibration
+    cal = calibration.to_dict() if calibration is not None else {}
+    min_shared = MIN_SHARED_FOR_CALIBRATION
     experts = []
     for a in annotators:
         own_first = {lb.item_key: lb for lb in first if lb.annotator_id == a}
@@ -215,6 +238,7 @@ def agreement_report(session: Session) -> dict[str, Any]:
                 "n_labels": len(own_first),
                 "n_repeats": len(pairs),
                 "retest": retest,
+                **_calibration_of(cal.get(str(a)), min_shared),
             }
         )
     return {"factors": factors, "experts": experts}

@@ -2,9 +2,13 @@
 
 Training data
 -------------
-Each item's Effort is the mean of its expert labels (hidden test-retest repeats excluded);
-an item without expert labels uses its machine estimate, if any, and the model records how
-many of each it used (``decision["label_sources"]``). Rows are the labelled blends whose two
+Each item's Effort combines its expert labels with the core's
+:func:`app.style.experts.combine_labels` (``calibrate=True``: each expert's offset and scale
+per factor, estimated from the items several experts rated, is removed before averaging;
+hidden test-retest repeats are excluded) -- the same function the offline path
+(:func:`app.style.dataset.training_arrays`) uses. An item without expert labels uses its
+machine estimate, if any, and the model records how many of each it used
+(``decision["label_sources"]``). Rows are the labelled blends whose two
 source fragments also have an Effort, on one skeleton (the one with the most such blends):
 
     z = [c_i, c_j, e_i, e_j, alpha]   ->   e_blend
@@ -39,12 +43,15 @@ from app.services.jobs import TaskContext, enqueue_job
 from app.services.labels import training_labels
 from app.services.matching import fragment_content, scoped_key
 from app.style.artifacts import save_artifact, train_artifact
+from app.style.experts import ExpertCalibration, combine_labels
 from app.style.features import build_z, fit_content_basis
 
 __all__ = [
     "MIN_TRAINING_ROWS",
     "TRAIN_TASK",
+    "CombinedEfforts",
     "TrainingSet",
+    "combined_efforts",
     "enqueue_training",
     "item_efforts",
     "train_model",
@@ -82,24 +89,48 @@ class TrainingSet:
         return build_z(self.C, self.E_seed, self.pairs, self.alpha)
 
 
-def item_efforts(session: Session) -> dict[str, tuple[np.ndarray, str, list[int]]]:
-    """Per item key: (mean Effort (3,), "expert" | "estimate", the label ids used)."""
-    rows = [
-        (lab.id, lab.item_key, lab.source, lab.flow, lab.weight, lab.time)
-        for lab in training_labels(session, include_estimates=True)
-    ]
-    expert: dict[str, list] = {}
+@dataclass
+class CombinedEfforts:
+    """Per item key: (Effort (3,), "expert" | "estimate", the label ids used), and the
+    expert calibration that corrected the expert labels (None without expert labels)."""
+
+    efforts: dict[str, tuple[np.ndarray, str, list[int]]]
+    calibration: ExpertCalibration | None
+
+
+def combined_efforts(session: Session) -> CombinedEfforts:
+    """Every labelled item's Effort: calibrated expert labels, else its machine estimate."""
+    expert: list[Label] = []
     estimate: dict[str, list] = {}
-    for lid, key, source, f, w, t in rows:
-        (expert if source == "expert" else estimate).setdefault(key, []).append((lid, f, w, t))
+    for lab in training_labels(session, include_estimates=True):
+        if lab.source == "expert" and lab.annotator_id is not None:
+            expert.append(lab)
+        elif lab.source == "estimate":
+            estimate.setdefault(lab.item_key, []).append(lab)
     out: dict[str, tuple[np.ndarray, str, list[int]]] = {}
-    for key, vals in estimate.items():
-        out[key] = (np.array(vals, dtype=np.float64)[:, 1:].mean(0), "estimate",
-                    [int(v[0]) for v in vals])
-    for key, vals in expert.items():
-        out[key] = (np.array(vals, dtype=np.float64)[:, 1:].mean(0), "expert",
-                    [int(v[0]) for v in vals])
-    return out
+    for key, labs in estimate.items():
+        E = np.array([[lb.flow, lb.weight, lb.time] for lb in labs], dtype=np.float64)
+        out[key] = (E.mean(0), "estimate", [int(lb.id) for lb in labs])
+    calibration = None
+    if expert:
+        items, E_items, calibration = combine_labels(
+            [lb.item_key for lb in expert],
+            [str(lb.annotator_id) for lb in expert],
+            np.array([[lb.flow, lb.weight, lb.time] for lb in expert], dtype=np.float64),
+            calibrate=True,
+        )
+        ids: dict[str, list[int]] = {}
+        for lb in expert:
+            ids.setdefault(lb.item_key, []).append(int(lb.id))
+        for key, e in zip(items, E_items, strict=True):
+            out[key] = (e, "expert", ids[key])
+    return CombinedEfforts(out, calibration)
+
+
+def item_efforts(session: Session) -> dict[str, tuple[np.ndarray, str, list[int]]]:
+    """Per item key: (Effort (3,), "expert" | "estimate", the label ids used); see
+    :func:`combined_efforts`."""
+    return combined_efforts(session).efforts
 
 
 def training_set(session: Session) -> TrainingSet:

@@ -4,6 +4,7 @@
 import { get, idempotencyKey, post } from "../api.js";
 import { lineChart } from "../charts.js";
 import { errorArea, fmt, guarded, h, jobProgress, replace } from "../ui.js";
+import { agreementSection } from "./agreement.js";
 import { evaluationSection } from "./evaluations.js";
 
 export const title = "Models";
@@ -109,6 +110,7 @@ export async function mount(root, ctx) {
     h("h1", {}, "Models"), errors.el,
     h("section", { class: "card" }, h("h2", {}, "Trained models"), isAdmin ? trainForm : null, modelsBox),
     evaluationSection(errors, isAdmin),
+    isAdmin ? agreementSection(errors) : null,
     h("section", { class: "card" }, h("h2", {}, "Figure 1: predicted style against α"), curveForm, curveBox)));
   await loadModels();
 }

@@ -247,6 +247,14 @@ def test_agreement_report(client, admin, expert, expert2, session):
     assert flow["icc"] > 0.95 and flow["krippendorff_alpha"] > 0.95
     assert body["factors"]["time"]["icc"] < flow["icc"]
     assert [e["name"] for e in body["experts"]] == ["expert1", "expert2"]
+    # the calibration training applies: expert2 rates flow 0.1 higher, weight 0.1 higher
+    one, two = body["experts"]
+    assert one["calibrated"] and two["calibrated"] and one["n_shared"] == 4
+    assert one["bias"]["flow"] == pytest.approx(-0.05, abs=1e-6)
+    assert two["bias"]["flow"] == pytest.approx(0.05, abs=1e-6)
+    assert two["bias"]["weight"] == pytest.approx(0.05, abs=1e-6)
+    assert one["scale"]["flow"] == pytest.approx(1.0, abs=1e-6)
+    assert set(one["scale"]) == {"flow", "weight", "time"}
     assert client.get("/api/v1/labels/agreement", headers=expert.headers).status_code == 403
 
 
