@@ -37,17 +37,11 @@ WAIT_S = 120.0  # an upper bound only: every wait returns as soon as the job has
 
 
 @pytest.fixture
-def test_settings(db_url: str, tmp_path) -> Settings:
-    """The shared settings, but with the in-process worker running the jobs."""
-    return Settings(
-        database_url=db_url,
-        environment="test",
-        var_dir=tmp_path / "var",
-        in_process_worker=True,
-        worker_poll_interval_s=0.1,
-        retrain_interval_s=0,
-        seed_demo=False,
-    )
+def test_settings(test_settings: Settings) -> Settings:
+    """The shared test settings, but with the in-process worker running the jobs."""
+    return test_settings.model_copy(update={
+        "in_process_worker": True, "worker_poll_interval_s": 0.1, "retrain_interval_s": 0,
+    })
 
 
 @pytest.fixture
