@@ -71,9 +71,10 @@ function boundingBox(motion) {
 export class SkeletonView {
   /**
    * @param {HTMLElement} container  the viewer fills it
-   * @param {{title?: string}} options  `title` names the view (shown and used as aria-label)
+   * @param {{title?: string, empty?: string}} options  `title` names the view (shown and used
+   *   as aria-label); `empty` is shown in the view while it has no motion (what to do to see one)
    */
-  constructor(container, { title = "Motion" } = {}) {
+  constructor(container, { title = "Motion", empty = "" } = {}) {
     this.title = title;
     this.motion = null;
     this.frame = -1;
@@ -101,7 +102,9 @@ export class SkeletonView {
     this.legendFacing = swatch(COLOURS.face, "nose: facing", "nose");
     this.legend = h("div", { class: "viewer-legend", hidden: true, "aria-label": "Legend" },
       swatch(COLOURS.left, "left"), swatch(COLOURS.right, "right"), this.legendRings, this.legendFacing);
-    this.el.append(this.canvas, caption, this.legend);
+    this.emptyEl = h("div", { class: "viewer-empty", role: "note" });
+    this.el.append(this.canvas, caption, this.legend, this.emptyEl);
+    this.setEmpty(empty);
     container.append(this.el);
 
     this.scene = new THREE.Scene();
@@ -164,10 +167,18 @@ export class SkeletonView {
     return this.motion ? this.motion.n_frames / this.motion.fps : 0;
   }
 
+  /** The text shown while the view has no motion ("" for none). */
+  setEmpty(text) {
+    this.emptyText = text || "";
+    this.emptyEl.textContent = this.emptyText;
+    this.emptyEl.hidden = Boolean(this.motion) || !this.emptyText;
+  }
+
   /** Show a MotionView (or clear the view with null). Frames the camera on its bounding box. */
   setMotion(view) {
     this._clearFigure();
     this.motion = view ? normaliseMotion(view) : null;
+    this.emptyEl.hidden = Boolean(this.motion) || !this.emptyText;
     this.frame = -1;
     this._firstDrawPending = Boolean(this.motion);
     if (this.motion) {

@@ -1,5 +1,6 @@
-// Compare view (admin): seed A | blend | seed B playing in sync, the blend's α and quality, and
-// choosing reference clips (anchors) for the labelling page.
+// Compare view (admin): source A | blend | source B playing in sync (the blend's two "seed"
+// fragments), the blend's α and quality, and choosing reference clips (anchors) for the
+// labelling page.
 
 import { get, put } from "../api.js";
 import { FACTORS } from "../effort.js";
@@ -19,6 +20,14 @@ function qualityText(quality) {
   return parts.length ? `Quality: ${parts.join(", ")}` : "";
 }
 
+/** Where α puts the blend between its sources A (0) and B (1), in words. */
+function alphaWords(alpha) {
+  if (alpha < 0) return "beyond A, away from B";
+  if (alpha > 1) return "beyond B, away from A";
+  if (Math.abs(alpha - 0.5) < 0.05) return "halfway";
+  return alpha < 0.5 ? "closer to A" : "closer to B";
+}
+
 export async function mount(root, ctx) {
   const errors = errorArea();
   const stage = h("div", { class: "stage triple" });
@@ -27,17 +36,17 @@ export async function mount(root, ctx) {
   const tableBox = h("div", { class: "table-box" });
   const flaggedOnly = h("input", { type: "checkbox", id: "compare-flagged", onChange: () => loadList() });
   const views = [
-    new SkeletonView(stage, { title: "Seed A" }),
-    new SkeletonView(stage, { title: "Blend" }),
-    new SkeletonView(stage, { title: "Seed B" }),
+    new SkeletonView(stage, { title: "Source A", empty: "Source A of the chosen blend." }),
+    new SkeletonView(stage, { title: "Blend", empty: "Choose a blend in the list below to play it here." }),
+    new SkeletonView(stage, { title: "Source B", empty: "Source B of the chosen blend." }),
   ];
   const player = new Player(controls, { label: "Comparison", loop: true });
   views.forEach((v) => player.add(v));
   let currentBlend = null;
 
   const anchorClip = h("select", { id: "anchor-clip" },
-    h("option", { value: "blend" }, "the blend"), h("option", { value: "a" }, "seed A"),
-    h("option", { value: "b" }, "seed B"));
+    h("option", { value: "blend" }, "the blend"), h("option", { value: "a" }, "source A"),
+    h("option", { value: "b" }, "source B"));
   const anchorPole = h("select", { id: "anchor-pole" },
     FACTORS.flatMap((f) => [f.neg, f.pos].map((p) =>
       h("option", { value: `${f.key}:${p.pole}` }, `${f.name}: ${p.name}`))));
@@ -59,8 +68,9 @@ export async function mount(root, ctx) {
 
   async function open(blend) {
     currentBlend = blend;
-    replace(info, h("p", {}, `Blend #${blend.id}: fragments #${blend.fragment_i} and #${blend.fragment_j}, `,
-      `α = ${fmt(blend.alpha)}, ${blend.n_frames} frames, method ${blend.method}`, blend.flagged ? " — flagged" : ""),
+    replace(info, h("p", {}, `Blend #${blend.id} of fragments #${blend.fragment_i} (A) and #${blend.fragment_j} (B): `,
+      `α = ${fmt(blend.alpha)} (${alphaWords(blend.alpha)}), ${blend.n_frames} frames, method ${blend.method}`,
+      blend.flagged ? " — flagged for a quality check" : ""),
       blend.quality ? h("p", { class: "muted" }, qualityText(blend.quality)) : null);
     const motions = await guarded(errors, () => Promise.all([
       get(`/fragments/${blend.fragment_i}/motion`),
@@ -77,12 +87,15 @@ export async function mount(root, ctx) {
     const list = await guarded(errors, () => get("/blends", { limit: 200, flagged: flaggedOnly.checked ? true : undefined }));
     if (!list) return;
     if (!list.items.length) {
-      replace(tableBox, h("p", { class: "muted" }, "No blends yet: generate some on the Corpus page."));
+      replace(tableBox, h("p", { class: "muted empty-state" }, flaggedOnly.checked
+        ? "No flagged blends: untick \"flagged only\" to see them all."
+        : ["No blends yet: generate some on the ", h("a", { href: "#/corpus" }, "Corpus page"),
+          " (after running matching there)."]));
       return;
     }
     replace(tableBox, h("table", {},
       h("caption", {}, `Blends (${list.total})`),
-      h("thead", {}, h("tr", {}, ["id", "seed A", "seed B", "α", "frames", "flagged", ""].map((c) => h("th", { scope: "col" }, c)))),
+      h("thead", {}, h("tr", {}, ["id", "source A", "source B", "α", "frames", "flagged", ""].map((c) => h("th", { scope: "col" }, c)))),
       h("tbody", {}, list.items.map((b) => h("tr", {},
         h("td", {}, b.id), h("td", {}, b.fragment_i), h("td", {}, b.fragment_j), h("td", {}, fmt(b.alpha)),
         h("td", {}, b.n_frames), h("td", {}, b.flagged ? "yes" : ""),
@@ -91,7 +104,11 @@ export async function mount(root, ctx) {
   }
 
   root.append(h("div", { class: "compare-page" },
-    h("h1", {}, "Compare: seed A | blend | seed B"),
+    h("h1", {}, "Compare: source A | blend | source B"),
+    h("p", { class: "muted help" }, "A blend mixes two fragments of the same kind of movement (its sources, "
+      + "the paper's seeds) by α: 0 is A, 1 is B, values between mix them and values outside 0–1 "
+      + "exaggerate one of them (blends use −0.25 to 1.25). A reference clip (anchor) is shown to the "
+      + "experts as an example of a pole, to keep their scale steady."),
     stage, controls, info, anchorForm, errors.el,
     h("div", { class: "row" }, flaggedOnly, h("label", { for: "compare-flagged" }, " flagged only")),
     tableBox));

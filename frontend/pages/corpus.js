@@ -20,7 +20,8 @@ export async function mount(root) {
   const fragmentsBox = h("div", { class: "table-box" });
   const stage = h("div", { class: "stage single short" });
   const controls = h("div", { class: "controls" });
-  const view = new SkeletonView(stage, { title: "Take" });
+  const view = new SkeletonView(stage, { title: "Take",
+    empty: "Open a take from the list above to play it here and mark its fragments." });
   const player = new Player(controls, { label: "Take", loop: true });
   player.add(view);
   let take = null;

@@ -1,5 +1,5 @@
-// The Table 1 report (mean squared error of each method on each factor) as a table and a bar
-// chart drawn from the JSON, plus "run evaluation" for admins.
+// The method comparison (the paper's Table 1: mean squared error of each method on each
+// factor) as a table and a bar chart drawn from the JSON, plus "run evaluation" for admins.
 
 import { API_ROOT, get, idempotencyKey, post } from "../api.js";
 import { barChart } from "../charts.js";
@@ -27,12 +27,13 @@ function reportView(ev) {
   const byName = Object.fromEntries(names.map((m) => [methodName(methods, m), m]));
   return h("div", {},
     h("table", { class: "table1" },
-      h("caption", {}, `Table 1, evaluation #${ev.id}: test mean squared error (mean ± std over splits)`),
+      h("caption", {}, `Evaluation #${ev.id}: mean squared error on the held-out clips `
+        + "(mean ± standard deviation over the splits; lower is better)"),
       h("thead", {}, h("tr", {}, h("th", { scope: "col" }, "method"), factors.map((f) => h("th", { scope: "col" }, cap(f))))),
       h("tbody", {}, names.map((m) => h("tr", {}, h("th", { scope: "row", title: m }, methodName(methods, m)),
         factors.map((f) => h("td", {}, `${fmt(cell(m, f).mse_mean, 3)} ± ${fmt(cell(m, f).mse_std, 3)}`)))))),
     barChart({
-      groups: factors.map(cap), series: names.map((m) => methodName(methods, m)), title: `Table 1 bar chart, evaluation #${ev.id}`, yLabel: "MSE",
+      groups: factors.map(cap), series: names.map((m) => methodName(methods, m)), title: `Mean squared error per method, evaluation #${ev.id}`, yLabel: "mean squared error",
       value: (g, s) => cell(byName[s], g.toLowerCase()).mse_mean ?? null,
       error: (g, s) => cell(byName[s], g.toLowerCase()).mse_std ?? null,
     }),
@@ -56,10 +57,14 @@ export function evaluationSection(errors, isAdmin) {
     const list = await guarded(errors, () => get("/evaluations", { limit: 100 }));
     if (!list) return;
     if (!list.items.length) {
-      replace(select);
-      replace(box, h("p", { class: "muted" }, "No evaluations yet."));
+      replace(select, h("option", { value: "" }, "no evaluations yet"));
+      select.disabled = true;
+      replace(box, h("p", { class: "muted empty-state" }, isAdmin
+        ? "No evaluations yet: run one above (with 500 splits it takes a few minutes; fewer splits are quicker but noisier)."
+        : "No evaluations yet: an admin runs them from this page."));
       return;
     }
+    select.disabled = false;
     replace(select, list.items.map((ev) => h("option", { value: ev.id }, `#${ev.id} ${ev.status} ${shortTime(ev.created_at)}`)));
     select.value = String(selectId ?? list.items[0].id);
     show(select.value);
@@ -68,8 +73,10 @@ export function evaluationSection(errors, isAdmin) {
   const splits = h("input", { id: "eval-splits", type: "number", min: 1, step: 1, value: 500 });
   const testSize = h("input", { id: "eval-test", type: "number", min: 1, step: 1, value: 20 });
   const form = h("form", { class: "row admin-action", "aria-label": "Run an evaluation" },
-    h("label", { for: "eval-splits" }, "Splits "), splits,
-    h("label", { for: "eval-test" }, " test size "), testSize,
+    h("label", { for: "eval-splits", title: "How many times the labelled clips are split into training and test sets" },
+      "Splits "), splits,
+    h("label", { for: "eval-test", title: "How many labelled clips each split holds out for testing" },
+      " clips held out per split "), testSize,
     h("button", { type: "submit" }, "Run evaluation"), slot);
   form.addEventListener("submit", async (e) => {
     e.preventDefault();
@@ -87,6 +94,10 @@ export function evaluationSection(errors, isAdmin) {
   });
 
   load();
-  return h("section", { class: "card" }, h("h2", {}, "Table 1: method comparison"),
+  return h("section", { class: "card" }, h("h2", {}, "How well each method predicts (the paper's Table 1)"),
+    h("p", { class: "muted help" }, "Each split trains every method on part of the rated blends and "
+      + "measures its error on the blends held out. Methods: kernel ridge regression (krr), support vector "
+      + "regression (svr), linear ridge regression (ridge) and, as a baseline, linear interpolation: the "
+      + "two source clips' ratings mixed by α (linear)."),
     isAdmin ? form : null, h("div", { class: "row" }, h("label", { for: "eval-select" }, "Evaluation "), select), box);
 }

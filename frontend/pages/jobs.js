@@ -1,7 +1,7 @@
 // Jobs (admin): the job queue with progress, errors and cancel, plus the workers; refreshes
 // every two seconds while the page is open.
 
-import { get, post } from "../api.js";
+import { describe, get, post } from "../api.js";
 import { errorArea, guarded, h, replace, shortTime } from "../ui.js";
 
 export const title = "Jobs";
@@ -23,7 +23,11 @@ export async function mount(root) {
   }
 
   function jobsTable(list) {
-    if (!list.items.length) return h("p", { class: "muted" }, "No jobs.");
+    if (!list.items.length) {
+      return h("p", { class: "muted empty-state" }, statusSelect.value
+        ? `No ${statusSelect.value} jobs: choose "any" to see all of them.`
+        : "No jobs yet: matching, blends, training, evaluations and transfers started from the other pages appear here.");
+    }
     return h("table", {},
       h("caption", {}, `Jobs (${list.total})`),
       h("thead", {}, h("tr", {}, ["id", "kind", "status", "progress", "attempts", "message / error", "created", ""]
@@ -40,7 +44,11 @@ export async function mount(root) {
   }
 
   function workersTable(list) {
-    if (!list.items.length) return h("p", { class: "muted" }, "No workers have reported.");
+    if (!list.items.length) {
+      return h("p", { class: "muted empty-state" },
+        "No workers have reported: jobs wait in the queue until one runs (start one with ",
+        h("code", {}, "motionstyle worker"), ", or run the server with its in-process worker).");
+    }
     return h("table", {},
       h("caption", {}, `Workers (${list.total})`),
       h("thead", {}, h("tr", {}, ["worker", "host", "pid", "state", "job", "last seen", "alive"].map((c) => h("th", { scope: "col" }, c)))),
@@ -53,16 +61,23 @@ export async function mount(root) {
     clearTimeout(timer);
     const [jobs, workers] = await Promise.all([
       guarded(errors, () => get("/jobs", { limit: 100, status: statusSelect.value })),
-      get("/workers").catch(() => null),
+      get("/workers").catch((err) => ({ error: err })),
     ]);
     if (stopped) return;
     if (jobs) replace(jobsBox, jobsTable(jobs));
-    if (workers) replace(workersBox, workersTable(workers));
+    // the workers' list has its own error line, so the jobs' error area stays theirs
+    if (workers && workers.error) {
+      replace(workersBox, h("p", { class: "error", role: "alert" },
+        `Could not load the workers: ${describe(workers.error)}`));
+    } else if (workers) replace(workersBox, workersTable(workers));
     timer = setTimeout(refresh, REFRESH_MS);
   }
 
   root.append(h("div", { class: "jobs-page" },
-    h("h1", {}, "Jobs"), errors.el,
+    h("h1", {}, "Jobs"),
+    h("p", { class: "muted help" }, "The long tasks (matching, blends, training, evaluations, transfers) "
+      + "run here in the background, one per worker; this list refreshes every two seconds."),
+    errors.el,
     h("div", { class: "row" }, h("label", { for: "jobs-status" }, "Status "), statusSelect),
     jobsBox, h("h2", {}, "Workers"), workersBox));
   await refresh();

@@ -28,7 +28,7 @@ export async function mount(root, ctx) {
   const stage = h("div", { class: "stage single" });
   const controls = h("div", { class: "controls" });
 
-  const view = new SkeletonView(stage, { title: "Clip to label" });
+  const view = new SkeletonView(stage, { title: "Clip to label", empty: "Loading the next clip…" });
   const player = new Player(controls, { label: "Clip", loop: true });
   player.add(view);
 
@@ -136,6 +136,7 @@ export async function mount(root, ctx) {
       if (disposed) return;
       if (!next) {
         current = null;
+        view.setEmpty("No clip to label right now.");
         view.setMotion(null);
         player.reset();
         notice.textContent = skipped.length

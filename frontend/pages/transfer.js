@@ -15,8 +15,10 @@ export async function mount(root) {
   const errors = errorArea();
   const stage = h("div", { class: "stage double" });
   const controls = h("div", { class: "controls" });
-  const inputView = new SkeletonView(stage, { title: "Input" });
-  const resultView = new SkeletonView(stage, { title: "Result" });
+  const inputView = new SkeletonView(stage, { title: "Input",
+    empty: "Choose an input take on the right, or upload a BVH file, to see it here." });
+  const resultView = new SkeletonView(stage, { title: "Result",
+    empty: "The restyled take appears here once you run a transfer (or open an earlier one)." });
   const player = new Player(controls, { label: "Input and result", loop: true });
   player.add(inputView);
   player.add(resultView);

@@ -145,3 +145,86 @@ def test_a_bow_is_seen_from_the_front(open_as, ui_server):
     assert int(page.get_attribute(".corpus-page .viewer", "data-view-angle")) <= 30
     page.locator(".corpus-page .viewer").scroll_into_view_if_needed()
     save_artifact(page, "expert-figure-bow")
+
+
+def _json(route, body, status=200):
+    import json
+
+    route.fulfill(status=status, content_type="application/json", body=json.dumps(body))
+
+
+def _goto(page, ui_server, route: str) -> None:
+    page.goto(f"{ui_server.url}/#/{route}")
+    page.wait_for_selector(f"main[data-page='{route}']")
+
+
+def test_blank_viewers_say_what_to_do(open_as, ui_server):
+    page = open_as("admin1", "corpus")
+    empty = page.locator(".corpus-page .viewer-empty")
+    empty.wait_for()
+    assert empty.is_visible() and "Open a take" in empty.inner_text()
+    page.click(f"button[aria-label='Open take {page.locator('.corpus-page tbody tr td:nth-child(2)').first.inner_text()}']")
+    page.wait_for_function(
+        "() => Number(document.querySelector('.corpus-page .viewer').dataset.frame) >= 0")
+    assert not empty.is_visible()
+
+    client = open_as("client1", "transfer")
+    texts = [t.strip() for t in client.locator(".transfer-page .viewer-empty").all_inner_texts()]
+    assert len(texts) == 2
+    assert "Choose an input take" in texts[0] and "run a transfer" in texts[1]
+    assert all(v.is_visible() for v in client.locator(".transfer-page .viewer-empty").all())
+
+
+def test_models_page_empty_states_errors_and_machine_estimates(open_as, ui_server):
+    import re
+
+    page = open_as("admin1")
+    page.route(re.compile(r"/api/v1/models(\?|$)"), lambda r: _json(r, {"items": [], "total": 0}))
+    page.route(re.compile(r"/api/v1/evaluations(\?|$)"), lambda r: _json(r, {"items": [], "total": 0}))
+    page.route(re.compile(r"/api/v1/clusters(\?|$)"), lambda r: _json(
+        r, {"code": "unavailable", "detail": "the database is busy"}, status=503))
+    _goto(page, ui_server, "models")
+    page.wait_for_selector(".models-box .empty-state")
+    text = page.inner_text(".models-box")
+    assert "No models yet" in text and "may still be running" in text
+    assert page.get_attribute(".models-box a", "href") == "#/jobs"
+    evaluation = page.locator(".models-page .chart-box .empty-state").first
+    evaluation.wait_for()
+    assert "run one above" in evaluation.inner_text()
+    assert page.is_disabled("#eval-select")
+    assert page.inner_text("#eval-select") == "no evaluations yet"
+    # the failed request is shown, not swallowed
+    shown = page.locator(".models-page .error:not([hidden])")
+    shown.wait_for()
+    assert "the database is busy" in shown.inner_text()
+    # plain words next to the paper's terms
+    main = page.inner_text("main")
+    for words in ("kernel ridge regression", "α mixes two clips", "baseline"):
+        assert words in main, words
+    assert "Table 1:" not in main and "Figure 1:" not in main
+
+    model = {"id": 99, "kind": "krr", "version": 1, "hyperparameters": {}, "n_labels": 8,
+             "cv_scores": {"flow": 0.5, "weight": 0.4, "time": 0.3, "mean": 0.4}, "active": True,
+             "decision": {"activated": True, "reason": "no model was active",
+                          "label_sources": {"expert": 3, "estimate": 5}},
+             "created_at": "2024-01-01T00:00:00Z"}
+    page.unroute(re.compile(r"/api/v1/models(\?|$)"))
+    page.route(re.compile(r"/api/v1/models(\?|$)"), lambda r: _json(r, {"items": [model], "total": 1}))
+    page.reload()
+    page.wait_for_selector(".trained-on[data-estimates='5']")
+    assert page.inner_text(".trained-on") == "3 clips rated by experts + 5 machine estimates"
+    assert "cross-validated" in page.inner_text(".models-box caption")
+    save_artifact(page, "expert-models-machine-estimates")
+    assert not page.console_errors, page.console_errors
+
+
+def test_jobs_page_shows_a_failed_workers_request(open_as, ui_server):
+    import re
+
+    page = open_as("admin1")
+    page.route(re.compile(r"/api/v1/workers(\?|$)"), lambda r: _json(
+        r, {"code": "unavailable", "detail": "worker table locked"}, status=503))
+    _goto(page, ui_server, "jobs")
+    page.wait_for_selector(".jobs-page .error:has-text('worker table locked')")
+    assert "Could not load the workers" in page.inner_text(".jobs-page")
+    assert not page.console_errors, page.console_errors
