@@ -21,6 +21,7 @@ services:
     environment:
       MOTIONSTYLE_DATABASE_URL: postgresql+psycopg://motionstyle:${POSTGRES_PASSWORD:-motionstyle}@db:5432/motionstyle
       MOTIONSTYLE_ENVIRONMENT: production
+      MOTIONSTYLE_SECRET_KEY: ${MOTIONSTYLE_SECRET_KEY:?set MOTIONSTYLE_SECRET_KEY to a random value of 32+ characters}
       MOTIONSTYLE_HOST: 0.0.0.0
       MOTIONSTYLE_PORT: "8000"
       MOTIONSTYLE_IN_PROCESS_WORKER: "false"
@@ -41,6 +42,7 @@ services:
     environment:
       MOTIONSTYLE_DATABASE_URL: postgresql+psycopg://motionstyle:${POSTGRES_PASSWORD:-motionstyle}@db:5432/motionstyle
       MOTIONSTYLE_ENVIRONMENT: production
+      MOTIONSTYLE_SECRET_KEY: ${MOTIONSTYLE_SECRET_KEY:?set MOTIONSTYLE_SECRET_KEY to a random value of 32+ characters}
     depends_on:
       db:
         condition: service_healthy

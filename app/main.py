@@ -2,7 +2,7 @@
 
 ``create_app(settings)`` builds everything; nothing connects at import time. The lifespan
 builds the engine and session factory, migrates the embedded SQLite database, creates the
-first admin on an empty users table (logging its one-time login link), seeds the demo corpus
+first admin on an empty users table (logging a one-time login link for it), seeds the demo corpus
 and starts the in-process worker when the settings ask for them.
 """
 
@@ -179,25 +179,30 @@ def _clean_request_id(raw: bytes | None) -> str | None:
     return value if value.replace("-", "").replace("_", "").isalnum() else None
 
 
-def login_link(settings: Settings, token: str) -> str:
-    """The browser link that logs in with ``token`` (the front end reads ``#login=``)."""
-    return f"http://{settings.host}:{settings.port}/#login={token}"
+def login_link(settings: Settings, code: str) -> str:
+    """The browser link that logs in with the one-time ``code`` (the page reads ``#login=``)."""
+    return f"http://{settings.host}:{settings.port}/#login={code}"
 
 
 def _announce_first_admin(factory: sessionmaker[Session], settings: Settings) -> None:
     from app.services.users import ensure_first_admin
 
     with factory() as session:
-        created = ensure_first_admin(session)
+        created = ensure_first_admin(
+            session, secret=settings.secret, code_ttl_s=settings.login_code_ttl_s
+        )
     if created is None:
         return
-    user, token = created
+    user, row, code = created
     logger.warning(
-        "created the first admin account %r. One-time login link: %s  (API token: %s) "
-        "- it is shown only now; create more users with `motionstyle users create`",
+        "created the first admin account %r. One-time login link: %s (works once, until %s) "
+        "- a new link: `motionstyle users login-code %s`; API tokens: "
+        "`motionstyle users tokens create %s`",
         user.name,
-        login_link(settings, token),
-        token,
+        login_link(settings, code),
+        row.expires_at.isoformat(timespec="seconds"),
+        user.name,
+        user.name,
     )
 
 

@@ -6,14 +6,21 @@ dependency and the worker builds one in ``main()`` and passes values down.
 
 from __future__ import annotations
 
+import secrets
 from functools import lru_cache
 from pathlib import Path
 
-from pydantic import Field, field_validator, model_validator
+from pydantic import Field, SecretStr, field_validator, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_VAR_DIR = Path.cwd() / "var"
+SECRET_KEY_FILE = "secret_key"  # under var_dir: the generated development secret
+MIN_SECRET_KEY_CHARS = 32
+PLACEHOLDER_SECRETS = frozenset(
+    {"", "changeme", "change-me", "change_me", "changethis", "secret", "placeholder",
+     "development", "dev", "test", "motionstyle", "please-change-me", "xxx"}
+)
 
 
 class Settings(BaseSettings):
@@ -37,6 +44,17 @@ class Settings(BaseSettings):
     )
     min_fps: float = Field(1.0, gt=0, description="lowest frame rate of an uploaded take")
     max_fps: float = Field(1000.0, gt=0, description="highest frame rate of an uploaded take")
+
+    # Authentication
+    secret_key: SecretStr = Field(
+        SecretStr(""),
+        description="server secret keying the hashes of API tokens, login codes and sessions; "
+        "required in production, generated in development (kept in var_dir) and in tests",
+    )
+    login_code_ttl_s: float = Field(600.0, gt=0, description="life of a one-time login code")
+    session_ttl_s: float = Field(
+        14 * 24 * 3600.0, gt=0, description="life of a browser session after its login"
+    )
 
     # Worker
     in_process_worker: bool = True
@@ -78,6 +96,31 @@ class Settings(BaseSettings):
             raise ValueError(f"min_fps ({self.min_fps}) is above max_fps ({self.max_fps})")
         return self
 
+    @model_validator(mode="after")
+    def _check_secret_key(self) -> Settings:
+        value = self.secret_key.get_secret_value().strip()
+        if value.lower() not in PLACEHOLDER_SECRETS and len(value) >= MIN_SECRET_KEY_CHARS:
+            return self
+        if self.environment == "production":
+            raise ValueError(
+                "MOTIONSTYLE_SECRET_KEY must be set to a random value of at least "
+                f"{MIN_SECRET_KEY_CHARS} characters in production (it is empty, a placeholder "
+                "or too short); e.g. `python -c 'import secrets; print(secrets.token_urlsafe(48))'`"
+            )
+        if value:  # an explicit short or placeholder value outside production: keep it
+            return self
+        if self.environment == "development":
+            generated = _development_secret(self.var_dir)
+        else:  # tests: a fresh secret per settings object
+            generated = secrets.token_urlsafe(48)
+        self.secret_key = SecretStr(generated)
+        return self
+
+    @property
+    def secret(self) -> str:
+        """The server secret as text (for the keyed hashes of :mod:`app.services.auth`)."""
+        return self.secret_key.get_secret_value()
+
     @property
     def resolved_database_url(self) -> str:
         if self.database_url:
@@ -87,6 +130,21 @@ class Settings(BaseSettings):
     @property
     def is_sqlite(self) -> bool:
         return self.resolved_database_url.startswith("sqlite")
+
+
+def _development_secret(var_dir: Path) -> str:
+    """The development secret kept in ``var_dir`` (created on first use), so tokens issued by
+    one process (``motionstyle users create``) are valid in another (``motionstyle serve``)."""
+    path = var_dir / SECRET_KEY_FILE
+    if path.is_file():
+        existing = path.read_text(encoding="ascii").strip()
+        if len(existing) >= MIN_SECRET_KEY_CHARS:
+            return existing
+    var_dir.mkdir(parents=True, exist_ok=True)
+    value = secrets.token_urlsafe(48)
+    path.write_text(value + "\n", encoding="ascii")
+    path.chmod(0o600)
+    return value
 
 
 @lru_cache

@@ -49,6 +49,9 @@ TARGET_P95_MS = 25.0
 TARGET_CLIENTS = 10
 
 
+BENCH_SECRET_KEY = "bench-secret-key-not-for-production-0123456789"  # keys the tokens
+
+
 def _free_port() -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
         s.bind(("127.0.0.1", 0))
@@ -69,10 +72,11 @@ def _seed(url: str, n_experts: int, n_items: int) -> list[str]:
     engine = build_engine(url)
     try:
         with build_session_factory(engine)() as session:
-            create_user(session, "bench-admin", "admin")
+            create_user(session, "bench-admin", "admin", secret=BENCH_SECRET_KEY)
             get_project_settings(session)  # the settings row exists, as after any first use
             tokens = [
-                create_user(session, f"bench-expert{i}", "expert")[1] for i in range(n_experts)
+                create_user(session, f"bench-expert{i}", "expert", secret=BENCH_SECRET_KEY)[1]
+                for i in range(n_experts)
             ]
             take = create_take(session, tiny_bvh(120).encode(), name="bench")
             rng = random.Random(0)
@@ -96,6 +100,7 @@ def _start_server(url: str, port: int, var_dir: Path) -> subprocess.Popen:
         "MOTIONSTYLE_SEED_DEMO": "false",
         "MOTIONSTYLE_VAR_DIR": str(var_dir),
         "MOTIONSTYLE_ENVIRONMENT": "test",
+        "MOTIONSTYLE_SECRET_KEY": BENCH_SECRET_KEY,
     }
     cmd = [
         sys.executable, "-m", "uvicorn", "app.main:create_app", "--factory",

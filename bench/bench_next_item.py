@@ -60,8 +60,8 @@ def _measure(url: str, n_items: int, share: float, repeats: int) -> list[str]:
     try:
         with build_session_factory(engine)() as session:
             get_project_settings(session)
-            me = create_user(session, "bench-me", "expert")[0]
-            others = [create_user(session, f"bench-o{i}", "expert")[0]
+            me = create_user(session, "bench-me", "expert", secret="", with_token=False)[0]
+            others = [create_user(session, f"bench-o{i}", "expert", secret="", with_token=False)[0]
                       for i in range(OTHER_EXPERTS)]
             take = create_take(session, tiny_bvh(120).encode(), name="bench")
             session.execute(sa.insert(Fragment), [

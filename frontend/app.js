@@ -1,6 +1,6 @@
 // The shell: who is logged in, which pages their role may see, and hash routing between them.
 // Routes: #/login #/label #/compare #/corpus #/models #/transfer #/jobs; a one-time login link
-// "/#login=TOKEN" logs in with that token and removes it from the address bar.
+// "/#login=CODE" exchanges that code for a session (cookie) and removes it from the address bar.
 
 import { ApiError, describe, get, post } from "./api.js";
 import { h } from "./ui.js";
@@ -62,8 +62,15 @@ async function loadUser() {
   return state.user;
 }
 
-export async function login(token) {
-  state.user = await post("/auth/login", { token: token.trim() });
+// A one-time login code, or a whole login link pasted as it is.
+export function loginCode(text) {
+  const value = text.trim();
+  const at = value.indexOf("#login=");
+  return at >= 0 ? decodeURIComponent(value.slice(at + "#login=".length)) : value;
+}
+
+export async function login(codeOrLink) {
+  state.user = await post("/auth/login", { code: loginCode(codeOrLink) });
   await loadUser();
   return state.user;
 }
@@ -78,10 +85,10 @@ async function route() {
   const seq = ++state.seq;
   const hash = location.hash.replace(/^#\/?/, "");
   if (hash.startsWith("login=")) {
-    const token = decodeURIComponent(hash.slice("login=".length));
+    const code = decodeURIComponent(hash.slice("login=".length));
     history.replaceState(null, "", location.pathname + location.search);
     try {
-      await login(token);
+      await login(code);
       state.loginError = null;
     } catch (err) {
       state.loginError = `The login link did not work: ${describe(err)}`;

@@ -30,6 +30,8 @@ from app.migrate import migrate
 from app.models import Base
 from app.settings import Settings
 
+# The server secret of ``test_settings``: tokens made by ``make_user`` are keyed with it.
+TEST_SECRET_KEY = "test-secret-key-not-for-production-0123456789"
 BACKENDS = ["sqlite", pytest.param("postgres", marks=pytest.mark.postgres)]
 
 
@@ -116,6 +118,7 @@ def test_settings(db_url: str, tmp_path) -> Settings:
     return Settings(
         database_url=db_url,
         environment="test",
+        secret_key=TEST_SECRET_KEY,
         var_dir=tmp_path / "var",
         in_process_worker=False,
         seed_demo=False,
@@ -178,11 +181,16 @@ class AuthUser:
         return {"Authorization": f"Bearer {self.token}"}
 
 
-def make_user(factory: sessionmaker[Session], name: str, role: str) -> AuthUser:
+def make_user(
+    factory: sessionmaker[Session], name: str, role: str, secret: str | None = None
+) -> AuthUser:
+    """A user with an API token keyed by ``secret`` (default: ``TEST_SECRET_KEY``, the
+    secret of ``test_settings``)."""
     from app.services.users import create_user
 
     with factory() as s:
-        user, token = create_user(s, name, role)
+        user, token = create_user(s, name, role, secret=secret or TEST_SECRET_KEY)
+        assert token is not None
         return AuthUser(id=user.id, name=user.name, role=user.role, token=token)
 
 

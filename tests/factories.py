@@ -16,7 +16,6 @@ from factory.alchemy import SQLAlchemyModelFactory
 from app.models import Blend, Fragment, Label, Take, User, item_key
 from app.motion import bvh
 from app.services.skeletons import get_or_create_skeleton, motion_to_npz
-from app.services.users import hash_token
 
 _FACTORIES: list[type[SQLAlchemyModelFactory]] = []
 
@@ -79,7 +78,6 @@ class UserFactory(_Base):
 
     name = factory.Sequence(lambda n: f"user{n}")
     role = "expert"
-    token_hash = factory.LazyAttribute(lambda o: hash_token(f"token-for-{o.name}"))
 
 
 class TakeFactory(_Base):

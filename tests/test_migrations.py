@@ -147,3 +147,52 @@ def test_0004_queues_nothing_on_an_empty_database(empty_db_url):
             assert conn.execute(sa.text("SELECT COUNT(*) FROM jobs")).scalar() == 0
     finally:
         engine.dispose()
+
+
+def test_0006_moves_tokens_to_api_tokens_and_back(empty_db_url):
+    """A token issued before 0006 (unkeyed SHA-256 in users.token_hash) still logs in after
+    the upgrade, is re-hashed with the server secret on first use, and a downgrade restores
+    the hash of a token not yet re-hashed."""
+    import hashlib
+
+    from app.db import build_session_factory
+    from app.services.auth import authenticate_token, keyed_hash
+
+    url = empty_db_url
+    migrate(url, "0005")
+    old = {"ada": "token-of-ada", "bo": "token-of-bo"}
+    engine = build_engine(url)
+    try:
+        with engine.begin() as conn:
+            for name, token in old.items():
+                conn.execute(
+                    sa.text(
+                        "INSERT INTO users (name, role, token_hash, created_at) "
+                        "VALUES (:n, 'expert', :h, :t)"
+                    ),
+                    {"n": name, "h": hashlib.sha256(token.encode()).hexdigest(),
+                     "t": datetime(2026, 1, 1, tzinfo=UTC)},
+                )
+        migrate(url)
+        with build_session_factory(engine)() as s:
+            assert authenticate_token(s, old["ada"], secret="k" * 40).name == "ada"
+            s.commit()
+        with engine.connect() as conn:
+            rows = dict(conn.execute(sa.text(
+                "SELECT u.name, t.scheme FROM api_tokens t JOIN users u ON u.id = t.user_id"
+            )).all())
+            assert rows == {"ada": "hmac-sha256", "bo": "sha256"}
+            assert conn.execute(sa.text(
+                "SELECT count(*) FROM users WHERE token_hash IN (:a, :b)"
+            ), {"a": hashlib.sha256(b"token-of-ada").hexdigest(),
+                "b": hashlib.sha256(b"token-of-bo").hexdigest()}).scalar() == 0
+            ada_hash = conn.execute(sa.text(
+                "SELECT token_hash FROM api_tokens WHERE scheme = 'hmac-sha256'"
+            )).scalar()
+            assert ada_hash == keyed_hash("k" * 40, old["ada"])
+        downgrade(url, "0005")
+        with engine.connect() as conn:
+            bo = conn.execute(sa.text("SELECT token_hash FROM users WHERE name = 'bo'")).scalar()
+            assert bo == hashlib.sha256(b"token-of-bo").hexdigest()
+    finally:
+        engine.dispose()

@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 from collections.abc import AsyncIterator, Awaitable, Callable
-from typing import Annotated
+from dataclasses import dataclass, field
+from typing import Annotated, Literal
 
 from fastapi import Depends, Header, Path, Query, Request
 from fastapi.concurrency import run_in_threadpool
@@ -12,7 +13,7 @@ from sqlalchemy.orm import Session
 
 from app.errors import Forbidden, Unauthorized
 from app.models.users import User
-from app.services import users as users_service
+from app.services import auth as auth_service
 from app.settings import Settings
 
 SESSION_COOKIE = "motionstyle_session"
@@ -44,24 +45,49 @@ SessionDep = Annotated[Session, Depends(get_session)]
 SettingsDep = Annotated[Settings, Depends(get_app_settings)]
 
 
+@dataclass(frozen=True)
+class Credential:
+    """What the request presented: an API token (``bearer``) or the browser's session id
+    (``session``, from the cookie), with the server secret that keys their hashes."""
+
+    kind: Literal["bearer", "session"]
+    value: str
+    secret: str = field(repr=False)
+
+
 async def optional_token(
     bearer: Annotated[HTTPAuthorizationCredentials | None, Depends(_bearer)],
     cookie: Annotated[str | None, Depends(_cookie)],
-) -> str | None:
+    settings: SettingsDep,
+) -> Credential | None:
     """The Bearer token, else the session cookie, else None."""
-    return bearer.credentials if bearer is not None else cookie
+    if bearer is not None and bearer.credentials:
+        return Credential("bearer", bearer.credentials, settings.secret)
+    if cookie:
+        return Credential("session", cookie, settings.secret)
+    return None
 
 
-async def get_token(token: Annotated[str | None, Depends(optional_token)]) -> str:
+async def get_token(token: Annotated[Credential | None, Depends(optional_token)]) -> Credential:
     """The Bearer token, else the session cookie; 401 when there is neither."""
-    if not token:
+    if token is None:
         raise Unauthorized(
             "authentication required: send 'Authorization: Bearer <token>' or log in"
         )
     return token
 
 
-Token = Annotated[str, Depends(get_token)]
+Token = Annotated[Credential, Depends(get_token)]
+
+
+def authenticate(session: Session, credential: Credential) -> User:
+    """The user behind an API token (``api_tokens``) or a session cookie (``sessions``);
+    :class:`Unauthorized` when it is unknown, expired, revoked or logged out."""
+    if credential.kind == "bearer":
+        return auth_service.authenticate_token(
+            session, credential.value, secret=credential.secret
+        )
+    return auth_service.authenticate_session(session, credential.value, secret=credential.secret)
 
 
 def check_role(user: User, allowed: tuple[str, ...]) -> User:
@@ -74,8 +100,8 @@ def check_role(user: User, allowed: tuple[str, ...]) -> User:
     return user
 
 
-def _authenticate(session: Session, token: str) -> User:
-    user = users_service.authenticate(session, token)
+def _authenticate(session: Session, token: Credential) -> User:
+    user = authenticate(session, token)
     # end the read transaction: the connection goes back to the pool while the request
     # waits for the endpoint's thread (the user stays loaded: expire_on_commit is off)
     session.commit()
@@ -103,7 +129,7 @@ def require_roles(*roles: str) -> Callable[[User], Awaitable[User]]:
 EXPERT_ROLES = ("expert", "admin")
 
 
-def authenticate_here(session: Session, token: str, roles: tuple[str, ...]) -> User:
+def authenticate_here(session: Session, token: Credential, roles: tuple[str, ...]) -> User:
     """Authenticate inside a sync endpoint's own thread, in its transaction.
 
     For the labelling hot path (next item, submit): a ``CurrentUser`` dependency costs a
@@ -113,7 +139,7 @@ def authenticate_here(session: Session, token: str, roles: tuple[str, ...]) -> U
     PostgreSQL (interleaved runs of both versions). Endpoints taking ``Token`` and calling
     this check the same things in the same order, after the request body is validated.
     """
-    return check_role(users_service.authenticate(session, token), roles)
+    return check_role(authenticate(session, token), roles)
 
 
 AdminUser = Annotated[User, Depends(require_roles("admin"))]

@@ -1,11 +1,18 @@
-"""``motionstyle serve``, ``motionstyle db upgrade|downgrade``, ``motionstyle users create``."""
+"""``motionstyle serve``, ``motionstyle db upgrade|downgrade``, ``motionstyle users ...``
+(create, login-code, tokens list|create|rotate|revoke)."""
 
 from __future__ import annotations
 
 import argparse
 import logging
 import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
+from datetime import UTC, datetime, timedelta
 
+from sqlalchemy.orm import Session
+
+from app.errors import AppError
 from app.models.users import ROLES
 from app.settings import get_settings
 
@@ -69,27 +76,105 @@ def _db_downgrade(args: argparse.Namespace) -> int:
     return 0
 
 
-def _users_create(args: argparse.Namespace) -> int:
+@contextmanager
+def _db_session() -> Iterator[Session]:
     from app.db import build_session_factory, engine_from_settings
-    from app.errors import AppError
     from app.migrate import migrate
-    from app.services.users import create_user
 
     settings = get_settings()
     migrate(settings.resolved_database_url)
     engine = engine_from_settings(settings)
     try:
         with build_session_factory(engine)() as session:
-            try:
-                user, token = create_user(session, args.name, args.role)
-            except AppError as exc:
-                print(f"motionstyle users create: error: {exc.detail}", file=sys.stderr)
-                return 1
+            yield session
     finally:
         engine.dispose()
+
+
+def _fail(command: str, exc: AppError) -> int:
+    print(f"motionstyle users {command}: error: {exc.detail}", file=sys.stderr)
+    return 1
+
+
+def _expiry(days: int | None) -> datetime | None:
+    return None if days is None else datetime.now(UTC) + timedelta(days=days)
+
+
+def _describe_token(row) -> str:
+    state = "revoked" if row.revoked_at else "active"
+    if row.revoked_at is None and row.expires_at is not None:
+        state = ("expired" if row.expires_at <= datetime.now(UTC) else "active") + (
+            f", expires {row.expires_at.isoformat(timespec='seconds')}"
+        )
+    return f"{row.id}\t{row.name}\tcreated {row.created_at.isoformat(timespec='seconds')}\t{state}"
+
+
+def _users_create(args: argparse.Namespace) -> int:
+    from app.services.users import create_user
+
+    settings = get_settings()
+    with _db_session() as session:
+        try:
+            user, token = create_user(session, args.name, args.role, secret=settings.secret)
+        except AppError as exc:
+            return _fail("create", exc)
     print(f"created {user.role} {user.name!r} (id {user.id})")
     print(f"token (shown only now): {token}")
-    print(f"login link: http://{settings.host}:{settings.port}/#login={token}")
+    print(f"one-time login link: `motionstyle users login-code {user.name}`")
+    return 0
+
+
+def _users_login_code(args: argparse.Namespace) -> int:
+    from app.main import login_link
+    from app.services.auth import create_login_code
+    from app.services.users import get_user_by_name
+
+    settings = get_settings()
+    with _db_session() as session:
+        try:
+            user = get_user_by_name(session, args.name)
+            row, code = create_login_code(
+                session, user.id, secret=settings.secret, ttl_s=settings.login_code_ttl_s
+            )
+        except AppError as exc:
+            return _fail("login-code", exc)
+    print(f"one-time login link for {user.name!r} (works once, until "
+          f"{row.expires_at.isoformat(timespec='seconds')}):")
+    print(login_link(settings, code))
+    return 0
+
+
+def _tokens(args: argparse.Namespace) -> int:
+    from app.services import auth
+    from app.services.users import get_user_by_name
+
+    settings = get_settings()
+    action = args.tokens_command
+    with _db_session() as session:
+        try:
+            user = get_user_by_name(session, args.name)
+            if action == "list":
+                for row in auth.list_api_tokens(session, user.id):
+                    print(_describe_token(row))
+                return 0
+            if action == "revoke":
+                row = auth.revoke_api_token(session, user.id, args.token_id)
+                print(f"revoked: {_describe_token(row)}")
+                return 0
+            if action == "rotate":
+                row, token = auth.rotate_api_token(
+                    session, user.id, args.token_id, secret=settings.secret,
+                    expires_at=_expiry(args.expires_days),
+                )
+            else:
+                row, token = auth.create_api_token(
+                    session, user.id, secret=settings.secret, name=args.token_name,
+                    expires_at=_expiry(args.expires_days),
+                )
+        except AppError as exc:
+            return _fail(f"tokens {action}", exc)
+    print(f"new token: {_describe_token(row)}")
+    print(f"token (shown only now): {token}")
     return 0
 
 
@@ -114,3 +199,24 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     create.add_argument("name")
     create.add_argument("--role", choices=ROLES, required=True)
     create.set_defaults(func=_users_create)
+    code = users_sub.add_parser("login-code", help="print a one-time login link for a user")
+    code.add_argument("name")
+    code.set_defaults(func=_users_login_code)
+
+    tokens = users_sub.add_parser("tokens", help="list, create, rotate or revoke API tokens")
+    tokens_sub = tokens.add_subparsers(dest="tokens_command", metavar="ACTION", required=True)
+    t_list = tokens_sub.add_parser("list", help="a user's tokens (id, name, created, state)")
+    t_list.add_argument("name")
+    t_create = tokens_sub.add_parser("create", help="issue a new token and print it once")
+    t_create.add_argument("name")
+    t_create.add_argument("--token-name", default="default", help="a label for the token")
+    t_rotate = tokens_sub.add_parser("rotate", help="revoke a token and print its replacement")
+    t_rotate.add_argument("name")
+    t_rotate.add_argument("token_id", type=int)
+    for p in (t_create, t_rotate):
+        p.add_argument("--expires-days", type=int, help="days until it stops working")
+    t_revoke = tokens_sub.add_parser("revoke", help="revoke a token (401 from now on)")
+    t_revoke.add_argument("name")
+    t_revoke.add_argument("token_id", type=int)
+    for p in (t_list, t_create, t_rotate, t_revoke):
+        p.set_defaults(func=_tokens)

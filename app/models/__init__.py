@@ -1,5 +1,6 @@
 """SQLAlchemy tables. Every table module is imported here so ``Base.metadata`` is complete."""
 
+from app.models.auth import ApiToken, LoginCode, UserSession
 from app.models.base import Base
 from app.models.blends import ALPHA_MAX, ALPHA_MIN, Blend
 from app.models.evaluations import Evaluation
@@ -27,6 +28,7 @@ __all__ = [
     "FACTORS",
     "ROLES",
     "Anchor",
+    "ApiToken",
     "Base",
     "Blend",
     "ContentMatch",
@@ -37,6 +39,7 @@ __all__ = [
     "LabelAssignment",
     "LabelCount",
     "LabelEvent",
+    "LoginCode",
     "ProjectSettings",
     "SchedulerLock",
     "SkeletonRow",
@@ -44,6 +47,7 @@ __all__ = [
     "TrainedModel",
     "Transfer",
     "User",
+    "UserSession",
     "WorkerHeartbeat",
     "item_key",
     "parse_item_key",

@@ -1,7 +1,9 @@
-"""Accounts: one row per person or API client; only the SHA-256 of the token is stored."""
+"""Accounts: one row per person or API client. Their credentials live in
+:mod:`app.models.auth` (API tokens, login codes, sessions)."""
 
 from __future__ import annotations
 
+import secrets
 from datetime import datetime
 
 from sqlalchemy import CheckConstraint, String
@@ -18,7 +20,13 @@ class User(Base):
     id: Mapped[int] = mapped_column(primary_key=True)
     name: Mapped[str] = mapped_column(String(64), unique=True)
     role: Mapped[str] = mapped_column(String(16))
-    token_hash: Mapped[str] = mapped_column(String(64), unique=True)  # hex sha256
+    # Retired by migration 0006 (tokens moved to ``api_tokens``); nothing reads it. It stays
+    # because SQLite cannot drop a UNIQUE column without rebuilding ``users``, and that
+    # rebuild would fire the ON DELETE actions of every table pointing at it. New rows get
+    # random text that is no token's hash.
+    token_hash: Mapped[str] = mapped_column(
+        String(64), unique=True, default=lambda: secrets.token_hex(32)
+    )
     created_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utcnow)
 
     __table_args__ = (CheckConstraint("role IN ('admin', 'expert', 'client')", name="role"),)

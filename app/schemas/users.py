@@ -31,7 +31,7 @@ class SessionRead(BaseModel):
 
 class UserCreated(BaseModel):
     user: UserRead
-    token: str = Field(description="the API token; shown only in this answer")
+    token: str = Field(description="the API token (named 'default'); shown only in this answer")
 
 
 class UserList(ItemList[UserRead]):
@@ -39,4 +39,48 @@ class UserList(ItemList[UserRead]):
 
 
 class LoginRequest(BaseModel):
-    token: Annotated[str, Field(min_length=1, max_length=512)]
+    code: Annotated[
+        str,
+        Field(min_length=1, max_length=512, description="the one-time code of a login link"),
+    ]
+
+
+class LoginCodeRead(BaseModel):
+    code: str = Field(description="the one-time login code; shown only in this answer")
+    link: str = Field(description="the login link: the service's address + '#login=' + code")
+    expires_at: datetime
+
+
+class ApiTokenRead(ORMModel):
+    id: int
+    user_id: int
+    name: str
+    created_at: datetime
+    expires_at: datetime | None
+    revoked_at: datetime | None
+
+
+class ApiTokenList(ItemList[ApiTokenRead]):
+    pass
+
+
+TokenName = Annotated[str, Field(min_length=1, max_length=64, pattern=r"^[A-Za-z0-9_.@ -]+$")]
+MAX_TOKEN_DAYS = 3650
+
+
+class ApiTokenCreate(BaseModel):
+    name: TokenName = "default"
+    expires_in_days: Annotated[int | None, Field(ge=1, le=MAX_TOKEN_DAYS)] = Field(
+        None, description="days until the token stops working; null: until revoked"
+    )
+
+
+class ApiTokenRotate(BaseModel):
+    expires_in_days: Annotated[int | None, Field(ge=1, le=MAX_TOKEN_DAYS)] = Field(
+        None, description="days until the new token stops working; null: until revoked"
+    )
+
+
+class ApiTokenCreated(BaseModel):
+    api_token: ApiTokenRead
+    token: str = Field(description="the API token; shown only in this answer")

@@ -43,7 +43,6 @@ from app.services.matching import UNNAMED_ACTION
 from app.services.motion_views import load_item_motion
 from app.services.skeletons import motion_to_npz
 from app.services.takes import add_take_from_motion
-from app.services.users import hash_token, new_token
 from app.style import dataset as folder
 
 __all__ = ["ESTIMATE_ANNOTATOR", "MAX_FILES", "export_dataset", "import_dataset"]
@@ -157,7 +156,7 @@ def _annotators(session: Session, names: set[str]) -> dict[str, int]:
     for name in sorted(names):
         user = session.scalar(select(User).where(User.name == name))
         if user is None:
-            user = User(name=name, role="expert", token_hash=hash_token(new_token()))
+            user = User(name=name, role="expert")  # no token: an imported annotator
             session.add(user)
             session.flush()
         out[name] = user.id

@@ -1,31 +1,20 @@
-"""Users and API tokens. Tokens are random; only their SHA-256 is stored."""
+"""Users. Their credentials (API tokens, login codes, sessions) are :mod:`app.services.auth`."""
 
 from __future__ import annotations
 
-import hashlib
 import logging
-import secrets
 
 from sqlalchemy import func, select
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
-from app.errors import Conflict, InvalidInput, NotFound, Unauthorized
+from app.errors import Conflict, InvalidInput, NotFound
+from app.models.auth import LoginCode
 from app.models.users import ROLES, User
+from app.services import auth
 
 logger = logging.getLogger(__name__)
-TOKEN_BYTES = 32
 FIRST_ADMIN_NAME = "admin"
-
-
-def new_token() -> str:
-    """A fresh URL-safe API token (256 random bits)."""
-    return secrets.token_urlsafe(TOKEN_BYTES)
-
-
-def hash_token(token: str) -> str:
-    """Hex SHA-256 of ``token``: what the database stores."""
-    return hashlib.sha256(token.encode("utf-8")).hexdigest()
 
 
 def _check_role(role: str) -> None:
@@ -33,18 +22,24 @@ def _check_role(role: str) -> None:
         raise InvalidInput(f"role must be one of {', '.join(ROLES)}, got {role!r}")
 
 
-def create_user(session: Session, name: str, role: str) -> tuple[User, str]:
-    """Create a user and return it with its token (the only time the token is known)."""
+def create_user(
+    session: Session, name: str, role: str, *, secret: str, with_token: bool = True
+) -> tuple[User, str | None]:
+    """Create a user with one API token (``default``) and return both (the only time the
+    token is known); ``with_token=False`` creates no token (None)."""
     name = name.strip()
     if not name:
         raise InvalidInput("user name must not be empty")
     _check_role(role)
     if session.scalar(select(User.id).where(User.name == name)) is not None:
         raise Conflict(f"a user named {name!r} already exists", code="user_exists")
-    token = new_token()
-    user = User(name=name, role=role, token_hash=hash_token(token))
+    user = User(name=name, role=role)
     session.add(user)
+    token = None
     try:
+        session.flush()
+        if with_token:
+            _row, token = auth.add_api_token(session, user.id, secret=secret)
         session.commit()
     except IntegrityError as exc:
         session.rollback()
@@ -77,31 +72,19 @@ def list_users(
     return list(items), int(total)
 
 
-def authenticate(session: Session, token: str) -> User:
-    """The user owning ``token``; :class:`Unauthorized` for an unknown token."""
-    user = session.scalar(select(User).where(User.token_hash == hash_token(token)))
-    if user is None:
-        raise Unauthorized("the token is not valid (unknown or revoked)", code="invalid_token")
-    return user
-
-
-def rotate_token(session: Session, user_id: int) -> str:
-    """Give a user a new token (the old one stops working) and return it."""
-    user = get_user(session, user_id)
-    token = new_token()
-    user.token_hash = hash_token(token)
-    session.commit()
-    return token
-
-
-def ensure_first_admin(session: Session) -> tuple[User, str] | None:
-    """On an empty users table create the admin account; return it and its token.
+def ensure_first_admin(
+    session: Session, *, secret: str, code_ttl_s: float
+) -> tuple[User, LoginCode, str] | None:
+    """On an empty users table create the admin account (no API token) and a one-time login
+    code for it; return the user, the code row and the code.
 
     Returns None when any user exists (or another process created the admin first).
     """
     if session.scalar(select(func.count()).select_from(User)):
         return None
     try:
-        return create_user(session, FIRST_ADMIN_NAME, "admin")
+        user, _ = create_user(session, FIRST_ADMIN_NAME, "admin", secret=secret, with_token=False)
     except Conflict:
         return None
+    row, code = auth.create_login_code(session, user.id, secret=secret, ttl_s=code_ttl_s)
+    return user, row, code

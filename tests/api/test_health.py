@@ -81,9 +81,13 @@ def test_embedded_start_migrates_and_prints_first_admin_link(tmp_path, caplog):
             messages = " ".join(r.getMessage() for r in caplog.records)
             match = re.search(r"http://127\.0\.0\.1:8123/#login=(\S+)", messages)
             assert match, messages
-            token = match.group(1)
-            r = c.get("/api/v1/auth/me", headers={"Authorization": f"Bearer {token}"})
+            code = match.group(1)
+            assert "API token:" not in messages  # the log carries a one-time code only
+            r = c.post("/api/v1/auth/login", json={"code": code})
             assert r.status_code == 200 and r.json()["role"] == "admin"
+            assert c.get("/api/v1/auth/me").json()["name"] == "admin"
+            c.cookies.clear()
+            assert c.post("/api/v1/auth/login", json={"code": code}).status_code == 401
     assert (tmp_path / "var" / "motionstyle.db").is_file()
     caplog.clear()
     with caplog.at_level("WARNING", logger="app.main"):

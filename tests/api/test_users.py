@@ -66,27 +66,60 @@ def test_list_limit_bounds(client, admin):
     assert r.json()["detail"].startswith("query.offset")
 
 
-def test_cli_users_create_prints_token_once(tmp_path, monkeypatch, capsys):
+def test_cli_users_tokens_and_login_codes(tmp_path, monkeypatch, capsys):
     from app.cli import main
     from app.db import build_engine, build_session_factory
-    from app.services.users import authenticate
+    from app.models import LoginCode
+    from app.services.auth import authenticate_token, keyed_hash
     from app.settings import get_settings
 
     url = f"sqlite:///{tmp_path / 'cli.db'}"
     monkeypatch.setenv("MOTIONSTYLE_DATABASE_URL", url)
+    monkeypatch.setenv("MOTIONSTYLE_VAR_DIR", str(tmp_path / "var"))  # the dev secret's home
     get_settings.cache_clear()
+    engine = build_engine(url)
     try:
+        secret = get_settings().secret
+
+        def works(token: str) -> bool:
+            with build_session_factory(engine)() as s:
+                try:
+                    return authenticate_token(s, token, secret=secret).name == "carla"
+                except Exception:  # noqa: BLE001 - Unauthorized
+                    return False
+
         assert main(["db", "upgrade"]) == 0
         assert main(["users", "create", "carla", "--role", "expert"]) == 0
         out = capsys.readouterr().out
         token = out.split("token (shown only now): ")[1].split()[0]
-        assert "#login=" + token in out
-        engine = build_engine(url)
-        with build_session_factory(engine)() as s:
-            assert authenticate(s, token).name == "carla"
-        engine.dispose()
+        assert "#login=" not in out  # a token never goes into a link
+        assert works(token)
         assert main(["users", "create", "carla", "--role", "expert"]) == 1
         assert "already exists" in capsys.readouterr().err
+
+        assert main(["users", "login-code", "carla"]) == 0
+        code = capsys.readouterr().out.split("#login=")[1].split()[0]
+        with build_session_factory(engine)() as s:
+            row = s.scalar(sa.select(LoginCode))
+            assert row.code_hash == keyed_hash(secret, code) and row.used_at is None
+
+        assert main(["users", "tokens", "create", "carla", "--token-name", "ci",
+                     "--expires-days", "7"]) == 0
+        ci = capsys.readouterr().out.split("token (shown only now): ")[1].split()[0]
+        assert works(ci)
+        assert main(["users", "tokens", "list", "carla"]) == 0
+        listing = capsys.readouterr().out.splitlines()
+        assert [line.split("\t")[1] for line in listing] == ["ci", "default"]
+        assert "expires" in listing[0]
+        default_id, ci_id = int(listing[1].split()[0]), int(listing[0].split()[0])
+        assert main(["users", "tokens", "rotate", "carla", str(default_id)]) == 0
+        rotated = capsys.readouterr().out.split("token (shown only now): ")[1].split()[0]
+        assert works(rotated) and not works(token)
+        assert main(["users", "tokens", "revoke", "carla", str(ci_id)]) == 0
+        assert "revoked" in capsys.readouterr().out
+        assert not works(ci)
+        assert main(["users", "tokens", "revoke", "carla", "9999"]) == 1
         assert main(["db", "downgrade", "base"]) == 0
     finally:
+        engine.dispose()
         get_settings.cache_clear()

@@ -5,7 +5,8 @@ through the users service, starts the app in a subprocess the way ``motionstyle 
 (``uvicorn --factory app.main:create_app``; in-process worker on, no demo seed) on a free port,
 and uploads a small corpus through the API: three demo-figure takes (``app.demo.corpus``) with
 their five action fragments each. ``browser`` is a headless Chromium; ``open_as`` opens a
-fresh context logged in through the one-time login link. ``trained_model`` (session scope)
+fresh context logged in through a one-time login link (a fresh code per call, minted by the
+admin API). ``trained_model`` (session scope)
 prepares, through the API, what the transfer, compare and models pages need: matching, a
 few blends, consistent labels by a separate expert account, and an active model.
 """
@@ -38,6 +39,8 @@ CHROMIUM_ARGS = [
 ]
 N_DEMO_TAKES = 3
 SERVER_START_TIMEOUT_S = 60.0
+# the server's MOTIONSTYLE_SECRET_KEY: the accounts' tokens are keyed with it
+UI_SECRET_KEY = "ui-test-secret-key-not-for-production-0123456789"
 
 
 @dataclass
@@ -65,6 +68,13 @@ class UiServer:
         return httpx.Client(
             base_url=f"{self.url}/api/v1", headers=self.accounts[role].headers, timeout=60
         )
+
+    def login_code(self, name: str) -> str:
+        """A fresh one-time login code for ``name`` (``POST /users/{id}/login-codes``)."""
+        with self.api("admin") as api:
+            r = api.post(f"/users/{self.accounts[name].id}/login-codes")
+        assert r.status_code == 201, r.text
+        return r.json()["code"]
 
     def wait_job(self, job: dict, timeout_s: float = 180.0) -> dict:
         """Poll GET /jobs/{id} as admin until the job finishes; fail unless it succeeded."""
@@ -103,7 +113,7 @@ def _create_accounts(db_url: str) -> dict[str, Account]:
             for name, role in [("admin1", "admin"), ("expert1", "expert"),
                                ("expert2", "expert"), ("annotator", "expert"),
                                ("client1", "client")]:
-                user, token = create_user(session, name, role)
+                user, token = create_user(session, name, role, secret=UI_SECRET_KEY)
                 accounts[name] = Account(user.id, name, role, token)
     finally:
         engine.dispose()
@@ -158,6 +168,7 @@ def ui_server(chromium_path, tmp_path_factory) -> Iterator[UiServer]:
     env = {
         **os.environ,
         "MOTIONSTYLE_ENVIRONMENT": "test",
+        "MOTIONSTYLE_SECRET_KEY": UI_SECRET_KEY,
         "MOTIONSTYLE_DATABASE_URL": db_url,
         "MOTIONSTYLE_VAR_DIR": str(base),
         "MOTIONSTYLE_SEED_DEMO": "false",
@@ -213,8 +224,8 @@ def open_as(browser, ui_server):
         page.on("pageerror", lambda exc: page.console_errors.append(str(exc)))
         page.on("response", lambda r: r.status >= 400 and page.failed_requests.append(
             f"{r.status} {r.request.method} {r.url}"))
-        token = ui_server.accounts[name].token
-        page.goto(f"{ui_server.url}/#login={token}")
+        code = ui_server.login_code(name)  # one-time: each page needs its own
+        page.goto(f"{ui_server.url}/#login={code}")
         page.wait_for_selector("#logout:not([hidden])")
         if route:
             page.goto(f"{ui_server.url}/#/{route}")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import httpx
 import pytest
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
@@ -12,9 +13,9 @@ def _nav(page) -> list[str]:
 
 
 def test_client_does_not_see_the_labelling_page(open_as, ui_server):
-    page = open_as("client1")  # through the one-time login link /#login=TOKEN
+    page = open_as("client1")  # through a one-time login link /#login=CODE
     page.wait_for_selector("main[data-page='transfer']")
-    assert ui_server.accounts["client1"].token not in page.url  # removed from the address bar
+    assert "login=" not in page.url  # the code is removed from the address bar
     assert _nav(page) == ["Models", "Transfer"]
     page.goto(f"{ui_server.url}/#/label")
     page.wait_for_selector("#app-error:not([hidden])")
@@ -49,7 +50,7 @@ def test_admin_sees_every_page_and_the_admin_actions(open_as):
     assert page.locator(".admin-action").count() >= 2  # train now, run evaluation
 
 
-def test_bad_token_and_logout(browser, ui_server):
+def test_bad_code_one_time_code_and_logout(browser, ui_server):
     ctx = browser.new_context(viewport={"width": 1280, "height": 800})
     try:
         page = ctx.new_page()
@@ -59,17 +60,30 @@ def test_bad_token_and_logout(browser, ui_server):
         page.wait_for_selector("main[data-page='login']")
         assert not page.is_visible("#logout")  # `hidden` is not overridden by button styles
         assert console_errors == []  # a logged-out visit is no error (was a 401 from /auth/me)
-        page.fill("#login-token", "not-a-token")
+        page.fill("#login-code", "not-a-code")
         page.click("button[type='submit']")
         page.wait_for_selector(".error:not([hidden])")
         assert "not valid" in page.inner_text("form .error")
-        page.fill("#login-token", ui_server.accounts["expert1"].token)
+        page.fill("#login-code", ui_server.accounts["expert1"].token)  # an API token is no code
+        page.click("button[type='submit']")
+        page.wait_for_selector("form .error:has-text('login code is not valid')")
+        code = ui_server.login_code("expert1")
+        page.fill("#login-code", f"{ui_server.url}/#login={code}")  # a pasted link works too
         page.click("button[type='submit']")
         page.wait_for_selector("main[data-page='label']")
+        cookie = next(c for c in ctx.cookies() if c["name"] == "motionstyle_session")
+        assert cookie["value"] != ui_server.accounts["expert1"].token
         page.click("#logout")
         page.wait_for_selector("main[data-page='login']")
         page.goto(f"{ui_server.url}/#/label")
         page.wait_for_selector("main[data-page='login']")  # the cookie is gone
+        # the session ended on the server: the old cookie value no longer passes
+        r = httpx.get(f"{ui_server.url}/api/v1/auth/me",
+                      cookies={"motionstyle_session": cookie["value"]})
+        assert r.status_code == 401
+        page.goto(f"{ui_server.url}/#login={code}")  # the used code does not work again
+        page.wait_for_selector("main[data-page='login'] .error:not([hidden])")
+        assert "already used" in page.inner_text("main .error")
     finally:
         ctx.close()
 
