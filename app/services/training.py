@@ -20,9 +20,14 @@ hyperparameters by 10-fold cross-validation inside ``fit`` and add the free endp
 
 Activation
 ----------
-With ``settings.activate_only_if_not_worse`` a new model becomes active only if its mean CV
-error is not worse than the active model's; otherwise (or without that setting) it always
-becomes active. The decision and its reason are stored with the model.
+With ``settings.activate_only_if_not_worse`` a new model becomes active only if it is not
+worse than the active model *on the same labels*: both models' recipes (kind and constructor
+parameters; the tuned models re-tune inside every training fold) are refitted on the same
+folds of the current training rows (:func:`app.style.evaluation.compare_on_folds`, the folds
+of the new model's CV) and the new one wins ties. Each model's stored CV error was computed
+on the labels of its own time, so comparing those would reward a model for easier labels.
+Without that setting every new model becomes active. The decision, its reason and the
+comparison (per-factor and per-fold errors of both) are stored with the model.
 """
 
 from __future__ import annotations
@@ -42,7 +47,8 @@ from app.models.trained_models import MODEL_KINDS
 from app.services.jobs import TaskContext, enqueue_job
 from app.services.labels import training_labels
 from app.services.matching import fragment_content, scoped_key
-from app.style.artifacts import save_artifact, train_artifact
+from app.style.artifacts import load_artifact, save_artifact, train_artifact
+from app.style.evaluation import compare_on_folds
 from app.style.experts import ExpertCalibration, combine_labels
 from app.style.features import build_z, fit_content_basis
 
@@ -202,14 +208,20 @@ def enqueue_training(
     created_by_id: int | None = None,
     idempotency_key: str | None = None,
     check_data: bool = True,
+    model_params: dict | None = None,
 ) -> Job:
-    """Queue a training run (commits); 409 when the labels cannot support one yet."""
+    """Queue a training run (commits); 409 when the labels cannot support one yet.
+
+    ``model_params`` overrides the tuned model's constructor parameters (grids, ``prior``,
+    ``endpoints``; see :func:`app.style.models.make_model`).
+    """
     if kind not in MODEL_KINDS:
         raise InvalidInput(f"kind must be one of {', '.join(MODEL_KINDS)}, got {kind!r}")
     if check_data:
         _check_enough_labels(session)
     job = enqueue_job(
-        session, TRAIN_TASK, {"kind": kind}, priority=2,
+        session, TRAIN_TASK,
+        {"kind": kind, **({"model_params": model_params} if model_params else {})}, priority=2,
         idempotency_key=scoped_key(TRAIN_TASK, created_by_id, idempotency_key),
         created_by_id=created_by_id,
     )
@@ -229,7 +241,19 @@ def _check_enough_labels(session: Session) -> None:
         )
 
 
-def _decide(session: Session, row: TrainedModel, activate_only_if_not_worse: bool) -> dict:
+def _compare(current: TrainedModel, artifact, data: TrainingSet) -> dict:
+    """Both models' recipes on the same folds of the current rows (see the module notes)."""
+    previous = load_artifact(current.artifact)
+    return compare_on_folds(
+        data.Z, data.E, {"new": artifact.model, "active": previous.model},
+        cv=min(CV_FOLDS, len(data.E)), seed=0,
+    )
+
+
+def _decide(
+    session: Session, row: TrainedModel, artifact, data: TrainingSet,
+    activate_only_if_not_worse: bool,
+) -> dict:
     current = session.scalar(
         select(TrainedModel)
         .where(TrainedModel.active.is_(True), TrainedModel.id != row.id)
@@ -247,16 +271,25 @@ def _decide(session: Session, row: TrainedModel, activate_only_if_not_worse: boo
         activate, reason = True, "no model was active"
     elif not activate_only_if_not_worse:
         activate, reason = True, "the policy activates every new model"
-    elif new_mean <= float(current.cv_scores["mean"]):
-        activate, reason = True, (
-            f"CV error {new_mean:.4f} is not worse than model {current.id}'s "
-            f"{float(current.cv_scores['mean']):.4f}"
-        )
     else:
-        activate, reason = False, (
-            f"CV error {new_mean:.4f} is worse than active model {current.id}'s "
-            f"{float(current.cv_scores['mean']):.4f}; model {current.id} stays active"
+        comparison = _compare(current, artifact, data)
+        comparison["models"] = {"new": row.id, "active": current.id}
+        decision["comparison"] = comparison
+        new = comparison["scores"]["new"]["mean"]
+        old = comparison["scores"]["active"]["mean"]
+        same = (
+            f"on the same {comparison['n_rows']} labelled blends and "
+            f"{comparison['cv']} folds"
         )
+        if new <= old:
+            activate, reason = True, (
+                f"CV error {new:.4f} is not worse than model {current.id}'s {old:.4f} {same}"
+            )
+        else:
+            activate, reason = False, (
+                f"CV error {new:.4f} is worse than active model {current.id}'s {old:.4f} "
+                f"{same}; model {current.id} stays active"
+            )
     decision.update(activated=activate, reason=reason)
     if activate:
         session.execute(
@@ -275,6 +308,7 @@ def train_model(ctx: TaskContext, payload: dict) -> dict:
     kind = str(payload.get("kind", "krr"))
     if kind not in MODEL_KINDS:
         raise InvalidInput(f"unknown model kind {kind!r}")
+    model_params = dict(payload.get("model_params") or {})
     ctx.progress(0.05, "assembling training data")
     data = training_set(session)
     Z, E = data.Z, data.E
@@ -292,7 +326,7 @@ def train_model(ctx: TaskContext, payload: dict) -> dict:
         cv=min(CV_FOLDS, len(Z)),
         seed=0,
         settings={"skeleton_id": data.skeleton_id, "label_sources": data.sources},
-        **({} if kind == "linear" else {"endpoints": True}),
+        **({} if kind == "linear" else {"endpoints": True, **model_params}),
     )
     ctx.check_cancelled()
     scores = artifact.cv_scores
@@ -319,7 +353,9 @@ def train_model(ctx: TaskContext, payload: dict) -> dict:
     row.artifact = save_artifact(artifact)
     row.library_versions = artifact.versions
     session.flush()
-    decision = _decide(session, row, bool(ctx.settings.activate_only_if_not_worse))
+    decision = _decide(
+        session, row, artifact, data, bool(ctx.settings.activate_only_if_not_worse)
+    )
     decision["label_sources"] = data.sources
     decision["n_rows"] = int(len(Z))
     row.decision = decision

@@ -39,6 +39,7 @@ __all__ = [
     "random_splits",
     "run_split",
     "evaluate_protocol",
+    "compare_on_folds",
     "report_to_json",
     "report_to_markdown",
 ]
@@ -243,6 +244,53 @@ def evaluate_protocol(
         report["per_split"][kind] = M.tolist()
     log.info("evaluated %d splits x %d methods in %.1f s", n_splits, len(methods), elapsed)
     return report
+
+
+@single_threaded_blas
+def compare_on_folds(Z, E, estimators: dict, *, cv: int = 10, seed: int = 0) -> dict:
+    """Cross-validated MSE of several model recipes on the same rows and the same folds.
+
+    Every estimator (unfitted, or fitted: it is cloned, so only its constructor parameters
+    count -- a tuned model re-tunes inside every training fold) is fitted on the training
+    part of each of ``cv`` shuffled folds (``KFold(cv, shuffle=True, random_state=seed)``)
+    and scored on the held-out part, so the per-fold errors of two recipes are paired.
+
+    Parameters
+    ----------
+    Z : (n, d) ; E : (n, 3)
+    estimators : dict
+        ``{name: estimator}``.
+    cv, seed : int
+
+    Returns
+    -------
+    dict
+        ``{"cv": cv, "seed": seed, "n_rows": n, "scores": {name: {"flow", "weight", "time",
+        "mean", "per_fold": (cv, 3) list}}}``.
+    """
+    from sklearn.base import clone
+    from sklearn.model_selection import KFold
+
+    Z, E = _check_data(Z, E)
+    if not 2 <= cv <= len(Z):
+        raise ShapeError(f"cv must lie in 2..{len(Z)} for {len(Z)} rows, got {cv}")
+    folds = list(KFold(cv, shuffle=True, random_state=seed).split(Z))
+    scores = {}
+    for name, est in estimators.items():
+        M = np.zeros((cv, 3))
+        for k, (tr, va) in enumerate(folds):
+            model = clone(est)
+            if "cv" in model.get_params():  # inner tuning folds cannot outnumber the rows
+                model.set_params(cv=max(2, min(int(model.get_params()["cv"]), len(tr))))
+            model.fit(Z[tr], E[tr])
+            M[k] = ((model.predict(Z[va]) - E[va]) ** 2).mean(0)
+        m = M.mean(0)
+        scores[name] = {
+            **{f: float(m[i]) for i, f in enumerate(FACTORS)},
+            "mean": float(m.mean()),
+            "per_fold": M.tolist(),
+        }
+    return {"cv": int(cv), "seed": int(seed), "n_rows": int(len(Z)), "scores": scores}
 
 
 def _tally(hps: list[dict]) -> dict:

@@ -65,32 +65,56 @@ def test_expert_labels_take_precedence_over_estimates(prepared):
     assert data.sources["expert"] == 1
 
 
-def test_activation_policy(prepared, session_factory, test_settings):
+def test_activation_policy_compares_on_the_same_labels(prepared, session_factory, test_settings):
     first = _models(prepared)[0]
-    # make the active model look unbeatable: the next one must not replace it
+    # a deliberately worse recipe (ridge with a huge penalty: about the training mean)
+    training.enqueue_training(prepared, kind="ridge", model_params={"alphas": [1e6]})
+    assert_succeeded(run_jobs(session_factory, test_settings))
+    first, worse = _models(prepared)
+    assert first.active and not worse.active
+    assert worse.decision["activated"] is False
+    assert "worse than active model" in worse.decision["reason"]
+    assert "on the same 30 labelled blends and 10 folds" in worse.decision["reason"]
+    cmp = worse.decision["comparison"]
+    assert cmp["models"] == {"new": worse.id, "active": first.id}
+    assert cmp["n_rows"] == worse.decision["n_rows"] == 30 and cmp["cv"] == 10
+    assert cmp["scores"]["new"]["mean"] > cmp["scores"]["active"]["mean"]
+    assert np.array(cmp["scores"]["active"]["per_fold"]).shape == (10, 3)
+    assert worse.decision["previous_model_id"] == first.id
+    print(f"gate: {worse.decision['reason']}")
+
+    # the worse model made active, with a stored CV error that looks unbeatable: the old
+    # rule (stored CV means, from different label sets) would keep it; on the same labels
+    # a better model wins
+    models_service.activate_model(prepared, worse.id)
     prepared.execute(
-        sa.update(TrainedModel).where(TrainedModel.id == first.id)
-        .values(cv_scores=dict(first.cv_scores, mean=0.0))
+        sa.update(TrainedModel).where(TrainedModel.id == worse.id)
+        .values(cv_scores=dict(worse.cv_scores, mean=0.0))
     )
     prepared.commit()
-    training.enqueue_training(prepared, kind="ridge")
+    training.enqueue_training(prepared, kind="krr")
     assert_succeeded(run_jobs(session_factory, test_settings))
-    first, second = _models(prepared)
-    assert first.active and not second.active
-    assert second.decision["activated"] is False
-    assert "worse than active model" in second.decision["reason"]
-    assert second.decision["previous_model_id"] == first.id
+    better = _models(prepared)[2]
+    assert better.active and better.decision["activated"] is True
+    assert f"not worse than model {worse.id}'s" in better.decision["reason"]
+    scores = better.decision["comparison"]["scores"]
+    assert scores["new"]["mean"] < scores["active"]["mean"]
+    # the same recipe on the same folds as the first model's comparison: the same errors
+    np.testing.assert_allclose(scores["new"]["per_fold"], cmp["scores"]["active"]["per_fold"])
 
-    # without the policy every new model is activated
+    print(f"gate: {better.decision['reason']}")
+
+    # without the policy every new model is activated, with no comparison
     always = test_settings.model_copy(update={"activate_only_if_not_worse": False})
     training.enqueue_training(prepared, kind="linear")
     assert_succeeded(run_jobs(session_factory, always))
     models = _models(prepared)
-    assert [m.active for m in models] == [False, False, True]
-    assert models[2].decision["policy"] == "always" and models[2].version == 1
+    assert [m.active for m in models] == [False, False, False, True]
+    assert models[3].decision["policy"] == "always" and models[3].version == 1
+    assert "comparison" not in models[3].decision
 
     models_service.activate_model(prepared, first.id)
-    assert [m.active for m in _models(prepared)] == [True, False, False]
+    assert [m.active for m in _models(prepared)] == [True, False, False, False]
 
 
 def test_rerun_of_a_job_rewrites_its_model_row(prepared, session_factory, test_settings):
