@@ -43,8 +43,8 @@ class SqliteWriterLock:
         event.listen(engine, "before_cursor_execute", self._before_execute)
         event.listen(engine, "commit", self._release_connection)
         event.listen(engine, "rollback", self._release_connection)
-        event.listen(engine.pool, "reset", self._release_record)
-        event.listen(engine.pool, "close", self._release_record)
+        event.listen(engine.pool, "reset", self._release_on_reset)
+        event.listen(engine.pool, "close", self._release_on_close)
 
     def _before_execute(self, conn, _cursor, statement: str, *_args: Any) -> None:
         info = conn.info
@@ -59,7 +59,12 @@ class SqliteWriterLock:
     def _release_connection(self, conn) -> None:
         self._release(conn.info)
 
-    def _release_record(self, _dbapi_conn, record, *_args: Any) -> None:
+    # the pool's event signatures, exactly: SQLAlchemy 2 warns about (and, with warnings
+    # as errors, fails) a listener whose arguments look like the pre-2.0 ``reset`` ones
+    def _release_on_reset(self, _dbapi_conn, record, _reset_state) -> None:
+        self._release(record.info)
+
+    def _release_on_close(self, _dbapi_conn, record) -> None:
         self._release(record.info)
 
 

@@ -77,3 +77,20 @@ def test_a_second_writer_waits_for_the_first_and_both_commit(tmp_path):
             assert sorted(conn.execute(sa.text("SELECT x FROM t")).scalars()) == [1, 2]
     finally:
         engine.dispose()
+
+
+def test_returning_a_connection_to_the_pool_resets_it_cleanly(tmp_path, caplog):
+    """The writer lock's pool listeners take the pool's own arguments: a reset that raised
+    (SQLAlchemy 2 warns about listeners with pre-2.0 arguments) was logged and skipped."""
+    engine = _engine(tmp_path)
+    try:
+        with caplog.at_level("ERROR", logger="sqlalchemy.pool"):
+            for _ in range(3):
+                with engine.connect() as conn:
+                    conn.execute(sa.text("INSERT INTO t VALUES (5)"))
+                    conn.commit()
+                    conn.execute(sa.text("SELECT count(*) FROM t")).scalar()
+        assert not [r for r in caplog.records if "reset" in r.getMessage()], caplog.text
+        _write_and_roll_back(engine)  # the lock is free again
+    finally:
+        engine.dispose()
