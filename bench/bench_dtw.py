@@ -7,10 +7,10 @@ same run on the same arrays, interleaved with ours (the machine's speed drifts).
 Tables:
 
 1. single pair, 120x120 and 240x240: ``ssd_path`` (cost *and* path) against
-   ``dtw_ndim.distance(use_c=True)`` (cost only); target >= 4x faster;
+   ``dtw_ndim.distance(use_c=True)`` (cost only); target >= 5x faster;
 2. all-pairs matrix of 60 and 300 fragments (100-140 frames): ``ssd_matrix`` against
    ``dtw_ndim.distance_matrix(parallel=True, use_c=True)`` (no pruning: it returns wrong
-   results); target >= 5x faster; both checked to agree;
+   results); target >= 10x faster; both checked to agree;
 3. one space-time blend of two 200-frame fragments (``space_time_interpolate``, DTW
    included); target < 5 ms; plus ``blend_motions`` on two real takes for reference;
 4. GFLOP/s of the local-cost products (2 Ti Tj D per pair) next to the machine's float64
@@ -63,6 +63,10 @@ def walks(rng: np.random.Generator, lengths, dims: int = D) -> list[np.ndarray]:
     return [np.cumsum(rng.normal(scale=0.1, size=(int(T), dims)), axis=0) for T in lengths]
 
 
+#: The machine's float64 matmul rate, measured at the start of the run.
+PEAK = [float("nan")]
+
+
 def gflops(pair_cells: float, seconds: float) -> float:
     return 2.0 * pair_cells * D / seconds / 1e9
 
@@ -91,8 +95,9 @@ def bench_pairs(rng, repeats: int) -> list[list[str]]:
                 fmt_time(ours),
                 fmt_time(peer),
                 f"{peer / ours:.1f}x",
-                ">= 4x " + ("ok" if peer / ours >= 4 else "MISSED"),
+                ">= 5x " + ("ok" if peer / ours >= 5 else "MISSED"),
                 f"{gflops(T * T, ours):.1f}",
+                f"{gflops(T * T, ours) / PEAK[0]:.0%}",
                 f"{abs(ours_cost - peer_cost) / peer_cost:.1e}",
             ]
         )
@@ -134,8 +139,9 @@ def bench_matrices(rng, sizes, repeats: int) -> list[list[str]]:
                 fmt_time(ours),
                 fmt_time(peer),
                 f"{peer / ours:.1f}x",
-                ">= 5x " + ("ok" if peer / ours >= 5 else "MISSED"),
+                ">= 10x " + ("ok" if peer / ours >= 10 else "MISSED"),
                 f"{gflops(cells, ours):.1f}",
+                f"{gflops(cells, ours) / PEAK[0]:.0%}",
                 agree,
             ]
         )
@@ -214,8 +220,11 @@ def main(argv: list[str] | None = None) -> int:
     rng = np.random.default_rng(2006)
     repeats = 3 if args.quick else args.repeats
     peak = matmul_gflops()
+    PEAK[0] = peak
     print(f"numba threading layer: {dtw.threading_layer()}; float64 matmul: {peak:.1f} GFLOP/s\n")
-    headers = ["case", "ours", "dtaidistance", "speed-up", "target", "GFLOP/s", "rel. diff"]
+    headers = [
+        "case", "ours", "dtaidistance", "speed-up", "target", "GFLOP/s", "of matmul", "rel. diff"
+    ]
     print_table(headers, bench_pairs(rng, repeats), title="single pair (ours: cost + path)")
     sizes = (60,) if args.quick else (60, 300)
     print_table(headers, bench_matrices(rng, sizes, 3), title="all-pairs SSD matrix")

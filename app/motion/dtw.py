@@ -15,7 +15,7 @@ Public functions
 ``ssd_path(X, Y, *, normalise=True)``
     The SSD value and the optimal path, an (L, 2) int64 array of 0-based frame pairs.
 ``ssd_matrix(seqs, *, normalise=True, progress=None)``
-    The symmetric (N, N) SSD matrix of N fragments, parallel over pairs.
+    The symmetric (N, N) SSD matrix of N fragments, parallel over blocks of pairs.
 
 Normalisation
 -------------
@@ -43,18 +43,24 @@ Implementation
 --------------
 The local costs are a matrix product, ``||x||^2 + ||y||^2 - 2 x y^T``, after subtracting
 the common mean of both fragments (the costs are translation invariant and the centring
-keeps the cancellation error small), clipped at zero. The product is a 4 x 4 register-blocked
-numba micro-kernel rather than a BLAS call: for fragment-sized products single-threaded
-BLAS is only about 1.5x faster, and multi-threaded BLAS on a shared 2-core machine was
-measured up to 100x *slower* (its threads wait to be scheduled, and in ``ssd_matrix`` they
-fight numba's own threads). The recurrence
+keeps the cancellation error small), clipped at zero. The recurrence
 ``A(p, q) = d(p, q) + min(A(p-1, q), A(p-1, q-1), A(p, q-1))`` is latency bound along a row,
 so the kernels advance four rows at once, skewed by one column, keeping four independent
-chains in flight. ``ssd_path`` keeps the whole table for the backtrack; ``ssd`` and
-``ssd_matrix`` the same table (``ssd``) or five rolling rows per pair (``ssd_matrix``, whose
-products are formed four rows at a time next to the recurrence). ``ssd_matrix`` runs all
-pairs in a few parallel regions (``numba.prange`` over pairs in a fixed shuffled order;
-each pair is serial inside).
+chains in flight, and form each local cost from its product in the same pass.
+
+``ssd`` and ``ssd_path`` (one pair) form the product with a 4 x 4 register-blocked numba
+micro-kernel rather than a BLAS call: a multi-threaded BLAS on a shared 2-core machine was
+measured up to 100x *slower* for fragment-sized products (its threads wait to be
+scheduled), and limiting it to one thread costs 30-130 us per call. ``ssd_path`` keeps the
+whole table for the backtrack.
+
+``ssd_matrix`` runs on a small thread pool (``numba.get_num_threads()`` threads). Its
+fragments are cut into runs of about ``BLOCK_FRAMES`` frames; each task forms the
+products of two runs in one single-threaded BLAS call (numpy's ``matmul``, about 1.5x the
+micro-kernel's rate and near the machine's matmul rate at these sizes), then runs the
+recurrence of every pair of the two runs in a ``nogil`` numba kernel. BLAS is limited to
+one thread for the call (``threadpoolctl``); numba's own ``np.dot`` is not used because a
+kernel calling it cannot be cached.
 
 Threading layer: numba's default priority tries TBB first, whose parallel regions cost
 0.4-0.7 ms each on our machines against a few microseconds for OpenMP. Unless the
@@ -68,8 +74,11 @@ Every kernel is compiled with ``cache=True``; the compiled code is stored next t
 
 from __future__ import annotations
 
+import functools
 import logging
+import threading
 from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
 
 import numba
 import numpy as np
@@ -84,10 +93,13 @@ logger = logging.getLogger(__name__)
 #: Threading layers in the order we prefer them (see the module docstring).
 PREFERRED_THREADING_LAYERS = ("omp", "workqueue", "tbb")
 _NUMBA_DEFAULT_PRIORITY = ["tbb", "omp", "workqueue"]
-#: ``ssd_matrix`` runs its pairs in about this many parallel regions (one progress call each)
+#: ``ssd_matrix`` reports progress about this many times ...
 PROGRESS_STEPS = 10
-#: ... but never fewer pairs than this per region.
+#: ... but at most once per this many pairs (and always when done).
 PAIRS_PER_REGION_MIN = 256
+#: ``ssd_matrix`` forms the local-cost products of runs of fragments of about this many
+#: frames against each other, one BLAS call per pair of runs.
+BLOCK_FRAMES = 512
 
 
 def _prefer_fast_threading_layer() -> None:
@@ -119,6 +131,23 @@ def _touch_parallel(a):  # pragma: no cover - compiled
     for k in prange(a.shape[0]):
         a[k] = k
     return a
+
+
+@functools.cache
+def _blas_controller():
+    """threadpoolctl's view of the loaded BLAS libraries (built once; it scans them)."""
+    from threadpoolctl import ThreadpoolController
+
+    return ThreadpoolController()
+
+
+def _single_threaded_blas():
+    """Context in which BLAS runs on the calling thread only.
+
+    ``ssd_matrix`` calls BLAS from several threads at once; a multi-threaded BLAS there
+    runs threads per call that fight each other (measured 25x slower on 2 cores).
+    """
+    return _blas_controller().limit(limits=1, user_api="blas")
 
 
 # --------------------------------------------------------------------------- validation
@@ -272,66 +301,117 @@ def _costs_all(G, sx, sy):  # pragma: no cover - compiled
 
 
 @njit(cache=True, nogil=True)
-def _first_row(row):  # pragma: no cover - compiled
-    """Row 0 of A: only steps in q are possible (eq. 4-5); cumulative sum in place."""
-    for q in range(1, row.shape[0]):
-        row[q] += row[q - 1]
+def _first_row(g, s, sy):  # pragma: no cover - compiled
+    """Row 0 of A from its products ``g`` (in place): only steps in q are possible (eq. 4-5)."""
+    acc = 0.0
+    for q in range(g.shape[0]):
+        c = s + sy[q] - 2.0 * g[q]
+        acc += c if c > 0.0 else 0.0
+        g[q] = acc
 
 
 @njit(cache=True, nogil=True)
-def _one_row(prev, row):  # pragma: no cover - compiled
-    """Turn the local costs in ``row`` into A given the finished previous row ``prev``."""
-    row[0] += prev[0]
-    for q in range(1, row.shape[0]):
+def _one_row(prev, g, s, sy):  # pragma: no cover - compiled
+    """Turn the products in ``g`` (row norm ``s``) into A given the finished row ``prev``."""
+    c = s + sy[0] - 2.0 * g[0]
+    left = (c if c > 0.0 else 0.0) + prev[0]
+    g[0] = left
+    for q in range(1, g.shape[0]):
+        c = s + sy[q] - 2.0 * g[q]
+        c = c if c > 0.0 else 0.0
         a = prev[q]
         b = prev[q - 1]
         m = a if a < b else b
-        c = row[q - 1]
-        row[q] += m if m < c else c
+        m = m if m < left else left
+        left = m + c
+        g[q] = left
 
 
 @njit(cache=True, nogil=True)
-def _four_rows(r0, r1, r2, r3, r4):  # pragma: no cover - compiled
-    """Like ``_one_row`` for rows r1..r4 (local costs) below the finished row r0.
+def _four_rows(r0, r1, r2, r3, r4, s1, s2, s3, s4, sy):  # pragma: no cover - compiled
+    """Like ``_one_row`` for rows r1..r4 (products, row norms s1..s4) below the finished r0.
 
     Row ``k`` works on column ``step - k + 1``, so the four left-neighbour chains are
-    independent within one step. (Written out by hand: helper calls or a split into
-    ramp and steady-state loops measured slower.)
+    independent within one step; each row's left neighbour stays in a register and the
+    local cost is formed from the product in the same pass (measured 1.45x faster than a
+    separate cost pass). Written out by hand: a branch-free steady-state loop with every
+    neighbour in registers measured no faster.
     """
     Tj = r0.shape[0]
-    r1[0] += r0[0]
-    r2[0] += r1[0]
-    r3[0] += r2[0]
-    r4[0] += r3[0]
+    c = s1 + sy[0] - 2.0 * r1[0]
+    l1 = (c if c > 0.0 else 0.0) + r0[0]
+    r1[0] = l1
+    c = s2 + sy[0] - 2.0 * r2[0]
+    l2 = (c if c > 0.0 else 0.0) + l1
+    r2[0] = l2
+    c = s3 + sy[0] - 2.0 * r3[0]
+    l3 = (c if c > 0.0 else 0.0) + l2
+    r3[0] = l3
+    c = s4 + sy[0] - 2.0 * r4[0]
+    l4 = (c if c > 0.0 else 0.0) + l3
+    r4[0] = l4
     for step in range(1, Tj + 3):
         q = step
         if q < Tj:
+            c = s1 + sy[q] - 2.0 * r1[q]
+            c = c if c > 0.0 else 0.0
             a = r0[q]
             b = r0[q - 1]
-            c = r1[q - 1]
             m = a if a < b else b
-            r1[q] += m if m < c else c
+            m = m if m < l1 else l1
+            l1 = m + c
+            r1[q] = l1
         q = step - 1
         if q >= 1 and q < Tj:
+            c = s2 + sy[q] - 2.0 * r2[q]
+            c = c if c > 0.0 else 0.0
             a = r1[q]
             b = r1[q - 1]
-            c = r2[q - 1]
             m = a if a < b else b
-            r2[q] += m if m < c else c
+            m = m if m < l2 else l2
+            l2 = m + c
+            r2[q] = l2
         q = step - 2
         if q >= 1 and q < Tj:
+            c = s3 + sy[q] - 2.0 * r3[q]
+            c = c if c > 0.0 else 0.0
             a = r2[q]
             b = r2[q - 1]
-            c = r3[q - 1]
             m = a if a < b else b
-            r3[q] += m if m < c else c
+            m = m if m < l3 else l3
+            l3 = m + c
+            r3[q] = l3
         q = step - 3
         if q >= 1 and q < Tj:
+            c = s4 + sy[q] - 2.0 * r4[q]
+            c = c if c > 0.0 else 0.0
             a = r3[q]
             b = r3[q - 1]
-            c = r4[q - 1]
             m = a if a < b else b
-            r4[q] += m if m < c else c
+            m = m if m < l4 else l4
+            l4 = m + c
+            r4[q] = l4
+
+
+@njit(cache=True, nogil=True)
+def _accumulate_rows(G, p0, sx, sy):  # pragma: no cover - compiled
+    """Rows p0.. of G (products on entry) into accumulated costs; row p0 - 1 is finished.
+
+    Row ``p`` of G uses the squared norm ``sx[p]``; with ``p0 == 0`` row 0 is the first
+    row of the table.
+    """
+    Ti = G.shape[0]
+    p = p0
+    if p == 0:
+        _first_row(G[0], sx[0], sy)
+        p = 1
+    while p + 4 <= Ti:
+        _four_rows(G[p - 1], G[p], G[p + 1], G[p + 2], G[p + 3],
+                   sx[p], sx[p + 1], sx[p + 2], sx[p + 3], sy)
+        p += 4
+    while p < Ti:
+        _one_row(G[p - 1], G[p], sx[p], sy)
+        p += 1
 
 
 @njit(cache=True, nogil=True)
@@ -342,18 +422,8 @@ def _accumulate_gram(G, sx, sy):  # pragma: no cover - compiled
     ``d(p, q) = max(sx[p] + sy[q] - 2 G[p, q], 0)``; ``A(0, 0) = d(0, 0)`` and
     ``A(p, q) = d(p, q) + min(A(p-1, q), A(p-1, q-1), A(p, q-1))`` over existing cells.
     """
-    Ti, Tj = G.shape
-    for p in range(Ti):
-        _costs_row(G[p], sx[p], sy, G[p])
-    _first_row(G[0])
-    p = 1
-    while p + 4 <= Ti:
-        _four_rows(G[p - 1], G[p], G[p + 1], G[p + 2], G[p + 3])
-        p += 4
-    while p < Ti:
-        _one_row(G[p - 1], G[p])
-        p += 1
-    return G[Ti - 1, Tj - 1]
+    _accumulate_rows(G, 0, sx, sy)
+    return G[G.shape[0] - 1, G.shape[1] - 1]
 
 
 @njit(cache=True, nogil=True)
@@ -501,44 +571,41 @@ def _pair_table(Xc, Yc, sx, sy):  # pragma: no cover - compiled
 
 
 @njit(cache=True, nogil=True)
-def _pair_rolling(X, sq, oi, Ti, oj, Tj, B):  # pragma: no cover - compiled
-    """Raw SSD of frames X[oi:oi+Ti] against X[oj:oj+Tj], keeping five rows of A.
+def _block_ssd(G, sq, offsets, lengths, r0, r1, c0, c1, out):  # pragma: no cover - compiled
+    """Raw SSD of fragments r0..r1-1 against c0..c1-1 (only j > i) into ``out[i, j]``.
 
-    ``sq`` holds the squared norms of the rows of ``X``; ``B`` is a (5, >= Tj) scratch array.
+    ``G`` is the product of the frames of those row fragments with those of the column
+    fragments (one BLAS call by the caller); each pair's sub-block is turned into its
+    accumulated costs in place. ``sq`` holds the squared norms of all frames.
     """
-    sy = sq[oj : oj + Tj]
-    r0 = B[0, :Tj]
-    _gram_rows(X, oi, 1, X, oj, Tj, B)
-    _costs_row(r0, sq[oi], sy, r0)
-    _first_row(r0)
-    p = 1
-    while p < Ti:
-        n = 4 if p + 4 <= Ti else 1
-        _gram_rows(X, oi + p, n, X, oj, Tj, B[1:])
-        for k in range(n):
-            row = B[k + 1, :Tj]
-            _costs_row(row, sq[oi + p + k], sy, row)
-        if n == 4:
-            _four_rows(r0, B[1, :Tj], B[2, :Tj], B[3, :Tj], B[4, :Tj])
-        else:
-            _one_row(r0, B[1, :Tj])
-        r0[:] = B[n, :Tj]
-        p += n
-    return r0[Tj - 1]
+    R = offsets[r0]
+    C = offsets[c0]
+    for i in range(r0, r1):
+        oi = offsets[i]
+        Ti = lengths[i]
+        for j in range(max(c0, i + 1), c1):
+            oj = offsets[j]
+            Tj = lengths[j]
+            sub = G[oi - R : oi - R + Ti, oj - C : oj - C + Tj]
+            _accumulate_rows(sub, 0, sq[oi : oi + Ti], sq[oj : oj + Tj])
+            out[i, j] = sub[Ti - 1, Tj - 1]
 
 
-@njit(parallel=True, cache=True)
-def _pairs_ssd(X, sq, offsets, lengths, pi, pj, out):  # pragma: no cover - compiled
-    """out[k] = raw SSD of fragments pi[k] and pj[k] (rows of X by offsets), in parallel."""
-    tmax = 0
-    for k in range(lengths.shape[0]):
-        if lengths[k] > tmax:
-            tmax = lengths[k]
-    for k in prange(pi.shape[0]):
-        i = pi[k]
-        j = pj[k]
-        B = np.empty((5, tmax))
-        out[k] = _pair_rolling(X, sq, offsets[i], lengths[i], offsets[j], lengths[j], B)
+def _block_pairs(rows: tuple[int, int], cols: tuple[int, int]) -> int:
+    """Pairs (i, j > i) of a block of ``_block_ssd``."""
+    return sum(max(0, cols[1] - max(cols[0], i + 1)) for i in range(*rows))
+
+
+def _fragment_blocks(lengths: np.ndarray, frames: int) -> list[tuple[int, int]]:
+    """Runs of consecutive fragments of about ``frames`` frames in all (at least one each)."""
+    blocks, start, acc = [], 0, 0
+    for k, T in enumerate(lengths.tolist()):
+        if acc and acc + T > frames:
+            blocks.append((start, k))
+            start, acc = k, 0
+        acc += T
+    blocks.append((start, len(lengths)))
+    return blocks
 
 
 # --------------------------------------------------------------------------- public API
@@ -663,18 +730,34 @@ def ssd_matrix(
     Xall = np.concatenate(arrays, axis=0)
     Xall -= Xall.mean(axis=0)
     sq = np.einsum("ij,ij->i", Xall, Xall)
-    pi, pj = np.triu_indices(N, 1)
-    # a fixed shuffle spreads long and short pairs evenly over the threads
-    order = np.random.default_rng(0).permutation(total)
-    pi, pj = pi[order].astype(np.int64), pj[order].astype(np.int64)
-    vals = np.empty(total)
-    chunk = max(PAIRS_PER_REGION_MIN, -(-total // PROGRESS_STEPS))
-    for start in range(0, total, chunk):
-        stop = min(start + chunk, total)
-        _pairs_ssd(Xall, sq, offsets, lengths, pi[start:stop], pj[start:stop], vals[start:stop])
-        if progress is not None:
-            progress(stop, total)
-    out[pi, pj] = vals
+    blocks = _fragment_blocks(lengths, BLOCK_FRAMES)
+    tasks = [(a, b) for a in range(len(blocks)) for b in range(a, len(blocks))]
+    pairs = [_block_pairs(blocks[a], blocks[b]) for a, b in tasks]
+
+    scratch = threading.local()  # one product buffer per thread (no page faults per task)
+
+    def run(task: tuple[int, int]) -> None:
+        (r0, r1), (c0, c1) = blocks[task[0]], blocks[task[1]]
+        rows = Xall[offsets[r0] : offsets[r1]]
+        cols = Xall[offsets[c0] : offsets[c1]]
+        size = rows.shape[0] * cols.shape[0]
+        buf = getattr(scratch, "buf", None)
+        if buf is None or buf.size < size:
+            buf = scratch.buf = np.empty(size)
+        G = buf[:size].reshape(rows.shape[0], cols.shape[0])
+        np.matmul(rows, cols.T, out=G)
+        _block_ssd(G, sq, offsets, lengths, r0, r1, c0, c1, out)
+
+    n_threads = max(1, min(numba.get_num_threads(), len(tasks)))
+    step = max(PAIRS_PER_REGION_MIN, -(-total // PROGRESS_STEPS))
+    done, reported = 0, 0
+    with _single_threaded_blas(), ThreadPoolExecutor(n_threads) as pool:
+        for k, _ in enumerate(pool.map(run, tasks)):
+            done += pairs[k]
+            due = done - reported >= step or done == total
+            if progress is not None and done > reported and due:
+                progress(done, total)
+                reported = done
     out = out + out.T
     if normalise:
         out *= 2.0 / (lengths[:, None] + lengths[None, :])

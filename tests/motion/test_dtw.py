@@ -145,18 +145,31 @@ def test_matrix_equals_loop(normalise):
     assert calls and calls[-1] == (36, 36)
 
 
-def test_matrix_in_many_parallel_regions(monkeypatch):
-    """Many small parallel regions (one pair each) give the same matrix as a few."""
+def test_matrix_in_many_blocks(monkeypatch):
+    """Many small product blocks (one fragment each) give the same matrix as one block."""
     rng = np.random.default_rng(7)
     seqs = [rng.normal(size=(int(rng.integers(2, 30)), 3)) for _ in range(7)]
     whole = dtw.ssd_matrix(seqs)
+    monkeypatch.setattr(dtw, "BLOCK_FRAMES", 1)
     monkeypatch.setattr(dtw, "PAIRS_PER_REGION_MIN", 1)
     monkeypatch.setattr(dtw, "PROGRESS_STEPS", 1000)
     calls = []
     np.testing.assert_allclose(
         dtw.ssd_matrix(seqs, progress=lambda d, t: calls.append(d)), whole, rtol=1e-12
     )
-    assert calls == list(range(1, 22))
+    # 28 blocks (7 diagonal ones of no pairs), one call per block that completes pairs
+    assert calls == sorted(set(calls)) and calls[-1] == 21 and len(calls) == 21
+
+
+def test_matrix_long_and_short_fragments_match_single_pairs():
+    """Fragments longer than a block, mixed with short ones, against the one-pair kernel."""
+    rng = np.random.default_rng(8)
+    lengths = [700, 3, 1, 130, 520, 64, 2]
+    seqs = [np.cumsum(rng.normal(size=(T, 66)), axis=0) for T in lengths]
+    M = dtw.ssd_matrix(seqs, normalise=False)
+    for i in range(len(seqs)):
+        for j in range(i + 1, len(seqs)):
+            assert M[i, j] == pytest.approx(dtw.ssd(seqs[i], seqs[j], normalise=False), rel=1e-9)
 
 
 def test_matrix_of_one_fragment_and_lists():
