@@ -18,6 +18,23 @@ accuracy: the fraction of input pieces recovered with the right content and both
 boundaries within ±2 frames. Then peak memory (tracemalloc, fixed block height) for
 growing T and ΣT_j, next to what one T x ΣT_j float64 table would need.
 
+Real data (``tests/motion/test_segmentation.py::test_recovers_bandai_clips_of_a_held_out_style``,
+run with the real-data tests): whole Bandai bow, bye and guide ``_001`` clips of one
+held-out style concatenated (12 styles x 2 orders = 24 inputs, 2-3 boundaries each)
+against the 33 clips of the 11 other styles, ``max_ratio`` 3 as in the transfer, scored
+by `app.motion.segmentation_scoring` (right content sequence; each boundary inside the
+standing pause between two clips, or within 3 frames of it):
+
+================================  ==============  ==================
+features                          right sequence  and every boundary
+================================  ==============  ==================
+plain charted content features    13 / 24         9 / 24
+learned content metric            19 / 24         13 / 24
+================================  ==============  ==================
+
+Four of the misses (normal and not-confident styles, both orders) are clips that alone
+are nearest a fragment of another content; the test's notes list what else was measured.
+
 Run: ``.venv/bin/python -m bench.bench_segmentation [--frames 3600] [--repeats 3]``.
 """
 

@@ -20,12 +20,14 @@ connected-word segmentation keep their form; only the frame distance changes.
 
 Measured on the Bandai corpus (whole bow, bye and guide clips of 11 styles as the database,
 the 12th style's clips concatenated as the input, all 12 styles in two orders = 24
-inputs): the segmentation gets the right content sequence for 19 inputs and every boundary
-within 2 frames for 8, against 13 and 5 with the unweighted features. Shrinking ``W``
-towards ``(tr W / D) I`` instead gave 17 and 9 there, but on features of very different
-scales it drowns the small content directions. Whitening by ``W`` alone (``mu`` = 1) was
-worse (9-10 and 3-4): the directions where styles differ most are also where contents
-differ. See ``tests/motion/test_segmentation.py``.
+inputs, scored by `app.motion.segmentation_scoring`: a boundary is right inside the
+standing pause between two clips or within 3 frames of it): the segmentation gets the
+right content sequence for 19 inputs and also every boundary right for 13, against 13 and
+9 with the unweighted features. Shrinking ``W`` towards ``(tr W / D) I`` instead gave 17
+and 12 there, and on features of very different scales it drowns the small content
+directions. Whitening by ``W`` alone (``mu`` = 1) was worse (7 and 4): the directions
+where styles differ most are also where contents differ. See
+``tests/motion/test_segmentation.py``.
 
 Pairs are sampled so the cost stays linear in the number of fragments: each fragment is
 aligned with at most ``pairs_per_fragment`` fragments of its own content and as many of
@@ -44,7 +46,7 @@ from app.motion.errors import ShapeError
 __all__ = ["DEFAULT_REGULARISATION", "aligned_scatter", "can_learn", "learn_content_metric"]
 
 #: ``r`` in ``W + r * diag(W)``; on the Bandai inputs above (right sequences / boundaries
-#: of 24) 0.1 and 0.3 gave 17 / 5, 1 gave 19 / 8, 3 gave 17 / 7 and 10 gave 16 / 8.
+#: of 24) 0.1 gave 17 / 8, 0.3 17 / 9, 1 19 / 13, 3 17 / 11 and 10 16 / 10.
 DEFAULT_REGULARISATION = 1.0
 DEFAULT_PAIRS_PER_FRAGMENT = 8
 

@@ -312,22 +312,54 @@ def test_recovers_bandai_clips_of_a_held_out_style(
     uses when fragments have action names): 19 and 13. (Under the earlier rule, every
     boundary within 2 frames of the file cut: 13 / 5 and 19 / 8.)
 
-    The misses are a wrong content label (an angry or not-confident bye matched to a
-    bow, a feminine bye split into several) or a boundary moved through the standing
-    pause between two clips: of the 30 boundaries of the right sequences (plain
-    features, at most 2 times), 24 lie inside the pause (the rest frames ending one clip
-    and starting the next, within 2 frames), where every pose looks alike. Trimming the
-    rest frames of both the input clips and the fragments (at 5-20 % of each clip's
-    largest deviation from its first and last pose) did not help: 8-13 and 2-5.
+    The misses with the learned metric (5 sequences): the normal bow (both upper arms
+    raised about 1.9 rad before a small bend) is taken for a bye and the normal guide for
+    a bow, and the not-confident bye (arms held low in front) is swallowed by a bow, in
+    both orders; the feminine guide of bow-bye-guide becomes a second bye. The first
+    three are recognition failures of the clip itself: each clip alone, aligned (eq. 3)
+    with every database fragment within the length bounds, is nearest a fragment of
+    another content (3 of the 36 clips; with plain features 4: the normal bye, the
+    not-confident bye, the feminine bow and guide), so no segmentation option can fix
+    those 4 inputs. Wrong boundaries of right sequences (6): happy (both orders, 8-12
+    frames after the pause), angry bow-bye-guide (3 after), tired and active
+    guide-bow-bye-bow (the guide fragment's final hold stretched 30 and 9 frames into
+    the bow), feminine guide-bow-bye-bow (13-126 frames off).
 
-    Measured and not adopted (right sequences and boundaries, of 24, plain features): the
-    features of `app.motion.clustering.matching_features` (per fragment mean removed and
-    divided by its RMS; the input standardised as a whole, or its mean over a sliding
-    window removed) 3-10 and 0-1; moving the input's mean posture onto the database's 16
-    and 4 (only sound when the input mixes contents as the database does); a transition
-    penalty of 1 or 10 (frame costs are about 1.4 on average) changes nothing, 50 and
-    200 give 9 and 5 sequences; bounds of 0.7-1.4 or 0.6-1.7 times 9 and 0-2; whitening
-    by the within-content scatter alone 8-10 and 3-4.
+    Measured under the rule and not adopted (right sequences / boundaries of 24, learned
+    metric unless said; frame costs average 24 under the metric, 2.7 plain):
+
+    * minimum snippet length 0.7, 0.8, 0.9 times the fragment with a transition penalty
+      of 0, 3, 10 or 30 mean frame costs: at best 17 / 10; minimum 0.5 with penalty 3,
+      10, 30: 18 / 12, 14 / 11, 7 / 4 (plain: 13 / 9 at 3, then down to 8 / 2);
+      minimum 0.3 or 0.4: unchanged; maximum 2, 2.5, 4 times: 17 / 9, 18 / 12, 18 / 13;
+    * segmentation over content classes (neighbouring snippets of one content merged):
+      19 / 13 (plain 14 / 9); rescoring each snippet to the content of its nearest
+      fragment over that snippet: 19 / 13 (plain 14 / 9; with merging 15 / 9); to the
+      content with the lowest mean over its 3 or 11 nearest fragments: 18 / 13 and
+      20 / 13, but plain 12 / 7 and 8 / 5;
+    * velocities (per-frame gradient of the features) appended: 16 / 9 (plain, weight 1,
+      3, 10: 13 / 9, 13 / 7, 9 / 5), and metric learning 5 times slower;
+    * metric variants: shrinkage ``r`` 0.1, 0.3, 3, 10: 17 / 8, 17 / 9, 17 / 11,
+      16 / 10; towards ``(tr W / D) I`` (r 1, 3): 17 / 12, 17 / 11; ``mu ** 0.75``
+      instead of ``sqrt(mu)``: 19 / 12; whitening alone: 7 / 4; plain features mixed in
+      (30 % of the energy): 16 / 9; scatter from all pairs, or without rest frames:
+      the same 3 clip errors, 18-19 / 12-13; per-content averaged templates (DTW
+      barycentres) instead of fragments: 3-4 clip errors;
+    * features relative to the rest pose (each fragment minus its first frame, the input
+      minus its first): plain 15 / 6, learned 13 / 4;
+    * moving each boundary to the quietest input frame (lowest feature speed) within 10,
+      20 or 30 frames: 19 / 12, 19 / 14, 19 / 14 (plain 8-10): too small and too
+      dependent on the radius to adopt.
+
+    Earlier, under the 2-frame rule (plain features, of 24): trimming the rest frames of
+    both the input clips and the fragments (at 5-20 % of each clip's largest deviation
+    from its first and last pose) 8-13 / 2-5; the features of
+    `app.motion.clustering.matching_features` (per fragment mean removed and divided by
+    its RMS; the input standardised as a whole, or its mean over a sliding window
+    removed) 3-10 / 0-1; moving the input's mean posture onto the database's 16 / 4
+    (only sound when the input mixes contents as the database does); a transition
+    penalty of 1 or 10 changes nothing, 50 and 200 give 9 and 5 sequences; bounds of
+    0.7-1.4 or 0.6-1.7 times 9 / 0-2.
     """
     poses, features = bandai_features
     got = _held_out_recovery(poses, features, learned_metric=learned_metric)
