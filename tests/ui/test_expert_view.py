@@ -104,7 +104,9 @@ def test_the_figure_shows_its_facing_a_torso_hands_feet_and_a_legend(open_as):
     viewer = page.locator(".label-page .viewer")
     assert viewer.get_attribute("data-facing") == "nose"
     assert set(viewer.get_attribute("data-body").split()) == {"torso", "ends"}
-    assert int(viewer.get_attribute("data-view-angle")) <= 45  # from the front
+    # the camera is on the side the figure faces (the clip may turn: the home view follows
+    # its mean facing), not behind it
+    assert int(viewer.get_attribute("data-view-angle")) < 90
     legend = page.locator(".label-page .viewer-legend")
     assert legend.is_visible()
     text = legend.inner_text()
