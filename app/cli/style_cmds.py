@@ -150,9 +150,11 @@ def cmd_evaluate(args) -> int:
         # chosen on all labelled rows before splitting: say so in the settings
         k, _ = select_n_components(ds, cv=args.cv, seed=args.seed)
     ta = training_arrays(ds, n_components=k)
+    floor, source = _label_file_noise_floor(ds, ta.label_ids)
     report = evaluate_protocol(
         ta.Z, ta.E, methods=args.methods, n_splits=args.splits, test_size=args.test_size,
-        seed=args.seed, n_jobs=args.jobs, cv=args.cv,
+        seed=args.seed, n_jobs=args.jobs, cv=args.cv, noise_floor=floor,
+        noise_floor_source=source,
     )  # fmt: skip
     report["settings"]["n_components"] = k
     report["settings"]["components_chosen_by_cv"] = args.components is None
@@ -165,6 +167,26 @@ def cmd_evaluate(args) -> int:
     if args.plots:
         _write_plots(args.plots, report, ta, args)
     return 0
+
+
+def _label_file_noise_floor(ds, blend_ids):
+    """The noise floor from labels.csv's repeated ratings (rows with ``repeat`` 1, each
+    paired with the same annotator's first rating of the item), else None."""
+    from collections import Counter
+
+    from app.style.headroom import noise_floor, repeat_pairs
+
+    firsts = {(lab.item_id, lab.annotator) for lab in ds.labels if not lab.repeat}
+    repeats = [lab for lab in ds.labels if lab.repeat and (lab.item_id, lab.annotator) in firsts]
+    paired = {(lab.item_id, lab.annotator) for lab in repeats}
+    rows = [lab for lab in ds.labels if not lab.repeat and (lab.item_id, lab.annotator) in paired]
+    rows += repeats
+    first, second = repeat_pairs(
+        [lab.item_id for lab in rows], [lab.annotator for lab in rows], [lab.effort for lab in rows]
+    )
+    per_item = Counter(lab.item_id for lab in ds.labels if not lab.repeat)
+    floor = noise_floor(first, second, [per_item[b] for b in blend_ids])
+    return floor, f"{len(first)} repeated ratings in labels.csv"
 
 
 def _write_plots(folder: Path, report: dict, ta, args) -> None:

@@ -10,6 +10,12 @@ Large evaluations (more than ``CHUNK_SPLITS`` splits) run as child jobs
 (``evaluations.run_splits``), each scoring a slice of the same seeded split list on the rows
 the parent read (passed in the payload, so labels submitted meanwhile change nothing); the
 parent assembles the report in the layout of :func:`app.style.evaluation.evaluate_protocol`.
+
+Every report carries the headroom analysis (:mod:`app.style.headroom`): the noise floor from
+the experts' hidden test-retest repeats (each (first rating, repeat) pair of one expert, both
+corrected by that expert's calibration as training corrects labels; "unknown" with fewer than
+``MIN_REPEAT_PAIRS`` pairs), the share linear interpolation explains, each model's share of
+the headroom above the floor and a Wilcoxon signed-rank test over the splits.
 """
 
 from __future__ import annotations
@@ -25,11 +31,12 @@ from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
 from app.errors import Conflict, InvalidInput, NotFound
-from app.models import Evaluation, Job
+from app.models import Evaluation, Job, Label
 from app.services.jobs import WAIT_FOR_CHILDREN, TaskContext, enqueue_job, find_job_result_row
 from app.services.matching import scoped_key
-from app.services.training import CV_FOLDS, training_set
+from app.services.training import CV_FOLDS, TrainingSet, combined_efforts, training_set
 from app.style import evaluation as protocol
+from app.style.headroom import noise_floor
 from app.style.models import MODEL_KINDS, MODEL_LABELS
 from app.style.plots import plot_table1
 
@@ -189,7 +196,34 @@ def _assemble(st: dict, n: int, n_features: int, per_split: list[dict], elapsed:
         entry["label"] = MODEL_LABELS[kind]
         report["methods"][kind] = entry
         report["per_split"][kind] = M.tolist()
+    if "linear" in st["methods"] and "linear_share" in st:
+        report["headroom"] = protocol.headroom_report(
+            report["per_split"], st["linear_share"], st.get("noise_floor"),
+            st.get("noise_floor_source", "unknown"),
+        )
     return report
+
+
+def _retest_noise_floor(session: Session, data: TrainingSet) -> tuple[list | None, str]:
+    """The test-MSE floor of the rows from hidden repeats (see the module notes)."""
+    experts = session.scalars(
+        select(Label).where(Label.source == "expert", Label.annotator_id.is_not(None))
+        .order_by(Label.id)
+    ).all()
+    first = {(lb.annotator_id, lb.item_key): lb for lb in experts if not lb.is_repeat}
+    pairs = [(first[(lb.annotator_id, lb.item_key)], lb) for lb in experts
+             if lb.is_repeat and (lb.annotator_id, lb.item_key) in first]
+    cal = combined_efforts(session).calibration
+
+    def corrected(labels: list[Label]) -> np.ndarray:
+        E = np.array([[lb.flow, lb.weight, lb.time] for lb in labels]).reshape(-1, 3)
+        who = [str(lb.annotator_id) for lb in labels]
+        return cal.correct(who, E) if cal is not None and len(labels) else E
+
+    a = corrected([p for p, _ in pairs])
+    b = corrected([q for _, q in pairs])
+    floor = noise_floor(a, b, data.row_label_counts)
+    return (None if floor is None else floor.tolist()), f"{len(pairs)} hidden test-retest repeats"
 
 
 def _chart_png(report: dict, evaluation_id: int) -> bytes:
@@ -236,6 +270,8 @@ def run_evaluation(ctx: TaskContext, payload: dict) -> dict:
     data = training_set(ctx.session)
     Z, E = data.Z, data.E
     st = _settings(payload, len(E))
+    st["noise_floor"], st["noise_floor_source"] = _retest_noise_floor(ctx.session, data)
+    st["linear_share"] = _finite(protocol.linear_share_of(Z, E).tolist())
     row.status = "running"
     if st["splits"] > CHUNK_SPLITS:
         chunks = [
@@ -256,6 +292,8 @@ def run_evaluation(ctx: TaskContext, payload: dict) -> dict:
         seed=st["seed"],
         model_params=st["model_params"],
         cv=st["cv"],
+        noise_floor=st["noise_floor"],
+        noise_floor_source=st["noise_floor_source"],
     )
     logger.info("evaluation %s: %d splits in %.1f s", row.id, st["splits"],
                 time.perf_counter() - t0)

@@ -89,6 +89,8 @@ class TrainingSet:
     label_ids: list[int]
     sources: dict[str, int] = field(default_factory=dict)
     basis: Any = None
+    #: Expert labels behind each row's Effort (0: a machine estimate), (n,) int.
+    row_label_counts: np.ndarray | None = None
 
     @property
     def Z(self) -> np.ndarray:
@@ -198,6 +200,10 @@ def training_set(session: Session) -> TrainingSet:
         label_ids=sorted(set(label_ids)),
         sources=dict(sources),
         basis=basis,
+        row_label_counts=np.array([
+            len(efforts[f"b:{r[0]}"][2]) if efforts[f"b:{r[0]}"][1] == "expert" else 0
+            for r in rows
+        ], dtype=np.int64),
     )
 
 

@@ -82,13 +82,19 @@ class BlendRow:
 
 @dataclass(frozen=True)
 class LabelRow:
-    """One row of labels.csv (Effort in [-3, 3]); ``annotator`` may be empty."""
+    """One row of labels.csv (Effort in [-3, 3]); ``annotator`` may be empty.
+
+    ``repeat`` marks a test-retest rating: the annotator rating an item a second time (the
+    optional ``repeat`` column, 1). Repeats are left out of training and used only for the
+    noise floor of the evaluation report.
+    """
 
     item_id: str
     flow: float
     weight: float
     time: float
     annotator: str = ""
+    repeat: bool = False
 
     @property
     def effort(self) -> np.ndarray:
@@ -181,21 +187,31 @@ def parse_labels_csv(text: str, *, name: str = "labels.csv") -> list[LabelRow]:
             if "annotator" in col and col["annotator"] < len(row)
             else ""
         )
-        key = (item, ann)
+        flag = row[col["repeat"]].strip() if "repeat" in col and col["repeat"] < len(row) else ""
+        if flag not in ("", "0", "1"):
+            raise DatasetError(f"{where}: repeat must be 0, 1 or empty, got {flag!r}")
+        repeat = flag == "1"
+        if repeat and not ann:
+            raise DatasetError(f"{where}: a repeat needs the annotator who rated the item before")
+        key = (item, ann, repeat)
         if key in seen:
             who = f" by annotator {ann!r}" if ann else ""
-            raise DatasetError(f"{where}: item {item!r}{who} already labelled on line {seen[key]}")
+            what = "already rated again" if repeat else "already labelled"
+            raise DatasetError(f"{where}: item {item!r}{who} {what} on line {seen[key]}")
         seen[key] = n
-        out.append(LabelRow(item, *vals, annotator=ann))
+        out.append(LabelRow(item, *vals, annotator=ann, repeat=repeat))
     return out
 
 
 def format_labels_csv(rows: Iterable[LabelRow]) -> str:
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
-    w.writerow(LABELS_HEADER)
+    rows = list(rows)
+    repeats = any(r.repeat for r in rows)  # the optional column only when it is needed
+    w.writerow(LABELS_HEADER + (("repeat",) if repeats else ()))
     for r in rows:
-        w.writerow([r.item_id, f"{r.flow:.4f}", f"{r.weight:.4f}", f"{r.time:.4f}", r.annotator])
+        cells = [r.item_id, f"{r.flow:.4f}", f"{r.weight:.4f}", f"{r.time:.4f}", r.annotator]
+        w.writerow(cells + ([int(r.repeat)] if repeats else []))
     return buf.getvalue()
 
 
@@ -384,7 +400,7 @@ def training_arrays(
     """z vectors and Effort of the labelled blends of a dataset.
 
     The PCA basis is fitted on all seed fragments (it uses no labels). Several labels of one
-    item are combined with :func:`app.style.experts.combine_labels`.
+    item are combined with :func:`app.style.experts.combine_labels` (repeats left out).
 
     Raises
     ------
@@ -400,10 +416,11 @@ def training_arrays(
     seqs = content_sequences([ds.fragments[f] for f in ids])
     basis = fit_content_basis(seqs, min(n_components, len(ids)), n_frames)
     C = basis.transform(seqs)
+    first = [lab for lab in ds.labels if not lab.repeat]  # test-retest repeats left out
     items, E_items, _ = combine_labels(
-        [lab.item_id for lab in ds.labels],
-        [lab.annotator for lab in ds.labels],
-        np.array([lab.effort for lab in ds.labels]).reshape(-1, 3),
+        [lab.item_id for lab in first],
+        [lab.annotator for lab in first],
+        np.array([lab.effort for lab in first]).reshape(-1, 3),
         calibrate=calibrate_experts,
     )
     effort = dict(zip(items, E_items, strict=True))

@@ -23,6 +23,7 @@ import numpy as np
 from joblib import Parallel, delayed
 
 from app.motion.errors import ShapeError
+from app.style.headroom import ALPHA_SIGNIFICANCE, headroom_analysis, linear_share
 from app.style.models import (
     MODEL_KINDS,
     MODEL_LABELS,
@@ -40,6 +41,8 @@ __all__ = [
     "run_split",
     "evaluate_protocol",
     "compare_on_folds",
+    "headroom_report",
+    "linear_share_of",
     "report_to_json",
     "report_to_markdown",
 ]
@@ -149,6 +152,8 @@ def evaluate_protocol(
     n_jobs: int = 1,
     model_params: dict | None = None,
     cv: int = 10,
+    noise_floor=None,
+    noise_floor_source: str = "unknown",
 ) -> dict:
     """Run the Table 1 protocol.
 
@@ -171,13 +176,18 @@ def evaluate_protocol(
         Per-method constructor overrides, e.g. ``{"krr": {"endpoints": True}}``.
     cv : int
         Folds of the tuning inside each training split.
+    noise_floor : (3,) array_like, optional
+        The labels' test-MSE floor (:func:`app.style.headroom.noise_floor`); None = unknown.
+    noise_floor_source : str
+        Where the floor comes from, reported with it.
 
     Returns
     -------
     dict
         ``{"settings": {...}, "methods": {kind: {factor: {"mse_mean", "mse_std"}, "mean":
         {...}, "hyperparameters": {name: [[value, count], ...]}}}, "per_split": {kind:
-        (n_splits, 3) list}, "elapsed_s": wall seconds, "cpu_s": CPU seconds of the fits
+        (n_splits, 3) list}, "headroom": :func:`headroom_report` (with the linear baseline
+        among the methods), "elapsed_s": wall seconds, "cpu_s": CPU seconds of the fits
         summed over workers (a load-independent cost)}``
     """
     Z, E = _check_data(Z, E)
@@ -242,8 +252,27 @@ def evaluate_protocol(
         entry["hyperparameters"] = _tally([res[kind]["hyperparameters"] for _, res in results])
         report["methods"][kind] = entry
         report["per_split"][kind] = M.tolist()
+    if "linear" in methods:
+        report["headroom"] = headroom_report(
+            report["per_split"], linear_share_of(Z, E), noise_floor, noise_floor_source
+        )
     log.info("evaluated %d splits x %d methods in %.1f s", n_splits, len(methods), elapsed)
     return report
+
+
+def linear_share_of(Z, E) -> np.ndarray:
+    """R^2 (3,) of linear interpolation (the baseline) on labelled blends ``Z``, ``E``."""
+    Z, E = _check_data(Z, E)
+    return linear_share(E, make_model("linear").fit(Z, E).predict(Z))
+
+
+def headroom_report(per_split: dict, share, floor=None, source: str = "unknown") -> dict:
+    """``{"noise_floor_source", "alpha", "factors": headroom_analysis(...)}`` of a report."""
+    return {
+        "noise_floor_source": source if floor is not None else "unknown",
+        "alpha": ALPHA_SIGNIFICANCE,
+        "factors": headroom_analysis(per_split, floor, share),
+    }
 
 
 @single_threaded_blas
@@ -335,4 +364,45 @@ def report_to_markdown(report: dict, *, methods: Sequence[str] | None = None) ->
         f"({s['n_examples'] - s['n_test']} train / {s['n_test']} test), "
         f"{s['cv']}-fold tuning inside each training split, seed {s['seed']}."
     )
+    if "headroom" in report:
+        lines += ["", *headroom_markdown(report["headroom"], report["methods"])]
     return "\n".join(lines) + "\n"
+
+
+def _p_text(p) -> str:
+    return "p n/a" if p is None else ("p < 0.001" if p < 0.001 else f"p = {p:.3f}")
+
+
+def headroom_markdown(headroom: dict, methods: dict) -> list[str]:
+    """The headroom table: floor, linear share, and each model's share with its p-value."""
+    factors = headroom["factors"]
+    kinds = list(next(iter(factors.values()))["methods"])
+    labels = [methods[k]["label"] if k in methods else k for k in kinds]
+    lines = [
+        "| Factor | Noise floor | Linear R² | " + " | ".join(
+            f"{lab}: share of headroom" for lab in labels) + " |",
+        "|---|---:|---:|" + "---:|" * len(kinds),
+    ]
+    for f, row in factors.items():
+        floor = row["noise_floor"]
+        cells = []
+        for k in kinds:
+            m = row["methods"][k]
+            share = m["headroom_share"]
+            text = (f"{share:.0%}" if share is not None else f"gain {m['gain']:+.3f}")
+            text += f" ({_p_text(m['p_value'])})"
+            if not m["significant"]:
+                text += f" {m['verdict']}"
+            cells.append(text)
+        floor_text = floor if isinstance(floor, str) else f"{floor:.3f}"
+        r2 = row["linear_share"]
+        r2_text = "n/a" if r2 is None else f"{r2:.3f}"
+        lines.append(f"| {f.capitalize()} | {floor_text} | {r2_text} | " + " | ".join(cells) + " |")
+    lines.append("")
+    lines.append(
+        "Share of headroom = (MSE_linear - MSE) / (MSE_linear - noise floor); noise floor "
+        f"from {headroom['noise_floor_source']}. p: Wilcoxon signed-rank test of the per-split "
+        f"MSE differences from linear (two-sided); significant means p < {headroom['alpha']} "
+        "with a gain. The splits overlap, so p is optimistic."
+    )
+    return lines

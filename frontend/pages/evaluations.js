@@ -37,8 +37,39 @@ function reportView(ev) {
       value: (g, s) => cell(byName[s], g.toLowerCase()).mse_mean ?? null,
       error: (g, s) => cell(byName[s], g.toLowerCase()).mse_std ?? null,
     }),
+    headroomView(ev),
     h("p", {}, h("a", { href: `${API_ROOT}/evaluations/${ev.id}/chart.png`, target: "_blank", rel: "noopener" },
       "The server's chart (PNG)")));
+}
+
+const pText = (p) => (p === null || p === undefined ? "p n/a" : p < 0.001 ? "p < 0.001" : `p = ${fmt(p, 3)}`);
+
+/** How much each model learnt beyond linear interpolation: floor, linear R², headroom share, p. */
+function headroomView(ev) {
+  const head = ev.report && ev.report.headroom;
+  if (!head || !head.factors) return null;
+  const methods = ev.report.methods || {};
+  const factors = FACTOR_ORDER.filter((f) => head.factors[f]);
+  const kinds = factors.length ? Object.keys(head.factors[factors[0]].methods || {}) : [];
+  const cellOf = (m) => {
+    const share = m.headroom_share;
+    const main = share === null || share === undefined ? `gain ${fmt(m.gain, 3)}` : `${Math.round(share * 100)} %`;
+    return h("td", { class: m.significant ? "significant" : "not-significant", title: m.verdict },
+      `${main} (${pText(m.p_value)})`, m.significant ? null : h("span", { class: "muted" }, ` ${m.verdict}`));
+  };
+  return h("table", { class: "table1-headroom" },
+    h("caption", {}, "Beyond linear interpolation: share of the headroom above the noise floor each method takes"),
+    h("thead", {}, h("tr", {}, h("th", { scope: "col" }, "factor"), h("th", { scope: "col" }, "noise floor"),
+      h("th", { scope: "col" }, "linear R²"), kinds.map((k) => h("th", { scope: "col" }, methodName(methods, k))))),
+    h("tbody", {}, factors.map((f) => {
+      const row = head.factors[f];
+      const floor = typeof row.noise_floor === "number" ? fmt(row.noise_floor, 3) : "unknown";
+      return h("tr", {}, h("th", { scope: "row" }, cap(f)), h("td", {}, floor), h("td", {}, fmt(row.linear_share, 3)),
+        kinds.map((k) => cellOf(row.methods[k])));
+    })),
+    h("tfoot", {}, h("tr", {}, h("td", { colspan: 3 + kinds.length, class: "muted" },
+      `Share = (MSE linear − MSE) / (MSE linear − noise floor); floor from ${head.noise_floor_source}. `
+      + `p: Wilcoxon signed-rank test over the splits; a gain counts only with p < ${head.alpha}.`))));
 }
 
 /** The evaluation card: choose an evaluation, see its report; admins can run one. */

@@ -6,10 +6,11 @@ import pytest
 import sqlalchemy as sa
 
 from app.errors import Conflict, NotFound
-from app.models import Evaluation, Job
+from app.models import Blend, Evaluation, Job
 from app.services import evaluations
 from app.services.training import training_set
 from app.style.evaluation import evaluate_protocol
+from tests.factories import LabelFactory, UserFactory
 from tests.ml_data import assert_succeeded, count, prepare_small, run_jobs
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -62,6 +63,50 @@ def test_chunked_evaluation_equals_the_direct_protocol(
             assert got["methods"][kind][f]["mse_mean"] == pytest.approx(
                 want["methods"][kind][f]["mse_mean"], rel=1e-9
             )
+    for f in ("flow", "weight", "time"):
+        for kind in ("ridge", "krr", "svr"):
+            assert got["headroom"]["factors"][f]["methods"][kind]["gain"] == pytest.approx(
+                want["headroom"]["factors"][f]["methods"][kind]["gain"], rel=1e-9, abs=1e-12
+            )
+
+
+def test_report_has_headroom_with_the_floor_from_hidden_repeats(
+    prepared, session_factory, test_settings
+):
+    # no expert labels yet: the floor is unknown, and the report says so
+    row, _ = evaluations.create_evaluation(prepared, splits=4, test_size=6, seed=1)
+    assert_succeeded(run_jobs(session_factory, test_settings, prepared))
+    out = evaluations.get_evaluation(prepared, row.id)
+    head = out["report"]["headroom"]
+    assert head["noise_floor_source"] == "unknown"
+    for f in ("flow", "weight", "time"):
+        entry = head["factors"][f]
+        assert entry["noise_floor"] == "unknown" and 0 <= entry["linear_share"] <= 1
+        assert set(entry["methods"]) == {"ridge", "krr", "svr"}
+        for m in entry["methods"].values():
+            assert m["headroom_share"] is None and m["verdict"] in (
+                "better than linear", "worse than linear", "not significant")
+            assert m["p_value"] is None or 0 <= m["p_value"] <= 1
+    assert "| Flow | unknown |" in out["markdown"]
+
+    # one expert rates every blend once and 8 of them again (hidden repeats), 0.5 apart
+    expert = UserFactory(role="expert")
+    blends = prepared.scalars(sa.select(Blend).order_by(Blend.id)).all()
+    for k, b in enumerate(blends):
+        LabelFactory(annotator=expert, blend=b, flow=0.1 * (k % 7), weight=0.0, time=0.0)
+        if k < 8:
+            LabelFactory(annotator=expert, blend=b, flow=0.1 * (k % 7) + 0.5, weight=0.0,
+                         time=0.0, is_repeat=True)
+    prepared.commit()
+    row, _ = evaluations.create_evaluation(prepared, splits=4, test_size=6, seed=1)
+    assert_succeeded(run_jobs(session_factory, test_settings, prepared))
+    out = evaluations.get_evaluation(prepared, row.id)
+    head = out["report"]["headroom"]
+    assert head["noise_floor_source"] == "8 hidden test-retest repeats"
+    # s2 = 0.5^2 / 2 on flow, 0 elsewhere; every row averages one expert label
+    assert head["factors"]["flow"]["noise_floor"] == pytest.approx(0.125)
+    assert head["factors"]["weight"]["noise_floor"] == 0.0
+    assert "| Flow | 0.125 |" in out["markdown"]
 
 
 def test_status_follows_a_failed_job(prepared):

@@ -1,3 +1,4 @@
+import dataclasses
 import json
 
 import pytest
@@ -58,6 +59,24 @@ def test_blends_train_predict_evaluate(folder, capsys, tmp_path):
     assert data["settings"]["n_splits"] == 3 and data["settings"]["n_test"] == 6
     for png in ("table1.png", "figure1.png"):
         assert (plots / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    # one rating per item: no repeats, so the noise floor is unknown
+    assert data["headroom"]["factors"]["flow"]["noise_floor"] == "unknown"
+    assert "| Flow | unknown |" in out and "share of headroom" in out
+
+    # the same annotator rates 10 blends again (other noise): the floor comes from them
+    again = SimulatedAnnotator(seed=1)
+    retest = label_items(again, {b.blend_id: ds.load_blend(b.blend_id) for b in ds.blends[:10]})
+    D.write_labels(folder, rows + [dataclasses.replace(r, repeat=True) for r in retest])
+    assert main(args[:-2]) == 0
+    out = capsys.readouterr().out
+    data = json.loads(report.read_text())
+    head = data["headroom"]
+    assert head["noise_floor_source"] == "10 repeated ratings in labels.csv"
+    for f in ("flow", "weight", "time"):
+        assert 0 < head["factors"][f]["noise_floor"] < 0.3
+        for kind in ("ridge", "krr", "svr"):
+            m = head["factors"][f]["methods"][kind]
+            assert m["headroom_share"] is not None and m["verdict"]
 
 
 def test_clear_errors(folder, capsys, tmp_path):
