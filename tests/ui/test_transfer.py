@@ -15,7 +15,7 @@ def test_a_transfer_run_from_the_page_completes_and_offers_the_bvh(
     page = open_as("client1", "transfer")
     page.wait_for_selector(f"#transfer-take option[value='{take_id}']", state="attached")
     page.select_option("#transfer-take", str(take_id))
-    page.wait_for_function("Number(document.querySelector('.viewer').dataset.draws) > 0")
+    page.wait_for_function("() => Number(document.querySelector('.viewer').dataset.draws) > 0")
     page.focus("#transfer-flow")
     page.keyboard.press("ArrowRight")  # +0.5 (the default step)
     page.keyboard.press("ArrowRight")
@@ -40,7 +40,7 @@ def test_a_transfer_run_from_the_page_completes_and_offers_the_bvh(
     views = page.locator(".transfer-page .viewer")
     assert views.count() == 2
     page.wait_for_function(
-        "[...document.querySelectorAll('.transfer-page .viewer')]"
+        "() => [...document.querySelectorAll('.transfer-page .viewer')]"
         ".every(v => Number(v.dataset.draws) > 0)"
     )
     n_snippets = len(mine["report"]["snippets"])
@@ -74,7 +74,7 @@ def test_a_keyframed_transfer_sends_the_keyframes_set_on_the_timeline(
     page = open_as("admin1", "transfer")
     page.wait_for_selector(f"#transfer-take option[value='{take_id}']", state="attached")
     page.select_option("#transfer-take", str(take_id))
-    page.wait_for_function("Number(document.querySelector('.viewer').dataset.frame) >= 0")
+    page.wait_for_function("() => Number(document.querySelector('.viewer').dataset.frame) >= 0")
     page.click(".player .play")  # pause
     page.check("#mode-keys")
     seek = "(el, f) => { el.value = String(f); el.dispatchEvent(new Event('input')); }"
@@ -108,7 +108,7 @@ def test_a_client_uploads_an_input_on_the_transfer_page(open_as, ui_server):
         "() => document.querySelector('#transfer-take').selectedOptions[0]"
         ".textContent.includes('my-recording')"
     )
-    page.wait_for_function("Number(document.querySelector('.viewer').dataset.frame) >= 0")
+    page.wait_for_function("() => Number(document.querySelector('.viewer').dataset.frame) >= 0")
     assert page.inner_text(".frame-readout").endswith(f"/ {extra.motion.n_frames}")
     with ui_server.api("client") as api:
         takes = api.get("/takes", params={"q": "my-recording"}).json()["items"]
