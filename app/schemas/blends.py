@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from datetime import datetime
-from typing import Any
+from typing import Any, Literal
 
 from pydantic import AliasChoices, BaseModel, ConfigDict, Field, model_validator
 
@@ -25,6 +25,11 @@ class BlendGenerateRequest(BaseModel):
         None, ge=1, le=2**31 - 1, description="with fragment_j: blend only this pair"
     )
     fragment_j: int | None = Field(None, ge=1, le=2**31 - 1)
+    strategy: Literal["active", "random"] | None = Field(
+        None,
+        description="active: the blends the active model is least sure about (its posterior "
+        "variance); random: uniform pairs and alphas. Default: active once a model is active",
+    )
 
     @model_validator(mode="after")
     def _ordered(self) -> BlendGenerateRequest:

@@ -23,7 +23,7 @@ from sqlalchemy import func, or_, select
 from sqlalchemy.orm import Session, aliased
 
 from app.errors import Conflict, InvalidInput, NotFound
-from app.models import Blend, ContentMatch, Fragment, Job, Take
+from app.models import Blend, ContentMatch, Fragment, Job, Take, TrainedModel
 from app.models.blends import ALPHA_MAX, ALPHA_MIN
 from app.motion import interpolation, quality
 from app.motion.skeleton import Motion
@@ -153,10 +153,15 @@ def enqueue_blend_generation(
     fragment_i: int | None = None,
     fragment_j: int | None = None,
     estimate: bool = False,
+    strategy: str | None = None,
     created_by_id: int | None = None,
     idempotency_key: str | None = None,
 ) -> Job:
     """Validate and queue a generation run (commits).
+
+    ``strategy``: ``"random"`` samples pairs and alphas uniformly (seeded); ``"active"``
+    plans the blends the active model is least sure about (:mod:`app.services.active`).
+    None means active when a model is active, else random.
 
     Raises :class:`InvalidInput` for a bad alpha range or count, :class:`NotFound` for an
     unknown fragment, :class:`Conflict` for fragments on different skeletons or when there
@@ -173,7 +178,17 @@ def enqueue_blend_generation(
     pairs = candidate_pairs(session, pair)
     if not pairs:
         raise Conflict("no content-matched fragment pairs yet; run content matching first")
+    if strategy not in (None, "active", "random"):
+        raise InvalidInput(f"strategy must be 'active' or 'random', got {strategy!r}")
+    has_model = session.scalar(
+        select(TrainedModel.id).where(TrainedModel.active.is_(True)).limit(1)
+    ) is not None
+    if strategy is None:
+        strategy = "active" if has_model else "random"
+    if strategy == "active" and not has_model:
+        raise Conflict("strategy 'active' needs an active model; train one or use 'random'")
     payload: dict[str, Any] = {
+        "strategy": strategy,
         "count": int(count),
         "alpha_min": float(alpha_min),
         "alpha_max": float(alpha_max),
@@ -258,6 +273,13 @@ def json_ready(value: Any) -> Any:
 
 def _plan(session: Session, payload: dict) -> list[tuple[int, int, float]]:
     pair = tuple(payload["pair"]) if payload.get("pair") else None
+    if payload.get("strategy") == "active":
+        from app.services.active import plan_active_blends  # it imports the models service
+
+        return plan_active_blends(
+            session, candidate_pairs(session, pair), int(payload["count"]),
+            float(payload["alpha_min"]), float(payload["alpha_max"]), ALPHA_DECIMALS,
+        )[0]
     return plan_blends(
         candidate_pairs(session, pair), int(payload["count"]), float(payload["alpha_min"]),
         float(payload["alpha_max"]), int(payload["seed"]),
