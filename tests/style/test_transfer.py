@@ -340,6 +340,27 @@ def test_content_labels_learn_a_metric_used_for_the_input(setup):
     assert np.all(np.abs(np.subtract(ends, setup["bounds"][1:])) <= 15)
 
 
+def test_default_candidates_are_every_fragment_of_the_content(setup, monkeypatch):
+    db = setup["db"]
+    labels = [i.split("_", 1)[0] for i in db.ids]
+    learned = build_database(db.motions, db.effort, db.coefficients, ids=db.ids,
+                             content_labels=labels)
+    assert [learned.candidate_count(i) for i in range(learned.n_fragments)] == [11] * 33
+    assert db.candidate_count(0) == 5  # no content labels: 5 by content SSD
+    asked = []
+    neighbours = TransferDatabase.neighbours
+    monkeypatch.setattr(TransferDatabase, "neighbours",
+                        lambda self, i, k: asked.append(k) or neighbours(self, i, k))
+    res = transfer_style(setup["Y"], learned, setup["model"], TARGET, clean_feet=False)
+    assert asked == [11] * 3  # every snippet searches all 11 takes of its content
+    assert all({p.split("_", 1)[0] for p in s.pair} == {s.fragment.split("_", 1)[0]}
+               for s in res.report.snippets)
+    asked.clear()
+    transfer_style(setup["Y"], learned, setup["model"], TARGET, clean_feet=False,
+                   k_neighbours=5)
+    assert asked == [5] * 3
+
+
 def test_medoid_segmentation(setup):
     db = setup["db"]
     reps = []

@@ -42,3 +42,15 @@ def test_action_names_are_content_labels_only_when_every_fragment_has_one():
 def test_needs_two_labelled_fragments():
     with pytest.raises(ShapeError, match="at least 2 labelled"):
         database_from_table(_table([None] * 3, [[0, 0, 0], [np.nan] * 3, [np.nan] * 3]))
+
+
+def test_candidate_count_is_the_fragments_own_content_within_bounds():
+    from app.style.transfer.database import MAX_CANDIDATES, MIN_CANDIDATES
+
+    db = database_from_table(_table(["walk"] * 3 + ["bow"] * 20 + ["bye"] * 8))
+    counts = [db.candidate_count(i) for i in range(db.n_fragments)]
+    assert counts == [MIN_CANDIDATES] * 3 + [MAX_CANDIDATES] * 20 + [8] * 8
+    assert {db.contents[j] for j in db.neighbours(25, db.candidate_count(25))} == {"bye"}
+    unnamed = database_from_table(_table([None] * 7))
+    assert [unnamed.candidate_count(i) for i in range(7)] == [MIN_CANDIDATES] * 7
+    assert database_from_table(_table([None] * 3)).candidate_count(0) == 3

@@ -23,6 +23,8 @@ from app.motion.errors import ShapeError, SkeletonMismatch
 from app.motion.skeleton import Motion
 
 __all__ = [
+    "MAX_CANDIDATES",
+    "MIN_CANDIDATES",
     "THRESHOLD_FACTOR",
     "FragmentTable",
     "TransferDatabase",
@@ -33,6 +35,15 @@ __all__ = [
 #: Default matching threshold: this factor times the 90th percentile of the database's
 #: K-th-neighbour SSDs (see `TransferDatabase.default_threshold`).
 THRESHOLD_FACTOR = 2.0
+#: Default candidate set of a snippet (`TransferDatabase.candidate_count`): every fragment
+#: of its matched fragment's content, at least ``MIN_CANDIDATES`` (filled by SSD from other
+#: contents, and the whole count without content labels) and at most ``MAX_CANDIDATES``
+#: (eq. 12 searches K (K - 1) ordered pairs). Measured on whole held-out Bandai takes sent
+#: towards the rating of the same content by each of 12 database styles (bench_transfer
+#: (c)): K = 5 left the target style's own fragment out of most candidate sets (output
+#: closer than the input in 79 %, 0.57 x its distance); all 12 of the content, 94 %, 0.20 x.
+MIN_CANDIDATES = 5
+MAX_CANDIDATES = 16
 
 
 @dataclass
@@ -109,6 +120,13 @@ class TransferDatabase:
             return np.argsort(d, kind="stable")[:k]
         other = np.array([c != self.contents[i] for c in self.contents])
         return np.lexsort((d, other))[:k]
+
+    def candidate_count(self, i: int) -> int:
+        """Default K for fragment ``i``: the number of fragments of its content, clamped to
+        [``MIN_CANDIDATES``, ``MAX_CANDIDATES``] (``MIN_CANDIDATES`` without content
+        labels), never more than the database holds."""
+        own = self.contents.count(self.contents[i]) if self.contents else 0
+        return min(self.n_fragments, max(MIN_CANDIDATES, min(own, MAX_CANDIDATES)))
 
     def path(self, i: int, j: int) -> np.ndarray:
         """Optimal eq. 3 alignment (L, 2) of fragments ``i`` and ``j`` on content features."""

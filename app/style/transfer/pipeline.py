@@ -23,9 +23,14 @@ from app.motion.errors import MotionError, ShapeError, SkeletonMismatch
 from app.motion.interpolation import from_chart, to_chart
 from app.motion.segmentation import DEFAULT_MIN_RATIO, segment
 from app.motion.skeleton import Motion
-from app.style.inversion import EXTRAPOLATION_PENALTY, invert_style, predict_grid
+from app.style.inversion import EXTRAPOLATION_PENALTY, PairGrid, invert_style, predict_grid
 from app.style.reach import DEFAULT_REACH_TOLERANCE, reach
-from app.style.transfer.database import FragmentTable, TransferDatabase, database_from_table
+from app.style.transfer.database import (
+    MIN_CANDIDATES,
+    FragmentTable,
+    TransferDatabase,
+    database_from_table,
+)
 from app.style.transfer.feet import detect_contacts, foot_cleanup, map_contacts, skating_speed
 from app.style.transfer.joins import (
     DEFAULT_MAX_SHARE,
@@ -51,7 +56,10 @@ __all__ = [
     "transfer_style",
 ]
 
-DEFAULT_K_NEIGHBOURS = 5
+#: K of eq. 12 when not given: None, each snippet's candidates are every fragment of its
+#: matched fragment's content (`TransferDatabase.candidate_count`: 5 to 16; 5 without
+#: content labels).
+DEFAULT_K_NEIGHBOURS: int | None = None
 #: Join spread, least and most frames per side. Wider spreads add less motion to the
 #: pieces; measured with per-snippet targets on the 60 s bench input, the largest distance
 #: of an output slice's rating from its standalone blend's (foot clean-up off) was 0.19 at
@@ -107,7 +115,7 @@ def transfer_style(
     target=None,
     *,
     keyframes=None,
-    k_neighbours: int = DEFAULT_K_NEIGHBOURS,
+    k_neighbours: int | None = DEFAULT_K_NEIGHBOURS,
     timing: str = "blend",
     join_frames: int = DEFAULT_JOIN_FRAMES,
     max_join_frames: int = DEFAULT_MAX_JOIN_FRAMES,
@@ -142,8 +150,11 @@ def transfer_style(
         Targets over the input's time line (seconds from its first frame), linearly
         interpolated; each snippet uses the value at its middle. Exactly one of
         ``target`` and ``keyframes`` must be given.
-    k_neighbours : int
-        K, the content-neighbours searched per snippet (>= 2).
+    k_neighbours : int, optional
+        K, the content-neighbours searched per snippet (>= 2). Default: every fragment of
+        the matched fragment's content, 5 to 16 of them
+        (`TransferDatabase.candidate_count`), so the database's own take of a style is
+        among the candidates; 5 by content SSD without content labels.
     timing : {"blend", "input"}
         Keep each blend's own timing (paper) or resample it to the snippet's duration.
     join_frames : int
@@ -223,7 +234,7 @@ def transfer_style(
         )
     if timing not in TIMINGS:
         raise ShapeError(f"timing must be one of {TIMINGS}, got {timing!r}")
-    if k_neighbours < 2:
+    if k_neighbours is not None and k_neighbours < 2:
         raise ShapeError(f"k_neighbours must be >= 2, got {k_neighbours}")
     if join_frames < 0 or max_join_frames < join_frames:
         raise ShapeError(
@@ -277,7 +288,7 @@ def transfer_style(
             target, [(s.input_start, s.input_end) for s in seg.snippets], Y.n_frames
         )
     threshold = (
-        database.default_threshold(k_neighbours)
+        database.default_threshold(MIN_CANDIDATES if k_neighbours is None else k_neighbours)
         if match_threshold is None
         else float(match_threshold)
     )
@@ -285,16 +296,23 @@ def transfer_style(
     pieces: list[np.ndarray] = []
     reports: list[tuple] = []
     t_neigh = t_search = t_synth = 0.0
+    grids: dict[tuple, PairGrid] = {}  # eq. 12 grid per candidate set
 
     n_snip = len(seg.snippets)
     for n, s in enumerate(seg.snippets):
         t0 = time.perf_counter()
         i = s.fragment
         content = float(ssd(feats_in[s.input_start : s.input_end], database.features[i]))
-        neigh = database.neighbours(i, k_neighbours)
+        # in index order: snippets whose candidate sets are equal (with the default K,
+        # every snippet of one content) share one eq. 12 grid
+        k = database.candidate_count(i) if k_neighbours is None else k_neighbours
+        neigh = np.sort(database.neighbours(i, k))
         t1 = time.perf_counter()
         C_n, E_n = database.coefficients[neigh], database.effort[neigh]
-        grid = predict_grid(model, C_n, E_n, n_alpha=n_alpha)
+        key = tuple(neigh.tolist())
+        if key not in grids:
+            grids[key] = predict_grid(model, C_n, E_n, n_alpha=n_alpha)
+        grid = grids[key]
         reached = reach(grid, targets[n])
         goal = reached.clip(targets[n]) if clip_to_reach else targets[n]
         inv = invert_style(
