@@ -34,6 +34,7 @@ BUILTIN_TASKS: dict[str, str] = {
     "models.train": "app.services.training:train_model",
     "evaluations.run": "app.services.evaluations:run_evaluation",
     "transfers.run": "app.services.transfers:run_transfer",
+    "datasets.export": "app.services.datasets:run_export",
     "jobs.noop": "worker.tasks:noop",
 }
 

@@ -3,6 +3,7 @@
 from app.models.auth import ApiToken, LoginCode, UserSession
 from app.models.base import Base
 from app.models.blends import ALPHA_MAX, ALPHA_MIN, Blend
+from app.models.dataset_exports import DatasetExport
 from app.models.evaluations import Evaluation
 from app.models.fragments import ContentMatch, Fragment
 from app.models.jobs import Job, SchedulerLock, WorkerHeartbeat
@@ -32,6 +33,7 @@ __all__ = [
     "Base",
     "Blend",
     "ContentMatch",
+    "DatasetExport",
     "Evaluation",
     "Fragment",
     "Job",

@@ -28,24 +28,37 @@ import logging
 import tempfile
 import zipfile
 from pathlib import Path, PurePosixPath
+from typing import Any
 
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from app.errors import InvalidInput, PayloadTooLarge
-from app.models import Blend, Fragment, Label, Take, User, item_key
+from app.errors import Conflict, InvalidInput, NotFound, PayloadTooLarge
+from app.models import Blend, DatasetExport, Fragment, Job, Label, Take, User, item_key
 from app.models.blends import ALPHA_MAX, ALPHA_MIN
 from app.motion import bvh, quality
 from app.motion.errors import MotionError
 from app.services.blends import json_ready
 from app.services.estimates import store_motion_estimates
-from app.services.matching import UNNAMED_ACTION
+from app.services.jobs import TaskContext, enqueue_job
+from app.services.matching import UNNAMED_ACTION, scoped_key
 from app.services.motion_views import load_item_motion
 from app.services.skeletons import motion_to_npz
 from app.services.takes import add_take_from_motion
 from app.style import dataset as folder
 
-__all__ = ["ESTIMATE_ANNOTATOR", "MAX_FILES", "export_dataset", "import_dataset"]
+__all__ = [
+    "ESTIMATE_ANNOTATOR",
+    "EXPORT_TASK",
+    "MAX_FILES",
+    "enqueue_export",
+    "export_dataset",
+    "get_export_download",
+    "import_dataset",
+    "run_export",
+]
+EXPORT_TASK = "datasets.export"
+EXPORT_FILENAME = "motionstyle-dataset.zip"
 
 logger = logging.getLogger(__name__)
 
@@ -87,6 +100,45 @@ def _write_folder(session: Session, root: Path) -> dict[str, int]:
         rows.append(folder.LabelRow(item, lab.flow, lab.weight, lab.time, annotator=who))
     folder.write_labels(root, rows)
     return {"fragments": len(frags), "blends": len(blends), "labels": len(rows)}
+
+
+def enqueue_export(
+    session: Session, *, created_by_id: int | None, idempotency_key: str | None = None
+) -> Job:
+    """Queue a ``datasets.export`` job (committed); its zip is downloaded when it is done."""
+    key = scoped_key(EXPORT_TASK, created_by_id, idempotency_key)
+    job = enqueue_job(session, EXPORT_TASK, {}, idempotency_key=key, created_by_id=created_by_id)
+    session.commit()
+    return job
+
+
+def run_export(ctx: TaskContext, payload: dict) -> dict[str, Any]:
+    """Task ``datasets.export``: write the zip into ``dataset_exports`` (a re-run of the job
+    overwrites its row)."""
+    session = ctx.session
+    data, counts = export_dataset(session)
+    row = session.scalar(select(DatasetExport).where(DatasetExport.job_id == ctx.job_id))
+    if row is None:
+        row = DatasetExport(job_id=ctx.job_id)
+        session.add(row)
+    row.data, row.counts = data, counts
+    session.flush()
+    return {"export_id": row.id, "bytes": len(data), **counts}
+
+
+def get_export_download(session: Session, job_id: int) -> tuple[str, bytes]:
+    """``(file name, zip bytes)`` of the export job ``job_id``; :class:`NotFound` when it is
+    not an export job, :class:`Conflict` until it has succeeded."""
+    job = session.get(Job, job_id)
+    if job is None or job.kind != EXPORT_TASK:
+        raise NotFound(f"job {job_id} is not a dataset export")
+    data = session.scalar(select(DatasetExport.data).where(DatasetExport.job_id == job_id))
+    if job.status != "succeeded" or data is None:
+        raise Conflict(
+            f"the export job {job_id} is {job.status}; download it when it has succeeded",
+            code="export_not_ready",
+        )
+    return EXPORT_FILENAME, data
 
 
 def export_dataset(session: Session) -> tuple[bytes, dict[str, int]]:

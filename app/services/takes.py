@@ -8,8 +8,10 @@ from pathlib import PurePath
 from sqlalchemy import func, or_, select
 from sqlalchemy.orm import Session
 
+from app import access
 from app.errors import InvalidInput, NotFound, PayloadTooLarge
 from app.models.takes import TAKE_SOURCES, Take
+from app.models.users import User
 from app.motion import bvh
 from app.motion.skeleton import Motion
 from app.services.skeletons import get_or_create_skeleton, motion_from_npz, motion_to_npz
@@ -166,6 +168,15 @@ def get_take(session: Session, take_id: int) -> Take:
     return take
 
 
+def get_readable_take(session: Session, take_id: int, user: User | None) -> Take:
+    """The take, if ``user`` may read it (:mod:`app.access`); :class:`NotFound` otherwise,
+    also for another client's take (its existence is not revealed). ``None``: no check."""
+    take = session.get(Take, take_id)
+    if take is None or (user is not None and not access.can_read_take(session, user, take)):
+        raise NotFound(f"take {take_id} does not exist")
+    return take
+
+
 def list_takes(
     session: Session,
     *,
@@ -175,10 +186,14 @@ def list_takes(
     q: str | None = None,
     limit: int = 50,
     offset: int = 0,
+    user: User | None = None,
 ) -> tuple[list[Take], int]:
     """Takes filtered by skeleton, performer (exact), source and ``q`` (a substring of the
-    name, performer or description, case-insensitive), newest id last."""
+    name, performer or description, case-insensitive), newest id last; only those ``user``
+    may read (:func:`app.access.take_filter`) when given."""
     query = select(Take)
+    if user is not None:
+        query = query.where(access.take_filter(user))
     if skeleton_id is not None:
         query = query.where(Take.skeleton_id == skeleton_id)
     if performer is not None:
@@ -200,11 +215,17 @@ def list_takes(
 
 
 def load_take_motion(
-    session: Session, take_id: int, *, start: int | None = None, end: int | None = None
+    session: Session,
+    take_id: int,
+    *,
+    start: int | None = None,
+    end: int | None = None,
+    user: User | None = None,
 ) -> Motion:
     """The take's parsed motion, decoded from the database; frames ``[start, end)`` of it
-    when either is given (``end`` is clipped to the take)."""
-    take = get_take(session, take_id)
+    when either is given (``end`` is clipped to the take). With ``user``, only a take they
+    may read (else :class:`NotFound`)."""
+    take = get_readable_take(session, take_id, user)
     motion = motion_from_npz(take.motion_npz)
     if start is None and end is None:
         return motion
@@ -215,9 +236,11 @@ def load_take_motion(
     return motion.slice(s, e)
 
 
-def get_take_bvh(session: Session, take_id: int) -> tuple[str, bytes]:
-    """``(file name, original bytes)`` of a take."""
-    take = get_take(session, take_id)
+def get_take_bvh(
+    session: Session, take_id: int, *, user: User | None = None
+) -> tuple[str, bytes]:
+    """``(file name, original bytes)`` of a take (with ``user``: one they may read)."""
+    take = get_readable_take(session, take_id, user)
     return f"{_safe_filename(take.name) or f'take-{take.id}'}.bvh", take.original_bvh
 
 

@@ -20,8 +20,9 @@ import numpy as np
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
+from app import access
 from app.errors import Conflict, NotFound
-from app.models import ContentMatch, Fragment, Job, Take, Transfer
+from app.models import ContentMatch, Fragment, Job, Take, Transfer, User
 from app.services.blends import json_ready
 from app.services.jobs import TaskContext, enqueue_job, find_job_result_row
 from app.services.matching import content_name, scoped_key
@@ -32,7 +33,12 @@ from app.services.models import (
     model_skeleton_id,
 )
 from app.services.motion_views import load_item_motion
-from app.services.takes import add_take_from_motion, get_take, load_take_motion
+from app.services.takes import (
+    add_take_from_motion,
+    get_readable_take,
+    get_take,
+    load_take_motion,
+)
 from app.style.transfer.database import FragmentTable
 from app.style.transfer.pipeline import restyle
 
@@ -61,6 +67,7 @@ def create_transfer(
     clip_to_reach: bool = False,
     created_by_id: int | None = None,
     idempotency_key: str | None = None,
+    user: User | None = None,
 ) -> tuple[Transfer, Job]:
     """Insert a queued transfer and its job (one transaction, committed); returns both.
 
@@ -72,7 +79,7 @@ def create_transfer(
     earlier = find_job_result_row(session, idempotency_key, Transfer)
     if earlier is not None:
         return earlier
-    take = get_take(session, take_id)
+    take = get_readable_take(session, take_id, user)  # another client's take: 404
     model = active_model(session)
     hp = model.hyperparameters or {}
     if "skeleton_id" in hp and "fps" in hp:  # recorded at training: no artefact to unpickle
@@ -229,9 +236,14 @@ def _read(session: Session, row: Transfer) -> dict[str, Any]:
 
 
 def _own(session: Session, transfer_id: int, user_id: int | None, is_admin: bool) -> Transfer:
+    """The transfer if its requester may read it (:func:`app.access.can_read_transfer`)."""
     row = session.get(Transfer, transfer_id)
-    if row is None or (not is_admin and row.created_by_id != user_id):
+    if row is None:
         raise NotFound(f"transfer {transfer_id} not found")
+    if not is_admin:
+        user = session.get(User, user_id) if user_id is not None else None
+        if user is None or not access.can_read_transfer(user, row):
+            raise NotFound(f"transfer {transfer_id} not found")
     return row
 
 

@@ -19,10 +19,28 @@ def prepared(session, session_factory, test_settings):
     return session
 
 
-def test_export_then_import_into_an_empty_database(client, admin, prepared, engine,
-                                                   session_factory):
-    r = client.get("/api/v1/dataset/export", headers=admin.headers)
+def _export(client, admin, session_factory, test_settings) -> bytes:
+    """POST /dataset/export (a job), run it, download the zip."""
+    from worker.loop import drain
+
+    r = client.post("/api/v1/dataset/export", headers=admin.headers)
+    assert r.status_code == 202, r.text
+    job = r.json()
+    assert (job["kind"], job["status"]) == ("datasets.export", "queued")
+    r = client.get(f"/api/v1/dataset/export/{job['id']}", headers=admin.headers)
+    assert (r.status_code, r.json()["code"]) == (409, "export_not_ready")
+    drain(session_factory, test_settings)
+    job = client.get(f"/api/v1/jobs/{job['id']}", headers=admin.headers).json()
+    assert job["status"] == "succeeded", job
+    r = client.get(f"/api/v1/dataset/export/{job['id']}", headers=admin.headers)
     assert r.status_code == 200 and r.headers["content-type"] == "application/zip"
+    assert job["result"]["bytes"] == len(r.content)
+    return r
+
+
+def test_export_then_import_into_an_empty_database(client, admin, prepared, engine,
+                                                   session_factory, test_settings):
+    r = _export(client, admin, session_factory, test_settings)
     assert "attachment" in r.headers["content-disposition"]
     data = r.content
     with zipfile.ZipFile(io.BytesIO(data)) as zf:
@@ -61,9 +79,21 @@ def test_too_large_upload_is_413(client, admin, session, app):
     assert count(session, Take) == 0
 
 
+def test_export_download_of_an_unknown_or_other_job_is_404(client, admin, session):
+    from app.services.jobs import enqueue_job
+
+    r = client.get("/api/v1/dataset/export/999999", headers=admin.headers)
+    assert r.status_code == 404
+    other = enqueue_job(session, "jobs.noop", {})
+    session.commit()
+    r = client.get(f"/api/v1/dataset/export/{other.id}", headers=admin.headers)
+    assert r.status_code == 404 and "not a dataset export" in r.json()["detail"]
+
+
 def test_roles(client, expert, client_user):
-    assert client.get("/api/v1/dataset/export", headers=expert.headers).status_code == 403
+    assert client.post("/api/v1/dataset/export", headers=expert.headers).status_code == 403
+    assert client.get("/api/v1/dataset/export/1", headers=client_user.headers).status_code == 403
     r = client.post("/api/v1/dataset/import", files={"file": ("d.zip", b"x", "application/zip")},
                     headers=client_user.headers)
     assert r.status_code == 403
-    assert client.get("/api/v1/dataset/export").status_code == 401
+    assert client.post("/api/v1/dataset/export").status_code == 401

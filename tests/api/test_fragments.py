@@ -79,13 +79,13 @@ def test_list_filters(client, expert):
     assert get("?limit=2")["total"] == 3 and len(get("?limit=2")["items"]) == 2
 
 
-def test_fragment_motion_and_bvh(client, expert):
+def test_fragment_motion_and_bvh(client, admin, expert):
     take = TakeFactory(frames=20)
     frag = FragmentFactory(take=take, start=4, end=14)
     r = client.get(f"/api/v1/fragments/{frag.id}/motion", headers=expert.headers)
     assert r.status_code == 200
     assert r.json()["n_frames"] == 10
-    full = client.get(f"/api/v1/takes/{take.id}/motion", headers=expert.headers).json()
+    full = client.get(f"/api/v1/takes/{take.id}/motion", headers=admin.headers).json()
     n = full["n_joints"] * 3
     assert r.json()["positions"] == full["positions"][4 * n : 14 * n]
     r = client.get(f"/api/v1/fragments/{frag.id}/bvh", headers=expert.headers)

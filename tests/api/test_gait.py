@@ -32,8 +32,8 @@ def _suggest(client, user, take_id, query=""):
     return client.get(f"/api/v1/takes/{take_id}/suggested-fragments{query}", headers=user.headers)
 
 
-def test_suggested_strides_and_steps(client, expert, walk_take):
-    r = _suggest(client, expert, walk_take.id)
+def test_suggested_strides_and_steps(client, admin, walk_take):
+    r = _suggest(client, admin, walk_take.id)
     assert r.status_code == 200, r.text
     body = r.json()
     assert (body["take_id"], body["unit"], body["foot"], body["total"]) == (
@@ -45,34 +45,34 @@ def test_suggested_strides_and_steps(client, expert, walk_take):
     assert first["n_frames"] == first["end"] - first["start"]
     assert all(a["end"] == b["start"] for a, b in zip(body["items"], body["items"][1:],
                                                      strict=False))
-    steps = _suggest(client, expert, walk_take.id, "?unit=step").json()
+    steps = _suggest(client, admin, walk_take.id, "?unit=step").json()
     assert steps["total"] == 11 and steps["items"][0]["action_suggestion"] == "walk-step"
-    assert _suggest(client, expert, walk_take.id, "?foot=both").json()["total"] == 10
-    assert _suggest(client, expert, walk_take.id, "?foot=right").json()["total"] == 5
-    assert _suggest(client, expert, walk_take.id, "?max_duration=1.0").json()["total"] == 0
+    assert _suggest(client, admin, walk_take.id, "?foot=both").json()["total"] == 10
+    assert _suggest(client, admin, walk_take.id, "?foot=right").json()["total"] == 5
+    assert _suggest(client, admin, walk_take.id, "?max_duration=1.0").json()["total"] == 0
 
 
-def test_suggested_action_follows_the_take(client, expert, walker_bvh):
+def test_suggested_action_follows_the_take(client, admin, walker_bvh):
     back = TakeFactory(bvh_text=walker_bvh, name="dataset-1_walk-back_sad_001")
-    assert _suggest(client, expert, back.id).json()["items"][0]["action_suggestion"] == (
+    assert _suggest(client, admin, back.id).json()["items"][0]["action_suggestion"] == (
         "walk-back-stride")
     named = TakeFactory(bvh_text=walker_bvh, name="x")
     FragmentFactory(take=named, action="stroll")
-    assert _suggest(client, expert, named.id).json()["items"][0]["action_suggestion"] == (
+    assert _suggest(client, admin, named.id).json()["items"][0]["action_suggestion"] == (
         "stroll-stride")
 
 
-def test_suggestion_errors(client, expert):
+def test_suggestion_errors(client, admin):
     take = TakeFactory(frames=30)  # a tiny take without legs
-    assert _suggest(client, expert, take.id).json()["total"] == 0
-    r = _suggest(client, expert, 999999)
+    assert _suggest(client, admin, take.id).json()["total"] == 0
+    r = _suggest(client, admin, 999999)
     assert r.status_code == 404 and r.json()["code"] == "not_found"
     for query in ("?unit=hop", "?foot=middle", "?min_duration=0", "?max_duration=-1",
                   "?max_duration=abc"):
-        r = _suggest(client, expert, take.id, query)
+        r = _suggest(client, admin, take.id, query)
         assert r.status_code == 422, query
         assert r.json()["code"] == "validation_error", query
-    r = _suggest(client, expert, take.id, "?min_duration=2&max_duration=1")
+    r = _suggest(client, admin, take.id, "?min_duration=2&max_duration=1")
     assert r.status_code == 422 and r.json()["code"] == "invalid_input"
     assert "min_duration <= max_duration" in r.json()["detail"]
     assert client.get(f"/api/v1/takes/{take.id}/suggested-fragments").status_code == 401

@@ -112,37 +112,37 @@ def test_upload_bad_form(client, admin, session):
     assert _count(session, Take) == 0
 
 
-def test_list_filters_and_pagination(client, expert, session):
+def test_list_filters_and_pagination(client, admin, session):
     TakeFactory(performer="ann", name="Walk fast")
     TakeFactory(performer="bob", name="run", description="a brisk walk")
     TakeFactory(performer="ann", name="jump")
-    r = client.get("/api/v1/takes", headers=expert.headers)
+    r = client.get("/api/v1/takes", headers=admin.headers)
     assert r.status_code == 200
     assert r.json()["total"] == 3
-    r = client.get("/api/v1/takes?performer=ann", headers=expert.headers)
+    r = client.get("/api/v1/takes?performer=ann", headers=admin.headers)
     assert [t["name"] for t in r.json()["items"]] == ["Walk fast", "jump"]
-    r = client.get("/api/v1/takes?q=WALK", headers=expert.headers)
+    r = client.get("/api/v1/takes?q=WALK", headers=admin.headers)
     assert r.json()["total"] == 2
-    r = client.get("/api/v1/takes?limit=1&offset=1", headers=expert.headers)
+    r = client.get("/api/v1/takes?limit=1&offset=1", headers=admin.headers)
     assert r.json()["total"] == 3 and [t["name"] for t in r.json()["items"]] == ["run"]
-    r = client.get("/api/v1/takes?source=nope", headers=expert.headers)
+    r = client.get("/api/v1/takes?source=nope", headers=admin.headers)
     assert r.status_code == 422
 
 
-def test_unknown_take_is_404(client, expert):
+def test_unknown_take_is_404(client, admin):
     for path in ("", "/bvh", "/motion"):
-        r = client.get(f"/api/v1/takes/999999{path}", headers=expert.headers)
+        r = client.get(f"/api/v1/takes/999999{path}", headers=admin.headers)
         assert r.status_code == 404
         assert r.json() == {"code": "not_found", "detail": "take 999999 does not exist"}
-    r = client.get("/api/v1/takes/abc", headers=expert.headers)
+    r = client.get("/api/v1/takes/abc", headers=admin.headers)
     assert r.status_code == 422
-    r = client.get(f"/api/v1/takes/{2**40}", headers=expert.headers)
+    r = client.get(f"/api/v1/takes/{2**40}", headers=admin.headers)
     assert r.status_code == 422
 
 
-def test_motion_view_matches_forward_kinematics(client, expert):
+def test_motion_view_matches_forward_kinematics(client, admin):
     take = TakeFactory(frames=15)
-    r = client.get(f"/api/v1/takes/{take.id}/motion", headers=expert.headers)
+    r = client.get(f"/api/v1/takes/{take.id}/motion", headers=admin.headers)
     assert r.status_code == 200
     view = r.json()
     assert (view["n_frames"], view["n_joints"]) == (15, 4)
@@ -160,13 +160,13 @@ def test_requires_auth(client):
     assert client.post("/api/v1/takes").status_code == 401
 
 
-def test_take_motion_frame_window(client, expert):
+def test_take_motion_frame_window(client, admin):
     take = TakeFactory(frames=15)
-    full = client.get(f"/api/v1/takes/{take.id}/motion", headers=expert.headers).json()
-    r = client.get(f"/api/v1/takes/{take.id}/motion?start=3&end=7", headers=expert.headers)
+    full = client.get(f"/api/v1/takes/{take.id}/motion", headers=admin.headers).json()
+    r = client.get(f"/api/v1/takes/{take.id}/motion?start=3&end=7", headers=admin.headers)
     assert r.status_code == 200 and r.json()["n_frames"] == 4
     assert r.json()["positions"] == full["positions"][3 * 12 : 7 * 12]
-    r = client.get(f"/api/v1/takes/{take.id}/motion?start=20", headers=expert.headers)
+    r = client.get(f"/api/v1/takes/{take.id}/motion?start=20", headers=admin.headers)
     assert r.status_code == 422 and r.json()["code"] == "invalid_input"
-    r = client.get(f"/api/v1/takes/{take.id}/motion?format=binary", headers=expert.headers)
+    r = client.get(f"/api/v1/takes/{take.id}/motion?format=binary", headers=admin.headers)
     assert r.status_code == 422

@@ -128,5 +128,9 @@ def test_whole_workflow(client, admin, expert, expert2, client_user, session_fac
     assert r.status_code == 200 and r.headers["content-type"].startswith("text/plain")
     motion = bvh.parse(r.text)
     assert motion.n_frames == done["report"]["output_frames"] and motion.n_joints == 19
-    result = _ok(client.get(f"{API}/takes/{done['result_take_id']}", headers=expert.headers))
+    result = _ok(client.get(f"{API}/takes/{done['result_take_id']}",
+                            headers=client_user.headers))
     assert result["source"] == "transfer" and result["n_frames"] == motion.n_frames
+    # the result is the client's: experts (blind) and other clients do not read it
+    r = client.get(f"{API}/takes/{done['result_take_id']}", headers=expert.headers)
+    assert r.status_code == 403

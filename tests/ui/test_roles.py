@@ -94,6 +94,7 @@ def test_an_ended_session_returns_to_the_login_page(open_as, ui_server):
     page.goto(f"{ui_server.url}/#/models")
     page.wait_for_selector("main[data-page='login']")
     assert "Your session has ended" in page.inner_text("main .error")
-    page.goto(f"{ui_server.url}/#login=not-a-valid-token")
-    page.wait_for_selector("main[data-page='login'] .error:not([hidden])")
+    page.goto(f"{ui_server.url}/#login=not-a-valid-code")
+    # the previous error is still shown until the link has been tried: wait for the new one
+    page.wait_for_selector("main[data-page='login'] .error:has-text('login link did not work')")
     assert page.inner_text("main .error").startswith("The login link did not work:")

@@ -1,4 +1,4 @@
-"""Dataset export / import (zip of the DATASET folder format)."""
+"""Dataset export (a job, then a download) and import (zip of the DATASET folder format)."""
 
 from __future__ import annotations
 
@@ -6,12 +6,13 @@ from typing import Annotated
 
 from fastapi import APIRouter, File, Response, UploadFile, status
 
-from app.api.deps import AdminUser, SessionDep, SettingsDep
+from app.api.deps import AdminUser, IdempotencyKey, IdPath, SessionDep, SettingsDep
 from app.api.downloads import attachment_headers
 from app.api.routes.takes import read_capped
 from app.api.routing import AppRoute
-from app.schemas.common import ERROR_RESPONSES
+from app.schemas.common import ERROR_RESPONSES, ErrorRead
 from app.schemas.dataset import DatasetImportResult
+from app.schemas.jobs import JobRead
 from app.services import datasets as datasets_service
 
 router = APIRouter(
@@ -19,17 +20,29 @@ router = APIRouter(
 )
 
 
+@router.post("/export", response_model=JobRead, status_code=status.HTTP_202_ACCEPTED)
+def export_dataset(
+    session: SessionDep, admin: AdminUser, idempotency_key: IdempotencyKey = None
+):
+    """Queue the export (job ``datasets.export``); download the zip from
+    ``GET /dataset/export/{job_id}`` when the job has succeeded."""
+    return datasets_service.enqueue_export(
+        session, created_by_id=admin.id, idempotency_key=idempotency_key
+    )
+
+
 @router.get(
-    "/export",
+    "/export/{job_id}",
     response_class=Response,
-    responses={200: {"content": {"application/zip": {}}, "description": "the dataset zip"}},
+    responses={
+        200: {"content": {"application/zip": {}}, "description": "the dataset zip"},
+        409: {"model": ErrorRead, "description": "the export job has not succeeded (yet)"},
+    },
 )
-def export_dataset(session: SessionDep, _admin: AdminUser) -> Response:
-    data, _counts = datasets_service.export_dataset(session)
+def download_export(job_id: IdPath, session: SessionDep, _admin: AdminUser) -> Response:
+    filename, data = datasets_service.get_export_download(session, job_id)
     return Response(
-        content=data,
-        media_type="application/zip",
-        headers=attachment_headers("motionstyle-dataset.zip"),
+        content=data, media_type="application/zip", headers=attachment_headers(filename)
     )
 
 

@@ -6,7 +6,7 @@ from typing import Annotated, Literal
 
 from fastapi import APIRouter, Depends, File, Form, Query, Response, UploadFile, status
 
-from app.api.deps import CurrentUser, IdPath, PageDep, SessionDep, SettingsDep, require_roles
+from app.api.deps import IdPath, PageDep, SessionDep, SettingsDep, require_roles
 from app.api.downloads import attachment_headers
 from app.api.routing import AppRoute
 from app.errors import PayloadTooLarge
@@ -28,6 +28,7 @@ from app.services.motion_views import motion_view
 
 router = APIRouter(prefix="/takes", tags=["takes"], responses=ERROR_RESPONSES, route_class=AppRoute)
 Uploader = Annotated[User, Depends(require_roles("admin", "client"))]
+Reader = Uploader  # reads are scoped to the caller's takes (app.access)
 Admin = Annotated[User, Depends(require_roles("admin"))]
 READ_CHUNK_BYTES = 1 << 20
 
@@ -78,7 +79,7 @@ def upload_take(
 @router.get("", response_model=TakeList)
 def list_takes(
     session: SessionDep,
-    _user: CurrentUser,
+    user: Reader,
     page: PageDep,
     skeleton_id: Annotated[DbId | None, Query()] = None,
     performer: Annotated[str | None, Query(max_length=255)] = None,
@@ -93,13 +94,14 @@ def list_takes(
         q=q,
         limit=page.limit,
         offset=page.offset,
+        user=user,
     )
     return {"items": items, "total": total}
 
 
 @router.get("/{take_id}", response_model=TakeRead)
-def get_take(take_id: IdPath, session: SessionDep, _user: CurrentUser):
-    return takes_service.get_take(session, take_id)
+def get_take(take_id: IdPath, session: SessionDep, user: Reader):
+    return takes_service.get_readable_take(session, take_id, user)
 
 
 @router.get(
@@ -107,8 +109,8 @@ def get_take(take_id: IdPath, session: SessionDep, _user: CurrentUser):
     response_class=Response,
     responses={200: {"content": {"text/plain": {}}, "description": "the original BVH file"}},
 )
-def get_take_bvh(take_id: IdPath, session: SessionDep, _user: CurrentUser) -> Response:
-    filename, data = takes_service.get_take_bvh(session, take_id)
+def get_take_bvh(take_id: IdPath, session: SessionDep, user: Reader) -> Response:
+    filename, data = takes_service.get_take_bvh(session, take_id, user=user)
     return Response(
         content=data,
         media_type="text/plain",
@@ -120,13 +122,15 @@ def get_take_bvh(take_id: IdPath, session: SessionDep, _user: CurrentUser) -> Re
 def get_take_motion(
     take_id: IdPath,
     session: SessionDep,
-    _user: CurrentUser,
+    user: Reader,
     format: Annotated[Literal["json"], Query(description="only compact JSON so far")] = "json",
     start: Annotated[int | None, Query(ge=0, le=10**9, description="first frame")] = None,
     end: Annotated[int | None, Query(ge=1, le=10**9, description="end frame (exclusive)")] = None,
 ):
     """World joint positions of the take, or of frames ``[start, end)`` of it."""
-    return motion_view(takes_service.load_take_motion(session, take_id, start=start, end=end))
+    return motion_view(
+        takes_service.load_take_motion(session, take_id, start=start, end=end, user=user)
+    )
 
 
 @router.post(
@@ -144,13 +148,14 @@ def create_fragment(take_id: IdPath, body: FragmentCreate, session: SessionDep, 
 def suggest_fragments(
     take_id: IdPath,
     session: SessionDep,
-    _user: CurrentUser,
+    user: Reader,
     unit: Annotated[GaitUnit, Query(description="stride (same foot) or step")] = "stride",
     foot: Annotated[GaitFoot, Query(description="auto: one foot's strides; every step")] = "auto",
     min_duration: Annotated[float | None, Query(gt=0, le=60, description="seconds")] = None,
     max_duration: Annotated[float | None, Query(gt=0, le=60, description="seconds")] = None,
 ):
     """Gait cycles found from the take's foot contacts, offered as fragments."""
+    takes_service.get_readable_take(session, take_id, user)
     return gait_service.suggest_fragments(
         session, take_id, unit=unit, foot=foot,
         min_duration=min_duration, max_duration=max_duration,

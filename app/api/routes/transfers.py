@@ -26,7 +26,7 @@ def create_transfer(
 ):
     data = body.model_dump()
     row, job = transfers_service.create_transfer(
-        session, **data, created_by_id=user.id, idempotency_key=idempotency_key
+        session, **data, created_by_id=user.id, idempotency_key=idempotency_key, user=user
     )
     read = transfers_service.get_transfer(session, row.id)
     return {"transfer": read, "job": JobRead.model_validate(job)}
