@@ -5,6 +5,9 @@ Database: the 60-fragment Bandai DATASET of ``bench.bench_style`` (walk, run, bo
 guide x 12 styles, first 120 frames of each ``_001`` take), labelled by the simulated
 annotator (noise 0.3), a kernel ridge model trained on its 105 labelled blends, a content
 metric learned from the fragments' contents (``--plain-features`` switches it off).
+Part (c) has its own database of the same 60 ``_001`` takes whole (its own blends, labels
+and model): its targets rate whole takes, and first-120-frame fragments do not hold what
+they rate (a bye take runs 110-328 frames, a style changes a clip's duration).
 Long input: 60 s at 30 fps of motion the database never saw (the ``_002`` walk takes and
 the bow/bye/guide frames after the first 120 of each ``_001`` take, 15 styles), decoded
 once as one recording. Every distance is Euclidean, in Effort units, from the noise-free
@@ -30,12 +33,16 @@ Parts (``--parts rater,model,a,b,c,d,speed``; figures of one run, seed 0):
   Acceptance (>= 80 %, median <= 0.35, ends <= 10 %) met.
 * (b) 60 s input, segmented once, a reachable target per snippet from its matched
   fragment's neighbours, passed as an (F_in, 3) trajectory: frame-weighted distance of
-  each output slice's rating to its target 0.30 against the input snippets' 1.52 (0.20 x),
-  11 of 12 snippets closer (the one not: a bye already 0.24 away, 0.35 after); with noise
-  0.45. Plain eq. 12 0.31; no joins and no foot clean-up 0.27 (the standalone blends 0.27).
-  Acceptance (<= 0.5 x, >= 10 of 12) met.
+  each output slice's rating to its target 0.40 against the input snippets' 1.52 (0.26 x),
+  10 of 12 snippets closer (not: the run, 0.40 -> 0.43, and a walk 0.62 -> 0.64); with
+  noise 0.58. Plain eq. 12 0.51; no joins and no foot clean-up 0.38 (the standalone blends
+  0.38); drift 0.12, largest 0.18. Acceptance (<= 0.5 x, >= 10 of 12) met. With K = 5
+  (the targets' own candidate sets; the default before the whole-content candidates):
+  0.30 (0.20 x), 11 of 12: searching all 12 takes of a content gives the model's error
+  more pairs to be wrong on.
 * joins keep each snippet's style (distance of a slice's rating from its standalone blend,
-  same pair and alpha, no joins/feet): frame-weighted 0.14, largest 0.24; bye and guide
+  same pair and alpha, no joins/feet): frame-weighted 0.12, largest 0.18 (0.14, 0.24 with
+  K = 5, whose slices the rest of this paragraph measured); bye and guide
   slices 0.00-0.14, walks 0.11-0.24 (what is left comes from the foot clean-up of the
   walks; join smoothing alone leaves <= 0.14). Before this bench's fixes (even split of
   each jump, 6-30 frames, every contact pinned): 0.39, largest 1.46, bye 1.02-1.28 and
@@ -47,28 +54,39 @@ Parts (``--parts rater,model,a,b,c,d,speed``; figures of one run, seed 0):
   Target 0.15 met for the gestures and the run, not for 6 of 8 walks.
 * (c) whole walk/bow/bye takes of the three performers no fragment comes from (musical,
   giant, chimpira) towards the rating of the same content's take by each of the 12
-  database styles (108 cases): output closer than the input in 76 %, mean distance
-  0.88 against 1.42 (0.62 x); walk 1.12 -> 0.72 (72 % closer), bow 1.37 -> 0.50 (97 %),
-  bye 1.77 -> 1.44 (58 %); with noise 1.06. Plain eq. 12: 74 %, 0.93 (0.65 x). Target
-  = rating of the take's first 120 frames (the database fragment itself): 78 % closer,
-  0.80 against 1.41 (0.56 x), bye 1.78 -> 1.20 (64 %). Acceptance (>= 90 % closer,
-  <= 0.6 x) NOT met: 76 % and 0.62 x; the byes and walks fall short (see below).
-* (d) target (2, -1, -1.5): all 12 snippets flagged unreachable, the 9 walk and run
-  snippets 2.11-5.54 from the reachable set (walks 3.82-3.89 but one at 2.11, the run
-  5.54), the bye and guide snippets 0.59-0.74; rated distance input 3.31, output 3.34.
-* speed: `transfer_style` on the 60 s input, best of 3 after a warm-up, 1.10 s
-  (segmentation 0.21, search 0.48, synthesis 0.10, clean-up 0.21) with the shared machine
-  at 14 GFLOP/s, 2.03 s in the next run at 8 GFLOP/s (loaded by other jobs); join speed
-  ratio 1.00, foot skating 8.07 -> 3.69 cm/s.
+  database styles (108 cases), on the whole-take database: output closer than the input
+  in 94 %, mean distance 0.29 against 1.42 (0.20 x); walk 1.12 -> 0.35 (83 % closer),
+  bow 1.37 -> 0.24 (100 %), bye 1.77 -> 0.27 (100 %); with noise 0.56. Acceptance
+  (>= 90 % closer, <= 0.6 x) met. The 6 cases not closer are walks already 0.27-0.57
+  from their target, left 0.39-0.71 away (the model's error). What got there (one change
+  at a time): K = 5 on the 120-frame database 76 %, 0.88 (0.62 x; walk 72 %, bow 97 %, bye
+  58 %); whole takes, K = 5: 79 %, 0.81 (0.57 x; bye 42 %): every bye take is one snippet
+  matched to bye_masculinity or bye_childish, and the output was the same for every input
+  performer: 0.02-0.08 from the 4 target styles in that fragment's 5 candidates, 1.0-2.6
+  from the others. All 12 takes of the content as candidates (the default now) on the
+  120-frame database: 88 %, 0.35 (0.25 x; walk 72 %); on whole takes 94 %, 0.20 x.
+  Measured and not adopted: ``timing="input"`` (resampling each blend to the snippet's
+  length takes the performer's timing away, which the rating reads): 55 %, 0.89 x on
+  whole takes (54 %, 0.77 x on 120 frames); per-snippet targets, each snippet aimed at the
+  rating of the same share (in order) of the target take: 78 %, 0.57 x (76 %, 0.62 x on
+  120 frames), no change, as most takes are one snippet (2 only for musical's walk, whose
+  tail matches a guide fragment).
+* (d) target (2, -1, -1.5): 10 of 12 snippets flagged unreachable, all 9 walk and run
+  snippets (walks 2.08, the run 5.44 from the reachable set), the guide 0.59; the 2 byes
+  are reachable (0.29) with all 12 bye takes as candidates; rated distance input 3.31,
+  output 2.70 (3.34 with K = 5).
+* speed: `transfer_style` on the 60 s input, best of 3 after a warm-up, 1.55 s
+  (segmentation 0.30, search 0.83, synthesis 0.09, clean-up 0.19) with the shared machine
+  at 18 GFLOP/s (K = 5 took 1.10 s, search 0.48, at 14 GFLOP/s; 12 candidates are 132
+  pairs against 20, and snippets of one content share one grid); join speed ratio 1.10,
+  foot skating 6.28 -> 3.44 cm/s.
 
-What falls short and why (measured): (c) stays under 90 % because a whole take is
-matched as one or more 120-frame fragments and the output is made of blends of those
-first 120 frames while the target rates the whole take (bye takes run 110-328 frames; a
-style changes a clip's duration), so part of the target lies outside what the fragments'
-blends can reach; the model's own error (0.42 in [0, 1]) is also a large part of the
-0.88 left. With unreachable targets (d) the slices drift more from their standalone
-blends (0.39, largest 1.08): the chosen blends sit at alpha far apart from snippet to
-snippet, so the jumps at the joins are larger.
+What was short and why (measured): (c) fell short because K = 5 content-neighbours of
+the matched fragment left the target style's own take out of most candidate sets, and
+because 120-frame fragments do not hold what a whole-take target rates; what is left
+(0.29) is mostly the model's error (0.42 in [0, 1]). With unreachable targets (d) the
+slices drift more from their standalone blends (0.47, largest 0.88): the chosen blends
+sit at alpha far apart from snippet to snippet, so the jumps at the joins are larger.
 
 Run: ``.venv/bin/python -m bench.bench_transfer [--parts ...] [--repeats 3] [--seconds 60]
 [--target F W T] [--plain-features]``.
@@ -103,6 +121,8 @@ INPUT_STYLES = (
 )  # fmt: skip
 #: frames of each ``_001`` take that are in the database (bench_style's ``max_frames``)
 DB_FRAMES = 120
+#: ``max_frames`` of (c)'s database: whole ``_001`` takes, what (c)'s targets rate
+WHOLE_TAKES = 100_000
 
 
 def input_pieces(data_dir: Path):
@@ -146,14 +166,15 @@ def content_kept(report, contents: np.ndarray) -> float:
     return right / len(contents)
 
 
-def build(data_dir: Path, seed: int, *, content_metric: bool = True):
+def build(data_dir: Path, seed: int, *, content_metric: bool = True, max_frames: int = DB_FRAMES):
     """The database (with a content metric learned from the fragments' contents, as the
     service learns it from their action names, unless ``content_metric`` is False) and
-    the trained model."""
+    the trained model; fragments are the first ``max_frames`` of each ``_001`` take
+    (`WHOLE_TAKES` for whole takes, the database of (c))."""
     from bench.bench_style import build_bandai_dataset
 
     with tempfile.TemporaryDirectory() as tmp:
-        ds = build_bandai_dataset(Path(tmp) / "dataset", data_dir, seed=seed)
+        ds = build_bandai_dataset(Path(tmp) / "dataset", data_dir, seed=seed, max_frames=max_frames)
         arrays = dsmod.training_arrays(ds, n_components=3)
     model = make_model("krr", random_state=0, endpoints=True).fit(arrays.Z, arrays.E)
     ids = arrays.fragment_ids
@@ -305,14 +326,17 @@ def part_b(db, model, Y, seed: int) -> None:
     print("  acceptance: output <= 0.5 x input, >= 10 of 12 snippets closer; drift <= 0.15")
 
 
-def part_c(db, model, data_dir: Path) -> None:
+def part_c(whole, db, model, data_dir: Path) -> None:
+    """(c) on the whole-take database ``whole`` = (database, model); the 120-frame
+    database ``db`` with ``model`` for comparison."""
     rows = []
-    for name, opts in (
-        ("default", {}),
-        ("plain eq. 12", {"extrapolation_penalty": 0.0}),
-        ("target: first 120 frames", {"target_frames": DB_FRAMES}),
+    for name, (d, m), opts in (
+        ("default (whole takes)", whole, {}),
+        ("whole takes, K = 5", whole, {"k_neighbours": 5}),
+        ("120-frame database", (db, model), {}),
+        ("120-frame database, K = 5", (db, model), {"k_neighbours": 5}),
     ):
-        s = ev.whole_take_summary(ev.whole_takes(db, model, data_dir, **opts))
+        s = ev.whole_take_summary(ev.whole_takes(d, m, data_dir, **opts))
         rows.append(
             [
                 name,
@@ -437,13 +461,22 @@ def main(argv: list[str] | None = None) -> int:
         f"database: {db.n_fragments} fragments ({sum(m.n_frames for m in db.motions)} "
         f"frames), model krr; built and trained in {t_build:.1f} s"
     )
+    whole = None
+    if "c" in parts:
+        whole = build(
+            args.data, args.seed, content_metric=not args.plain_features, max_frames=WHOLE_TAKES
+        )
+        print(
+            f"(c) database: {whole[0].n_fragments} whole takes "
+            f"({sum(m.n_frames for m in whole[0].motions)} frames), its own model krr"
+        )
     print(f"input: {Y.n_frames} frames ({Y.duration:.1f} s at {Y.fps:.0f} fps)")
     runs = {
         "rater": lambda: part_rater(db),
         "model": lambda: part_model(db, model),
         "a": lambda: part_a(db, model, args.seed),
         "b": lambda: part_b(db, model, Y, args.seed),
-        "c": lambda: part_c(db, model, args.data),
+        "c": lambda: part_c(whole, db, model, args.data),
         "d": lambda: part_d(db, model, Y, contents),
         "speed": lambda: part_speed(db, model, Y, contents, args.repeats, args.target),
     }
