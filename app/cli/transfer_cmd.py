@@ -48,7 +48,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--report", type=Path, metavar="report.json",
                         help="write the JSON report here")
     parser.add_argument("--k-neighbours", type=int, default=None, metavar="K",
-                        help="content-neighbours searched per snippet (default 5)")
+                        help="fragments searched per snippet (default: every fragment of "
+                             "the matched content, 5 to 16)")
     parser.add_argument("--timing", choices=("blend", "input"), default="blend",
                         help="keep each blend's own timing (default) or the input's")
     parser.add_argument("--contacts", choices=("output", "input"), default="output",
