@@ -48,14 +48,16 @@ def build_bandai_dataset(
     max_frames: int = 120,
     seed: int = 0,
     annotator: SimulatedAnnotator | None = None,
+    contents: tuple[str, ...] = CONTENTS,
 ) -> dsmod.Dataset:
-    """Write the 60-fragment, ``count``-blend DATASET folder, labelled by the annotator."""
+    """Write the DATASET folder (``contents`` x 12 styles, 60 fragments by default, and
+    ``count`` blends), labelled by the annotator."""
     from app.motion import bvh
 
     annotator = annotator or SimulatedAnnotator(seed=seed)
     root = Path(root)
     clusters = []
-    for c, content in enumerate(CONTENTS):
+    for c, content in enumerate(contents):
         for style in STYLES:
             path = data_dir / f"dataset-1_{content}_{style}_001.bvh"
             m = bvh.parse(path.read_text())
@@ -64,7 +66,7 @@ def build_bandai_dataset(
             clusters.append(c)
     ds = dsmod.read_dataset(root)
     # fragment ids sort by content first, so the cluster list must follow that order
-    by_id = {f"{c}_{s}": k for k, c in enumerate(CONTENTS) for s in STYLES}
+    by_id = {f"{c}_{s}": k for k, c in enumerate(contents) for s in STYLES}
     cl = np.array([by_id[f] for f in ds.fragment_ids])
     dsmod.generate_blends(ds, count, alpha_min=-0.25, alpha_max=1.25, seed=seed, clusters=cl)
     labels = label_items(annotator, ds.fragments)
