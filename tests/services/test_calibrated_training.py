@@ -17,12 +17,12 @@ import sqlalchemy as sa
 
 from app.models import Blend, Fragment, Label, LabelEvent, User
 from app.services import labels as labels_service
-from app.services.motion_views import load_item_motion
 from app.services import training
+from app.services.motion_views import load_item_motion
 from app.services.training import combined_efforts, training_set
 from app.style.effort import motion_descriptors
-from app.style.experts import combine_labels
 from app.style.evaluation import random_splits
+from app.style.experts import combine_labels
 from app.style.models import make_model
 from app.style.simulated import SimulatedAnnotator, simulated_effort
 from tests.factories import UserFactory

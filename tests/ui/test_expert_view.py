@@ -127,7 +127,8 @@ def test_the_figure_shows_its_facing_a_torso_hands_feet_and_a_legend(open_as):
 def test_a_bow_is_seen_from_the_front(open_as, ui_server):
     with ui_server.api("admin") as api:
         frags = api.get("/fragments", params={"limit": 500}).json()["items"]
-        bow = next(f for f in frags if f["action"] == "bow" and f["take_id"] == ui_server.take_ids[0])
+        first_take = ui_server.take_ids[0]
+        bow = next(f for f in frags if f["action"] == "bow" and f["take_id"] == first_take)
         take = api.get(f"/takes/{bow['take_id']}").json()
     page = open_as("admin1", "corpus")
     page.wait_for_selector("text=Takes (")
@@ -165,7 +166,8 @@ def test_blank_viewers_say_what_to_do(open_as, ui_server):
     empty = page.locator(".corpus-page .viewer-empty")
     empty.wait_for()
     assert empty.is_visible() and "Open a take" in empty.inner_text()
-    page.click(f"button[aria-label='Open take {page.locator('.corpus-page tbody tr td:nth-child(2)').first.inner_text()}']")
+    first_name = page.locator(".corpus-page tbody tr td:nth-child(2)").first.inner_text()
+    page.click(f"button[aria-label='Open take {first_name}']")
     page.wait_for_function(
         "() => Number(document.querySelector('.corpus-page .viewer').dataset.frame) >= 0")
     assert not empty.is_visible()
@@ -182,7 +184,8 @@ def test_models_page_empty_states_errors_and_machine_estimates(open_as, ui_serve
 
     page = open_as("admin1")
     page.route(re.compile(r"/api/v1/models(\?|$)"), lambda r: _json(r, {"items": [], "total": 0}))
-    page.route(re.compile(r"/api/v1/evaluations(\?|$)"), lambda r: _json(r, {"items": [], "total": 0}))
+    page.route(re.compile(r"/api/v1/evaluations(\?|$)"),
+               lambda r: _json(r, {"items": [], "total": 0}))
     page.route(re.compile(r"/api/v1/clusters(\?|$)"), lambda r: _json(
         r, {"code": "unavailable", "detail": "the database is busy"}, status=503))
     _goto(page, ui_server, "models")
@@ -211,7 +214,8 @@ def test_models_page_empty_states_errors_and_machine_estimates(open_as, ui_serve
                           "label_sources": {"expert": 3, "estimate": 5}},
              "created_at": "2024-01-01T00:00:00Z"}
     page.unroute(re.compile(r"/api/v1/models(\?|$)"))
-    page.route(re.compile(r"/api/v1/models(\?|$)"), lambda r: _json(r, {"items": [model], "total": 1}))
+    page.route(re.compile(r"/api/v1/models(\?|$)"),
+               lambda r: _json(r, {"items": [model], "total": 1}))
     page.reload()
     page.wait_for_selector(".trained-on[data-estimates='5']")
     assert page.inner_text(".trained-on") == "3 clips rated by experts + 5 machine estimates"
