@@ -104,6 +104,7 @@ ACCESS: dict[str, Rule] = {
     f"GET {P}/evaluations/{{evaluation_id}}/chart.png": Rule(EVERYONE),
     # transfers: a client's own
     f"POST {P}/transfers": Rule(CLIENTS, "owner"),
+    f"POST {P}/transfers/preview": Rule(CLIENTS, "owner"),
     f"GET {P}/transfers": Rule(CLIENTS, "owner"),
     f"GET {P}/transfers/{{transfer_id}}": Rule(CLIENTS, "owner"),
     f"GET {P}/transfers/{{transfer_id}}/bvh": Rule(CLIENTS, "owner"),

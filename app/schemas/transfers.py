@@ -8,6 +8,7 @@ from typing import Any
 from pydantic import AliasChoices, BaseModel, ConfigDict, Field, model_validator
 
 from app.schemas.jobs import JobRead
+from app.schemas.takes import MotionView
 
 EFFORT_LOW = -3.0
 EFFORT_HIGH = 3.0
@@ -132,3 +133,30 @@ class TransferList(BaseModel):
 class TransferCreated(BaseModel):
     transfer: TransferRead
     job: JobRead
+
+
+class TransferPreviewCreate(BaseModel):
+    """A live preview: one target for the whole take, nothing stored."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    take_id: int = Field(ge=1, le=2**31 - 1)
+    target: EffortTarget
+    clip_to_reach: bool = Field(
+        False, description="as in ``POST /transfers``: clamp each snippet's target to its reach"
+    )
+
+
+class TransferPreview(BaseModel):
+    """The take restyled by the active model, not saved (``POST /transfers`` saves one)."""
+
+    take_id: int
+    model_id: int
+    target: EffortTarget
+    clip_to_reach: bool
+    segmentation_cached: bool = Field(
+        description="the take's segmentation came from the API process's cache"
+    )
+    seconds: float = Field(description="server time of this preview")
+    motion: MotionView = Field(description="as ``GET /takes/{id}/motion``")
+    report: TransferReportRead

@@ -22,7 +22,7 @@ from sqlalchemy.orm import Session
 
 from app import access
 from app.errors import Conflict, NotFound
-from app.models import ContentMatch, Fragment, Job, Take, Transfer, User
+from app.models import ContentMatch, Fragment, Job, Take, TrainedModel, Transfer, User
 from app.services.blends import json_ready
 from app.services.jobs import TaskContext, enqueue_job, find_job_result_row
 from app.services.matching import content_name, scoped_key
@@ -44,9 +44,11 @@ from app.style.transfer.pipeline import restyle
 
 __all__ = [
     "TRANSFER_TASK",
+    "check_take_fits_model",
     "create_transfer",
     "get_transfer",
     "list_transfers",
+    "model_fragment_table",
     "run_transfer",
     "transfer_bvh",
 ]
@@ -56,6 +58,28 @@ logger = logging.getLogger(__name__)
 TRANSFER_TASK = "transfers.run"
 TRANSFER_PRIORITY = 10  # a user is waiting for it
 FPS_TOLERANCE = 1e-3
+
+
+def check_take_fits_model(session: Session, take: Take, model: TrainedModel) -> None:
+    """:class:`Conflict` unless ``take`` is on ``model``'s skeleton and frame rate."""
+    hp = model.hyperparameters or {}
+    if "skeleton_id" in hp and "fps" in hp:  # recorded at training: no artefact to unpickle
+        skeleton_id, fps = int(hp["skeleton_id"]), float(hp["fps"])
+    else:
+        artifact = load_model_artifact(model)
+        skeleton_id = model_skeleton_id(artifact)
+        seed = session.get(Fragment, int(artifact.fragment_ids[0]))
+        seed_take = session.get(Take, seed.take_id) if seed is not None else None
+        fps = seed_take.fps if seed_take is not None else take.fps
+    if int(take.skeleton_id) != skeleton_id:
+        raise Conflict(
+            f"take {take.id} is on skeleton {take.skeleton_id}, but the active model "
+            f"{model.id} was trained on skeleton {skeleton_id}"
+        )
+    if abs(fps - take.fps) > FPS_TOLERANCE * take.fps:
+        raise Conflict(
+            f"take {take.id} has {take.fps:g} fps; the model's fragments have {fps:g} fps"
+        )
 
 
 def create_transfer(
@@ -81,24 +105,7 @@ def create_transfer(
         return earlier
     take = get_readable_take(session, take_id, user)  # another client's take: 404
     model = active_model(session)
-    hp = model.hyperparameters or {}
-    if "skeleton_id" in hp and "fps" in hp:  # recorded at training: no artefact to unpickle
-        skeleton_id, fps = int(hp["skeleton_id"]), float(hp["fps"])
-    else:
-        artifact = load_model_artifact(model)
-        skeleton_id = model_skeleton_id(artifact)
-        seed = session.get(Fragment, int(artifact.fragment_ids[0]))
-        seed_take = session.get(Take, seed.take_id) if seed is not None else None
-        fps = seed_take.fps if seed_take is not None else take.fps
-    if int(take.skeleton_id) != skeleton_id:
-        raise Conflict(
-            f"take {take.id} is on skeleton {take.skeleton_id}, but the active model "
-            f"{model.id} was trained on skeleton {skeleton_id}"
-        )
-    if abs(fps - take.fps) > FPS_TOLERANCE * take.fps:
-        raise Conflict(
-            f"take {take.id} has {take.fps:g} fps; the model's fragments have {fps:g} fps"
-        )
+    check_take_fits_model(session, take, model)
     row = Transfer(
         input_take_id=take.id,
         target=target,
@@ -142,6 +149,36 @@ def _ssd_from_matches(session: Session, ids: list[int]) -> np.ndarray | None:
     return S
 
 
+def model_fragment_table(
+    session: Session, model: TrainedModel, artifact: Any, progress: Any = None
+) -> FragmentTable:
+    """The transfer database's fragments: ``model``'s labelled seed fragments, with the
+    coefficients and Effort it was trained with (``artifact`` is its loaded artefact).
+
+    :class:`Conflict` when fewer than two of them are left.
+    """
+    # the model's seed fragments, with the coefficients and Effort it was trained with
+    all_ids = [int(i) for i in artifact.fragment_ids]
+    frags = {f.id: f for f in session.scalars(select(Fragment).where(Fragment.id.in_(all_ids)))}
+    keep = [k for k, i in enumerate(all_ids) if i in frags]
+    ids = [all_ids[k] for k in keep]
+    if len(ids) < 2:
+        raise Conflict(f"model {model.id}'s fragments were deleted; train a new model")
+    if progress is not None:
+        progress(0.05, f"loading {len(ids)} database fragments")
+    motions = [load_item_motion(session, "fragment", i) for i in ids]
+    fragments = FragmentTable(
+        motions,
+        artifact.fragment_efforts[keep],
+        artifact.fragment_coefficients[keep],
+        ids,
+        actions=[content_name(frags[i].action) for i in ids],
+        neighbour_ssd=_ssd_from_matches(session, ids),
+        medoids=[k for k, i in enumerate(ids) if frags[i].is_medoid],
+    )
+    return fragments
+
+
 def run_transfer(ctx: TaskContext, payload: dict) -> dict:
     """Task ``transfers.run``. A re-run after success returns the stored result."""
     session = ctx.session
@@ -153,24 +190,7 @@ def run_transfer(ctx: TaskContext, payload: dict) -> dict:
     row.status = "running"
     model = get_model(session, int(payload["model_id"]))
     artifact = load_model_artifact(model)
-    # the model's seed fragments, with the coefficients and Effort it was trained with
-    all_ids = [int(i) for i in artifact.fragment_ids]
-    frags = {f.id: f for f in session.scalars(select(Fragment).where(Fragment.id.in_(all_ids)))}
-    keep = [k for k, i in enumerate(all_ids) if i in frags]
-    ids = [all_ids[k] for k in keep]
-    if len(ids) < 2:
-        raise Conflict(f"model {model.id}'s fragments were deleted; train a new model")
-    ctx.progress(0.05, f"loading {len(ids)} database fragments")
-    motions = [load_item_motion(session, "fragment", i) for i in ids]
-    fragments = FragmentTable(
-        motions,
-        artifact.fragment_efforts[keep],
-        artifact.fragment_coefficients[keep],
-        ids,
-        actions=[content_name(frags[i].action) for i in ids],
-        neighbour_ssd=_ssd_from_matches(session, ids),
-        medoids=[k for k, i in enumerate(ids) if frags[i].is_medoid],
-    )
+    fragments = model_fragment_table(session, model, artifact, progress=ctx.progress)
     ctx.check_cancelled()
     Y = load_take_motion(session, row.input_take_id)
     keyframes = None

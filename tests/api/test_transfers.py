@@ -141,3 +141,46 @@ def test_unknown_take_and_roles(client, client_user, expert, prepared):
     assert client.get(URL, headers=expert.headers).status_code == 403
     assert client.get(f"{URL}/999999", headers=client_user.headers).status_code == 404
     assert count(prepared, Transfer) == 0
+
+
+def test_preview_answers_the_motion_and_report_without_a_job(client, client_user, expert,
+                                                             prepared):
+    from app.services import previews
+
+    previews.preview_cache().clear()
+    jobs = count(prepared, Job)
+    take_id = _take(prepared)
+    body = {"take_id": take_id, "target": TARGET}
+    r = client.post(f"{URL}/preview", json=body, headers=client_user.headers)
+    assert r.status_code == 200, r.text
+    out = r.json()
+    assert out["take_id"] == take_id and out["target"] == TARGET
+    assert out["segmentation_cached"] is False
+    motion = client.get(f"/api/v1/takes/{take_id}/motion", headers=client_user.headers).json()
+    assert set(out["motion"]) == set(motion)  # the viewer's format
+    assert out["report"]["snippets"] and out["report"]["output_frames"] == out["motion"]["n_frames"]
+    r = client.post(f"{URL}/preview", json=body, headers=client_user.headers)
+    assert r.json()["segmentation_cached"] is True
+    assert count(prepared, Transfer) == 0 and count(prepared, Job) == jobs
+    assert client.post(f"{URL}/preview", json=body, headers=expert.headers).status_code == 403
+    assert client.post(f"{URL}/preview", json={**body, "take_id": 999999},
+                       headers=client_user.headers).status_code == 404
+    bad = client.post(f"{URL}/preview", json={**body, "target": {**TARGET, "flow": 4}},
+                      headers=client_user.headers)
+    assert bad.status_code == 422
+    previews.preview_cache().clear()
+
+
+def test_preview_of_a_long_take_is_422_naming_the_queued_transfer(
+    client, client_user, prepared, monkeypatch
+):
+    from app.services import previews
+
+    monkeypatch.setattr(previews, "PREVIEW_MAX_SECONDS", 1.0)
+    monkeypatch.setattr(previews.preview_transfer, "__kwdefaults__",
+                        {**previews.preview_transfer.__kwdefaults__, "max_seconds": 1.0})
+    r = client.post(f"{URL}/preview", json={"take_id": _take(prepared), "target": TARGET},
+                    headers=client_user.headers)
+    assert r.status_code == 422
+    assert r.json()["code"] == "invalid_input"
+    assert "at most 1 s" in r.json()["detail"] and "POST /transfers" in r.json()["detail"]

@@ -502,3 +502,22 @@ def test_parse_keyframes():
         parse_keyframes("[[0, [1, 2]]]")
     with pytest.raises(ValueError, match="not JSON"):
         parse_keyframes("[")
+
+
+def test_segment_once_then_synthesize_is_transfer_style(setup, result):
+    """The preview's two calls are the job's pipeline: same output, any target after one
+    segmentation, and a kept eq. 12 grid changes nothing."""
+    from app.style.transfer.pipeline import segment_input, synthesize
+
+    segmented = segment_input(setup["Y"], setup["db"])
+    grids: dict = {}
+    for target in (TARGET, (-1.0, 1.0, -2.0), TARGET):
+        split = synthesize(segmented, setup["model"], target, grid_cache=grids)
+        whole = result if target is TARGET else transfer_style(
+            setup["Y"], setup["db"], setup["model"], target)
+        assert np.array_equal(split.motion.rotations, whole.motion.rotations)
+        assert [(s.input_start, s.pair, s.alpha) for s in split.report.snippets] == [
+            (s.input_start, s.pair, s.alpha) for s in whole.report.snippets]
+    assert grids  # filled by the first call, reused by the others
+    with pytest.raises(ShapeError, match="exactly one"):
+        synthesize(segmented, setup["model"])

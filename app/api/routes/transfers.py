@@ -1,4 +1,4 @@
-"""Style transfers: submit (job), list, read, download the result BVH."""
+"""Style transfers: submit (job), live preview (no job), list, read, download the result BVH."""
 
 from __future__ import annotations
 
@@ -11,7 +11,15 @@ from app.api.downloads import attachment_headers
 from app.api.routing import AppRoute
 from app.schemas.common import ERROR_RESPONSES, DbId
 from app.schemas.jobs import JobRead
-from app.schemas.transfers import TransferCreate, TransferCreated, TransferList, TransferRead
+from app.schemas.transfers import (
+    TransferCreate,
+    TransferCreated,
+    TransferList,
+    TransferPreview,
+    TransferPreviewCreate,
+    TransferRead,
+)
+from app.services import previews as previews_service
 from app.services import transfers as transfers_service
 
 router = APIRouter(
@@ -30,6 +38,16 @@ def create_transfer(
     )
     read = transfers_service.get_transfer(session, row.id)
     return {"transfer": read, "job": JobRead.model_validate(job)}
+
+
+@router.post("/preview", response_model=TransferPreview, response_model_exclude_none=True)
+def preview_transfer(body: TransferPreviewCreate, session: SessionDep, user: ClientUser):
+    """Restyle a short take for one target now (no job, nothing stored); 422 for a take
+    longer than the preview's limit (use ``POST /transfers``)."""
+    return previews_service.preview_transfer(
+        session, take_id=body.take_id, target=body.target.model_dump(),
+        clip_to_reach=body.clip_to_reach, user=user,
+    )
 
 
 @router.get("", response_model=TransferList)

@@ -6,11 +6,15 @@ fragments (eq. 8-11), per snippet the content-neighbours and the eq. 12 search
 (`joins`), feet (`feet`), and the report (`report`). `restyle` is what the service's job
 and the offline ``motionstyle transfer`` both call: it builds the database from the
 fragments their adapters loaded (`database.database_from_table`) and runs `transfer_style`.
+`transfer_style` is `segment_input` (step 1, depends on the input and the database only)
+followed by `synthesize` (the rest, for one target); the live preview keeps the first and
+calls the second per target.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import logging
 import time
 from collections.abc import Callable
@@ -51,8 +55,11 @@ __all__ = [
     "DEFAULT_MAX_JOIN_FRAMES",
     "DEFAULT_MAX_RATIO",
     "TIMINGS",
+    "Segmented",
     "reach_warning",
     "restyle",
+    "segment_input",
+    "synthesize",
     "transfer_style",
 ]
 
@@ -209,13 +216,95 @@ def transfer_style(
     ShapeError
         If the options are invalid.
     """
-    t_start = time.perf_counter()
-    timings: dict[str, float] = {}
+    if timing not in TIMINGS:
+        raise ShapeError(f"timing must be one of {TIMINGS}, got {timing!r}")
+    if k_neighbours is not None and k_neighbours < 2:
+        raise ShapeError(f"k_neighbours must be >= 2, got {k_neighbours}")
+    if join_frames < 0 or max_join_frames < join_frames:
+        raise ShapeError(
+            f"need 0 <= join_frames <= max_join_frames, got {join_frames}, {max_join_frames}"
+        )
+    if (target is None) == (keyframes is None):
+        raise ShapeError("give exactly one of target and keyframes")
+    if contacts not in CONTACT_SOURCES:
+        raise ShapeError(f"contacts must be one of {CONTACT_SOURCES}, got {contacts!r}")
+    segmented = segment_input(
+        Y,
+        database,
+        target=target,
+        keyframes=keyframes,
+        min_ratio=min_ratio,
+        max_ratio=max_ratio,
+        transition_penalty=transition_penalty,
+        use_medoids=use_medoids,
+        progress=progress,
+    )
+    return synthesize(
+        segmented,
+        model,
+        target,
+        keyframes=keyframes,
+        k_neighbours=k_neighbours,
+        timing=timing,
+        join_frames=join_frames,
+        max_join_frames=max_join_frames,
+        join_share=join_share,
+        match_threshold=match_threshold,
+        clean_feet=clean_feet,
+        contacts=contacts,
+        n_alpha=n_alpha,
+        extrapolation_penalty=extrapolation_penalty,
+        clip_to_reach=clip_to_reach,
+        reach_tolerance=reach_tolerance,
+        progress=progress,
+    )
 
-    def report_progress(fraction: float, message: str) -> None:
-        if progress is not None:
-            progress(float(min(1.0, max(0.0, fraction))), message)
 
+@dataclasses.dataclass(frozen=True)
+class Segmented:
+    """The input segmented against a database: what `synthesize` needs besides the target.
+
+    Depends only on the input, the database and the segmentation options, so one
+    `segment_input` serves any number of targets (the live preview keeps it).
+    """
+
+    Y: Motion
+    database: TransferDatabase
+    feats_in: np.ndarray
+    seg: object  # app.motion.segmentation result: .snippets
+    warnings: tuple[str, ...]
+    seconds: float
+
+
+def _check_goal(Y: Motion, target, keyframes) -> None:
+    if (target is None) == (keyframes is None):
+        raise ShapeError("give exactly one of target and keyframes")
+    if target is not None:
+        snippet_targets(target, [(0, Y.n_frames)], Y.n_frames)
+
+
+def _report(progress: Progress | None, fraction: float, message: str) -> None:
+    if progress is not None:
+        progress(float(min(1.0, max(0.0, fraction))), message)
+
+
+def segment_input(
+    Y: Motion,
+    database: TransferDatabase,
+    *,
+    target=None,
+    keyframes=None,
+    min_ratio: float | None = DEFAULT_MIN_RATIO,
+    max_ratio: float | None = DEFAULT_MAX_RATIO,
+    transition_penalty: float = 0.0,
+    use_medoids: bool = False,
+    progress: Progress | None = None,
+) -> Segmented:
+    """Step 1 of `transfer_style`: check ``Y`` against ``database`` and segment it (eq. 8-11).
+
+    ``target`` / ``keyframes``, when given, are validated before the (slow) segmentation.
+    Raises `SkeletonMismatch` and `ShapeError` as `transfer_style` does.
+    """
     if not isinstance(Y, Motion):
         raise ShapeError(f"Y must be a Motion, got {type(Y).__name__}")
     if not isinstance(database, TransferDatabase):
@@ -232,29 +321,17 @@ def transfer_style(
         raise SkeletonMismatch(
             f"the input has frame time {Y.frame_time} s, the database {ft} s; resample first"
         )
-    if timing not in TIMINGS:
-        raise ShapeError(f"timing must be one of {TIMINGS}, got {timing!r}")
-    if k_neighbours is not None and k_neighbours < 2:
-        raise ShapeError(f"k_neighbours must be >= 2, got {k_neighbours}")
-    if join_frames < 0 or max_join_frames < join_frames:
-        raise ShapeError(
-            f"need 0 <= join_frames <= max_join_frames, got {join_frames}, {max_join_frames}"
-        )
-    if (target is None) == (keyframes is None):
-        raise ShapeError("give exactly one of target and keyframes")
-    if target is not None:  # validated before the (slow) segmentation
-        snippet_targets(target, [(0, Y.n_frames)], Y.n_frames)
-    if contacts not in CONTACT_SOURCES:
-        raise ShapeError(f"contacts must be one of {CONTACT_SOURCES}, got {contacts!r}")
+    if target is not None or keyframes is not None:
+        _check_goal(Y, target, keyframes)
     if use_medoids and not database.medoids:
         raise ShapeError("use_medoids=True but the database has no medoids")
+    report_progress = functools.partial(_report, progress)
 
     # 1. segmentation
     P_in = to_chart(pose_mod.encode(Y), database.charts)
     feats_in = pose_mod.content_features(P_in)
     if database.metric is not None:
         feats_in = np.ascontiguousarray(feats_in @ database.metric)
-    J = Y.n_joints
     report_progress(0.02, "segmenting")
     t0 = time.perf_counter()
     warnings: list[str] = []
@@ -277,8 +354,61 @@ def transfer_style(
         warnings.append(msg)
         log.warning(msg)
         seg = segment(feats_in, database.features, min_ratio=None, max_ratio=None, **seg_options)
-    timings["segmentation"] = time.perf_counter() - t0
+    seconds = time.perf_counter() - t0
     report_progress(0.2, f"segmented into {len(seg.snippets)} snippets")
+    return Segmented(Y, database, feats_in, seg, tuple(warnings), seconds)
+
+
+def synthesize(
+    segmented: Segmented,
+    model,
+    target=None,
+    *,
+    keyframes=None,
+    k_neighbours: int | None = DEFAULT_K_NEIGHBOURS,
+    timing: str = "blend",
+    join_frames: int = DEFAULT_JOIN_FRAMES,
+    max_join_frames: int = DEFAULT_MAX_JOIN_FRAMES,
+    join_share: float = DEFAULT_MAX_SHARE,
+    match_threshold: float | None = None,
+    clean_feet: bool = True,
+    contacts: str = "output",
+    n_alpha: int = 31,
+    extrapolation_penalty: float = EXTRAPOLATION_PENALTY,
+    clip_to_reach: bool = False,
+    reach_tolerance: float = DEFAULT_REACH_TOLERANCE,
+    progress: Progress | None = None,
+    grid_cache: dict | None = None,
+) -> TransferResult:
+    """Steps 2-6 of `transfer_style` for one target on a `segment_input` result.
+
+    Per snippet the content-neighbours and the eq. 12 search, the pieces, the joins, the
+    feet and the report; the options are `transfer_style`'s. The report's timings include
+    the segmentation's (measured once, in ``segmented``).
+
+    ``grid_cache``: a dict this call reads and fills with the eq. 12 prediction grid of each
+    candidate set (they depend on ``model``, the database and ``n_alpha``, not on the
+    target); pass the same dict to later calls with the same ``segmented`` and ``model``
+    to skip the model's predictions (the live preview does).
+    """
+    t_start = time.perf_counter()
+    Y, database, feats_in, seg = segmented.Y, segmented.database, segmented.feats_in, segmented.seg
+    timings: dict[str, float] = {"segmentation": segmented.seconds}
+    warnings: list[str] = list(segmented.warnings)
+    report_progress = functools.partial(_report, progress)
+    if timing not in TIMINGS:
+        raise ShapeError(f"timing must be one of {TIMINGS}, got {timing!r}")
+    if k_neighbours is not None and k_neighbours < 2:
+        raise ShapeError(f"k_neighbours must be >= 2, got {k_neighbours}")
+    if join_frames < 0 or max_join_frames < join_frames:
+        raise ShapeError(
+            f"need 0 <= join_frames <= max_join_frames, got {join_frames}, {max_join_frames}"
+        )
+    _check_goal(Y, target, keyframes)
+    if contacts not in CONTACT_SOURCES:
+        raise ShapeError(f"contacts must be one of {CONTACT_SOURCES}, got {contacts!r}")
+    J = Y.n_joints
+
 
     mids = np.array([(s.input_start + s.input_end) / 2.0 * Y.frame_time for s in seg.snippets])
     if keyframes is not None:
@@ -296,7 +426,7 @@ def transfer_style(
     pieces: list[np.ndarray] = []
     reports: list[tuple] = []
     t_neigh = t_search = t_synth = 0.0
-    grids: dict[tuple, PairGrid] = {}  # eq. 12 grid per candidate set
+    grids: dict[tuple, PairGrid] = {} if grid_cache is None else grid_cache  # per candidate set
 
     n_snip = len(seg.snippets)
     for n, s in enumerate(seg.snippets):
@@ -309,7 +439,7 @@ def transfer_style(
         neigh = np.sort(database.neighbours(i, k))
         t1 = time.perf_counter()
         C_n, E_n = database.coefficients[neigh], database.effort[neigh]
-        key = tuple(neigh.tolist())
+        key = (tuple(neigh.tolist()), n_alpha)
         if key not in grids:
             grids[key] = predict_grid(model, C_n, E_n, n_alpha=n_alpha)
         grid = grids[key]
@@ -422,7 +552,7 @@ def transfer_style(
         warnings.append(msg)
         log.warning(msg)
     overall = np.average(np.asarray(preds), axis=0, weights=np.asarray(weights, float))
-    timings["total"] = time.perf_counter() - t_start
+    timings["total"] = segmented.seconds + time.perf_counter() - t_start
     report = TransferReport(
         snippets=snippet_reports,
         predicted=tuple(float(x) for x in overall),
