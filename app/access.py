@@ -7,17 +7,26 @@ Decided here, once:
   the results of its own transfers (``source = transfer``, owned by whoever requested the
   transfer) and the shared corpus (takes uploaded by an admin or seeded by the demo, never
   another client's and never a transfer result). Another client's take or transfer answers
-  404, as if it did not exist; lists leave them out.
-- **expert**: labels blind. An expert reads what the labelling queue hands it (the motion of
-  fragments and blends at ``/labels/next``'s ``motion_url``), its own labels and the project
-  settings; no takes, no transfers, no users.
+  404, as if it did not exist; lists leave them out. Fragments follow their take (a client
+  lists and reads the fragments of the takes it may read), blends are not a client's. A
+  client's jobs are its own: another user's job answers 404.
+- **expert**: labels blind. An expert reads the motion (``/motion``, ``/bvh``) of an item only
+  while the labelling queue hands it to them or after it did (their open or completed
+  ``label_assignments`` row of that item, one lookup in ``ix_label_assignments_annotator_item``),
+  and of a reference clip (anchor) while the project shows anchors; any other item answers
+  404, as if it did not exist. Experts list no fragments, blends, clusters, models,
+  evaluations, transfers or takes (403), read no fragment or blend record (only the queue's
+  ``motion_url``) and start no jobs, so ``/jobs`` is refused to them (403). Their own labels
+  and the project settings they read.
 
 ``ACCESS`` lists every API route with the roles it admits (``None``: no login needed) and
 its row scope: ``all`` (role check only), ``owner`` (the client rules above, enforced by
-:func:`take_filter` / :func:`can_read_take` / :func:`can_read_transfer`, which the services
-call) or ``self`` (the caller's own rows only). ``tests/api/test_access.py`` reads the table
-and checks every route of the app against it for each role, and the owner rules with rows of
-two clients and an admin.
+:func:`take_filter` / :func:`can_read_take` / :func:`can_read_transfer` /
+:func:`fragment_filter` / :func:`can_read_fragment`, which the services call), ``self``
+(the caller's own rows only: :func:`job_filter` / :func:`can_read_job` for jobs) or ``item``
+(the motion of a labelling item: :func:`can_read_item`). ``tests/api/test_access.py`` reads
+the table and checks every route of the app against it for each role, and the owner rules
+with rows of two clients, an expert and an admin.
 """
 
 from __future__ import annotations
@@ -25,14 +34,18 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal
 
-from sqlalchemy import ColumnElement, and_, false, or_, select, true
+from sqlalchemy import ColumnElement, Integer, String, and_, bindparam, false, or_, select, true
 from sqlalchemy.orm import Session
 
+from app.models.fragments import Fragment
+from app.models.jobs import Job
+from app.models.labels import LabelAssignment, item_key
+from app.models.project import PROJECT_ROW_ID, Anchor, ProjectSettings
 from app.models.takes import Take
 from app.models.transfers import Transfer
 from app.models.users import User
 
-Scope = Literal["all", "owner", "self"]
+Scope = Literal["all", "owner", "self", "item"]
 
 ADMIN = frozenset({"admin"})
 CLIENTS = frozenset({"client", "admin"})
@@ -72,17 +85,18 @@ ACCESS: dict[str, Rule] = {
     f"GET {P}/takes/{{take_id}}/suggested-fragments": Rule(CLIENTS, "owner"),
     f"POST {P}/takes/{{take_id}}/fragments": Rule(ADMIN),
     f"POST {P}/takes/{{take_id}}/fragments/from-suggestions": Rule(ADMIN),
-    # fragments and blends: the labelling material (the corpus)
-    f"GET {P}/fragments": Rule(EVERYONE),
-    f"GET {P}/fragments/{{fragment_id}}": Rule(EVERYONE),
-    f"GET {P}/fragments/{{fragment_id}}/motion": Rule(EVERYONE),
-    f"GET {P}/fragments/{{fragment_id}}/bvh": Rule(EVERYONE),
+    # fragments and blends: the labelling material (the corpus). Records and lists are not
+    # an expert's (blind); the motion of an item is, while the queue hands it to them
+    f"GET {P}/fragments": Rule(CLIENTS, "owner"),
+    f"GET {P}/fragments/{{fragment_id}}": Rule(CLIENTS, "owner"),
+    f"GET {P}/fragments/{{fragment_id}}/motion": Rule(EVERYONE, "item"),
+    f"GET {P}/fragments/{{fragment_id}}/bvh": Rule(EVERYONE, "item"),
     f"DELETE {P}/fragments/{{fragment_id}}": Rule(ADMIN),
     f"POST {P}/blends/generate": Rule(ADMIN),
     f"GET {P}/blends": Rule(ADMIN),
     f"GET {P}/blends/{{blend_id}}": Rule(ADMIN),
-    f"GET {P}/blends/{{blend_id}}/motion": Rule(EVERYONE),
-    f"GET {P}/blends/{{blend_id}}/bvh": Rule(EVERYONE),
+    f"GET {P}/blends/{{blend_id}}/motion": Rule(EXPERTS, "item"),
+    f"GET {P}/blends/{{blend_id}}/bvh": Rule(EXPERTS, "item"),
     # labels: an expert's own ratings
     f"GET {P}/labels/next": Rule(EXPERTS, "self"),
     f"POST {P}/labels/skip": Rule(EXPERTS, "self"),
@@ -92,16 +106,16 @@ ACCESS: dict[str, Rule] = {
     f"PUT {P}/labels/{{label_id}}": Rule(EXPERTS, "self"),
     f"DELETE {P}/labels/{{label_id}}": Rule(EXPERTS, "self"),
     f"POST {P}/matching": Rule(ADMIN),
-    f"GET {P}/clusters": Rule(EVERYONE),
+    f"GET {P}/clusters": Rule(CLIENTS),
     f"POST {P}/models/train": Rule(ADMIN),
-    f"GET {P}/models": Rule(EVERYONE),
-    f"GET {P}/models/{{model_id}}": Rule(EVERYONE),
+    f"GET {P}/models": Rule(CLIENTS),
+    f"GET {P}/models/{{model_id}}": Rule(CLIENTS),
     f"POST {P}/models/{{model_id}}/activate": Rule(ADMIN),
-    f"GET {P}/models/{{model_id}}/curve": Rule(EVERYONE),
+    f"GET {P}/models/{{model_id}}/curve": Rule(CLIENTS),
     f"POST {P}/evaluations": Rule(ADMIN),
-    f"GET {P}/evaluations": Rule(EVERYONE),
-    f"GET {P}/evaluations/{{evaluation_id}}": Rule(EVERYONE),
-    f"GET {P}/evaluations/{{evaluation_id}}/chart.png": Rule(EVERYONE),
+    f"GET {P}/evaluations": Rule(CLIENTS),
+    f"GET {P}/evaluations/{{evaluation_id}}": Rule(CLIENTS),
+    f"GET {P}/evaluations/{{evaluation_id}}/chart.png": Rule(CLIENTS),
     # transfers: a client's own
     f"POST {P}/transfers": Rule(CLIENTS, "owner"),
     f"POST {P}/transfers/preview": Rule(CLIENTS, "owner"),
@@ -111,9 +125,10 @@ ACCESS: dict[str, Rule] = {
     f"POST {P}/dataset/export": Rule(ADMIN),
     f"GET {P}/dataset/export/{{job_id}}": Rule(ADMIN),
     f"POST {P}/dataset/import": Rule(ADMIN),
-    f"GET {P}/jobs": Rule(EVERYONE, "self"),
-    f"GET {P}/jobs/{{job_id}}": Rule(EVERYONE, "self"),
-    f"POST {P}/jobs/{{job_id}}/cancel": Rule(EVERYONE, "self"),
+    # jobs: an admin's are every job; a client's its own (experts start none)
+    f"GET {P}/jobs": Rule(CLIENTS, "self"),
+    f"GET {P}/jobs/{{job_id}}": Rule(CLIENTS, "self"),
+    f"POST {P}/jobs/{{job_id}}/cancel": Rule(CLIENTS, "self"),
     f"GET {P}/workers": Rule(ADMIN),
 }
 
@@ -158,3 +173,79 @@ def can_read_transfer(user: User, transfer: Transfer) -> bool:
     return user.role == "admin" or (
         user.role == "client" and transfer.created_by_id == user.id
     )
+
+
+def fragment_filter(user: User) -> ColumnElement[bool]:
+    """SQL condition on ``Fragment`` for the fragments ``user`` may list: those of the takes
+    it may read (clients), every one (admins), none (experts: they get items from the queue)."""
+    if user.role == "admin":
+        return true()
+    if user.role == "client":
+        return Fragment.take_id.in_(select(Take.id).where(take_filter(user)))
+    return false()
+
+
+def can_read_fragment(session: Session, user: User, fragment: Fragment) -> bool:
+    """The fragment record (and, for a client, its motion): the rule of its take."""
+    if user.role == "admin":
+        return True
+    if user.role != "client":
+        return False
+    take = session.get(Take, fragment.take_id)
+    return take is not None and can_read_take(session, user, take)
+
+
+# the labelling hot path: the page fetches ``motion_url`` right after ``GET /labels/next``;
+# one probe of the (annotator_id, item_key) index
+_HANDED_TO = (
+    select(LabelAssignment.id)
+    .where(
+        LabelAssignment.annotator_id == bindparam("user_id", type_=Integer),
+        LabelAssignment.item_key == bindparam("key", type_=String),
+    )
+    .limit(1)
+)
+_ANCHOR_OF = select(Anchor.id).where(Anchor.item_key == bindparam("key", type_=String)).limit(1)
+
+
+def handed_to(session: Session, user: User, item_type: str, item_id: int) -> bool:
+    """Whether ``GET /labels/next`` handed the item to ``user`` (open, completed or skipped)."""
+    params = {"user_id": user.id, "key": item_key(item_type, item_id)}
+    return session.connection().scalar(_HANDED_TO, params) is not None
+
+
+def shown_anchor(session: Session, item_type: str, item_id: int) -> bool:
+    """Whether the item is a reference clip (anchor) and the project shows anchors."""
+    settings = session.get(ProjectSettings, PROJECT_ROW_ID)
+    if settings is not None and not settings.show_anchors:
+        return False
+    return session.connection().scalar(
+        _ANCHOR_OF, {"key": item_key(item_type, item_id)}
+    ) is not None
+
+
+def can_read_item(session: Session, user: User, item_type: str, item_id: int) -> bool:
+    """The motion of a labelling item (``/fragments/{id}/motion``, ``/blends/{id}/bvh``...).
+
+    Admins: every item. Experts: an item the queue handed them, or a shown anchor. Clients:
+    a fragment of a take they may read, never a blend. The caller answers 404 otherwise."""
+    if user.role == "admin":
+        return True
+    if user.role == "expert":
+        return handed_to(session, user, item_type, item_id) or shown_anchor(
+            session, item_type, item_id
+        )
+    if user.role == "client" and item_type == "fragment":
+        fragment = session.get(Fragment, item_id)
+        return fragment is not None and can_read_fragment(session, user, fragment)
+    return False
+
+
+def job_filter(user: User) -> ColumnElement[bool]:
+    """SQL condition on ``Job`` for the jobs ``user`` sees: an admin every job, anyone else
+    the jobs they started."""
+    return true() if user.role == "admin" else Job.created_by_id == user.id
+
+
+def can_read_job(user: User, job: Job) -> bool:
+    return user.role == "admin" or job.created_by_id == user.id

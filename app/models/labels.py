@@ -187,6 +187,8 @@ class LabelAssignment(_ItemMixin, Base):
         # the items other experts hold (completed_at IS NULL) without a table scan
         Index("ix_label_assignments_pending", "completed_at", "item_key"),
         Index("ix_label_assignments_skipped", "annotator_id", "skipped_at"),
+        # whether the queue handed an item to an expert (their motion reads, app.access)
+        Index("ix_label_assignments_annotator_item", "annotator_id", "item_key"),
     )
 
 

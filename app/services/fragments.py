@@ -7,9 +7,11 @@ from collections.abc import Sequence
 from sqlalchemy import func, or_, select
 from sqlalchemy.orm import Session
 
+from app import access
 from app.errors import Conflict, InvalidInput, NotFound
 from app.models.blends import Blend
 from app.models.fragments import Fragment
+from app.models.users import User
 from app.motion.skeleton import Motion
 from app.services.skeletons import motion_from_npz
 from app.services.takes import get_take
@@ -72,9 +74,13 @@ def create_fragments(
     return fragments
 
 
-def get_fragment(session: Session, fragment_id: int) -> Fragment:
+def get_fragment(session: Session, fragment_id: int, user: User | None = None) -> Fragment:
+    """The fragment; :class:`NotFound` also when ``user`` (if given) may not read it
+    (:func:`app.access.can_read_fragment`)."""
     fragment = session.get(Fragment, fragment_id)
-    if fragment is None:
+    if fragment is None or (
+        user is not None and not access.can_read_fragment(session, user, fragment)
+    ):
         raise NotFound(f"fragment {fragment_id} does not exist")
     return fragment
 
@@ -87,8 +93,13 @@ def list_fragments(
     cluster: int | None = None,
     limit: int = 50,
     offset: int = 0,
+    user: User | None = None,
 ) -> tuple[list[Fragment], int]:
+    """Fragments by id, filtered; only those ``user`` may read (:func:`app.access.fragment_filter`)
+    when given."""
     query = select(Fragment)
+    if user is not None:
+        query = query.where(access.fragment_filter(user))
     if take_id is not None:
         query = query.where(Fragment.take_id == take_id)
     if action is not None:

@@ -58,9 +58,11 @@ from sqlalchemy import func, select, update
 from sqlalchemy.exc import IntegrityError, OperationalError
 from sqlalchemy.orm import Session, sessionmaker
 
-from app.errors import Conflict, Forbidden, InvalidInput, NotFound
+from app import access
+from app.errors import Conflict, InvalidInput, NotFound
 from app.models.base import utcnow
 from app.models.jobs import ACTIVE_STATUSES, FINISHED_STATUSES, JOB_STATUSES, Job, WorkerHeartbeat
+from app.models.users import User
 from app.settings import Settings
 
 __all__ = [
@@ -230,11 +232,12 @@ def get_job(session: Session, job_id: int) -> Job:
     return job
 
 
-def get_job_for_user(session: Session, job_id: int, *, user_id: int, is_admin: bool) -> Job:
-    """Job ``job_id`` if the user created it or is an admin; else :class:`Forbidden`."""
+def get_job_for_user(session: Session, job_id: int, user: User) -> Job:
+    """Job ``job_id`` if ``user`` may see it (:func:`app.access.can_read_job`: an admin every
+    job, anyone else their own); else :class:`NotFound`, as if it did not exist."""
     job = get_job(session, job_id)
-    if not is_admin and job.created_by_id != user_id:
-        raise Forbidden(f"job {job_id} belongs to another user")
+    if not access.can_read_job(user, job):
+        raise NotFound(f"job {job_id} not found")
     return job
 
 
@@ -247,8 +250,10 @@ def list_jobs(
     parent_id: int | None = None,
     limit: int = 50,
     offset: int = 0,
+    user: User | None = None,
 ) -> tuple[list[Job], int]:
-    """Jobs newest first, filtered, with the total count before paging."""
+    """Jobs newest first, filtered (to those ``user`` may see, :func:`app.access.job_filter`,
+    when given), with the total count before paging."""
     if status is not None and status not in JOB_STATUSES:
         raise InvalidInput(f"status must be one of {', '.join(JOB_STATUSES)}, got {status!r}")
     if limit < 1 or offset < 0:
@@ -262,6 +267,8 @@ def list_jobs(
         conditions.append(Job.created_by_id == created_by_id)
     if parent_id is not None:
         conditions.append(Job.parent_id == parent_id)
+    if user is not None:
+        conditions.append(access.job_filter(user))
     total = session.scalar(select(func.count()).select_from(Job).where(*conditions)) or 0
     items = session.scalars(
         select(Job).where(*conditions).order_by(Job.id.desc()).limit(limit).offset(offset)

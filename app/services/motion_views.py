@@ -12,8 +12,10 @@ from typing import Any
 import numpy as np
 from sqlalchemy.orm import Session
 
+from app import access
 from app.errors import InvalidInput, NotFound
 from app.models.blends import Blend
+from app.models.users import User
 from app.motion import bvh, quality
 from app.motion.ik import find_leg_chains
 from app.motion.kinematics import forward_kinematics
@@ -41,9 +43,20 @@ def load_item_motion(session: Session, item_type: str, item_id: int) -> Motion:
     raise InvalidInput(f"item_type must be one of {', '.join(ITEM_TYPES)}, got {item_type!r}")
 
 
-def item_bvh(session: Session, item_type: str, item_id: int) -> str:
+def load_readable_item_motion(
+    session: Session, item_type: str, item_id: int, user: User | None = None
+) -> Motion:
+    """:func:`load_item_motion`, for ``user`` when given: :class:`NotFound` unless
+    :func:`app.access.can_read_item` lets them read it (an expert: the queue handed it to
+    them, or a shown anchor), as if the item did not exist."""
+    if user is not None and not access.can_read_item(session, user, item_type, item_id):
+        raise NotFound(f"{item_type} {item_id} does not exist")
+    return load_item_motion(session, item_type, item_id)
+
+
+def item_bvh(session: Session, item_type: str, item_id: int, user: User | None = None) -> str:
     """BVH text of an item's motion (``bvh.dumps``)."""
-    return bvh.dumps(load_item_motion(session, item_type, item_id))
+    return bvh.dumps(load_readable_item_motion(session, item_type, item_id, user))
 
 
 def foot_joints(motion: Motion) -> dict[str, int] | None:
@@ -89,5 +102,7 @@ def motion_view(motion: Motion, *, decimals: int = POSITION_DECIMALS) -> dict[st
     return view
 
 
-def item_motion_view(session: Session, item_type: str, item_id: int) -> dict[str, Any]:
-    return motion_view(load_item_motion(session, item_type, item_id))
+def item_motion_view(
+    session: Session, item_type: str, item_id: int, user: User | None = None
+) -> dict[str, Any]:
+    return motion_view(load_readable_item_motion(session, item_type, item_id, user))

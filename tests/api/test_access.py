@@ -11,7 +11,7 @@ from fastapi.routing import APIRoute
 from app.access import ACCESS
 from app.main import API_PREFIX, ROUTE_MODULES
 from app.models import Transfer
-from tests.factories import TakeFactory
+from tests.factories import BlendFactory, FragmentFactory, TakeFactory
 
 MISSING_ID = "999999"
 # Routes that authenticate inside the endpoint, after the body is validated (the labelling
@@ -130,3 +130,139 @@ def test_another_clients_transfer_and_its_result_stay_private(client, admin, cli
                     json={"take_id": owned["theirs"], "target": {"flow": 1, "weight": 0,
                                                                  "time": 0}})
     assert (r.status_code, r.json()["code"]) == (404, "not_found")
+
+
+def _motion(client, who, item_type: str, item_id: int) -> tuple[int, int]:
+    """Statuses of the item's ``/motion`` and ``/bvh`` for ``who``."""
+    base = f"/api/v1/{item_type}s/{item_id}"
+    return (client.get(f"{base}/motion", headers=who.headers).status_code,
+            client.get(f"{base}/bvh", headers=who.headers).status_code)
+
+
+def test_an_expert_reads_the_motion_the_queue_handed_them_and_nothing_else(
+    client, admin, expert, session_factory
+):
+    from tests.dbfixtures import make_user
+
+    other = make_user(session_factory, "expert2", "expert")
+    blend = BlendFactory()
+    items = [("fragment", blend.fragment_i_id), ("fragment", blend.fragment_j_id),
+             ("blend", blend.id)]
+    for kind, number in items:  # nothing handed out yet: as if it did not exist
+        r = client.get(f"/api/v1/{kind}s/{number}/motion", headers=expert.headers)
+        assert (r.status_code, r.json()["code"]) == (404, "not_found")
+        assert _motion(client, expert, kind, number) == (404, 404)
+        assert _motion(client, admin, kind, number) == (200, 200)
+    handed = []
+    # open (the page's fetch right after GET /labels/next), then skipped
+    nxt = client.get("/api/v1/labels/next", headers=expert.headers).json()
+    first = (nxt["item"]["item_type"], nxt["item"]["item_id"])
+    handed.append(first)
+    assert client.get(nxt["motion_url"], headers=expert.headers).status_code == 200
+    assert _motion(client, expert, *first) == (200, 200)
+    assert client.post("/api/v1/labels/skip", json=nxt["item"],
+                       headers=expert.headers).status_code == 204
+    assert _motion(client, expert, *first) == (200, 200)
+    # submitted (completed)
+    nxt = client.get("/api/v1/labels/next", headers=expert.headers).json()
+    second = (nxt["item"]["item_type"], nxt["item"]["item_id"])
+    assert second != first
+    handed.append(second)
+    r = client.post("/api/v1/labels", json={**nxt["item"], "flow": 1, "weight": 0, "time": 0},
+                    headers=expert.headers)
+    assert r.status_code == 201, r.text
+    assert _motion(client, expert, *second) == (200, 200)
+    for kind, number in items:
+        want = (200, 200) if (kind, number) in handed else (404, 404)
+        assert _motion(client, expert, kind, number) == want, (kind, number)
+        assert _motion(client, other, kind, number) == (404, 404), (kind, number)
+    # no records and no lists of the material, whatever was handed out
+    for url in ("/api/v1/fragments", f"/api/v1/fragments/{blend.fragment_i_id}",
+                "/api/v1/blends", f"/api/v1/blends/{blend.id}", "/api/v1/clusters",
+                "/api/v1/models", "/api/v1/evaluations", "/api/v1/transfers", "/api/v1/takes",
+                f"/api/v1/takes/{MISSING_ID}/motion", "/api/v1/jobs"):
+        assert client.get(url, headers=expert.headers).status_code == 403, url
+
+
+def test_an_expert_reads_the_anchors_the_project_shows(client, admin, expert):
+    blend = BlendFactory()
+    anchor = {"factor": "flow", "pole": "bound", "item_type": "blend", "item_id": blend.id}
+    assert client.put("/api/v1/anchors", json=anchor, headers=admin.headers).status_code == 200
+    listed = client.get("/api/v1/anchors", headers=expert.headers).json()["items"]
+    assert client.get(listed[0]["motion_url"], headers=expert.headers).status_code == 200
+    assert _motion(client, expert, "blend", blend.id) == (200, 200)
+    # its source fragments are not anchors
+    assert _motion(client, expert, "fragment", blend.fragment_i_id) == (404, 404)
+    client.put("/api/v1/project", json={"show_anchors": False}, headers=admin.headers)
+    assert _motion(client, expert, "blend", blend.id) == (404, 404)
+    assert _motion(client, admin, "blend", blend.id) == (200, 200)
+
+
+def test_the_motion_check_of_the_labelling_hot_path_is_one_index_probe(session, expert, db):
+    from app.access import _HANDED_TO
+
+    if session.get_bind().dialect.name != "sqlite":
+        pytest.skip("the plan is read with SQLite's EXPLAIN QUERY PLAN")
+    compiled = _HANDED_TO.compile(session.get_bind(),
+                                  compile_kwargs={"literal_binds": False})
+    plan = session.connection().exec_driver_sql(
+        f"EXPLAIN QUERY PLAN {compiled}", (expert.id, "f:1", 1, 0)
+    ).all()
+    assert len(plan) == 1, plan
+    assert "INDEX ix_label_assignments_annotator_item (annotator_id=? AND item_key=?)" \
+        in plan[0][-1], plan
+
+
+def test_a_client_reads_the_fragments_of_the_takes_it_may_read(
+    client, admin, expert, client_user, owned, session
+):
+    from app.models import Take
+
+    frags = {key: FragmentFactory(take=session.get(Take, owned[key]), action=key)
+             for key in ("corpus", "demo", "mine", "theirs", "their_result")}
+    listed = client.get("/api/v1/fragments", headers=client_user.headers).json()
+    assert [f["action"] for f in listed["items"]] == ["corpus", "demo", "mine"]
+    assert listed["total"] == 3
+    assert client.get("/api/v1/fragments", headers=admin.headers).json()["total"] == 5
+    for key, frag in frags.items():
+        readable = key in ("corpus", "demo", "mine")
+        want = 200 if readable else 404
+        r = client.get(f"/api/v1/fragments/{frag.id}", headers=client_user.headers)
+        assert r.status_code == want, key
+        assert _motion(client, client_user, "fragment", frag.id) == (want, want), key
+        assert _motion(client, admin, "fragment", frag.id) == (200, 200)
+        assert client.get(f"/api/v1/fragments/{frag.id}", headers=admin.headers).status_code \
+            == 200
+    their = client.get(f"/api/v1/fragments?take_id={owned['theirs']}",
+                       headers=owned["other"].headers).json()
+    assert [f["action"] for f in their["items"]] == ["theirs"]
+    # blends are labelling material, not a client's
+    blend = BlendFactory()
+    assert _motion(client, client_user, "blend", blend.id) == (403, 403)
+
+
+def test_jobs_are_their_creators_and_the_admins(client, admin, expert, client_user, owned,
+                                               session):
+    from app.models import Job
+
+    jobs = {}
+    for key, user_id in (("mine", client_user.id), ("theirs", owned["other"].id),
+                         ("admin", admin.id)):
+        job = Job(kind="test.record", payload={}, created_by_id=user_id)
+        session.add(job)
+        session.commit()
+        jobs[key] = job.id
+    listed = client.get("/api/v1/jobs", headers=client_user.headers).json()
+    assert [j["id"] for j in listed["items"]] == [jobs["mine"]] and listed["total"] == 1
+    assert client.get("/api/v1/jobs", headers=admin.headers).json()["total"] == 3
+    for key, job_id in jobs.items():
+        want = 200 if key == "mine" else 404
+        r = client.get(f"/api/v1/jobs/{job_id}", headers=client_user.headers)
+        assert (r.status_code, r.json().get("code")) == (want, None if want == 200
+                                                         else "not_found"), key
+        assert client.get(f"/api/v1/jobs/{job_id}", headers=admin.headers).status_code == 200
+        assert client.get(f"/api/v1/jobs/{job_id}", headers=expert.headers).status_code == 403
+    r = client.post(f"/api/v1/jobs/{jobs['theirs']}/cancel", headers=client_user.headers)
+    assert r.status_code == 404
+    r = client.post(f"/api/v1/jobs/{jobs['mine']}/cancel", headers=client_user.headers)
+    assert r.status_code == 200 and r.json()["status"] == "cancelled"

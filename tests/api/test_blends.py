@@ -43,18 +43,21 @@ def test_generate_list_read(client, admin, expert, matched, session_factory, tes
                for b in by_fragment["items"]) and by_fragment["total"] >= 1
     flagged = client.get("/api/v1/blends?flagged=true", headers=admin.headers).json()
     assert all(b["flagged"] for b in flagged["items"])
-    # experts may view a blend's motion (for labelling) but not its metadata
+    # experts view a blend's motion only once the queue hands it to them (tests/api/
+    # test_access.py), never its metadata
     assert client.get("/api/v1/blends", headers=expert.headers).status_code == 403
     assert client.get(f"/api/v1/blends/{blend['id']}", headers=expert.headers).status_code == 403
-    view = client.get(f"/api/v1/blends/{blend['id']}/motion", headers=expert.headers)
+    assert client.get(f"/api/v1/blends/{blend['id']}/motion",
+                      headers=expert.headers).status_code == 404
+    view = client.get(f"/api/v1/blends/{blend['id']}/motion", headers=admin.headers)
     assert view.status_code == 200
     body = view.json()
     assert body["n_frames"] == blend["n_frames"] and body["n_joints"] == 19
     assert len(body["positions"]) == body["n_frames"] * 19 * 3
-    text = client.get(f"/api/v1/blends/{blend['id']}/bvh", headers=expert.headers)
+    text = client.get(f"/api/v1/blends/{blend['id']}/bvh", headers=admin.headers)
     assert text.status_code == 200 and bvh.parse(text.text).n_frames == blend["n_frames"]
     assert client.get("/api/v1/blends/999999", headers=admin.headers).status_code == 404
-    assert client.get("/api/v1/blends/999999/motion", headers=expert.headers).status_code == 404
+    assert client.get("/api/v1/blends/999999/motion", headers=admin.headers).status_code == 404
 
 
 @pytest.mark.parametrize(

@@ -1,5 +1,5 @@
 """Machine estimates through the API: on fragments and blends, and in the labelling queue,
-shown to experts only when the project shows estimates."""
+shown to non-admins only when the project shows estimates."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ from app.style.effort import EffortEstimator, motion_descriptors
 from tests.factories import tiny_bvh
 
 
-def test_an_uploaded_takes_fragment_shows_its_estimate(client, admin, expert):
+def test_an_uploaded_takes_fragment_shows_its_estimate(client, admin, client_user, expert):
     text = tiny_bvh(60, seed=7)
     r = client.post("/api/v1/takes", files={"file": ("reach.bvh", text.encode(), "text/plain")},
                     headers=admin.headers)
@@ -27,16 +27,18 @@ def test_an_uploaded_takes_fragment_shows_its_estimate(client, admin, expert):
     assert client.get(url, headers=admin.headers).json()["estimate"] == got
     assert client.get("/api/v1/fragments", headers=admin.headers).json()["items"][0][
         "estimate"] == got
-    # experts: hidden until the project shows estimates, here and in the labelling queue
-    assert client.get(url, headers=expert.headers).json()["estimate"] is None
-    listed = client.get("/api/v1/fragments", headers=expert.headers).json()
+    # other users: hidden until the project shows estimates, here and in the labelling queue
+    # (experts read no fragment records: only the queue's item and motion)
+    assert client.get(url, headers=expert.headers).status_code == 403
+    assert client.get(url, headers=client_user.headers).json()["estimate"] is None
+    listed = client.get("/api/v1/fragments", headers=client_user.headers).json()
     assert [f["estimate"] for f in listed["items"]] == [None]
     nxt = client.get("/api/v1/labels/next?with_estimate=true", headers=expert.headers).json()
     assert nxt["item"] == {"item_type": "fragment", "item_id": frag["id"]}
     assert nxt["estimate"] is None
     assert client.put("/api/v1/project", json={"show_estimates": True},
                       headers=admin.headers).status_code == 200
-    assert client.get(url, headers=expert.headers).json()["estimate"] == got
+    assert client.get(url, headers=client_user.headers).json()["estimate"] == got
     nxt = client.get("/api/v1/labels/next?with_estimate=true", headers=expert.headers).json()
     assert nxt["estimate"] == got
 

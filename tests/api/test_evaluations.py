@@ -17,16 +17,17 @@ def prepared(session, session_factory, test_settings):
     return session
 
 
-def test_run_and_read(client, admin, expert, prepared, session_factory, test_settings):
+def test_run_and_read(client, admin, client_user, expert, prepared, session_factory, test_settings):
     r = client.post(URL, json={"splits": 2, "test_size": 5, "seed": 3}, headers=admin.headers)
     assert r.status_code == 202 and r.json()["kind"] == "evaluations.run"
-    listed = client.get(URL, headers=expert.headers).json()
+    assert client.get(URL, headers=expert.headers).status_code == 403
+    listed = client.get(URL, headers=client_user.headers).json()
     assert listed["total"] == 1 and listed["items"][0]["status"] == "queued"
     ev_id = listed["items"][0]["id"]
-    r = client.get(f"{URL}/{ev_id}/chart.png", headers=expert.headers)
+    r = client.get(f"{URL}/{ev_id}/chart.png", headers=client_user.headers)
     assert r.status_code == 409 and "no chart yet" in r.json()["detail"]
     assert_succeeded(run_jobs(session_factory, test_settings, prepared))
-    body = client.get(f"{URL}/{ev_id}", headers=expert.headers).json()
+    body = client.get(f"{URL}/{ev_id}", headers=client_user.headers).json()
     assert set(body) == {"id", "status", "settings", "report", "markdown", "job_id",
                          "created_at"}
     assert body["status"] == "succeeded"
@@ -35,9 +36,9 @@ def test_run_and_read(client, admin, expert, prepared, session_factory, test_set
     assert set(methods) == {"linear", "ridge", "krr", "svr"}
     assert set(methods["krr"]["flow"]) == {"mse_mean", "mse_std"}
     assert body["markdown"].startswith("| Function approximation method |")
-    chart = client.get(f"{URL}/{ev_id}/chart.png", headers=expert.headers)
+    chart = client.get(f"{URL}/{ev_id}/chart.png", headers=client_user.headers)
     assert chart.status_code == 200 and chart.content.startswith(b"\x89PNG")
-    assert client.get(f"{URL}/999999", headers=expert.headers).status_code == 404
+    assert client.get(f"{URL}/999999", headers=client_user.headers).status_code == 404
 
 
 @pytest.mark.parametrize(

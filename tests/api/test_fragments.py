@@ -66,12 +66,13 @@ def test_bad_fragment_bodies_write_nothing(client, admin, expert, session):
     assert _count(session, Fragment) == 0
 
 
-def test_list_filters(client, expert):
+def test_list_filters(client, client_user, expert):
     t1, t2 = TakeFactory(), TakeFactory()
     FragmentFactory(take=t1, action="walk", cluster=0)
     FragmentFactory(take=t1, action="run", cluster=1)
     FragmentFactory(take=t2, action="walk", cluster=1)
-    get = lambda q: client.get(f"/api/v1/fragments{q}", headers=expert.headers).json()  # noqa: E731
+    assert client.get("/api/v1/fragments", headers=expert.headers).status_code == 403  # blind
+    get = lambda q: client.get(f"/api/v1/fragments{q}", headers=client_user.headers).json()  # noqa: E731
     assert get("")["total"] == 3
     assert get(f"?take_id={t1.id}")["total"] == 2
     assert [f["action"] for f in get("?cluster=1")["items"]] == ["run", "walk"]
@@ -79,16 +80,16 @@ def test_list_filters(client, expert):
     assert get("?limit=2")["total"] == 3 and len(get("?limit=2")["items"]) == 2
 
 
-def test_fragment_motion_and_bvh(client, admin, expert):
+def test_fragment_motion_and_bvh(client, admin, client_user):
     take = TakeFactory(frames=20)
     frag = FragmentFactory(take=take, start=4, end=14)
-    r = client.get(f"/api/v1/fragments/{frag.id}/motion", headers=expert.headers)
+    r = client.get(f"/api/v1/fragments/{frag.id}/motion", headers=client_user.headers)
     assert r.status_code == 200
     assert r.json()["n_frames"] == 10
     full = client.get(f"/api/v1/takes/{take.id}/motion", headers=admin.headers).json()
     n = full["n_joints"] * 3
     assert r.json()["positions"] == full["positions"][4 * n : 14 * n]
-    r = client.get(f"/api/v1/fragments/{frag.id}/bvh", headers=expert.headers)
+    r = client.get(f"/api/v1/fragments/{frag.id}/bvh", headers=client_user.headers)
     assert r.status_code == 200
     motion = bvh.parse(r.text)
     original = bvh.parse(take.original_bvh.decode()).slice(4, 14)
@@ -117,8 +118,11 @@ def test_delete_fragment_used_by_blend_is_409(client, admin, session):
     assert _count(session, Fragment) == 2
 
 
-def test_unknown_fragment(client, expert):
+def test_unknown_fragment(client, client_user, expert):
     for path in ("", "/motion", "/bvh"):
-        r = client.get(f"/api/v1/fragments/424242{path}", headers=expert.headers)
+        r = client.get(f"/api/v1/fragments/424242{path}", headers=client_user.headers)
         assert r.status_code == 404
+        assert r.json() == {"code": "not_found", "detail": "fragment 424242 does not exist"}
+    for path in ("/motion", "/bvh"):  # to an expert, as a fragment not handed to them
+        r = client.get(f"/api/v1/fragments/424242{path}", headers=expert.headers)
         assert r.json() == {"code": "not_found", "detail": "fragment 424242 does not exist"}

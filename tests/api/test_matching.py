@@ -10,7 +10,7 @@ from tests.ml_data import assert_succeeded, count, run_jobs, seed_small
 URL = "/api/v1/matching"
 
 
-def test_matching_job_and_clusters(client, admin, expert, session, session_factory,
+def test_matching_job_and_clusters(client, admin, client_user, expert, session, session_factory,
                                    test_settings):
     seed_small(session)
     r = client.post(URL, json={"n_clusters": 5}, headers=admin.headers)
@@ -19,15 +19,16 @@ def test_matching_job_and_clusters(client, admin, expert, session, session_facto
     assert (job["kind"], job["status"], job["progress"]) == ("matching.run", "queued", 0.0)
     assert set(job) >= {"id", "attempts", "max_attempts", "error", "result", "parent_id"}
     assert_succeeded(run_jobs(session_factory, test_settings))
-    r = client.get("/api/v1/clusters", headers=expert.headers)
+    assert client.get("/api/v1/clusters", headers=expert.headers).status_code == 403
+    r = client.get("/api/v1/clusters", headers=client_user.headers)
     assert r.status_code == 200
     body = r.json()
     assert body["total"] == 5
     for c in body["items"]:
         assert set(c) == {"cluster", "fragment_ids", "medoid_id", "actions"}
         assert len(c["fragment_ids"]) == 4 and len(c["actions"]) == 1
-    assert client.get("/api/v1/clusters?limit=2", headers=expert.headers).json()["total"] == 5
-    assert len(client.get("/api/v1/clusters?limit=2", headers=expert.headers).json()["items"]) \
+    assert client.get("/api/v1/clusters?limit=2", headers=client_user.headers).json()["total"] == 5
+    assert len(client.get("/api/v1/clusters?limit=2", headers=client_user.headers).json()["items"]) \
         == 2
 
 

@@ -30,33 +30,34 @@ def test_train_list_read_activate(client, admin, client_user, expert, prepared, 
     assert_succeeded(run_jobs(session_factory, test_settings, prepared))
     listed = client.get("/api/v1/models", headers=client_user.headers).json()
     assert listed["total"] == 2
+    assert client.get("/api/v1/models", headers=expert.headers).status_code == 403
     assert all(set(m) == MODEL_KEYS for m in listed["items"])
     assert [m["kind"] for m in listed["items"]] == ["ridge", "krr"]  # newest first
     ridge = listed["items"][0]
     assert ridge["decision"]["activated"] in (True, False) and ridge["decision"]["reason"]
-    only_ridge = client.get("/api/v1/models?kind=ridge", headers=expert.headers).json()
+    only_ridge = client.get("/api/v1/models?kind=ridge", headers=client_user.headers).json()
     assert only_ridge["total"] == 1
-    one = client.get(f"/api/v1/models/{ridge['id']}", headers=expert.headers).json()
+    one = client.get(f"/api/v1/models/{ridge['id']}", headers=client_user.headers).json()
     assert one == ridge
     r = client.post(f"/api/v1/models/{ridge['id']}/activate", headers=admin.headers)
     assert r.status_code == 200 and r.json()["active"] is True
     assert r.json()["decision"]["reason"] == "activated manually"
-    active = client.get("/api/v1/models?active=true", headers=expert.headers).json()
+    active = client.get("/api/v1/models?active=true", headers=client_user.headers).json()
     assert [m["id"] for m in active["items"]] == [ridge["id"]]
     r = client.post(f"/api/v1/models/{ridge['id']}/activate", headers=client_user.headers)
     assert r.status_code == 403
     assert client.post("/api/v1/models/999999/activate", headers=admin.headers).status_code \
         == 404
-    assert client.get("/api/v1/models/999999", headers=expert.headers).status_code == 404
+    assert client.get("/api/v1/models/999999", headers=client_user.headers).status_code == 404
 
 
-def test_curve(client, expert, prepared):
+def test_curve(client, client_user, prepared):
     model = prepared.scalar(sa.select(TrainedModel))
     a, b = prepared.scalars(
         sa.select(Fragment.id).where(Fragment.action == "bow").order_by(Fragment.id).limit(2)
     ).all()
     url = f"/api/v1/models/{model.id}/curve"
-    r = client.get(url, params={"fragment_i": a, "fragment_j": b}, headers=expert.headers)
+    r = client.get(url, params={"fragment_i": a, "fragment_j": b}, headers=client_user.headers)
     assert r.status_code == 200
     body = r.json()
     assert set(body) == {"alpha", "flow", "weight", "time"}
@@ -68,9 +69,9 @@ def test_curve(client, expert, prepared):
         ({"fragment_i": a, "fragment_j": 999999}, 404),
         ({"fragment_i": "x", "fragment_j": b}, 422),
     ]:
-        assert client.get(url, params=params, headers=expert.headers).status_code == status
+        assert client.get(url, params=params, headers=client_user.headers).status_code == status
     r = client.get("/api/v1/models/999999/curve", params={"fragment_i": a, "fragment_j": b},
-                   headers=expert.headers)
+                   headers=client_user.headers)
     assert r.status_code == 404
 
 

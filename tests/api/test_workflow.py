@@ -65,7 +65,7 @@ def test_whole_workflow(client, admin, expert, expert2, client_user, session_fac
     job = _ok(client.post(f"{API}/matching", json={"n_clusters": 5}, headers=admin.headers), 202)
     assert job["kind"] == "matching.run" and job["status"] == "queued"
     assert_succeeded(run_jobs(session_factory, test_settings))
-    clusters = _ok(client.get(f"{API}/clusters", headers=expert.headers))
+    clusters = _ok(client.get(f"{API}/clusters", headers=client_user.headers))
     assert clusters["total"] == 5
     assert sorted(len(c["actions"]) for c in clusters["items"]) == [1] * 5
 
@@ -97,19 +97,19 @@ def test_whole_workflow(client, admin, expert, expert2, client_user, session_fac
     frag_ids = clusters["items"][0]["fragment_ids"]
     curve = _ok(client.get(f"{API}/models/{model['id']}/curve",
                            params={"fragment_i": frag_ids[0], "fragment_j": frag_ids[1],
-                                   "points": 11}, headers=expert.headers))
+                                   "points": 11}, headers=client_user.headers))
     assert len(curve["alpha"]) == 11 and np.all(np.isfinite(curve["time"]))
 
     # Table 1 evaluation
     job = _ok(client.post(f"{API}/evaluations", json={"splits": 2, "test_size": 4, "seed": 0},
                           headers=admin.headers), 202)
     assert_succeeded(run_jobs(session_factory, test_settings))
-    evaluations = _ok(client.get(f"{API}/evaluations", headers=expert.headers))
+    evaluations = _ok(client.get(f"{API}/evaluations", headers=client_user.headers))
     ev = _ok(client.get(f"{API}/evaluations/{evaluations['items'][0]['id']}",
-                        headers=expert.headers))
+                        headers=client_user.headers))
     assert ev["status"] == "succeeded" and set(ev["report"]["methods"]) == {
         "linear", "ridge", "krr", "svr"}
-    chart = client.get(f"{API}/evaluations/{ev['id']}/chart.png", headers=expert.headers)
+    chart = client.get(f"{API}/evaluations/{ev['id']}/chart.png", headers=client_user.headers)
     assert chart.status_code == 200 and chart.headers["content-type"] == "image/png"
 
     # style transfer of the first take, downloaded as BVH and re-read by the motion core

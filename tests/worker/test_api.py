@@ -41,9 +41,13 @@ def test_failed_job_is_shown_with_its_message(
     }  # fmt: skip
 
 
-def test_users_see_only_their_own_jobs(client, admin, expert, client_user, enqueue):
+def test_users_see_only_their_own_jobs(client, admin, expert, client_user, enqueue,
+                                       session_factory):
+    from tests.dbfixtures import make_user
+
+    other = make_user(session_factory, "client2", "client")
     mine = enqueue("test.record", created_by_id=client_user.id)
-    theirs = enqueue("test.record", created_by_id=expert.id)
+    theirs = enqueue("test.record", created_by_id=other.id)
 
     res = client.get(f"{API}/jobs", headers=client_user.headers)
     assert res.status_code == 200
@@ -52,10 +56,15 @@ def test_users_see_only_their_own_jobs(client, admin, expert, client_user, enque
     res = client.get(f"{API}/jobs?status=queued&kind=test.record", headers=admin.headers)
     assert [j["id"] for j in res.json()["items"]] == [theirs, mine]
 
+    # another user's job answers as if it did not exist; experts start no jobs and see none
     res = client.get(f"{API}/jobs/{theirs}", headers=client_user.headers)
-    assert res.status_code == 403 and res.json()["code"] == "forbidden"
+    assert res.status_code == 404 and res.json()["code"] == "not_found"
     res = client.post(f"{API}/jobs/{theirs}/cancel", headers=client_user.headers)
-    assert res.status_code == 403
+    assert res.status_code == 404
+    assert client.get(f"{API}/jobs/{theirs}", headers=other.headers).status_code == 200
+    for method, url in (("GET", f"{API}/jobs"), ("GET", f"{API}/jobs/{mine}"),
+                        ("POST", f"{API}/jobs/{mine}/cancel")):
+        assert client.request(method, url, headers=expert.headers).status_code == 403
     assert client.get(f"{API}/jobs/999999", headers=admin.headers).json()["code"] == "not_found"
     assert client.get(f"{API}/jobs?status=bogus", headers=admin.headers).status_code == 422
     assert client.get(f"{API}/jobs").status_code == 401

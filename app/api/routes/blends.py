@@ -8,7 +8,7 @@ from fastapi import APIRouter, Query, Response, status
 
 from app.api.deps import (
     AdminUser,
-    CurrentUser,
+    ExpertUser,
     IdempotencyKey,
     IdPath,
     PageDep,
@@ -62,8 +62,8 @@ def get_blend(blend_id: IdPath, session: SessionDep, admin: AdminUser):
 
 
 @router.get("/{blend_id}/motion", response_model=MotionView, response_model_exclude_none=True)
-def get_blend_motion(blend_id: IdPath, session: SessionDep, _user: CurrentUser):
-    return item_motion_view(session, "blend", blend_id)
+def get_blend_motion(blend_id: IdPath, session: SessionDep, user: ExpertUser):
+    return item_motion_view(session, "blend", blend_id, user)
 
 
 @router.get(
@@ -71,9 +71,9 @@ def get_blend_motion(blend_id: IdPath, session: SessionDep, _user: CurrentUser):
     response_class=Response,
     responses={200: {"content": {"text/plain": {}}, "description": "the blend as BVH"}},
 )
-def get_blend_bvh(blend_id: IdPath, session: SessionDep, _user: CurrentUser) -> Response:
+def get_blend_bvh(blend_id: IdPath, session: SessionDep, user: ExpertUser) -> Response:
     return Response(
-        content=item_bvh(session, "blend", blend_id),
+        content=item_bvh(session, "blend", blend_id, user),
         media_type="text/plain",
         headers=attachment_headers(f"blend-{blend_id}.bvh"),
     )

@@ -6,7 +6,7 @@ from typing import Annotated
 
 from fastapi import APIRouter, Query, Response, status
 
-from app.api.deps import AdminUser, CurrentUser, IdempotencyKey, IdPath, PageDep, SessionDep
+from app.api.deps import AdminUser, ClientUser, IdempotencyKey, IdPath, PageDep, SessionDep
 from app.api.routing import AppRoute
 from app.schemas.common import ERROR_RESPONSES
 from app.schemas.evaluations import EvaluationCreate, EvaluationList, EvaluationRead
@@ -31,7 +31,7 @@ def run_evaluation(
 @router.get("", response_model=EvaluationList)
 def list_evaluations(
     session: SessionDep,
-    _user: CurrentUser,
+    _user: ClientUser,
     page: PageDep,
     status_: Annotated[str | None, Query(alias="status", max_length=16)] = None,
 ):
@@ -41,7 +41,7 @@ def list_evaluations(
 
 
 @router.get("/{evaluation_id}", response_model=EvaluationRead)
-def get_evaluation(evaluation_id: IdPath, session: SessionDep, _user: CurrentUser):
+def get_evaluation(evaluation_id: IdPath, session: SessionDep, _user: ClientUser):
     return evaluations_service.get_evaluation(session, evaluation_id)
 
 
@@ -50,7 +50,7 @@ def get_evaluation(evaluation_id: IdPath, session: SessionDep, _user: CurrentUse
     response_class=Response,
     responses={200: {"content": {"image/png": {}}, "description": "the Table 1 bar chart"}},
 )
-def get_chart(evaluation_id: IdPath, session: SessionDep, _user: CurrentUser) -> Response:
+def get_chart(evaluation_id: IdPath, session: SessionDep, _user: ClientUser) -> Response:
     return Response(
         content=evaluations_service.evaluation_chart(session, evaluation_id),
         media_type="image/png",

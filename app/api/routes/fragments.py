@@ -6,7 +6,7 @@ from typing import Annotated, Literal
 
 from fastapi import APIRouter, Query, Response, status
 
-from app.api.deps import AdminUser, CurrentUser, IdPath, PageDep, SessionDep
+from app.api.deps import AdminUser, ClientUser, CurrentUser, IdPath, PageDep, SessionDep
 from app.api.downloads import attachment_headers
 from app.api.routing import AppRoute
 from app.schemas.common import ERROR_RESPONSES, DbId
@@ -24,7 +24,7 @@ router = APIRouter(
 @router.get("", response_model=FragmentList)
 def list_fragments(
     session: SessionDep,
-    user: CurrentUser,
+    user: ClientUser,
     page: PageDep,
     take_id: Annotated[DbId | None, Query()] = None,
     action: Annotated[str | None, Query(max_length=128)] = None,
@@ -32,14 +32,14 @@ def list_fragments(
 ):
     items, total = fragments_service.list_fragments(
         session, take_id=take_id, action=action, cluster=cluster,
-        limit=page.limit, offset=page.offset,
+        limit=page.limit, offset=page.offset, user=user,
     )
     return {"items": with_estimates(session, user, "fragment", items, FragmentRead), "total": total}
 
 
 @router.get("/{fragment_id}", response_model=FragmentRead)
-def get_fragment(fragment_id: IdPath, session: SessionDep, user: CurrentUser):
-    fragment = fragments_service.get_fragment(session, fragment_id)
+def get_fragment(fragment_id: IdPath, session: SessionDep, user: ClientUser):
+    fragment = fragments_service.get_fragment(session, fragment_id, user)
     return with_estimates(session, user, "fragment", [fragment], FragmentRead)[0]
 
 
@@ -49,10 +49,10 @@ def get_fragment(fragment_id: IdPath, session: SessionDep, user: CurrentUser):
 def get_fragment_motion(
     fragment_id: IdPath,
     session: SessionDep,
-    _user: CurrentUser,
+    user: CurrentUser,
     format: Annotated[Literal["json"], Query(description="only compact JSON so far")] = "json",
 ):
-    return item_motion_view(session, "fragment", fragment_id)
+    return item_motion_view(session, "fragment", fragment_id, user)
 
 
 @router.get(
@@ -60,8 +60,8 @@ def get_fragment_motion(
     response_class=Response,
     responses={200: {"content": {"text/plain": {}}, "description": "the fragment as BVH"}},
 )
-def get_fragment_bvh(fragment_id: IdPath, session: SessionDep, _user: CurrentUser) -> Response:
-    text = item_bvh(session, "fragment", fragment_id)
+def get_fragment_bvh(fragment_id: IdPath, session: SessionDep, user: CurrentUser) -> Response:
+    text = item_bvh(session, "fragment", fragment_id, user)
     return Response(
         content=text,
         media_type="text/plain",

@@ -1,4 +1,4 @@
-"""Jobs: list, read and cancel (admins see every job, other users their own)."""
+"""Jobs: list, read and cancel (admins see every job, clients their own; app.access)."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ from typing import Annotated
 
 from fastapi import APIRouter, Query
 
-from app.api.deps import CurrentUser, IdPath, PageDep, SessionDep
+from app.api.deps import ClientUser, IdPath, PageDep, SessionDep
 from app.api.routing import AppRoute
 from app.schemas.common import ERROR_RESPONSES
 from app.schemas.jobs import JobList, JobRead, JobStatus
@@ -18,7 +18,7 @@ router = APIRouter(prefix="/jobs", tags=["jobs"], responses=ERROR_RESPONSES, rou
 @router.get("", response_model=JobList)
 def list_jobs(
     session: SessionDep,
-    user: CurrentUser,
+    user: ClientUser,
     page: PageDep,
     status: Annotated[JobStatus | None, Query()] = None,
     kind: Annotated[str | None, Query(max_length=64)] = None,
@@ -27,21 +27,19 @@ def list_jobs(
         session,
         status=status,
         kind=kind,
-        created_by_id=None if user.role == "admin" else user.id,
         limit=page.limit,
         offset=page.offset,
+        user=user,
     )
     return {"items": items, "total": total}
 
 
 @router.get("/{job_id}", response_model=JobRead)
-def get_job(job_id: IdPath, session: SessionDep, user: CurrentUser):
-    return jobs_service.get_job_for_user(
-        session, job_id, user_id=user.id, is_admin=user.role == "admin"
-    )
+def get_job(job_id: IdPath, session: SessionDep, user: ClientUser):
+    return jobs_service.get_job_for_user(session, job_id, user)
 
 
 @router.post("/{job_id}/cancel", response_model=JobRead)
-def cancel_job(job_id: IdPath, session: SessionDep, user: CurrentUser):
-    jobs_service.get_job_for_user(session, job_id, user_id=user.id, is_admin=user.role == "admin")
+def cancel_job(job_id: IdPath, session: SessionDep, user: ClientUser):
+    jobs_service.get_job_for_user(session, job_id, user)
     return jobs_service.cancel_job(session, job_id)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from fastapi import APIRouter, status
 
-from app.api.deps import AdminUser, CurrentUser, IdempotencyKey, PageDep, SessionDep
+from app.api.deps import AdminUser, ClientUser, IdempotencyKey, PageDep, SessionDep
 from app.api.routing import AppRoute
 from app.schemas.common import ERROR_RESPONSES
 from app.schemas.jobs import JobRead
@@ -28,5 +28,5 @@ def run_matching(
 
 
 @router.get("/clusters", response_model=ClusterList)
-def list_clusters(session: SessionDep, _user: CurrentUser, page: PageDep):
+def list_clusters(session: SessionDep, _user: ClientUser, page: PageDep):
     return matching_service.list_clusters(session, limit=page.limit, offset=page.offset)

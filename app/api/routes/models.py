@@ -6,7 +6,7 @@ from typing import Annotated
 
 from fastapi import APIRouter, Query, status
 
-from app.api.deps import AdminUser, CurrentUser, IdempotencyKey, IdPath, PageDep, SessionDep
+from app.api.deps import AdminUser, ClientUser, IdempotencyKey, IdPath, PageDep, SessionDep
 from app.api.routing import AppRoute
 from app.schemas.common import ERROR_RESPONSES, DbId
 from app.schemas.jobs import JobRead
@@ -32,7 +32,7 @@ def train_model(
 @router.get("", response_model=ModelList)
 def list_models(
     session: SessionDep,
-    _user: CurrentUser,
+    _user: ClientUser,
     page: PageDep,
     kind: Annotated[ModelKind | None, Query()] = None,
     active: Annotated[bool | None, Query()] = None,
@@ -44,7 +44,7 @@ def list_models(
 
 
 @router.get("/{model_id}", response_model=ModelRead)
-def get_model(model_id: IdPath, session: SessionDep, _user: CurrentUser):
+def get_model(model_id: IdPath, session: SessionDep, _user: ClientUser):
     return models_service.get_model(session, model_id)
 
 
@@ -57,7 +57,7 @@ def activate_model(model_id: IdPath, session: SessionDep, _admin: AdminUser):
 def model_curve(
     model_id: IdPath,
     session: SessionDep,
-    _user: CurrentUser,
+    _user: ClientUser,
     fragment_i: Annotated[DbId, Query()],
     fragment_j: Annotated[DbId, Query()],
     points: Annotated[int, Query(ge=2, le=models_service.MAX_CURVE_POINTS)] = 31,
