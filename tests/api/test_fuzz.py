@@ -19,11 +19,21 @@ from schemathesis.specs.openapi.checks import (
 
 FUZZ_EXAMPLES = 5  # per operation and role: both databases x 3 roles in about 2 min
 SKIP_OPERATIONS = {"POST /api/v1/auth/logout"}  # would only drop the fuzzing session
+# Rotating or revoking a token may end the caller's own: these run last, so they cannot
+# turn every later operation into a 401 that the schema documents (the run would pass
+# without having tested anything).
+RUN_LAST = {
+    "POST /api/v1/users/{user_id}/tokens/{token_id}/rotate",
+    "POST /api/v1/users/{user_id}/tokens/{token_id}/revoke",
+}
+# operations that answer 401 to a valid caller by design (a login with a made-up code)
+MAY_ONLY_REFUSE = {"POST /api/v1/auth/login"}
 CHECKS = (not_a_server_error, status_code_conformance, response_schema_conformance)
 
 
-def _check(case, headers) -> None:
+def _check(case, headers, statuses: list[int]) -> None:
     response = case.call(headers=headers)
+    statuses.append(response.status_code)
     where = f"{case.method} {case.formatted_path}"
     assert response.status_code < 500, f"{where} -> {response.status_code}: {response.text[:500]}"
     ctype = response.headers.get("content-type") or ""
@@ -38,34 +48,45 @@ def _check(case, headers) -> None:
         raise AssertionError(message) from exc
 
 
+def _fuzz(operation, headers, statuses: list[int]) -> None:
+    """``FUZZ_EXAMPLES`` generated requests of one operation, each answer checked."""
+
+    @given(case=operation.as_strategy())
+    @settings(
+        max_examples=FUZZ_EXAMPLES,
+        deadline=None,
+        suppress_health_check=list(HealthCheck),
+        derandomize=True,
+        database=None,
+    )
+    def run(case) -> None:
+        _check(case, headers, statuses)
+
+    run()
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("role", ["admin", "expert", "client_user"])
 def test_no_server_errors_and_answers_match_the_schema(app, request, role):
     user = request.getfixturevalue(role)
     schema = schemathesis.openapi.from_asgi("/api/v1/openapi.json", app)
     failures: list[str] = []
-    n_operations = 0
-    for result in schema.get_all_operations():
-        operation = result.ok()
+    statuses: dict[str, list[int]] = {}
+    operations = [result.ok() for result in schema.get_all_operations()]
+    operations.sort(key=lambda op: f"{op.method.upper()} {op.path}" in RUN_LAST)  # stable
+    for operation in operations:
         label = f"{operation.method.upper()} {operation.path}"
         if label in SKIP_OPERATIONS:
             continue
-        n_operations += 1
-
-        @given(case=operation.as_strategy())
-        @settings(
-            max_examples=FUZZ_EXAMPLES,
-            deadline=None,
-            suppress_health_check=list(HealthCheck),
-            derandomize=True,
-            database=None,
-        )
-        def run(case) -> None:
-            _check(case, user.headers)
-
         try:
-            run()
+            _fuzz(operation, user.headers, statuses.setdefault(label, []))
         except AssertionError as exc:
             failures.append(f"{label}: {str(exc).splitlines()[0][:400]}")
-    assert n_operations > 20
+    assert len(statuses) > 20
     assert failures == []
+    # the caller stayed signed in: every operation met at least one authenticated answer
+    unauthenticated = sorted(
+        label for label, codes in statuses.items()
+        if set(codes) == {401} and label not in MAY_ONLY_REFUSE | RUN_LAST
+    )
+    assert unauthenticated == [], unauthenticated
