@@ -1,6 +1,8 @@
 // Style transfer: choose or upload an input take, set the target Effort (constant, or keyframes
 // on the timeline), run, follow the job, then play input and result in sync with the per-snippet
-// report on the timeline, and download the result BVH.
+// report on the timeline, and download the result BVH. With one style for the whole take, moving
+// the sliders shows a live preview in the result view (POST /transfers/preview: not saved, no job;
+// debounced, stale requests aborted); "Run transfer" queues the saved, downloadable transfer.
 
 import { API_ROOT, get, idempotencyKey, post, upload } from "../api.js";
 import { EffortSliders } from "../effort.js";
@@ -10,6 +12,8 @@ import { Player, SkeletonView } from "../viewer.js";
 import { reachPanel, reportTable, snippetSegments } from "./transfer-report.js";
 
 export const title = "Transfer";
+
+const PREVIEW_DEBOUNCE_MS = 150;
 
 export async function mount(root) {
   const errors = errorArea();
@@ -24,13 +28,89 @@ export async function mount(root) {
   player.add(resultView);
   const takeSelect = h("select", { id: "transfer-take", onChange: () => chooseTake(Number(takeSelect.value)) });
   const fileInput = h("input", { id: "transfer-file", type: "file", accept: ".bvh" });
-  const sliders = new EffortSliders(h("div"), { idPrefix: "transfer", step: 0.5 });
+  const sliders = new EffortSliders(h("div"), { idPrefix: "transfer", step: 0.5,
+    onChange: () => schedulePreview() });
+  const previewState = h("p", { class: "muted preview-state", id: "transfer-preview-state", role: "status" },
+    "Move the sliders to preview the restyled take here (not saved); run the transfer to save and download it.");
   const jobSlot = h("div");
   const resultBox = h("div", { class: "result-box", "aria-live": "polite" });
   const historyBox = h("div", { class: "table-box" });
   const keyframeList = h("ol", { class: "keyframes" });
   let take = null;
   let keyframes = [];
+  let previewTimer = null;
+  let previewAbort = null;
+  let previewSeq = 0;
+  let lastInputAt = 0;
+
+  const pageEl = () => root.querySelector(".transfer-page");
+  const effortText = (v) => `Flow ${fmt(v.flow, 1)}, Weight ${fmt(v.weight, 1)}, Time ${fmt(v.time, 1)}`;
+  const targetKey = (v) => [v.flow, v.weight, v.time].map((x) => Number(x).toFixed(1)).join(",");
+
+  /** Drop the pending and running preview (a newer input, a queued run, another take). */
+  function stopPreview() {
+    clearTimeout(previewTimer);
+    previewTimer = null;
+    previewSeq += 1;
+    if (previewAbort) previewAbort.abort();
+    previewAbort = null;
+  }
+
+  function schedulePreview() {
+    lastInputAt = performance.now();
+    performance.mark("transfer-preview-input");
+    if (!take || modeKeys.checked) return;
+    stopPreview();
+    previewTimer = setTimeout(() => preview(), PREVIEW_DEBOUNCE_MS);
+  }
+
+  async function preview() {
+    previewTimer = null;
+    const seq = previewSeq;
+    const controller = new AbortController();
+    previewAbort = controller;
+    const target = sliders.values;
+    const startedAt = lastInputAt;
+    replace(previewState, `Previewing ${effortText(target)}…`);
+    let answer;
+    try {
+      answer = await post("/transfers/preview", { take_id: take.id, target, clip_to_reach: clipBox.checked },
+        { signal: controller.signal });
+    } catch (err) {
+      if (seq !== previewSeq || err.name === "AbortError") return;
+      previewAbort = null;
+      replace(previewState, h("span", { class: "warn" }, `No live preview: ${err.detail || err.message}`));
+      return;
+    }
+    if (seq !== previewSeq) return; // a newer input or a queued run took over
+    previewAbort = null;
+    const fetchedAt = performance.now();
+    const time = player.time;
+    resultView.setMotion(answer.motion);
+    player.reset();
+    player.time = Math.min(time, Math.max(player.nFrames - 1, 0) / player.fps);
+    const shown = { report: answer.report };
+    drawSegments(player, snippetSegments(shown, inputView.nFrames, player.nFrames));
+    replace(resultBox,
+      h("h2", {}, "Preview (not saved)"),
+      h("p", { class: "muted" }, `${effortText(target)} with model #${answer.model_id}. ` +
+        "Run the transfer to save it and download the BVH."),
+      reachPanel(shown),
+      reportTable(shown));
+    requestAnimationFrame(() => {
+      if (seq !== previewSeq) return;
+      const ms = performance.measure("transfer-preview", { start: startedAt, end: performance.now() }).duration;
+      const el = pageEl();
+      el.dataset.previewMs = String(Math.round(ms));
+      el.dataset.previewServerMs = String(Math.round(answer.seconds * 1000));
+      el.dataset.previewFetchMs = String(Math.round(fetchedAt - startedAt));
+      el.dataset.previewTarget = targetKey(target);
+      delete el.dataset.transfer;
+      replace(previewState, h("strong", {}, "Preview (not saved)"),
+        `: ${effortText(target)}, shown ${Math.round(ms)} ms after the last slider move` +
+        (answer.segmentation_cached ? "." : " (first preview of this take: segmented it)."));
+    });
+  }
 
   const modeConstant = h("input", { type: "radio", name: "transfer-mode", id: "mode-constant", value: "constant",
     checked: true, onChange: () => renderMode() });
@@ -42,6 +122,10 @@ export async function mount(root) {
 
   function renderMode() {
     keyBox.hidden = !modeKeys.checked;
+    if (modeKeys.checked) {
+      stopPreview();
+      replace(previewState, "Live preview: with one style for the whole take only.");
+    }
     drawMarkers(player, modeKeys.checked ? keyframes.map((k) => ({
       frame: Math.round(k.time_s * player.fps), title: `${k.time_s.toFixed(2)} s` })) : []);
   }
@@ -63,6 +147,7 @@ export async function mount(root) {
   }
 
   async function chooseTake(id) {
+    stopPreview();
     take = await guarded(errors, () => get(`/takes/${id}`));
     if (!take) return;
     const motion = await guarded(errors, () => get(`/takes/${id}/motion`));
@@ -74,6 +159,8 @@ export async function mount(root) {
     keyframes = [];
     renderKeyframes();
     player.reset();
+    delete pageEl().dataset.previewTarget;
+    if (!modeKeys.checked) schedulePreview(); // also keeps the take's segmentation for the sliders
   }
 
   async function loadTakes(selectId) {
@@ -100,6 +187,7 @@ export async function mount(root) {
   });
 
   async function showTransfer(transfer) {
+    stopPreview();
     const result = transfer.result_take_id
       ? await guarded(errors, () => get(`/takes/${transfer.result_take_id}/motion`)) : null;
     if (transfer.take_id && (!take || take.id !== transfer.take_id)) {
@@ -118,7 +206,11 @@ export async function mount(root) {
         download: `transfer-${transfer.id}.bvh` }, "Download the result BVH") : null,
       reachPanel(transfer),
       reportTable(transfer));
-    root.querySelector(".transfer-page").dataset.transfer = String(transfer.id);
+    const el = pageEl();
+    el.dataset.transfer = String(transfer.id);
+    delete el.dataset.previewTarget;
+    replace(previewState, h("strong", {}, `Queued transfer #${transfer.id}`),
+      done ? ": saved, downloadable." : `: ${transfer.status}.`);
   }
 
   async function run() {
@@ -128,6 +220,7 @@ export async function mount(root) {
       : { take_id: take.id, target: sliders.values };
     body.clip_to_reach = clipBox.checked;
     if (modeKeys.checked && !keyframes.length) return errors.show("Add at least one keyframe.");
+    stopPreview();
     const answer = await guarded(errors, () => post("/transfers", body,
       { headers: { "Idempotency-Key": idempotencyKey() } }));
     if (!answer) return;
@@ -151,7 +244,7 @@ export async function mount(root) {
       : h("p", { class: "muted" }, "No transfers yet."));
   }
 
-  const clipBox = h("input", { type: "checkbox", id: "transfer-clip" });
+  const clipBox = h("input", { type: "checkbox", id: "transfer-clip", onChange: () => schedulePreview() });
   const clipRow = h("div", { class: "row" }, clipBox, h("label", { for: "transfer-clip",
     title: "Clamp each snippet's target, factor by factor, into the range its blends reach" },
   " clip the target to what the database reaches"));
@@ -165,12 +258,13 @@ export async function mount(root) {
       h("fieldset", { class: "mode" }, h("legend", {}, "Target"),
         modeConstant, h("label", { for: "mode-constant" }, " one style for the whole take "),
         modeKeys, h("label", { for: "mode-keys" }, " keyframes on the timeline")),
-      sliders.el, keyBox, clipRow,
+      sliders.el, previewState, keyBox, clipRow,
       h("div", { class: "actions" }, runBtn), jobSlot, errors.el, historyBox)));
   await loadTakes();
   await loadHistory();
 
   return () => {
+    stopPreview();
     player.dispose();
     inputView.dispose();
     resultView.dispose();
