@@ -7,6 +7,7 @@ import { errorArea, guarded, h, replace } from "../ui.js";
 import { Player, SkeletonView } from "../viewer.js";
 import { gaitSection } from "./corpus-gait.js";
 import { blendsForm, clustersSection } from "./corpus-jobs.js";
+import { pager } from "./paging.js";
 
 export const title = "Corpus";
 
@@ -14,7 +15,10 @@ function num(id, label, attrs) {
   return [h("label", { for: id }, label), h("input", { id, type: "number", ...attrs })];
 }
 
+const PAGE_SIZE = 500;
+
 export async function mount(root) {
+  const takesPager = pager({ id: "takes-pager", pageSize: PAGE_SIZE, noun: "takes", onPage: (o) => loadTakes(o) });
   const errors = errorArea();
   const takesBox = h("div", { class: "table-box" });
   const fragmentsBox = h("div", { class: "table-box" });
@@ -74,9 +78,13 @@ export async function mount(root) {
     await loadFragments();
   }
 
-  async function loadTakes() {
-    const list = await guarded(errors, () => get("/takes", { limit: 500 }));
+  async function loadTakes(offset = takesPager.offset) {
+    const list = await guarded(errors, () => get("/takes", { limit: PAGE_SIZE, offset }));
     if (!list) return;
+    if (!list.items.length && offset > 0 && list.total > 0) {
+      return loadTakes(Math.max(0, Math.floor((list.total - 1) / PAGE_SIZE) * PAGE_SIZE));
+    }
+    takesPager.show(offset, list.items.length, list.total);
     replace(takesBox, list.items.length ? h("table", {},
       h("caption", {}, `Takes (${list.total})`),
       h("thead", {}, h("tr", {}, ["id", "name", "performer", "frames", "fps", "source", ""].map((c) => h("th", { scope: "col" }, c)))),
@@ -134,7 +142,7 @@ export async function mount(root) {
   root.append(h("div", { class: "corpus-page" },
     h("h1", {}, "Corpus"), errors.el,
     h("section", { class: "card" }, h("h2", {}, "Upload takes"), uploadForm),
-    h("section", { class: "card" }, h("h2", {}, "Takes"), takesBox),
+    h("section", { class: "card" }, h("h2", {}, "Takes"), takesPager.el, takesBox),
     h("section", { class: "card" }, takeTitle, stage, controls,
       h("p", { class: "muted" }, "Drag on the timeline above the slider to select the frames of a fragment."),
       fragmentForm, gait.el, fragmentsBox),

@@ -9,11 +9,14 @@ import { EffortSliders } from "../effort.js";
 import { drawMarkers, drawSegments } from "../timeline.js";
 import { errorArea, fmt, guarded, h, jobProgress, replace, shortTime } from "../ui.js";
 import { Player, SkeletonView } from "../viewer.js";
+import { pager } from "./paging.js";
 import { reachPanel, reportTable, snippetSegments } from "./transfer-report.js";
 
 export const title = "Transfer";
 
 const PREVIEW_DEBOUNCE_MS = 150;
+const TAKES_PAGE = 500;
+const HISTORY_PAGE = 50;
 
 export async function mount(root) {
   const errors = errorArea();
@@ -35,6 +38,10 @@ export async function mount(root) {
   const jobSlot = h("div");
   const resultBox = h("div", { class: "result-box", "aria-live": "polite" });
   const historyBox = h("div", { class: "table-box" });
+  const takesPager = pager({ id: "transfer-takes-pager", pageSize: TAKES_PAGE, noun: "takes",
+    onPage: (o) => loadTakes(null, o) });
+  const historyPager = pager({ id: "transfer-history-pager", pageSize: HISTORY_PAGE, noun: "transfers",
+    onPage: (o) => loadHistory(o) });
   const keyframeList = h("ol", { class: "keyframes" });
   let take = null;
   let keyframes = [];
@@ -163,12 +170,14 @@ export async function mount(root) {
     if (!modeKeys.checked) schedulePreview(); // also keeps the take's segmentation for the sliders
   }
 
-  async function loadTakes(selectId) {
-    const list = await guarded(errors, () => get("/takes", { limit: 500 }));
+  async function loadTakes(selectId, offset = selectId ? 0 : takesPager.offset) {
+    const list = await guarded(errors, () => get("/takes", { limit: TAKES_PAGE, offset }));
     if (!list) return;
+    takesPager.show(offset, list.items.length, list.total);
     const inputs = list.items.filter((t) => t.source !== "transfer");
     replace(takeSelect, h("option", { value: "" }, "— choose a take —"),
       inputs.map((t) => h("option", { value: t.id }, `#${t.id} ${t.name} (${t.n_frames} frames)`)));
+    if (take && inputs.some((t) => t.id === take.id)) takeSelect.value = String(take.id);
     if (selectId) {
       takeSelect.value = String(selectId);
       await chooseTake(selectId);
@@ -232,9 +241,10 @@ export async function mount(root) {
     if (ok) loadHistory();
   }
 
-  async function loadHistory() {
-    const list = await guarded(errors, () => get("/transfers", { limit: 50 }));
+  async function loadHistory(offset = historyPager.offset) {
+    const list = await guarded(errors, () => get("/transfers", { limit: HISTORY_PAGE, offset }));
     if (!list) return;
+    historyPager.show(offset, list.items.length, list.total);
     replace(historyBox, list.items.length ? h("table", {},
       h("caption", {}, `Earlier transfers (${list.total})`),
       h("thead", {}, h("tr", {}, ["id", "input", "status", "created", ""].map((c) => h("th", { scope: "col" }, c)))),
@@ -253,13 +263,13 @@ export async function mount(root) {
     h("section", { class: "main-col", "aria-label": "Input and result" }, stage, controls, resultBox),
     h("aside", { class: "panel", "aria-label": "Transfer settings" },
       h("h1", {}, "Style transfer"),
-      h("div", { class: "row" }, h("label", { for: "transfer-take" }, "Input take "), takeSelect),
+      h("div", { class: "row" }, h("label", { for: "transfer-take" }, "Input take "), takeSelect), takesPager.el,
       h("div", { class: "row" }, h("label", { for: "transfer-file" }, "or upload a BVH "), fileInput),
       h("fieldset", { class: "mode" }, h("legend", {}, "Target"),
         modeConstant, h("label", { for: "mode-constant" }, " one style for the whole take "),
         modeKeys, h("label", { for: "mode-keys" }, " keyframes on the timeline")),
       sliders.el, previewState, keyBox, clipRow,
-      h("div", { class: "actions" }, runBtn), jobSlot, errors.el, historyBox)));
+      h("div", { class: "actions" }, runBtn), jobSlot, errors.el, historyPager.el, historyBox)));
   await loadTakes();
   await loadHistory();
 
