@@ -92,10 +92,12 @@ export async function mount(root) {
     if (seq !== previewSeq) return; // a newer input or a queued run took over
     previewAbort = null;
     const fetchedAt = performance.now();
-    const time = player.time;
+    const { time, playing } = player; // in place: same phase, paused stays paused
     resultView.setMotion(answer.motion);
     player.reset();
-    player.time = Math.min(time, Math.max(player.nFrames - 1, 0) / player.fps);
+    if (!playing) player.pause();
+    if (!playing && time > 0) player.seekFrame(Math.round(time * player.fps));
+    else player.time = Math.min(time, Math.max(player.nFrames - 1, 0) / player.fps);
     const shown = { report: answer.report };
     drawSegments(player, snippetSegments(shown, inputView.nFrames, player.nFrames));
     replace(resultBox,
