@@ -69,9 +69,15 @@ def test_corpus_upload_fragment_by_dragging_matching_and_blends(open_as, ui_serv
     page.click("form[aria-label='Run matching'] button[type='submit']")
     page.wait_for_selector("form[aria-label='Run matching'] .job-progress[data-status='succeeded']",
                            timeout=120_000)
-    # every fragment has an action name: one cluster per action (five demo actions and
-    # "kick"); the number asked for splits only unnamed fragments
-    page.wait_for_selector("caption:text('Content clusters (6)')")
+    # every fragment has an action name: one cluster per action (the demo's five, "kick",
+    # and whatever other tests of this session named); the number asked for splits only
+    # unnamed fragments
+    with ui_server.api("admin") as api:
+        listed = api.get("/fragments", params={"limit": 500}).json()
+        assert listed["total"] == len(listed["items"])  # one page holds them all
+        actions = {f["action"] for f in listed["items"]}
+    assert "kick" in actions and len(actions) >= 6
+    page.wait_for_selector(f"caption:text('Content clusters ({len(actions)})')")
 
     page.fill("#blend-count", "2")
     page.fill("#blend-seed", "7")
