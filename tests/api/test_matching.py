@@ -28,8 +28,8 @@ def test_matching_job_and_clusters(client, admin, client_user, expert, session, 
         assert set(c) == {"cluster", "fragment_ids", "medoid_id", "actions"}
         assert len(c["fragment_ids"]) == 4 and len(c["actions"]) == 1
     assert client.get("/api/v1/clusters?limit=2", headers=client_user.headers).json()["total"] == 5
-    assert len(client.get("/api/v1/clusters?limit=2", headers=client_user.headers).json()["items"]) \
-        == 2
+    page = client.get("/api/v1/clusters?limit=2", headers=client_user.headers).json()
+    assert len(page["items"]) == 2
 
 
 def test_idempotency_key(client, admin, session):
