@@ -65,13 +65,14 @@ export async function mount(root) {
 
   async function openTake(t) {
     take = t;
+    // the earlier take's suggestions go with its title, in the same step
+    gait.reset();
     takeTitle.textContent = `Take #${t.id}: ${t.name} (${t.n_frames} frames at ${t.fps} fps)`;
     const motion = await guarded(errors, () => get(`/takes/${t.id}/motion`));
     if (!motion) return;
     view.setMotion(motion);
     player.reset();
     range.clear();
-    gait.reset();
     startInput.max = String(t.n_frames - 1);
     endInput.max = String(t.n_frames);
     endInput.value = String(t.n_frames);
