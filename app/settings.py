@@ -17,6 +17,7 @@ REPO_ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_VAR_DIR = Path.cwd() / "var"
 SECRET_KEY_FILE = "secret_key"  # under var_dir: the generated development secret
 MIN_SECRET_KEY_CHARS = 32
+DEFAULT_PREVIEW_MAX_SECONDS = 60.0  # longest take the live preview restyles
 PLACEHOLDER_SECRETS = frozenset(
     {"", "changeme", "change-me", "change_me", "changethis", "secret", "placeholder",
      "development", "dev", "test", "motionstyle", "please-change-me", "xxx"}
@@ -44,6 +45,15 @@ class Settings(BaseSettings):
     )
     min_fps: float = Field(1.0, gt=0, description="lowest frame rate of an uploaded take")
     max_fps: float = Field(1000.0, gt=0, description="highest frame rate of an uploaded take")
+
+    # Live style preview (POST /transfers/preview)
+    preview_max_seconds: float = Field(
+        DEFAULT_PREVIEW_MAX_SECONDS,
+        gt=0,
+        allow_inf_nan=False,
+        description="longest take (seconds) the live preview restyles; longer ones answer 422 "
+        "and go through the queued transfer",
+    )
 
     # Authentication
     secret_key: SecretStr = Field(

@@ -9,7 +9,8 @@ candidate set, also kept) and the synthesis
 (:func:`app.style.transfer.pipeline.synthesize`), the same two calls the queued transfer
 makes through ``restyle``. Nothing is stored: the queued transfer (``POST /transfers``)
 remains the way to a saved, downloadable result, and the only way for takes longer than
-:data:`PREVIEW_MAX_SECONDS`.
+:attr:`app.settings.Settings.preview_max_seconds` (``MOTIONSTYLE_PREVIEW_MAX_SECONDS``,
+60 s by default), which the route passes in as ``max_seconds``.
 """
 
 from __future__ import annotations
@@ -29,19 +30,17 @@ from app.services.models import active_model, load_model_artifact
 from app.services.motion_views import motion_view
 from app.services.takes import get_readable_take, load_take_motion
 from app.services.transfers import check_take_fits_model, model_fragment_table
+from app.settings import DEFAULT_PREVIEW_MAX_SECONDS
 from app.style.transfer.database import database_from_table
 from app.style.transfer.pipeline import Segmented, segment_input, synthesize
 
 __all__ = [
     "PREVIEW_CACHE_SIZE",
-    "PREVIEW_MAX_SECONDS",
     "SegmentationCache",
     "preview_cache",
     "preview_transfer",
 ]
 
-#: Longest take previewed (seconds); longer ones go through the queued transfer.
-PREVIEW_MAX_SECONDS = 60.0
 #: Segmented takes kept per API process (each holds the database's fragments and the take).
 PREVIEW_CACHE_SIZE = 8
 
@@ -110,7 +109,7 @@ def preview_transfer(
     target: dict[str, float],
     clip_to_reach: bool = False,
     user: User | None = None,
-    max_seconds: float = PREVIEW_MAX_SECONDS,
+    max_seconds: float = DEFAULT_PREVIEW_MAX_SECONDS,
     cache: SegmentationCache | None = None,
 ) -> dict[str, Any]:
     """The take restyled to ``target`` by the active model, as viewer JSON with its report.

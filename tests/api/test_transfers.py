@@ -171,16 +171,29 @@ def test_preview_answers_the_motion_and_report_without_a_job(client, client_user
     previews.preview_cache().clear()
 
 
-def test_preview_of_a_long_take_is_422_naming_the_queued_transfer(
-    client, client_user, prepared, monkeypatch
+def test_preview_limit_is_the_setting_and_a_longer_take_is_422_naming_the_queued_transfer(
+    client, client_user, prepared, session_factory, test_settings, monkeypatch
 ):
-    from app.services import previews
+    from fastapi.testclient import TestClient
 
-    monkeypatch.setattr(previews, "PREVIEW_MAX_SECONDS", 1.0)
-    monkeypatch.setattr(previews.preview_transfer, "__kwdefaults__",
-                        {**previews.preview_transfer.__kwdefaults__, "max_seconds": 1.0})
-    r = client.post(f"{URL}/preview", json={"take_id": _take(prepared), "target": TARGET},
-                    headers=client_user.headers)
+    from app.main import create_app
+    from app.services import previews
+    from app.settings import Settings
+
+    body = {"take_id": _take(prepared), "target": TARGET}
+    assert client.post(f"{URL}/preview", json=body, headers=client_user.headers).status_code == 200
+    monkeypatch.setenv("MOTIONSTYLE_PREVIEW_MAX_SECONDS", "1")
+    settings = Settings(database_url=test_settings.database_url, environment="test",
+                        secret_key=test_settings.secret_key, var_dir=test_settings.var_dir,
+                        in_process_worker=False, seed_demo=False)
+    assert settings.preview_max_seconds == 1.0
+    app = create_app(settings, session_factory=session_factory, bootstrap_admin=False)
+    with TestClient(app, raise_server_exceptions=False) as short:
+        r = short.post(f"{URL}/preview", json=body, headers=client_user.headers)
+    previews.preview_cache().clear()
     assert r.status_code == 422
     assert r.json()["code"] == "invalid_input"
     assert "at most 1 s" in r.json()["detail"] and "POST /transfers" in r.json()["detail"]
+    monkeypatch.setenv("MOTIONSTYLE_PREVIEW_MAX_SECONDS", "0")
+    with pytest.raises(ValueError, match="preview_max_seconds"):
+        Settings(environment="test", var_dir=test_settings.var_dir)

@@ -6,7 +6,7 @@ from typing import Annotated
 
 from fastapi import APIRouter, Query, Response, status
 
-from app.api.deps import ClientUser, IdempotencyKey, IdPath, PageDep, SessionDep
+from app.api.deps import ClientUser, IdempotencyKey, IdPath, PageDep, SessionDep, SettingsDep
 from app.api.downloads import attachment_headers
 from app.api.routing import AppRoute
 from app.schemas.common import ERROR_RESPONSES, DbId
@@ -41,12 +41,14 @@ def create_transfer(
 
 
 @router.post("/preview", response_model=TransferPreview, response_model_exclude_none=True)
-def preview_transfer(body: TransferPreviewCreate, session: SessionDep, user: ClientUser):
+def preview_transfer(
+    body: TransferPreviewCreate, session: SessionDep, user: ClientUser, settings: SettingsDep
+):
     """Restyle a short take for one target now (no job, nothing stored); 422 for a take
-    longer than the preview's limit (use ``POST /transfers``)."""
+    longer than ``MOTIONSTYLE_PREVIEW_MAX_SECONDS`` (use ``POST /transfers``)."""
     return previews_service.preview_transfer(
         session, take_id=body.take_id, target=body.target.model_dump(),
-        clip_to_reach=body.clip_to_reach, user=user,
+        clip_to_reach=body.clip_to_reach, user=user, max_seconds=settings.preview_max_seconds,
     )
 
 
