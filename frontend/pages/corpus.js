@@ -16,9 +16,12 @@ function num(id, label, attrs) {
 }
 
 const PAGE_SIZE = 500;
+const FRAGMENTS_PAGE = 100; // a take's fragments (strides of a long walk can be many)
 
 export async function mount(root) {
   const takesPager = pager({ id: "takes-pager", pageSize: PAGE_SIZE, noun: "takes", onPage: (o) => loadTakes(o) });
+  const fragmentsPager = pager({ id: "fragments-pager", pageSize: FRAGMENTS_PAGE, noun: "fragments",
+    onPage: (o) => loadFragments(o) });
   const errors = errorArea();
   const takesBox = h("div", { class: "table-box" });
   const fragmentsBox = h("div", { class: "table-box" });
@@ -29,6 +32,8 @@ export async function mount(root) {
   const player = new Player(controls, { label: "Take", loop: true });
   player.add(view);
   let take = null;
+  let fragmentsSeq = 0;
+  let fragmentsTotal = 0;
 
   const [startLabel, startInput] = num("frag-start", "Start frame ", { min: 0, step: 1, value: 0 });
   const [endLabel, endInput] = num("frag-end", " End frame (exclusive) ", { min: 1, step: 1, value: 1 });
@@ -42,7 +47,7 @@ export async function mount(root) {
   startInput.addEventListener("input", syncRange);
   endInput.addEventListener("input", syncRange);
   const takeTitle = h("h2", {}, "Open a take above to see it and define fragments");
-  const gait = gaitSection(errors, player, { getTake: () => take, onAdded: () => loadFragments() });
+  const gait = gaitSection(errors, player, { getTake: () => take, onAdded: () => showAdded() });
 
   const fragmentForm = h("form", { class: "row wrap", "aria-label": "Define a fragment" },
     startLabel, startInput, endLabel, endInput,
@@ -60,11 +65,14 @@ export async function mount(root) {
     const body = whole ? { whole: true, action: actionInput.value.trim() }
       : { start: Number(startInput.value), end: Number(endInput.value), action: actionInput.value.trim() };
     const made = await guarded(errors, () => post(`/takes/${take.id}/fragments`, body));
-    if (made) await loadFragments();
+    if (made) await showAdded();
   }
 
   async function openTake(t) {
     take = t;
+    fragmentsSeq += 1; // the earlier take's list and page position go with it
+    fragmentsTotal = 0;
+    fragmentsPager.show(0, 0, 0);
     // the earlier take's suggestions go with its title, in the same step
     gait.reset();
     takeTitle.textContent = `Take #${t.id}: ${t.name} (${t.n_frames} frames at ${t.fps} fps)`;
@@ -76,7 +84,7 @@ export async function mount(root) {
     startInput.max = String(t.n_frames - 1);
     endInput.max = String(t.n_frames);
     endInput.value = String(t.n_frames);
-    await loadFragments();
+    await loadFragments(0);
   }
 
   async function loadTakes(offset = takesPager.offset) {
@@ -96,10 +104,19 @@ export async function mount(root) {
       : h("p", { class: "muted" }, "No takes yet: upload BVH files above."));
   }
 
-  async function loadFragments() {
+  /** After adding: the page that holds the first new fragment (ids grow, the list is by id). */
+  const showAdded = () => loadFragments(Math.floor(fragmentsTotal / FRAGMENTS_PAGE) * FRAGMENTS_PAGE);
+
+  async function loadFragments(offset = fragmentsPager.offset) {
     if (!take) return;
-    const list = await guarded(errors, () => get("/fragments", { take_id: take.id, limit: 500 }));
-    if (!list) return;
+    const seq = ++fragmentsSeq;
+    const list = await guarded(errors, () => get("/fragments", { take_id: take.id, limit: FRAGMENTS_PAGE, offset }));
+    if (!list || seq !== fragmentsSeq) return; // another take or page was asked for meanwhile
+    if (!list.items.length && offset > 0 && list.total > 0) { // the last page emptied: go back
+      return loadFragments(Math.max(0, Math.floor((list.total - 1) / FRAGMENTS_PAGE) * FRAGMENTS_PAGE));
+    }
+    fragmentsTotal = list.total;
+    fragmentsPager.show(offset, list.items.length, list.total);
     replace(fragmentsBox, list.items.length ? h("table", {},
       h("caption", {}, `Fragments of this take (${list.total})`),
       h("thead", {}, h("tr", {}, ["id", "action", "frames", "cluster", ""].map((c) => h("th", { scope: "col" }, c)))),
@@ -146,7 +163,7 @@ export async function mount(root) {
     h("section", { class: "card" }, h("h2", {}, "Takes"), takesPager.el, takesBox),
     h("section", { class: "card" }, takeTitle, stage, controls,
       h("p", { class: "muted" }, "Drag on the timeline above the slider to select the frames of a fragment."),
-      fragmentForm, gait.el, fragmentsBox),
+      fragmentForm, gait.el, fragmentsPager.el, fragmentsBox),
     clusters.el,
     h("section", { class: "card" }, h("h2", {}, "Generate blends"), blendsForm(errors))));
   await loadTakes();
