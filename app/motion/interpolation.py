@@ -93,6 +93,7 @@ __all__ = [
     "sample_frames",
     "path_timings",
     "warp_curve",
+    "blend_length",
     "space_time_warp",
     "space_time_interpolate",
     "blend_motions",
@@ -404,12 +405,33 @@ def warp_curve(path) -> tuple[np.ndarray, np.ndarray]:
     return _fit_curve(_as_path(w, int(w[-1, 0]) + 1, int(w[-1, 1]) + 1))
 
 
+def blend_length(n_i, n_j, alpha):
+    """Frames of the blend of fragments of ``n_i`` and ``n_j`` frames at ``alpha``.
+
+    ``T_alpha = max(2, round((1 - alpha) n_i + alpha n_j))`` (halves to even), known before
+    anything is blended; :func:`space_time_interpolate` and :func:`blend_motions` return
+    this many frames. Accepts scalars or arrays that broadcast (int64 array, or an int for
+    scalar input).
+
+    Examples
+    --------
+    >>> blend_length(100, 20, 0.5), blend_length(100, 20, 1.25)
+    (60, 2)
+    >>> blend_length([40, 40], [30, 50], [0.25, -0.25]).tolist()
+    [38, 38]
+    """
+    a = np.asarray(alpha, dtype=np.float64)
+    t = np.maximum(2, np.rint((1.0 - a) * np.asarray(n_i) + a * np.asarray(n_j)))
+    t = t.astype(np.int64)
+    return int(t) if t.ndim == 0 else t
+
+
 def _warp(w: np.ndarray, alpha: float) -> tuple[np.ndarray, np.ndarray]:
     """Fractional frame times (s_i, s_j) of the alpha-timing, each (T_alpha,)."""
     Ti, Tj = int(w[-1, 0]) + 1, int(w[-1, 1]) + 1
     p, q = _fit_curve(w)
     N = p.shape[0]
-    T_alpha = max(2, int(round((1.0 - alpha) * Ti + alpha * Tj)))
+    T_alpha = blend_length(Ti, Tj, alpha)
     n0, n1 = _curve_timings(p, Ti), _curve_timings(q, Tj)
     u = np.linspace(0.0, 1.0, T_alpha)
     a0 = np.interp(u * (Ti - 1), np.arange(Ti), n0)

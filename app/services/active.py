@@ -6,7 +6,8 @@ training rows (:func:`app.services.training.training_set`) to rank the candidate
 candidates are the content-matched pairs whose two fragments the model knows (their PCA
 coefficients and Effort are in its artefact), each at ``ACTIVE_ALPHAS`` alphas evenly over
 the requested range; :func:`app.style.active.propose_candidates` picks them greedily,
-conditioning the posterior on each pick.
+conditioning the posterior on each pick, and :func:`app.style.blend_plan.plan_blends` (the
+planner of the random strategy and of the dataset folder) turns the picks into the plan.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from sqlalchemy.orm import Session
 from app.errors import Conflict
 from app.services.models import active_model, load_model_artifact
 from app.style.active import propose_candidates
+from app.style.blend_plan import BlendPlan, plan_blends
 from app.style.models import TunedKernelRidge, make_model
 
 __all__ = ["ACTIVE_ALPHAS", "plan_active_blends"]
@@ -40,9 +42,15 @@ def plan_active_blends(
     count: int,
     alpha_min: float,
     alpha_max: float,
-    decimals: int,
-) -> tuple[list[tuple[int, int, float]], int]:
-    """``([(i, j, alpha), ...], model id)``: up to ``count`` blends by posterior variance.
+    *,
+    lengths=None,
+) -> tuple[BlendPlan, int]:
+    """``(plan, model id)``: up to ``count`` blends by posterior variance.
+
+    The greedy picks are the ranked draws of :func:`app.style.blend_plan.plan_blends`, so
+    the random strategy's rules hold here too: alpha rounded to 1e-3, a pick whose blend
+    would be shorter than ``MIN_BLEND_FRAMES`` (``lengths``: (P, 2) frames of each pair's
+    fragments) or that repeats an earlier one gives way to the next pick.
 
     Raises :class:`Conflict` without an active model, or when it knows none of the pairs.
     """
@@ -50,24 +58,25 @@ def plan_active_blends(
     artifact = load_model_artifact(row)
     index = {int(f): k for k, f in enumerate(artifact.fragment_ids)}
     E = artifact.fragment_efforts
-    known = [(i, j) for i, j in pairs if i in index and j in index
+    known = [k for k, (i, j) in enumerate(pairs) if i in index and j in index
              and np.isfinite(E[index[i]]).all() and np.isfinite(E[index[j]]).all()]
     if not known:
         raise Conflict(
             f"model {row.id} knows none of the content-matched pairs; train it again or "
             "plan with strategy 'random'"
         )
-    picks = propose_candidates(
-        _krr_of(session, artifact), artifact.fragment_coefficients, np.nan_to_num(E),
-        np.array([[index[i], index[j]] for i, j in known], dtype=np.int64),
-        n=min(count, len(known) * ACTIVE_ALPHAS), n_alpha=ACTIVE_ALPHAS,
-        alpha_range=(alpha_min, alpha_max),
-    )
-    ids = [int(f) for f in artifact.fragment_ids]
-    plan, seen = [], set()
-    for p in picks:
-        item = (ids[p.i], ids[p.j], round(float(p.alpha), decimals))
-        if item not in seen:
-            seen.add(item)
-            plan.append(item)
+    model = _krr_of(session, artifact)
+    rows = np.array([[index[pairs[k][0]], index[pairs[k][1]]] for k in known], dtype=np.int64)
+    grid = len(known) * ACTIVE_ALPHAS
+    at = {(int(a), int(b)): k for k, (a, b) in zip(known, rows.tolist(), strict=True)}
+
+    def propose(n: int) -> tuple[np.ndarray, np.ndarray]:
+        picks = propose_candidates(
+            model, artifact.fragment_coefficients, np.nan_to_num(E), rows,
+            n=min(n, grid), n_alpha=ACTIVE_ALPHAS, alpha_range=(alpha_min, alpha_max),
+        )
+        return (np.array([at[p.i, p.j] for p in picks], dtype=np.int64),
+                np.array([p.alpha for p in picks], dtype=np.float64))
+
+    plan = plan_blends(pairs, count, alpha_min, alpha_max, lengths=lengths, propose=propose)
     return plan, int(row.id)

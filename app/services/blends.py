@@ -1,12 +1,15 @@
 """Blend generation (sec. 5): space-time interpolations of content-matched fragment pairs.
 
-A generation run draws ``count`` (pair, alpha) samples from a seeded generator: pairs are
-content matches (same cluster, hence same skeleton; fragments with action names only with
-the same action, see `app.services.matching`) and alpha is uniform in
-``[alpha_min, alpha_max]`` (rounded to 1e-3). The plan depends only on the payload and the
-stored matches, so a re-run finds the same samples; a large plan is drawn once by the parent
-job and handed out in slices to child jobs. A blend already stored for (pair, alpha, seed) is
-reused, never duplicated.
+This module is the database side of blend planning: it loads the candidate pairs (content
+matches: same cluster, hence same skeleton; fragments with action names only with the same
+action, see `app.services.matching`) and their fragments' lengths, and hands them to
+:func:`app.style.blend_plan.plan_blends`, the planner the dataset folder uses too (pairs
+uniform, alpha uniform in ``[alpha_min, alpha_max]`` rounded to 1e-3, seeded; a draw whose
+blend would be shorter than ``MIN_BLEND_FRAMES`` or that repeats an earlier one is replaced
+by the next draw). The plan depends only on the payload, the stored matches and the
+fragments' lengths, so a re-run finds the same samples; a large plan is drawn once by the
+parent job and handed out in slices to child jobs. A blend already stored for (pair, alpha,
+seed) is reused, never duplicated.
 
 Each blend gets the quality metrics of the motion core and a flag when it is clearly worse
 than its two seeds (foot skating, jitter, speed outliers), and its machine Effort estimate
@@ -32,9 +35,9 @@ from app.services.jobs import WAIT_FOR_CHILDREN, TaskContext, enqueue_job
 from app.services.matching import content_name, scoped_key
 from app.services.motion_views import load_item_motion
 from app.services.skeletons import motion_to_npz
+from app.style.blend_plan import plan_blends
 
 __all__ = [
-    "ALPHA_DECIMALS",
     "CHUNK_ITEMS",
     "GENERATE_TASK",
     "CHUNK_TASK",
@@ -46,14 +49,14 @@ __all__ = [
     "get_blend",
     "json_ready",
     "list_blends",
-    "plan_blends",
+    "pair_lengths",
+    "plan_generation",
 ]
 
 logger = logging.getLogger(__name__)
 
 GENERATE_TASK = "blends.generate"
 CHUNK_TASK = "blends.generate_chunk"
-ALPHA_DECIMALS = 3
 #: Above this many blends, generation is split into child jobs of this many items.
 CHUNK_ITEMS = 40
 METHOD = "space_time"
@@ -124,23 +127,13 @@ def candidate_pairs(session: Session, pair: tuple[int, int] | None = None) -> li
     return [(int(i), int(j)) for i, j, ai, aj in rows if _same_content(ai, aj)]
 
 
-def plan_blends(
-    pairs: list[tuple[int, int]], count: int, alpha_min: float, alpha_max: float, seed: int
-) -> list[tuple[int, int, float]]:
-    """The deterministic sample list ``[(i, j, alpha), ...]`` (duplicates dropped)."""
-    if not pairs:
-        return []
-    rng = np.random.default_rng(seed)
-    which = rng.integers(len(pairs), size=count)
-    alphas = np.round(rng.uniform(alpha_min, alpha_max, size=count), ALPHA_DECIMALS)
-    seen: set[tuple[int, int, float]] = set()
-    plan = []
-    for k, a in zip(which.tolist(), alphas.tolist(), strict=True):
-        item = (pairs[k][0], pairs[k][1], float(a))
-        if item not in seen:
-            seen.add(item)
-            plan.append(item)
-    return plan
+def pair_lengths(session: Session, pairs: list[tuple[int, int]]) -> np.ndarray:
+    """Frames of the two fragments of each pair, (P, 2) int64."""
+    ids = sorted({f for p in pairs for f in p})
+    n = dict(session.execute(
+        select(Fragment.id, Fragment.end - Fragment.start).where(Fragment.id.in_(ids))
+    ).all()) if ids else {}
+    return np.array([[n[i], n[j]] for i, j in pairs], dtype=np.int64).reshape(-1, 2)
 
 
 def enqueue_blend_generation(
@@ -271,19 +264,27 @@ def json_ready(value: Any) -> Any:
     return value
 
 
-def _plan(session: Session, payload: dict) -> list[tuple[int, int, float]]:
+def plan_generation(session: Session, payload: dict) -> list[tuple[int, int, float]]:
+    """The generation plan ``[(i, j, alpha), ...]`` of a ``blends.generate`` payload.
+
+    Candidate pairs and their lengths from the database, the plan from
+    :func:`app.style.blend_plan.plan_blends` (strategy "active" through
+    :func:`app.services.active.plan_active_blends`, which calls it too).
+    """
     pair = tuple(payload["pair"]) if payload.get("pair") else None
+    pairs = candidate_pairs(session, pair)
+    lengths = pair_lengths(session, pairs)
+    count, a0, a1 = int(payload["count"]), float(payload["alpha_min"]), float(payload["alpha_max"])
     if payload.get("strategy") == "active":
         from app.services.active import plan_active_blends  # it imports the models service
 
-        return plan_active_blends(
-            session, candidate_pairs(session, pair), int(payload["count"]),
-            float(payload["alpha_min"]), float(payload["alpha_max"]), ALPHA_DECIMALS,
-        )[0]
-    return plan_blends(
-        candidate_pairs(session, pair), int(payload["count"]), float(payload["alpha_min"]),
-        float(payload["alpha_max"]), int(payload["seed"]),
-    )
+        plan = plan_active_blends(session, pairs, count, a0, a1, lengths=lengths)[0]
+    else:
+        plan = plan_blends(pairs, count, a0, a1, seed=int(payload["seed"]), lengths=lengths)
+    if plan.n_short:
+        logger.info("blend plan: %d draws replaced, their blends would be too short",
+                    plan.n_short)
+    return plan.items()
 
 
 def generate_blend_items(ctx: TaskContext, payload: dict, start: int, end: int) -> dict[str, Any]:
@@ -297,7 +298,7 @@ def generate_blend_items(ctx: TaskContext, payload: dict, start: int, end: int) 
     if "plan" in payload:  # a chunk: the parent's plan slice
         plan = [(int(i), int(j), float(a)) for i, j, a in payload["plan"]]
     else:
-        plan = _plan(session, payload)[start:end]
+        plan = plan_generation(session, payload)[start:end]
     cache: dict[int, tuple[Motion, dict]] = {}
     rows: list[Blend] = []
     new_rows: list[tuple[Blend, Motion]] = []
@@ -332,7 +333,7 @@ def generate_blends(ctx: TaskContext, payload: dict) -> dict:
             "n_blends": sum(len(p["blend_ids"]) for p in parts),
             "chunks": len(parts),
         }
-    plan = _plan(ctx.session, payload)  # one plan for all children
+    plan = plan_generation(ctx.session, payload)  # one plan for all children
     if len(plan) > CHUNK_ITEMS:
         chunks = [
             dict(payload, items=[k, min(k + CHUNK_ITEMS, len(plan))],

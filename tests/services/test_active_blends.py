@@ -31,7 +31,11 @@ def test_active_is_the_default_once_a_model_is_active(prepared, session_factory,
     assert_succeeded(run_jobs(session_factory, test_settings, prepared))
     new = prepared.scalars(sa.select(Blend).where(Blend.id.not_in(before))).all()
     assert len(new) == 6
-    plan, model_id = plan_active_blends(prepared, candidate_pairs(prepared), 4, -0.25, 1.25, 3)
+    pairs = candidate_pairs(prepared)
+    plan, model_id = plan_active_blends(
+        prepared, pairs, 4, -0.25, 1.25, lengths=blends_service.pair_lengths(prepared, pairs)
+    )
+    plan = plan.items()
     assert len(plan) == 4 and model_id is not None
     # the planned blends are the ones the first job made (the plan is deterministic)
     made = {(b.fragment_i_id, b.fragment_j_id, round(b.alpha, 3)) for b in new}

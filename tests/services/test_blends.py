@@ -2,15 +2,16 @@
 
 from __future__ import annotations
 
-import numpy as np
 import pytest
 import sqlalchemy as sa
 
 from app.errors import Conflict, InvalidInput, NotFound
 from app.models import Blend, ContentMatch, Fragment, Job, Label
 from app.motion import bvh
+from app.motion.interpolation import blend_length
 from app.services import blends, matching
 from app.services.motion_views import load_item_motion
+from app.style.blend_plan import MIN_BLEND_FRAMES, plan_blends
 from tests.factories import FragmentFactory, TakeFactory
 from tests.ml_data import assert_succeeded, count, run_jobs, seed_small
 
@@ -71,7 +72,8 @@ def test_chunked_generation_matches_the_plan(matched, session_factory, test_sett
     jobs = run_jobs(session_factory, test_settings)
     assert_succeeded(jobs)
     assert len([j for j in jobs if j.parent_id == parent.id]) == 3
-    plan = blends.plan_blends(blends.candidate_pairs(session), 10, -0.25, 1.25, 5)
+    plan = blends.plan_generation(session, parent.payload)
+    assert len(plan) == 10
     got = {(b.fragment_i_id, b.fragment_j_id, b.alpha) for b in _blends(session)}
     assert got == set(plan)
     estimates = session.scalar(
@@ -82,14 +84,31 @@ def test_chunked_generation_matches_the_plan(matched, session_factory, test_sett
     assert estimates == len(plan)
 
 
-def test_plan_is_deterministic_and_in_range():
-    pairs = [(1, 2), (3, 4), (5, 6)]
-    a = blends.plan_blends(pairs, 50, 0.0, 0.5, 9)
-    assert a == blends.plan_blends(pairs, 50, 0.0, 0.5, 9)
-    assert a != blends.plan_blends(pairs, 50, 0.0, 0.5, 10)
-    alphas = np.array([x[2] for x in a])
-    assert alphas.min() >= 0.0 and alphas.max() <= 0.5
-    assert {(i, j) for i, j, _ in a} == set(pairs)
+def test_plan_comes_from_the_core_planner_with_the_fragments_lengths(matched):
+    """The service plan is the core plan of the stored pairs and lengths, and a pair whose
+    blends would be too short is planned only at alphas that give enough frames."""
+    session = matched
+    pairs = blends.candidate_pairs(session)
+    lengths = blends.pair_lengths(session, pairs)
+    frag = {f.id: f.n_frames for f in session.scalars(sa.select(Fragment))}
+    assert lengths.tolist() == [[frag[i], frag[j]] for i, j in pairs]
+    payload = {"strategy": "random", "count": 30, "alpha_min": -0.25, "alpha_max": 1.25,
+               "seed": 7}
+    expected = plan_blends(pairs, 30, -0.25, 1.25, seed=7, lengths=lengths).items()
+    assert blends.plan_generation(session, payload) == expected
+
+    # shorten one fragment so that extrapolating towards it gives a few frames only
+    i, j = pairs[0]
+    f = session.get(Fragment, j)
+    f.end = f.start + 4
+    session.flush()
+    payload = dict(payload, pair=[i, j], alpha_min=0.5, alpha_max=1.25, count=20)
+    plan = blends.plan_generation(session, payload)
+    assert len(plan) == 20
+    for _, _, a in plan:
+        assert blend_length(frag[i], 4, a) >= MIN_BLEND_FRAMES
+    unchecked = plan_blends([(i, j)], 20, 0.5, 1.25, seed=7)
+    assert any(blend_length(frag[i], 4, a) < MIN_BLEND_FRAMES for _, _, a in unchecked.items())
 
 
 def test_validation_writes_nothing(matched):
