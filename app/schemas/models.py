@@ -35,6 +35,24 @@ class ModelList(BaseModel):
     total: int
 
 
+class CurveBand(BaseModel):
+    """One factor's band: posterior sd and mean -+ width_sd * sd, per alpha."""
+
+    sd: list[float]
+    lower: list[float]
+    upper: list[float]
+
+
+class CurveUncertainty(BaseModel):
+    """Where the model is unsure along the curve (kernel ridge's GP posterior)."""
+
+    method: Literal["gp_posterior"]
+    width_sd: float = Field(description="half-width of the band in standard deviations")
+    flow: CurveBand
+    weight: CurveBand
+    time: CurveBand
+
+
 class CurveRead(BaseModel):
     """Predicted Effort of the blend of two fragments as alpha varies (Figure 1)."""
 
@@ -42,3 +60,8 @@ class CurveRead(BaseModel):
     flow: list[float]
     weight: list[float]
     time: list[float]
+    uncertainty: CurveUncertainty | None = Field(
+        description="per-factor uncertainty band; null for models without a predictive "
+        "variance (all but krr)"
+    )
+    uncertainty_note: str = Field(description="what the band is, or why there is none")

@@ -13,6 +13,7 @@ from app.services.blends import check_blendable
 from app.services.estimates import estimate_items
 from app.services.matching import fragment_content
 from app.services.training import item_efforts
+from app.style.active import has_predictive_variance, uncertainty_band
 from app.style.artifacts import StyleModelArtifact, load_artifact
 from app.style.features import build_z
 
@@ -29,6 +30,8 @@ __all__ = [
 
 MAX_CURVE_POINTS = 1001
 FACTORS = ("flow", "weight", "time")
+#: Half-width of the Figure 1 uncertainty band, in posterior standard deviations.
+BAND_WIDTH_SD = 2.0
 
 
 def get_model(session: Session, model_id: int) -> TrainedModel:
@@ -117,8 +120,14 @@ def fragment_effort(session: Session, fragment_ids: list[int]) -> np.ndarray:
 
 def model_curve(
     session: Session, model_id: int, fragment_i: int, fragment_j: int, points: int = 31
-) -> dict[str, list[float]]:
+) -> dict:
     """Predicted Effort of the blend of two fragments for alpha in [-0.25, 1.25] (Figure 1).
+
+    With a kernel ridge model the answer also carries ``uncertainty``: per factor the
+    posterior standard deviation of the predicted Effort (the model's own GP posterior,
+    :func:`app.style.active.predictive_variance`) and the band mean +- ``BAND_WIDTH_SD``
+    sd. Other kinds give no predictive variance: ``uncertainty`` is None and
+    ``uncertainty_note`` says so.
 
     Raises :class:`NotFound` for unknown ids, :class:`Conflict` for fragments on different
     skeletons or on another skeleton than the model's, :class:`InvalidInput` for ``points``
@@ -141,15 +150,44 @@ def model_curve(
         )
     alpha = np.linspace(ALPHA_MIN, ALPHA_MAX, points)
     known = set(artifact.fragment_ids)
+    pair = np.tile(np.array([[0, 1]], dtype=np.int64), (points, 1))
     if str(fragment_i) in known and str(fragment_j) in known:
-        pred = artifact.predict_pair(str(fragment_i), str(fragment_j), alpha)
+        pred = artifact.predict_pair(str(fragment_i), str(fragment_j), alpha)  # checks labels
+        idx = [artifact.fragment_index(str(fragment_i)), artifact.fragment_index(str(fragment_j))]
+        Z = build_z(artifact.fragment_coefficients[idx], artifact.fragment_efforts[idx], pair,
+                    alpha)  # fmt: skip
     else:  # fragments the model was not trained with: coefficients and Effort from the DB
         frags = [session.get(Fragment, fragment_i), session.get(Fragment, fragment_j)]
         C = artifact.basis.transform(fragment_content(session, frags))
         E = fragment_effort(session, [fragment_i, fragment_j])
-        Z = build_z(C, E, np.tile(np.array([[0, 1]], dtype=np.int64), (points, 1)), alpha)
+        Z = build_z(C, E, pair, alpha)
         pred = artifact.predict_z(Z)
-    out: dict[str, list[float]] = {"alpha": [round(float(a), 6) for a in alpha]}
+    out: dict = {"alpha": [round(float(a), 6) for a in alpha]}
     for k, f in enumerate(FACTORS):
         out[f] = [float(v) for v in pred[:, k]]
+    out.update(_curve_uncertainty(artifact, Z))
     return out
+
+
+def _curve_uncertainty(artifact: StyleModelArtifact, Z: np.ndarray) -> dict:
+    """``uncertainty`` (band per factor, or None) and ``uncertainty_note`` of a curve."""
+    if not has_predictive_variance(artifact.model):
+        return {
+            "uncertainty": None,
+            "uncertainty_note": f"a {artifact.kind} model gives no predictive variance, so no "
+            "uncertainty band is drawn; kernel ridge (krr) models give one",
+        }
+    band = uncertainty_band(artifact.model, Z, width_sd=BAND_WIDTH_SD)
+    return {
+        "uncertainty": {
+            "method": "gp_posterior",
+            "width_sd": BAND_WIDTH_SD,
+            **{
+                f: {key: [float(v) for v in band[key][:, k]] for key in ("sd", "lower", "upper")}
+                for k, f in enumerate(FACTORS)
+            },
+        },
+        "uncertainty_note": f"band: predicted Effort +- {BAND_WIDTH_SD:g} standard deviations "
+        "of the kernel ridge model's Gaussian-process posterior (the uncertainty of the "
+        "predicted rating, not the spread of single ratings)",
+    }

@@ -28,7 +28,14 @@ from scipy.linalg import solve_triangular
 from app.motion.errors import ShapeError
 from app.style.models import TunedKernelRidge, make_model, rbf_kernel, single_threaded_blas
 
-__all__ = ["Proposal", "predictive_variance", "propose_candidates", "learning_curve"]
+__all__ = [
+    "Proposal",
+    "has_predictive_variance",
+    "predictive_variance",
+    "uncertainty_band",
+    "propose_candidates",
+    "learning_curve",
+]
 
 
 @dataclass(frozen=True)
@@ -46,7 +53,7 @@ class _Posterior:
     """Per-factor GP posterior of a fitted kernel ridge model."""
 
     def __init__(self, model: TunedKernelRidge):
-        if not isinstance(model, TunedKernelRidge) or not hasattr(model, "dual_coef_"):
+        if not has_predictive_variance(model):
             raise ShapeError("predictive variance needs a fitted TunedKernelRidge model")
         self.model = model
         X = model.X_fit_
@@ -77,6 +84,35 @@ def predictive_variance(model: TunedKernelRidge, Z) -> np.ndarray:
     for o, (_, _, _, s2) in enumerate(post.factors):
         out[:, o] = s2 * post.prior_cross(Zs, o)[1]
     return out
+
+
+def has_predictive_variance(model) -> bool:
+    """Whether ``model`` gives a predictive variance (a fitted :class:`TunedKernelRidge`)."""
+    return isinstance(model, TunedKernelRidge) and hasattr(model, "dual_coef_")
+
+
+def uncertainty_band(model: TunedKernelRidge, Z, *, width_sd: float = 2.0) -> dict:
+    """Predicted Effort with a band of ``width_sd`` posterior standard deviations.
+
+    Parameters
+    ----------
+    model : fitted TunedKernelRidge
+    Z : (n, d) z vectors
+    width_sd : float
+        Half-width of the band in standard deviations (2: about 95 % under the GP).
+
+    Returns
+    -------
+    dict of (n, 3) float64 arrays: ``mean``, ``sd`` (of the latent Effort, see
+    :func:`predictive_variance`; Effort units), ``lower`` = mean - width_sd * sd and
+    ``upper`` = mean + width_sd * sd.
+    """
+    if not np.isfinite(width_sd) or width_sd <= 0:
+        raise ShapeError(f"width_sd must be a positive number, got {width_sd}")
+    Z = np.atleast_2d(np.asarray(Z, dtype=np.float64))
+    mean = np.asarray(model.predict(Z), dtype=np.float64).reshape(len(Z), -1)
+    sd = np.sqrt(predictive_variance(model, Z))
+    return {"mean": mean, "sd": sd, "lower": mean - width_sd * sd, "upper": mean + width_sd * sd}
 
 
 @single_threaded_blas

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 import sqlalchemy as sa
 
@@ -44,6 +45,13 @@ def test_train_list_read_activate(client, admin, client_user, expert, prepared, 
     assert r.json()["decision"]["reason"] == "activated manually"
     active = client.get("/api/v1/models?active=true", headers=client_user.headers).json()
     assert [m["id"] for m in active["items"]] == [ridge["id"]]
+    a, b = prepared.scalars(
+        sa.select(Fragment.id).where(Fragment.action == "bow").order_by(Fragment.id).limit(2)
+    ).all()
+    curve = client.get(f"/api/v1/models/{ridge['id']}/curve", headers=client_user.headers,
+                       params={"fragment_i": a, "fragment_j": b, "points": 5}).json()
+    assert curve["uncertainty"] is None and len(curve["flow"]) == 5
+    assert curve["uncertainty_note"].startswith("a ridge model gives no predictive variance")
     r = client.post(f"/api/v1/models/{ridge['id']}/activate", headers=client_user.headers)
     assert r.status_code == 403
     assert client.post("/api/v1/models/999999/activate", headers=admin.headers).status_code \
@@ -60,8 +68,21 @@ def test_curve(client, client_user, prepared):
     r = client.get(url, params={"fragment_i": a, "fragment_j": b}, headers=client_user.headers)
     assert r.status_code == 200
     body = r.json()
-    assert set(body) == {"alpha", "flow", "weight", "time"}
+    assert set(body) == {"alpha", "flow", "weight", "time", "uncertainty", "uncertainty_note"}
     assert len(body["alpha"]) == 31 and body["alpha"][0] == -0.25 and body["alpha"][-1] == 1.25
+    # the demo's first model is kernel ridge: a band of +-2 posterior sd per factor
+    band = body["uncertainty"]
+    assert model.kind == "krr" and set(band) == {"method", "width_sd", "flow", "weight", "time"}
+    assert band["method"] == "gp_posterior" and band["width_sd"] == 2.0
+    for f in ("flow", "weight", "time"):
+        assert set(band[f]) == {"sd", "lower", "upper"}
+        sd, lo, hi = (np.array(band[f][k]) for k in ("sd", "lower", "upper"))
+        assert sd.shape == (31,) and np.all(sd > 0)
+        np.testing.assert_allclose(hi - lo, 4 * sd, atol=1e-9)
+        np.testing.assert_allclose((hi + lo) / 2, body[f], atol=1e-9)
+        # widest outside the blends' range, where there are no rated blends of this pair
+        assert max(sd[0], sd[-1]) > sd[10:21].min()
+    assert body["uncertainty_note"].startswith("band: predicted Effort +- 2 standard deviations")
     for params, status in [
         ({"fragment_i": a}, 422),
         ({"fragment_i": a, "fragment_j": b, "points": 1}, 422),
