@@ -1,5 +1,6 @@
 // Small SVG charts drawn from the API's JSON: grouped bars with error bars (Table 1) and
-// line curves (Figure 1: predicted Flow / Weight / Time against α).
+// line curves (Figure 1: predicted Flow / Weight / Time against α, with optional shaded
+// uncertainty bands).
 
 const NS = "http://www.w3.org/2000/svg";
 const PALETTE = ["#3b7dd8", "#e07b39", "#2fbf71", "#9b59b6", "#c0392b", "#7f8c8d"];
@@ -92,8 +93,10 @@ export function barChart({ groups, series, value, error = () => null, title, yLa
 }
 
 /**
- * Line chart of several series over a shared x.
- * @param {{x: number[], series: {name: string, values: number[]}[], title: string,
+ * Line chart of several series over a shared x. A series with `band` also gets a shaded area
+ * between band.lower and band.upper (drawn under every line, in the series' colour).
+ * @param {{x: number[], series: {name: string, values: number[],
+ *          band?: {lower: number[], upper: number[]}}[], title: string,
  *          xLabel?: string, yRange?: [number, number]}} spec
  */
 export function lineChart({ x, series, title, xLabel = "", yRange = [-3, 3] }) {
@@ -122,8 +125,18 @@ export function lineChart({ x, series, title, xLabel = "", yRange = [-3, 3] }) {
     }
   }
   if (xLabel) root.append(svg("text", { x: (L + W - R) / 2, y: H - 6, "text-anchor": "middle", "font-size": 12 }, xLabel));
+  const clip = (v) => py(Math.max(ymin, Math.min(ymax, v))).toFixed(1);
   series.forEach((s, i) => {
-    const pts = s.values.map((v, k) => `${px(x[k]).toFixed(1)},${py(Math.max(ymin, Math.min(ymax, v))).toFixed(1)}`);
+    if (!s.band) return;
+    const upper = s.band.upper.map((v, k) => `${px(x[k]).toFixed(1)},${clip(v)}`);
+    const lower = s.band.lower.map((v, k) => `${px(x[k]).toFixed(1)},${clip(v)}`).reverse();
+    const area = svg("polygon", { points: upper.concat(lower).join(" "), fill: PALETTE[i % PALETTE.length],
+      "fill-opacity": 0.16, stroke: "none", class: "band", "data-series": s.name });
+    area.append(svg("title", {}, `${s.name}: uncertainty band`));
+    root.append(area);
+  });
+  series.forEach((s, i) => {
+    const pts = s.values.map((v, k) => `${px(x[k]).toFixed(1)},${clip(v)}`);
     const line = svg("polyline", { points: pts.join(" "), fill: "none", stroke: PALETTE[i % PALETTE.length],
       "stroke-width": 2, class: "curve", "data-series": s.name });
     line.append(svg("title", {}, s.name));

@@ -115,12 +115,16 @@ export async function mount(root, ctx) {
     const curve = await guarded(errors, () => get(`/models/${modelSelect.value}/curve`,
       { fragment_i: fragI.value, fragment_j: fragJ.value, points: 31 }));
     if (!curve) return;
+    const band = curve.uncertainty;
     replace(curveBox, lineChart({
       x: curve.alpha, title: `Predicted Effort along the blend of clips #${fragI.value} and #${fragJ.value}`,
       xLabel: "α (0 = clip i, 1 = clip j)",
-      series: [["Flow", curve.flow], ["Weight", curve.weight], ["Time", curve.time]]
-        .map(([name, values]) => ({ name, values })),
-    }));
+      series: [["Flow", "flow"], ["Weight", "weight"], ["Time", "time"]]
+        .map(([name, key]) => ({ name, values: curve[key], band: band ? band[key] : null })),
+    }), h("p", { class: band ? "muted curve-note" : "muted curve-note no-band",
+      dataset: { band: band ? "drawn" : "none" } }, band
+      ? `Shaded: the predicted Effort ± ${band.width_sd} standard deviations of the model's own uncertainty.`
+      : `No uncertainty band: ${curve.uncertainty_note}.`));
   });
 
   const [fragments, clusters] = await Promise.all([
@@ -157,6 +161,9 @@ export async function mount(root, ctx) {
       h("p", { class: "muted help" }, "α mixes two clips: 0 is clip i, 1 is clip j, values between blend "
         + "them and values outside 0–1 exaggerate one of them (blends use −0.25 to 1.25). The curves show "
         + "the Effort the model predicts at each α."),
+      h("p", { class: "muted help band-help" }, "The shaded band shows where the model is unsure: it is "
+        + "narrow near blends it was trained on and wide where it has seen no rated blend like this one, "
+        + "so rating blends there teaches it most. Only kernel ridge (krr) models measure this."),
       curveForm, curveErrors.el, curveBox)));
   await loadModels();
 }
