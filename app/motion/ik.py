@@ -6,7 +6,8 @@ the ankle lands on the target; the ankle keeps its world orientation, so the foo
 toes below it stay put. `remove_foot_skating` uses it to pin each foot during its
 contact phases: the pinned position is the foot's mean position over the phase, and the
 correction fades in and out over ``blend_frames`` frames on each side (raised cosine) so
-no pop appears where a phase starts or ends.
+no pop appears where a phase starts or ends, or, between phases close enough
+(``carry_frames``), turns from one pin into the next over the whole swing.
 
 Only hip, knee and ankle rotations change; the root translation is never touched, so a
 target out of reach (farther than the leg length) is approached as closely as possible
@@ -242,7 +243,33 @@ def contact_phases(contact: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(starts.tolist(), ends.tolist(), strict=True))
 
 
-def _pin_targets(p: np.ndarray, contact: np.ndarray, blend: int) -> tuple[np.ndarray, np.ndarray]:
+def _ease(n: int) -> np.ndarray:
+    """``n`` values of a smoothstep rising from 0 to 1, both ends excluded."""
+    t = np.arange(1, n + 1) / (n + 1)
+    return t * t * (3.0 - 2.0 * t)
+
+
+def _spread(free: np.ndarray) -> np.ndarray:
+    """Progress (0, 1) of a change spread over a run of frames: it advances only on
+    ``free`` frames (a smoothstep over their count) and holds on the others; with no free
+    frame it advances on all of them."""
+    free = np.asarray(free, dtype=bool)
+    if not free.any():
+        free = np.ones_like(free)
+    u = _ease(int(free.sum()))
+    out = np.zeros(len(free))
+    out[free] = u
+    return np.maximum.accumulate(out)
+
+
+def _pin_targets(
+    p: np.ndarray,
+    contact: np.ndarray,
+    blend: int,
+    *,
+    carry: int = 0,
+    hold: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
     """Per-frame pinned positions (F, 3) and weights (F,) for one foot.
 
     Phase ``i`` pins the foot at ``pin_i`` (its mean position over the phase) with weight
@@ -250,26 +277,52 @@ def _pin_targets(p: np.ndarray, contact: np.ndarray, blend: int) -> tuple[np.nda
     ramps of two phases overlap, the corrections ``w_i (pin_i - p)`` are averaged with
     their weights (normalised when they sum past 1), so the target never jumps from one
     pin to the next.
+
+    Between two phases at most ``carry`` frames apart there is no fade: the correction at
+    the end of the first, ``pin_i - p``, turns into the one at the start of the next over
+    the whole gap (a smoothstep), so the swinging leg does not hurry back to its own path
+    and out again within ``blend`` frames. The change advances only on frames outside
+    ``hold`` (contacts that are not pinned, such as the toes after the heel lifts), so
+    those do not slide.
     """
     F = len(p)
+    phases = contact_phases(contact)
+    free = np.ones(F, dtype=bool) if hold is None else ~np.asarray(hold, dtype=bool)
     total_w = np.zeros(F)
     correction = np.zeros((F, 3))
     ramp = 0.5 * (1.0 + np.cos(np.pi * np.arange(1, blend + 1) / (blend + 1)))
-    for s, e in contact_phases(contact):
+    joined = [phases[n + 1][0] - e <= carry for n, (_, e) in enumerate(phases[:-1])] + [False]
+    for n, (s, e) in enumerate(phases):
         pin = p[s:e].mean(axis=0)
-        lo = max(0, s - blend)
-        hi = min(F, e + blend)
+        lo = s if n and joined[n - 1] else max(0, s - blend)
+        hi = e if joined[n] else min(F, e + blend)
         w = np.zeros(hi - lo)
         w[s - lo : e - lo] = 1.0
-        before = ramp[: s - lo][::-1]
-        w[: s - lo] = before
-        after = ramp[: hi - e]
-        w[e - lo :] = after
+        w[: s - lo] = ramp[: s - lo][::-1]
+        w[e - lo :] = ramp[: hi - e]
         total_w[lo:hi] += w
         correction[lo:hi] += w[:, None] * (pin - p[lo:hi])
+        if joined[n]:
+            s1, e1 = phases[n + 1]
+            u = _spread(free[e:s1])[:, None]
+            c0, c1 = pin - p[e - 1], p[s1:e1].mean(axis=0) - p[s1]
+            total_w[e:s1] += 1.0
+            correction[e:s1] += (1.0 - u) * c0 + u * c1
     scale = np.where(total_w > 1.0, 1.0 / np.maximum(total_w, 1e-12), 1.0)
     weight = np.minimum(total_w, 1.0)
     return p + correction * scale[:, None], weight
+
+
+def _spread(free: np.ndarray) -> np.ndarray:
+    """Progress in (0, 1) of a change spread over a run of frames: a smoothstep over the
+    ``free`` frames that holds still on the others (on all frames if none is free)."""
+    free = np.asarray(free, dtype=bool)
+    if not free.any():
+        free = np.ones_like(free)
+    t = np.arange(1, int(free.sum()) + 1) / (int(free.sum()) + 1)
+    out = np.zeros(len(free))
+    out[free] = t * t * (3.0 - 2.0 * t)
+    return np.maximum.accumulate(out)
 
 
 def _contacts_per_leg(
@@ -314,6 +367,8 @@ def remove_foot_skating(
     *,
     legs: list[LegChain] | None = None,
     blend_frames: int = DEFAULT_BLEND_FRAMES,
+    carry_frames: int = 0,
+    hold=None,
 ) -> Motion:
     """Pin the feet during contact phases with two-bone leg IK.
 
@@ -328,6 +383,13 @@ def remove_foot_skating(
         Default `find_leg_chains` of the motion's skeleton.
     blend_frames : int
         Frames of fade-in before and fade-out after each contact phase (``>= 0``).
+    carry_frames : int
+        Two phases of a leg at most this many frames apart are not faded between: the
+        correction turns from one pin into the next over the whole swing (``>= 0``;
+        0 fades around every phase).
+    hold : like ``contacts``, optional
+        Frames of each leg on which a carried correction must not change (contacts that
+        are not pinned), so those feet do not slide.
 
     Returns
     -------
@@ -346,6 +408,8 @@ def remove_foot_skating(
         raise ShapeError(f"expected a Motion, got {type(motion).__name__}")
     if blend_frames < 0:
         raise ShapeError(f"blend_frames must be >= 0, got {blend_frames}")
+    if carry_frames < 0:
+        raise ShapeError(f"carry_frames must be >= 0, got {carry_frames}")
     skel = motion.skeleton
     if legs is None:
         legs = find_leg_chains(skel)
@@ -358,14 +422,17 @@ def remove_foot_skating(
             raise SkeletonMismatch(f"leg {leg} is not a parent chain of the skeleton")
     F = motion.n_frames
     per_leg = _contacts_per_leg(skel, legs, contacts, F)
+    held = [None] * len(legs) if hold is None else _contacts_per_leg(skel, legs, hold, F)
     rotations = motion.rotations.copy()
     R_w, p_w = global_transforms(motion)
     parents = skel.parents
     changed = False
-    for leg, contact in zip(legs, per_leg, strict=True):
+    for leg, contact, keep in zip(legs, per_leg, held, strict=True):
         if not contact.any():
             continue
-        target, weight = _pin_targets(p_w[:, leg.ankle], contact, blend_frames)
+        target, weight = _pin_targets(
+            p_w[:, leg.ankle], contact, blend_frames, carry=carry_frames, hold=keep
+        )
         frames = np.flatnonzero(weight > 0)
         if frames.size == 0:
             continue

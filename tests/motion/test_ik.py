@@ -11,6 +11,7 @@ from app.motion import bvh
 from app.motion.errors import ShapeError, SkeletonMismatch
 from app.motion.ik import (
     LegChain,
+    _pin_targets,
     contact_phases,
     find_leg_chains,
     remove_foot_skating,
@@ -191,3 +192,70 @@ def test_close_contact_phases_do_not_pop(walk):
     jump = np.linalg.norm(p[10:40].mean(0) - p[43:80].mean(0))
     assert step1[36:48].max() < 0.3 * jump  # an abrupt switch moves about jump / 2 at once
     assert step1[12:38].max() < 0.2 * step0[12:38].max() + 1e-6
+
+
+def _sliding_foot(F: int = 60) -> np.ndarray:
+    """An ankle path sliding forward at 1 unit per frame, swinging up between contacts."""
+    t = np.arange(F, dtype=float)
+    return np.stack([t, 5.0 + 3.0 * np.sin(np.pi * t / 20.0) ** 2, np.zeros(F)], axis=1)
+
+
+def test_carried_correction_spans_the_swing_without_returning_to_the_path():
+    p = _sliding_foot()
+    contact = np.zeros(len(p), bool)
+    contact[5:15] = contact[35:45] = True
+    faded, w_f = _pin_targets(p, contact, 4)
+    carried, w_c = _pin_targets(p, contact, 4, carry=30)
+    # inside the phases both pin the foot at the phase's mean
+    for s, e in ((5, 15), (35, 45)):
+        np.testing.assert_allclose(carried[s:e], np.broadcast_to(p[s:e].mean(0), (e - s, 3)))
+        np.testing.assert_allclose(faded[s:e], carried[s:e])
+    # fading lets go of the foot mid-swing; carrying turns one correction into the next
+    assert np.all(w_f[20:30] == 0) and np.all(w_c[15:35] == 1)
+    c = (carried - p)[14:36, 0]
+    assert np.all(np.diff(c) >= -1e-12)  # from pin 1 (behind the foot) to pin 2 (ahead)
+    # so the target's speed changes less: largest frame-to-frame change of the correction
+    d_f = np.abs(np.diff((faded - p)[14:36, 0])).max()
+    d_c = np.abs(np.diff((carried - p)[14:36, 0])).max()
+    assert d_c < 0.5 * d_f
+    # phases farther apart than ``carry`` still fade
+    far, w_far = _pin_targets(p, contact, 4, carry=10)
+    np.testing.assert_allclose(far, faded)
+
+
+def test_a_carried_correction_holds_still_on_held_frames():
+    p = _sliding_foot()
+    contact = np.zeros(len(p), bool)
+    contact[5:15] = contact[35:45] = True
+    hold = np.zeros(len(p), bool)
+    hold[15:20] = True  # the toes still touch after the heel lifts
+    target, _ = _pin_targets(p, contact, 4, carry=30, hold=hold)
+    correction = target - p
+    np.testing.assert_allclose(correction[15:20], np.broadcast_to(correction[14], (5, 3)))
+    assert np.abs(correction[34] - correction[20]).max() > 1.0  # it still changes later
+    # a held foot keeps its own motion: the correction does not slide it
+    free_target, _ = _pin_targets(p, contact, 4, carry=30)
+    assert np.ptp((free_target - p)[15:20, 0]) > 0.1
+
+
+@pytest.mark.realdata
+def test_carrying_through_remove_foot_skating(walk):
+    motion, _ = sliding_walk(walk)
+    legs = find_leg_chains(motion.skeleton)
+    contacts = np.zeros((motion.n_frames, len(legs)), bool)
+    contacts[10:25, 0] = contacts[40:55, 0] = True
+    with pytest.raises(ShapeError, match="carry_frames"):
+        remove_foot_skating(motion, contacts, carry_frames=-1)
+    faded = remove_foot_skating(motion, contacts)
+    carried = remove_foot_skating(motion, contacts, carry_frames=30, hold=np.zeros_like(contacts))
+    ankle = legs[0].ankle
+    p0, pf, pc = (forward_kinematics(m)[:, ankle] for m in (motion, faded, carried))
+    # inside the phases the same pins (where the leg reaches them)
+    np.testing.assert_allclose(pc[10:25], pf[10:25], atol=1e-6)
+    np.testing.assert_allclose(pc[40:55], pf[40:55], atol=1e-6)
+    np.testing.assert_allclose(pc[12:23], np.broadcast_to(p0[10:25].mean(0), (11, 3)), atol=1e-6)
+    # fading lets go of the foot mid-swing and hurries it back; carrying spreads the change
+    assert np.linalg.norm(pf[31:35] - p0[31:35], axis=1).max() < 1e-6
+    step_f = np.linalg.norm(np.diff(pf[23:42] - p0[23:42], axis=0), axis=1).max()
+    step_c = np.linalg.norm(np.diff(pc[23:42] - p0[23:42], axis=0), axis=1).max()
+    assert step_c < 0.6 * step_f

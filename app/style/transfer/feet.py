@@ -11,6 +11,7 @@ from app.motion.kinematics import forward_kinematics
 from app.motion.skeleton import Motion
 
 __all__ = [
+    "DEFAULT_CARRY_FRAMES",
     "DEFAULT_MIN_CONTACT_FRAMES",
     "DEFAULT_MIN_SLIDE",
     "detect_contacts",
@@ -21,26 +22,40 @@ __all__ = [
 ]
 
 #: Shortest contact phase pinned (frames): a foot low and slow for less is passing.
-DEFAULT_MIN_CONTACT_FRAMES = 6
+DEFAULT_MIN_CONTACT_FRAMES = 3
 #: Least horizontal travel of a foot within a contact phase (file units; Bandai: cm) for
-#: the phase to be pinned. Pinning a foot that hardly slides removes no visible skating but
-#: changes the leg's motion: on the 60 s bench input with per-snippet targets, the rating of
-#: walk slices moved 0.13-0.28 from their standalone blends with every contact pinned,
-#: 0.08-0.24 with this bound (skating after the clean-up 3.2 -> 3.8 cm/s).
-DEFAULT_MIN_SLIDE = 1.0
+#: the phase to be pinned; 0 pins every contact. While each correction faded out and in
+#: again around every contact, pinning a foot that hardly slid changed the leg's motion
+#: more than it removed skating, and a 1 cm bound paid off; with the correction carried
+#: over the swing (`DEFAULT_CARRY_FRAMES`) it no longer does (below).
+DEFAULT_MIN_SLIDE = 0.0
+#: Longest swing (frames) over which a leg's correction is carried from one pinned contact
+#: to the next instead of fading out and in again within 4 frames
+#: (`app.motion.ik.remove_foot_skating`); 1.5 s at 30 fps holds every walking stride.
+#: The fades made the swinging foot hurry back to its own path and out again, which the
+#: Effort rating reads as strength. On the 60 s bench input with per-snippet targets
+#: (`bench.bench_transfer` part b), each walk slice's rating against its standalone blend
+#: (largest over the slices; skating after the clean-up, cm/s, from 7.2 before):
+#: fading, contacts of 6+ frames sliding 1+ cm pinned: 0.18 (Weight +0.10-0.15), 3.7;
+#: carried 30 frames, same contacts: 0.15, 4.1; carried 30, every contact of 3+ frames:
+#: 0.14, 3.8; carried 45: 0.14, 3.9 (with K = 5 candidates 0.14 against 0.15 at 30).
+DEFAULT_CARRY_FRAMES = 45
 
 
-def _own(feet, leg, parents) -> list[int]:
-    """Indices into ``feet`` of the leg's ankle, else of the foot joints below it."""
-    own = [k for k, j in enumerate(feet) if j == leg.ankle]
-    if own:
-        return own
+def _below(feet, leg, parents) -> list[int]:
+    """Indices into ``feet`` of the foot joints at or below the leg's ankle."""
+    out = []
     for k, j in enumerate(feet):
         while j >= 0 and j != leg.ankle:
             j = int(parents[j])
         if j == leg.ankle:
-            own.append(k)
-    return own
+            out.append(k)
+    return out
+
+
+def _own(feet, leg, parents) -> list[int]:
+    """Indices into ``feet`` of the leg's ankle, else of the foot joints below it."""
+    return [k for k, j in enumerate(feet) if j == leg.ankle] or _below(feet, leg, parents)
 
 
 log = logging.getLogger(__name__)
@@ -127,6 +142,7 @@ def foot_cleanup(
     *,
     min_frames: int = DEFAULT_MIN_CONTACT_FRAMES,
     min_slide: float = DEFAULT_MIN_SLIDE,
+    carry_frames: int = DEFAULT_CARRY_FRAMES,
 ) -> tuple[Motion, float, float]:
     """Pin the feet during contacts and measure skating before/after.
 
@@ -135,6 +151,9 @@ def foot_cleanup(
     lifting, is left free); legs whose ankle is not a foot joint use their other foot
     joints' flags. Only real contacts are pinned (`real_contacts`: at least ``min_frames``
     long, the foot sliding at least ``min_slide``); skating is measured on all of them.
+    Between pinned contacts at most ``carry_frames`` apart the correction is carried over
+    the swing; it holds still while any foot joint of the leg is in contact, so unpinned
+    contacts (a toe after the heel lifts) keep their own motion.
     """
     from app.motion import ik
 
@@ -145,6 +164,7 @@ def foot_cleanup(
         log.warning("foot clean-up skipped: no legs or foot joints found")
         return motion, before, before
     per_leg = np.zeros((motion.n_frames, len(legs)), dtype=bool)
+    touching = np.zeros_like(per_leg)
     parents = motion.skeleton.parents
     pin = real_contacts(
         np.asarray(contacts, dtype=bool),
@@ -157,6 +177,10 @@ def foot_cleanup(
     for n, leg in enumerate(legs):
         own = _own(feet, leg, parents)
         per_leg[:, n] = pin[:, own].any(axis=1) if own else False
-    fixed = ik.remove_foot_skating(motion, per_leg, legs=legs)
+        below = _below(feet, leg, parents)
+        touching[:, n] = np.asarray(contacts, dtype=bool)[:, below].any(axis=1) if below else False
+    fixed = ik.remove_foot_skating(
+        motion, per_leg, legs=legs, carry_frames=carry_frames, hold=touching
+    )
     after = skating_speed(fixed, feet, contacts)
     return fixed, before, after
