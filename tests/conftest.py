@@ -59,6 +59,17 @@ def chromium_path() -> Path:
 
 
 @pytest.fixture(scope="session")
+def blender_path() -> Path:
+    """Debian's Blender (``apt-get install blender``; `.ci/run` installs it)."""
+    import shutil
+
+    found = shutil.which("blender")
+    if not found:
+        missing("Blender (the blender command)")
+    return Path(found)
+
+
+@pytest.fixture(scope="session")
 def bandai_dir() -> Path:
     data = SHARED_DATA / "data"
     if not data.is_dir():
