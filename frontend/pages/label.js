@@ -274,12 +274,15 @@ export async function mount(root, ctx) {
     estimateBox ? h("div", { class: "row" }, estimateBox,
       h("label", { for: "label-estimate" }, " Show machine estimate")) : null,
     estimateEl,
-    progressEl,
-    h("details", { class: "shortcuts", open: true }, h("summary", {}, "Keyboard shortcuts"),
-      h("dl", {}, SHORTCUTS.map(([k, what]) => [h("dt", {}, h("kbd", {}, k)), h("dd", {}, what)]))));
+    progressEl);
+  // under the player, where the panel's changing height (notices, save state) cannot push it
+  // below the fold: on screen without scrolling at 1280x800
+  const shortcuts = h("section", { class: "shortcuts", "aria-label": "Keyboard shortcuts" },
+    h("h2", {}, "Keys"),
+    h("dl", {}, SHORTCUTS.map(([k, what]) => h("div", {}, h("dt", {}, h("kbd", {}, k)), h("dd", {}, what)))));
   const anchorsSlot = h("section", { class: "anchors-slot" });
   root.append(h("div", { class: "label-page" },
-    h("section", { class: "main-col", "aria-label": "Clip" }, stage, controls, anchorsSlot), side));
+    h("section", { class: "main-col", "aria-label": "Clip" }, stage, controls, shortcuts, anchorsSlot), side));
   renderSaveState();
 
   if (project.show_anchors) {
