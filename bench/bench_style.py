@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from app.folders import dataset as folder
 from app.style import dataset as dsmod
 from app.style.active import learning_curve
 from app.style.evaluation import evaluate_protocol, report_to_json, report_to_markdown
@@ -49,7 +50,7 @@ def build_bandai_dataset(
     seed: int = 0,
     annotator: SimulatedAnnotator | None = None,
     contents: tuple[str, ...] = CONTENTS,
-) -> dsmod.Dataset:
+) -> folder.FolderDataset:
     """Write the DATASET folder (``contents`` x 12 styles, 60 fragments by default, and
     ``count`` blends), labelled by the annotator."""
     from app.motion import bvh
@@ -62,17 +63,17 @@ def build_bandai_dataset(
             path = data_dir / f"dataset-1_{content}_{style}_001.bvh"
             m = bvh.parse(path.read_text())
             m = m.slice(0, min(m.n_frames, max_frames))
-            dsmod.write_fragment(root, f"{content}_{style}", m)
+            folder.write_fragment(root, f"{content}_{style}", m)
             clusters.append(c)
-    ds = dsmod.read_dataset(root)
+    ds = folder.read_dataset(root)
     # fragment ids sort by content first, so the cluster list must follow that order
     by_id = {f"{c}_{s}": k for k, c in enumerate(contents) for s in STYLES}
     cl = np.array([by_id[f] for f in ds.fragment_ids])
-    dsmod.generate_blends(ds, count, alpha_min=-0.25, alpha_max=1.25, seed=seed, clusters=cl)
+    folder.generate_blends(ds, count, alpha_min=-0.25, alpha_max=1.25, seed=seed, clusters=cl)
     labels = label_items(annotator, ds.fragments)
     labels += label_items(annotator, {b.blend_id: ds.load_blend(b.blend_id) for b in ds.blends})
-    dsmod.write_labels(root, labels)
-    return dsmod.read_dataset(root)
+    folder.write_labels(root, labels)
+    return folder.read_dataset(root)
 
 
 def time_retrain(Z, E, kinds=MODEL_KINDS, repeats: int = 3) -> dict:
@@ -90,16 +91,16 @@ def active_vs_random(ds, test_arrays, *, pool_size=200, seed=0, n_max=100, step=
     labelled by the same simulated annotator; labels are drawn from it, and the model is
     scored on the 105 benchmark blends. Averaged over ``runs`` random initial sets.
     """
-    pool_ds = dsmod.read_dataset(ds.root)
+    pool_ds = folder.read_dataset(ds.root)
     by_id = {f"{c}_{s}": k for k, c in enumerate(CONTENTS) for s in STYLES}
     cl = np.array([by_id[f] for f in pool_ds.fragment_ids])
-    rows = dsmod.generate_blends(pool_ds, pool_size, seed=seed + 1000, clusters=cl, prefix="pool")
+    rows = folder.generate_blends(pool_ds, pool_size, seed=seed + 1000, clusters=cl, prefix="pool")
     ann = SimulatedAnnotator(seed=seed)
     labels = list(pool_ds.labels) + label_items(
         ann, {r.blend_id: pool_ds.load_blend(r.blend_id) for r in rows}
     )
-    dsmod.write_labels(ds.root, labels)
-    full = dsmod.training_arrays(dsmod.read_dataset(ds.root), n_components=test_arrays.C.shape[1])
+    folder.write_labels(ds.root, labels)
+    full = dsmod.training_arrays(folder.read_dataset(ds.root), n_components=test_arrays.C.shape[1])
     is_pool = np.array([i.startswith("pool") for i in full.label_ids])
     curves = {}
     for strategy in ("active", "random"):

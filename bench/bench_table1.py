@@ -58,6 +58,7 @@ from pathlib import Path
 import numpy as np
 
 from app.cli.style_cmds import _label_file_noise_floor
+from app.folders import dataset as folder
 from app.style import dataset as dsmod
 from app.style.effort import motion_descriptors
 from app.style.evaluation import evaluate_protocol, report_to_json, report_to_markdown
@@ -109,7 +110,7 @@ def label_with(ds, rater, describe, clean_fn, retest_fn, *, n_repeats: int, seed
         rows.append(
             dsmod.LabelRow(str(k), float(f), float(w), float(t), annotator=rater.name, repeat=True)
         )
-    dsmod.write_labels(ds.root, rows)
+    folder.write_labels(ds.root, rows)
     index = {f: n for n, f in enumerate(ids)}
     seed_clean = clean_fn(np.array([desc[f] for f in ids]))
     blend_clean = clean_fn(np.array([desc[b] for b in blend_ids]))
@@ -177,7 +178,7 @@ def main(argv: list[str] | None = None) -> int:
             r2 = label_with(
                 ds, rater, describe, clean_fn, retest_fn, n_repeats=args.repeats, seed=args.seed
             )
-            ds = dsmod.read_dataset(root)
+            ds = folder.read_dataset(root)
             ta = dsmod.training_arrays(ds, n_components=args.components)
             floor, source = _label_file_noise_floor(ds, ta.label_ids)
             report = evaluate_protocol(

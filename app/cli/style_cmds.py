@@ -7,7 +7,8 @@
     motionstyle train DATASET --model krr -o model.joblib
     motionstyle predict model.joblib --pair I J --alpha A
 
-The DATASET folder format is described in :mod:`app.style.dataset`.
+The DATASET folder format is described in :mod:`app.style.dataset`; the folder is read and
+written by :mod:`app.folders.dataset`, model files by :mod:`app.folders.artifacts`.
 """
 
 from __future__ import annotations
@@ -51,7 +52,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "blends",
         help="generate random content-matched space-time blends into DATASET",
         description="Draw random pairs of fragments of the same content cluster, blend them "
-        "with random alpha, write blends/<id>.bvh and append rows to blends.csv.",
+        "with random alpha, write blends/<id>.bvh and append rows to blends.csv. A draw "
+        "whose blend would be shorter than 8 frames, or that repeats an earlier one, is "
+        "replaced by another draw (the rule the service plans with).",
     )
     p.add_argument("dataset", type=Path, metavar="DATASET")
     p.add_argument("--count", type=int, default=105)
@@ -122,7 +125,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def cmd_blends(args) -> int:
     import numpy as np
 
-    from app.style.dataset import generate_blends, read_dataset
+    from app.folders.dataset import generate_blends, read_dataset
 
     ds = read_dataset(args.dataset)
     clusters = None
@@ -140,8 +143,9 @@ def cmd_blends(args) -> int:
 
 
 def cmd_evaluate(args) -> int:
+    from app.folders.dataset import read_dataset
     from app.style.artifacts import select_n_components
-    from app.style.dataset import read_dataset, training_arrays
+    from app.style.dataset import training_arrays
     from app.style.evaluation import evaluate_protocol, report_to_json, report_to_markdown
 
     ds = read_dataset(args.dataset)
@@ -194,10 +198,10 @@ def _write_plots(folder: Path, report: dict, ta, args) -> None:
 
     from app.style.inversion import style_curves
     from app.style.models import make_model
-    from app.style.plots import plot_effort_curves, plot_table1
+    from app.style.plots import effort_curves_png, table1_png
 
     folder.mkdir(parents=True, exist_ok=True)
-    plot_table1(report, folder / "table1.png")
+    (folder / "table1.png").write_bytes(table1_png(report))
     model = make_model("krr", cv=args.cv, random_state=args.seed).fit(ta.Z, ta.E)
     seen, pairs = set(), []
     for i, j in ta.pairs:
@@ -207,14 +211,16 @@ def _write_plots(folder: Path, report: dict, ta, args) -> None:
     E_fill = np.nan_to_num(ta.E_seed)
     curves = style_curves(model, ta.C, E_fill, np.array(pairs, dtype=np.int64))
     labels = [f"{ta.fragment_ids[i]} / {ta.fragment_ids[j]}" for i, j in pairs]
-    plot_effort_curves(curves, folder / "figure1.png", labels=labels,
-                       title="Kernel ridge regression: predicted Effort against alpha")  # fmt: skip
+    png = effort_curves_png(curves, labels=labels,
+                            title="Kernel ridge regression: predicted Effort against alpha")
+    (folder / "figure1.png").write_bytes(png)
     print(f"plots written to {folder / 'table1.png'} and {folder / 'figure1.png'}")
 
 
 def cmd_train(args) -> int:
-    from app.style.artifacts import save_artifact_path, train_from_dataset
-    from app.style.dataset import read_dataset
+    from app.folders.artifacts import save_artifact_path
+    from app.folders.dataset import read_dataset
+    from app.style.artifacts import train_from_dataset
 
     ds = read_dataset(args.dataset)
     art = train_from_dataset(
@@ -232,7 +238,7 @@ def cmd_train(args) -> int:
 
 
 def cmd_predict(args) -> int:
-    from app.style.artifacts import load_artifact_path
+    from app.folders.artifacts import load_artifact_path
 
     art = load_artifact_path(args.model)
     e = art.predict_pair(args.pair[0], args.pair[1], args.alpha)

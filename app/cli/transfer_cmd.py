@@ -5,7 +5,7 @@
     motionstyle transfer INPUT.bvh --dataset DATASET --model model.joblib \\
         --flow F --weight W --time T -o OUT.bvh [--keyframes targets.json] [--report report.json]
 
-The DATASET folder (`app.style.dataset`) supplies the database fragments and their
+The DATASET folder (`app.folders.dataset`) supplies the database fragments and their
 Effort labels (fragments without a label are left out); the model file is a joblib
 bundle ``{"model": estimator, "basis": ContentBasis dict, ...}`` or a bare fitted
 estimator (the content basis is then refitted on the dataset's fragments, as training
@@ -120,12 +120,13 @@ def load_fragment_table(dataset_dir: Path, basis=None, *, n_components: int | No
     """
     import numpy as np
 
-    from app.style import dataset as dsmod
+    from app.folders import dataset as folder
+    from app.style.dataset import content_sequences
     from app.style.experts import combine_labels
     from app.style.features import fit_content_basis
     from app.style.transfer.database import FragmentTable
 
-    ds = dsmod.read_dataset(dataset_dir)
+    ds = folder.read_dataset(dataset_dir)
     ids = ds.fragment_ids
     items, E_items, _ = combine_labels(
         [lab.item_id for lab in ds.labels],
@@ -133,10 +134,10 @@ def load_fragment_table(dataset_dir: Path, basis=None, *, n_components: int | No
         np.array([lab.effort for lab in ds.labels]).reshape(-1, 3),
     )
     effort = dict(zip(items, E_items, strict=True))
-    seqs = dsmod.content_sequences([ds.fragments[f] for f in ids])
+    seqs = content_sequences([ds.fragments[f] for f in ids])
     if basis is None:
         basis = fit_content_basis(seqs, min(n_components or 3, len(ids)))
-    meta = dsmod.read_fragment_meta(dataset_dir)
+    meta = folder.read_fragment_meta(dataset_dir)
     return FragmentTable(
         [ds.fragments[f] for f in ids],
         np.array([effort.get(f, (np.nan,) * 3) for f in ids], dtype=np.float64).reshape(-1, 3),

@@ -34,6 +34,7 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from app.errors import Conflict, InvalidInput, NotFound, PayloadTooLarge
+from app.folders import dataset as folder
 from app.models import Blend, DatasetExport, Fragment, Job, Label, Take, User, item_key
 from app.models.blends import ALPHA_MAX, ALPHA_MIN
 from app.motion import bvh, quality
@@ -45,7 +46,7 @@ from app.services.matching import UNNAMED_ACTION, scoped_key
 from app.services.motion_views import load_item_motion
 from app.services.skeletons import motion_to_npz
 from app.services.takes import add_take_from_motion
-from app.style import dataset as folder
+from app.style import dataset as dataset_format
 
 __all__ = [
     "ESTIMATE_ANNOTATOR",
@@ -73,21 +74,21 @@ def _write_folder(session: Session, root: Path) -> dict[str, int]:
     (root / "fragments").mkdir(parents=True)
     meta = io.StringIO()
     w = csv.writer(meta, lineterminator="\n")
-    w.writerow(folder.FRAGMENTS_HEADER)
+    w.writerow(dataset_format.FRAGMENTS_HEADER)
     takes = {t.id: t for t in session.scalars(select(Take).where(
         Take.id.in_({f.take_id for f in frags})))}
     for f in frags:
         folder.write_fragment(root, f"f{f.id}", load_item_motion(session, "fragment", f.id))
         take = takes[f.take_id]
         w.writerow([f"f{f.id}", f.action, take.name, take.performer])
-    (root / folder.FRAGMENTS_CSV).write_text(meta.getvalue(), encoding="utf-8")
+    (root / dataset_format.FRAGMENTS_CSV).write_text(meta.getvalue(), encoding="utf-8")
     blends = list(session.scalars(select(Blend).order_by(Blend.id)))
     (root / "blends").mkdir()
     for b in blends:
         text = bvh.dumps(load_item_motion(session, "blend", b.id))
         (root / "blends" / f"b{b.id}.bvh").write_text(text, encoding="utf-8")
     folder.append_blends(root, [
-        folder.BlendRow(f"b{b.id}", f"f{b.fragment_i_id}", f"f{b.fragment_j_id}", b.alpha)
+        dataset_format.BlendRow(f"b{b.id}", f"f{b.fragment_i_id}", f"f{b.fragment_j_id}", b.alpha)
         for b in blends
     ])
     names = {u.id: u.name for u in session.scalars(select(User))}
@@ -97,7 +98,7 @@ def _write_folder(session: Session, root: Path) -> dict[str, int]:
     ):
         item = f"f{lab.fragment_id}" if lab.fragment_id is not None else f"b{lab.blend_id}"
         who = ESTIMATE_ANNOTATOR if lab.source == "estimate" else names.get(lab.annotator_id, "")
-        rows.append(folder.LabelRow(item, lab.flow, lab.weight, lab.time, annotator=who))
+        rows.append(dataset_format.LabelRow(item, lab.flow, lab.weight, lab.time, annotator=who))
     folder.write_labels(root, rows)
     return {"fragments": len(frags), "blends": len(blends), "labels": len(rows)}
 

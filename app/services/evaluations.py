@@ -21,9 +21,7 @@ the headroom above the floor and a Wilcoxon signed-rank test over the splits.
 from __future__ import annotations
 
 import logging
-import tempfile
 import time
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -38,7 +36,7 @@ from app.services.training import CV_FOLDS, TrainingSet, combined_efforts, train
 from app.style import evaluation as protocol
 from app.style.headroom import noise_floor
 from app.style.models import MODEL_KINDS, MODEL_LABELS
-from app.style.plots import plot_table1
+from app.style.plots import table1_png
 
 __all__ = [
     "CHUNK_SPLITS",
@@ -227,11 +225,7 @@ def _retest_noise_floor(session: Session, data: TrainingSet) -> tuple[list | Non
 
 
 def _chart_png(report: dict, evaluation_id: int) -> bytes:
-    with tempfile.TemporaryDirectory(prefix="motionstyle-chart-") as tmp:
-        path = plot_table1(
-            report, Path(tmp) / "table1.png", title=f"Evaluation {evaluation_id}: test MSE"
-        )
-        return path.read_bytes()
+    return table1_png(report, title=f"Evaluation {evaluation_id}: test MSE")
 
 
 def _store(ctx: TaskContext, row: Evaluation, report: dict) -> dict:

@@ -9,7 +9,7 @@ and the library versions it was built with.
 :func:`save_artifact` / :func:`load_artifact` convert to and from bytes (joblib, i.e.
 pickle: **load only artefacts you trust**, e.g. those this system wrote). Loading checks
 the format name and version and says what is wrong; a version mismatch of scikit-learn
-or numpy is logged, not fatal.
+or numpy is logged, not fatal. Files: :mod:`app.folders.artifacts`.
 """
 
 from __future__ import annotations
@@ -19,7 +19,6 @@ import io
 import logging
 import platform
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import joblib
 import numpy as np
@@ -38,8 +37,6 @@ __all__ = [
     "select_n_components",
     "save_artifact",
     "load_artifact",
-    "save_artifact_path",
-    "load_artifact_path",
 ]
 
 log = logging.getLogger(__name__)
@@ -423,19 +420,3 @@ def load_artifact(data: bytes) -> StyleModelArtifact:
         created_at=payload.get("created_at", ""),
         format_version=version,
     )
-
-
-def save_artifact_path(obj: StyleModelArtifact, path) -> Path:
-    """Write :func:`save_artifact` bytes to ``path``."""
-    p = Path(path)
-    p.write_bytes(save_artifact(obj))
-    return p
-
-
-def load_artifact_path(path) -> StyleModelArtifact:
-    """Read an artefact file; the error names the file."""
-    p = Path(path)
-    try:
-        return load_artifact(p.read_bytes())
-    except ArtifactError as exc:
-        raise ArtifactError(f"{p}: {exc}") from None

@@ -1,4 +1,4 @@
-"""The DATASET folder of the offline research workflow (the service imports/exports it too).
+"""The DATASET folder format of the offline research workflow, as text and arrays.
 
 ::
 
@@ -10,21 +10,19 @@
       fragments.csv     # optional: fragment_id,action,take,performer (the service writes it)
 
 Text parsers (:func:`parse_blends_csv`, :func:`parse_labels_csv`) take text and name the
-offending line in their errors; :func:`read_dataset` reads a folder and cross-checks it
-(every blend row names existing fragments, every label names a known item, values lie in
-[-3, 3]). :func:`training_arrays` turns a dataset into the plain arrays the models use;
-:func:`generate_blends` draws random content-matched pairs (the same action when
-fragments.csv names them) and writes their space-time blends.
+offending line in their errors; the formatters give text back. A :class:`Dataset` is the
+folder in memory; :func:`training_arrays` turns it into the plain arrays the models use and
+:func:`content_clusters` groups its fragments by content. Reading and writing the folder,
+and generating its blends (planned by :func:`app.style.blend_plan.plan_blends`), is the
+folder adapter's work: :mod:`app.folders.dataset`.
 """
 
 from __future__ import annotations
 
 import csv
 import io
-import logging
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
@@ -45,18 +43,10 @@ __all__ = [
     "format_blends_csv",
     "parse_labels_csv",
     "format_labels_csv",
-    "read_dataset",
-    "read_fragment_meta",
-    "write_fragment",
-    "append_blends",
-    "write_labels",
     "content_sequences",
     "training_arrays",
     "content_clusters",
-    "generate_blends",
 ]
-
-log = logging.getLogger(__name__)
 
 EFFORT_LIMIT = 3.0
 BLENDS_HEADER = ("blend_id", "fragment_i", "fragment_j", "alpha")
@@ -221,7 +211,6 @@ class Dataset:
 
     Attributes
     ----------
-    root : Path
     fragments : dict[str, Motion]
         Seed fragments by id (file stem), sorted by id.
     blends : list[BlendRow]
@@ -230,7 +219,6 @@ class Dataset:
         Rows of labels.csv, in file order (several annotators may label one item).
     """
 
-    root: Path
     fragments: dict
     blends: list[BlendRow] = field(default_factory=list)
     labels: list[LabelRow] = field(default_factory=list)
@@ -238,119 +226,6 @@ class Dataset:
     @property
     def fragment_ids(self) -> list[str]:
         return list(self.fragments)
-
-    def blend_path(self, blend_id: str) -> Path:
-        return self.root / "blends" / f"{blend_id}.bvh"
-
-    def load_blend(self, blend_id: str):
-        """Parse ``blends/<blend_id>.bvh``."""
-        from app.motion import bvh
-
-        path = self.blend_path(blend_id)
-        if not path.is_file():
-            raise DatasetError(f"blend {blend_id!r} has no file {path}")
-        return bvh.parse(path.read_text())
-
-
-def _read_text(path: Path) -> str:
-    try:
-        return path.read_text(encoding="utf-8")
-    except UnicodeDecodeError as exc:
-        raise DatasetError(f"{path}: not UTF-8 text ({exc})") from None
-
-
-def read_dataset(root, *, check_blend_files: bool = False) -> Dataset:
-    """Read and cross-check a DATASET folder.
-
-    Parameters
-    ----------
-    root : path-like
-    check_blend_files : bool
-        Also require ``blends/<id>.bvh`` for every row of blends.csv.
-
-    Raises
-    ------
-    DatasetError
-        Missing folder, a blend row naming a missing fragment, a label for an unknown item,
-        a label outside [-3, 3], malformed CSV.
-    BVHError
-        A fragment file that is not valid BVH (the message names the file).
-    """
-    from app.motion import bvh
-    from app.motion.errors import BVHError
-
-    root = Path(root)
-    frag_dir = root / "fragments"
-    if not frag_dir.is_dir():
-        raise DatasetError(f"{root}: no fragments/ folder (expected fragments/*.bvh)")
-    fragments = {}
-    for path in sorted(frag_dir.glob("*.bvh")):
-        try:
-            fragments[path.stem] = bvh.parse(_read_text(path))
-        except BVHError as exc:
-            raise DatasetError(f"fragments/{path.name}: {exc}") from None
-    if not fragments:
-        raise DatasetError(f"{frag_dir}: no .bvh files")
-    blends = []
-    if (root / "blends.csv").is_file():
-        blends = parse_blends_csv(_read_text(root / "blends.csv"))
-    for row in blends:
-        for side, fid in (("fragment_i", row.fragment_i), ("fragment_j", row.fragment_j)):
-            if fid not in fragments:
-                raise DatasetError(
-                    f"blends.csv: blend {row.blend_id!r} names {side} {fid!r}, "
-                    f"but there is no fragments/{fid}.bvh"
-                )
-        if check_blend_files and not (root / "blends" / f"{row.blend_id}.bvh").is_file():
-            raise DatasetError(
-                f"blends.csv: blend {row.blend_id!r} has no blends/{row.blend_id}.bvh"
-            )
-    labels = []
-    if (root / "labels.csv").is_file():
-        labels = parse_labels_csv(_read_text(root / "labels.csv"))
-    known = set(fragments) | {b.blend_id for b in blends}
-    for lab in labels:
-        if lab.item_id not in known:
-            raise DatasetError(
-                f"labels.csv: item {lab.item_id!r} is neither a fragment nor a blend "
-                "of this dataset"
-            )
-    return Dataset(root, fragments, blends, labels)
-
-
-def read_fragment_meta(root) -> dict[str, dict[str, str]]:
-    """``{fragment_id: {"action": ..., "take": ..., "performer": ...}}`` from the optional
-    ``fragments.csv``; empty when the folder has none."""
-    path = Path(root) / FRAGMENTS_CSV
-    if not path.is_file():
-        return {}
-    rows = csv.DictReader(io.StringIO(_read_text(path)))
-    return {r["fragment_id"]: r for r in rows if r.get("fragment_id")}
-
-
-def write_fragment(root, fragment_id: str, motion) -> Path:
-    """Write ``fragments/<id>.bvh``."""
-    from app.motion import bvh
-
-    path = Path(root) / "fragments" / f"{fragment_id}.bvh"
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(bvh.dumps(motion))
-    return path
-
-
-def append_blends(root, rows: Sequence[BlendRow]) -> None:
-    """Append rows to blends.csv (creating it with its header)."""
-    path = Path(root) / "blends.csv"
-    new = not path.is_file() or path.stat().st_size == 0
-    with path.open("a", encoding="utf-8") as fh:
-        fh.write(format_blends_csv(rows, header=new))
-
-
-def write_labels(root, rows: Sequence[LabelRow]) -> Path:
-    """(Re)write labels.csv."""
-    path = Path(root) / "labels.csv"
-    path.write_text(format_labels_csv(rows))
-    return path
 
 
 def content_sequences(motions: Sequence) -> list[np.ndarray]:
@@ -469,97 +344,3 @@ def content_clusters(
     if len(unnamed) > 1:
         D = ssd_matrix(matching_features([pose.encode(m) for m in unnamed]))
     return content_groups(names, D, n_clusters=n_clusters)
-
-
-def generate_blends(
-    ds: Dataset,
-    count: int,
-    *,
-    alpha_min: float = -0.25,
-    alpha_max: float = 1.25,
-    seed: int = 0,
-    clusters=None,
-    actions: Sequence | None = None,
-    n_clusters: int | None = None,
-    prefix: str = "blend",
-    min_frames: int = 8,
-    max_attempts: int = 20,
-) -> list[BlendRow]:
-    """Draw random content-matched pairs and write their space-time blends.
-
-    Pairs (i, j), i != j, are drawn uniformly among fragments of the same content group:
-    ``clusters`` when given; else fragments with an action name (``actions``, one per
-    fragment id, default the ``action`` column of fragments.csv) pair only with the same
-    action, and those without one by SSD clustering (:func:`content_clusters`); alpha
-    uniformly in
-    [alpha_min, alpha_max]. Each blend is written to ``blends/<id>.bvh`` and its row
-    appended to blends.csv; ids continue after existing ``<prefix>NNNN`` rows.
-
-    Extrapolating two fragments of very different lengths can give a blend of only a few
-    frames (``T_alpha = (1 - alpha) T_i + alpha T_j``); a draw shorter than ``min_frames``
-    is discarded and redrawn (at most ``max_attempts`` times per blend).
-
-    Raises
-    ------
-    DatasetError
-        No cluster holds two fragments, bad alpha range or count.
-    SkeletonMismatch
-        Two fragments of a pair cannot be blended (message names them).
-    """
-    from app.motion import bvh
-    from app.motion.errors import SkeletonMismatch
-    from app.motion.interpolation import blend_motions
-
-    if count < 1:
-        raise DatasetError(f"count must be >= 1, got {count}")
-    if not alpha_min < alpha_max:
-        raise DatasetError(f"alpha range must be increasing, got [{alpha_min}, {alpha_max}]")
-    ids = ds.fragment_ids
-    if clusters is None:
-        if actions is None:
-            meta = read_fragment_meta(ds.root)
-            actions = [meta.get(f, {}).get("action") or None for f in ids]
-        clusters = content_clusters([ds.fragments[f] for f in ids], n_clusters, actions)
-    clusters = np.asarray(clusters)
-    if clusters.shape != (len(ids),):
-        raise DatasetError(f"need one cluster per fragment ({len(ids)}), got {clusters.shape}")
-    groups = [np.flatnonzero(clusters == c) for c in np.unique(clusters)]
-    groups = [g for g in groups if len(g) >= 2]
-    if not groups:
-        raise DatasetError("no content cluster holds two fragments; nothing can be blended")
-    candidates = np.array([(i, j) for g in groups for i in g for j in g if i != j])
-    rng = np.random.default_rng(seed)
-    existing = {b.blend_id for b in ds.blends}
-    start = 1
-    while f"{prefix}{start:04d}" in existing:
-        start += 1
-    (ds.root / "blends").mkdir(parents=True, exist_ok=True)
-    rows = []
-    for n in range(count):
-        bid = f"{prefix}{start + n:04d}"
-        while bid in existing:
-            start += 1
-            bid = f"{prefix}{start + n:04d}"
-        for _attempt in range(max_attempts):
-            i, j = candidates[rng.integers(len(candidates))]
-            alpha = float(rng.uniform(alpha_min, alpha_max))
-            fi, fj = ids[i], ids[j]
-            try:
-                motion = blend_motions(ds.fragments[fi], ds.fragments[fj], alpha)
-            except SkeletonMismatch as exc:
-                raise SkeletonMismatch(f"fragments {fi!r} and {fj!r}: {exc}") from None
-            if motion.n_frames >= min_frames:
-                break
-            log.info("discarding %s/%s at alpha %.3f: %d frames", fi, fj, alpha, motion.n_frames)
-        else:
-            raise DatasetError(
-                f"could not draw a blend of at least {min_frames} frames in {max_attempts} "
-                "attempts; fragments are too short or too different in length"
-            )
-        ds.blend_path(bid).write_text(bvh.dumps(motion))
-        rows.append(BlendRow(bid, fi, fj, alpha))
-        existing.add(bid)
-    append_blends(ds.root, rows)
-    ds.blends.extend(rows)
-    log.info("wrote %d blends to %s", len(rows), ds.root / "blends")
-    return rows

@@ -1,16 +1,17 @@
 """PNG figures: the Table 1 bar chart and the Figure 1 Effort-against-alpha curves.
 
-matplotlib is imported lazily, with the non-interactive Agg backend, so importing the
-style core never loads it.
+Each function returns the PNG bytes; the caller stores or writes them (the CLI writes
+files, the service stores the chart with its evaluation). matplotlib is imported lazily,
+with the non-interactive Agg backend, so importing the style core never loads it.
 """
 
 from __future__ import annotations
 
-from pathlib import Path
+import io
 
 import numpy as np
 
-__all__ = ["plot_table1", "plot_effort_curves"]
+__all__ = ["table1_png", "effort_curves_png"]
 
 FACTORS = ("flow", "weight", "time")
 
@@ -24,15 +25,25 @@ def _pyplot():
     return plt
 
 
-def plot_table1(report: dict, path, *, title: str | None = None) -> Path:
+def _png(plt, fig) -> bytes:
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png")
+    plt.close(fig)
+    return buf.getvalue()
+
+
+def table1_png(report: dict, *, title: str | None = None) -> bytes:
     """Grouped bars of mean test MSE (error bars: std over splits), one group per factor.
 
     Parameters
     ----------
     report : dict
         Output of :func:`app.style.evaluation.evaluate_protocol`.
-    path : path-like
-        PNG file to write.
+
+    Returns
+    -------
+    bytes
+        The PNG image.
     """
     plt = _pyplot()
     kinds = list(report["methods"])
@@ -52,13 +63,10 @@ def plot_table1(report: dict, path, *, title: str | None = None) -> Path:
     ax.legend(fontsize=8)
     ax.grid(axis="y", alpha=0.3)
     fig.tight_layout()
-    out = Path(path)
-    fig.savefig(out, format="png")
-    plt.close(fig)
-    return out
+    return _png(plt, fig)
 
 
-def plot_effort_curves(curves: dict, path, *, labels=None, title: str | None = None) -> Path:
+def effort_curves_png(curves: dict, *, labels=None, title: str | None = None) -> bytes:
     """Figure 1: predicted Flow, Weight and Time against alpha, one line per pair.
 
     Parameters
@@ -66,10 +74,13 @@ def plot_effort_curves(curves: dict, path, *, labels=None, title: str | None = N
     curves : dict
         ``{"alpha": (M,), "effort": (p, M, 3)}`` as from
         :func:`app.style.inversion.style_curves`.
-    path : path-like
-        PNG file to write.
     labels : sequence of str, optional
         One legend entry per pair.
+
+    Returns
+    -------
+    bytes
+        The PNG image.
     """
     plt = _pyplot()
     a = np.asarray(curves["alpha"])
@@ -89,7 +100,4 @@ def plot_effort_curves(curves: dict, path, *, labels=None, title: str | None = N
     if title:
         fig.suptitle(title)
     fig.tight_layout()
-    out = Path(path)
-    fig.savefig(out, format="png")
-    plt.close(fig)
-    return out
+    return _png(plt, fig)

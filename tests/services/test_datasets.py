@@ -9,9 +9,10 @@ import pytest
 import sqlalchemy as sa
 
 from app.errors import InvalidInput, PayloadTooLarge
+from app.folders import dataset as folder
 from app.models import Blend, Fragment, Label, Take, User
 from app.services import datasets
-from app.style import dataset as folder
+from app.style import dataset as dataset_format
 from tests.dbfixtures import empty_all_tables
 from tests.factories import LabelFactory, UserFactory
 from tests.ml_data import count, prepare_small
@@ -73,10 +74,10 @@ def test_round_trip_through_an_empty_database(prepared, engine):
     # and exporting again gives the same blend table and labels
     again, _ = datasets.export_dataset(prepared)
     with zipfile.ZipFile(io.BytesIO(again)) as zf:
-        rows = folder.parse_labels_csv(zf.read("labels.csv").decode())
+        rows = dataset_format.parse_labels_csv(zf.read("labels.csv").decode())
     assert sorted((r.flow, r.weight, r.time, r.annotator) for r in rows) == sorted(
         (r.flow, r.weight, r.time, r.annotator)
-        for r in folder.parse_labels_csv(zipfile.ZipFile(io.BytesIO(data)).read(
+        for r in dataset_format.parse_labels_csv(zipfile.ZipFile(io.BytesIO(data)).read(
             "labels.csv").decode())
     )
 

@@ -4,13 +4,12 @@ import joblib
 import numpy as np
 import pytest
 
+from app.folders.artifacts import load_artifact_path, save_artifact_path
 from app.style.artifacts import (
     FORMAT,
     ArtifactError,
     load_artifact,
-    load_artifact_path,
     save_artifact,
-    save_artifact_path,
     train_artifact,
 )
 from app.style.features import fit_content_basis

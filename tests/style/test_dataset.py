@@ -1,8 +1,10 @@
 import numpy as np
 import pytest
 
+from app.folders import dataset as F
 from app.motion.errors import SkeletonMismatch
 from app.style import dataset as D
+from app.style.blend_plan import MIN_BLEND_FRAMES, pairs_within_groups, plan_blends
 from app.style.features import build_z
 from app.style.simulated import SimulatedAnnotator, label_items
 
@@ -16,15 +18,15 @@ def make_dataset(root, bandai_dir, n_blends=24, frames=40, seed=0):
     for c in CONTENTS:
         for s in STYLES:
             m = bvh.parse((bandai_dir / f"dataset-1_{c}_{s}_001.bvh").read_text())
-            D.write_fragment(root, f"{c}_{s}", m.slice(0, frames))
-    ds = D.read_dataset(root)
+            F.write_fragment(root, f"{c}_{s}", m.slice(0, frames))
+    ds = F.read_dataset(root)
     clusters = [D_ID.index(f.split("_")[0]) for f in ds.fragment_ids]
-    D.generate_blends(ds, n_blends, seed=seed, clusters=clusters)
+    F.generate_blends(ds, n_blends, seed=seed, clusters=clusters)
     ann = SimulatedAnnotator(seed=seed)
     rows = label_items(ann, ds.fragments)
     rows += label_items(ann, {b.blend_id: ds.load_blend(b.blend_id) for b in ds.blends})
-    D.write_labels(root, rows)
-    return D.read_dataset(root, check_blend_files=True)
+    F.write_labels(root, rows)
+    return F.read_dataset(root, check_blend_files=True)
 
 
 D_ID = list(CONTENTS)
@@ -76,16 +78,16 @@ def test_read_dataset_cross_checks(small_dataset, tmp_path):
     with pytest.raises(
         D.DatasetError, match="names fragment_j 'ghost', but there is no fragments/ghost.bvh"
     ):
-        D.read_dataset(root)
+        F.read_dataset(root)
     (root / "blends.csv").write_text(f"blend_id,fragment_i,fragment_j,alpha\nx1,{a},{b},0.5\n")
     (root / "labels.csv").write_text("item_id,flow,weight,time\nnobody,0,0,0\n")
     with pytest.raises(D.DatasetError, match="item 'nobody' is neither a fragment nor a blend"):
-        D.read_dataset(root)
+        F.read_dataset(root)
     (root / "labels.csv").write_text(f"item_id,flow,weight,time\nx1,0,0,0\n{a},1,1,1\n")
     with pytest.raises(D.DatasetError, match=f"fragment '{b}' is not"):
-        D.training_arrays(D.read_dataset(root))
+        D.training_arrays(F.read_dataset(root))
     with pytest.raises(D.DatasetError, match="no fragments/ folder"):
-        D.read_dataset(tmp_path / "nowhere")
+        F.read_dataset(tmp_path / "nowhere")
 
 
 @pytest.mark.realdata
@@ -116,9 +118,9 @@ def test_skeletons_that_cannot_be_blended(small_dataset, tmp_path):
     text = (small_dataset.root / "fragments" / f"{a}.bvh").read_text()
     (root / "fragments" / "one.bvh").write_text(text)
     (root / "fragments" / "two.bvh").write_text(text.replace("Head", "Kopf"))
-    ds = D.read_dataset(root)
+    ds = F.read_dataset(root)
     with pytest.raises(SkeletonMismatch, match="fragments '(one|two)' and '(one|two)'"):
-        D.generate_blends(ds, 1, clusters=[0, 0])
+        F.generate_blends(ds, 1, clusters=[0, 0])
 
 
 def test_generate_blends_pairs_only_the_same_action(tmp_path):
@@ -129,14 +131,55 @@ def test_generate_blends_pairs_only_the_same_action(tmp_path):
 
     actions = {"a1": "bow", "a2": "bow", "b1": "bye", "b2": "bye", "u1": "", "u2": ""}
     for n, fid in enumerate(actions):
-        D.write_fragment(tmp_path, fid, bvh.parse(tiny_bvh(24, seed=n)))
+        F.write_fragment(tmp_path, fid, bvh.parse(tiny_bvh(24, seed=n)))
     lines = ["fragment_id,action,take,performer"]
     lines += [f"{f},{a},t,p" for f, a in actions.items()]
     (tmp_path / D.FRAGMENTS_CSV).write_text("\n".join(lines) + "\n")
-    ds = D.read_dataset(tmp_path)
-    rows = D.generate_blends(ds, 30, seed=1, n_clusters=1, min_frames=2)
+    ds = F.read_dataset(tmp_path)
+    rows = F.generate_blends(ds, 30, seed=1, n_clusters=1, min_frames=2)
     pairs = {frozenset((r.fragment_i, r.fragment_j)) for r in rows}
     assert pairs == {frozenset(p) for p in (("a1", "a2"), ("b1", "b2"), ("u1", "u2"))}
     assert D.content_clusters(
         list(ds.fragments.values()), 1, [actions[f] or None for f in ds.fragment_ids]
     ).tolist() == [0, 0, 1, 1, 2, 2]
+
+
+def test_folder_blends_are_the_core_plan_and_never_short(tmp_path):
+    """The folder adapter plans with the service's planner: its rows are the core plan of
+    the within-group pairs and the fragments' lengths; a draw that would give a blend of
+    under MIN_BLEND_FRAMES frames is replaced, so every written blend is long enough."""
+    from app.motion import bvh
+    from tests.factories import tiny_bvh
+
+    frames = {"a1": 40, "a2": 6, "a3": 30}  # extrapolating towards a2 gives short blends
+    for n, (fid, t) in enumerate(frames.items()):
+        F.write_fragment(tmp_path, fid, bvh.parse(tiny_bvh(t, seed=n)))
+    ds = F.read_dataset(tmp_path)
+    rows = F.generate_blends(ds, 40, alpha_min=0.0, alpha_max=1.25, seed=2, clusters=[0, 0, 0])
+    assert [r.blend_id for r in rows] == [f"blend{k:04d}" for k in range(1, 41)]
+    ids = ds.fragment_ids
+    pairs = pairs_within_groups([0, 0, 0])
+    lengths = [[frames[ids[i]], frames[ids[j]]] for i, j in pairs]
+    plan = plan_blends(pairs, 40, 0.0, 1.25, seed=2, lengths=lengths)
+    assert plan.n_short > 0
+    assert [(r.fragment_i, r.fragment_j, r.alpha) for r in rows] == [
+        (ids[i], ids[j], a) for i, j, a in plan.items()
+    ]
+    again = F.read_dataset(tmp_path, check_blend_files=True)
+    assert again.blends == rows
+    assert min(again.load_blend(r.blend_id).n_frames for r in rows) >= MIN_BLEND_FRAMES
+    more = F.generate_blends(again, 2, seed=5, clusters=[0, 0, 0])  # ids continue
+    assert [r.blend_id for r in more] == ["blend0041", "blend0042"]
+    assert len(F.read_dataset(tmp_path).blends) == 42
+
+
+def test_folder_blends_fail_when_every_draw_is_short(tmp_path):
+    from app.motion import bvh
+    from tests.factories import tiny_bvh
+
+    for n, t in enumerate((40, 5)):
+        F.write_fragment(tmp_path, f"f{n}", bvh.parse(tiny_bvh(t, seed=n)))
+    ds = F.read_dataset(tmp_path)
+    with pytest.raises(D.DatasetError, match="could not draw a blend of at least 8 frames"):
+        F.generate_blends(ds, 3, alpha_min=1.0, alpha_max=1.25, clusters=[0, 0])
+    assert not (tmp_path / "blends.csv").exists()

@@ -4,7 +4,7 @@ import importlib
 import pytest
 
 MODULES = ["features", "models", "evaluation", "inversion", "effort", "experts", "active",
-           "artifacts", "dataset", "plots", "simulated"]  # fmt: skip
+           "artifacts", "dataset", "plots", "simulated", "blend_plan"]  # fmt: skip
 
 
 @pytest.mark.parametrize("name", MODULES)

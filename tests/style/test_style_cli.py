@@ -4,7 +4,7 @@ import json
 import pytest
 
 from app.cli import main
-from app.style import dataset as D
+from app.folders import dataset as F
 from app.style.simulated import SimulatedAnnotator, label_items
 
 pytestmark = pytest.mark.realdata
@@ -18,7 +18,7 @@ def folder(tmp_path_factory, bandai_dir):
     for c in ("walk", "bow"):
         for s in ("normal", "happy", "sad", "angry", "proud"):
             m = bvh.parse((bandai_dir / f"dataset-1_{c}_{s}_001.bvh").read_text())
-            D.write_fragment(root, f"{c}_{s}", m.slice(0, 40))
+            F.write_fragment(root, f"{c}_{s}", m.slice(0, 40))
     return root
 
 
@@ -26,13 +26,13 @@ def test_blends_train_predict_evaluate(folder, capsys, tmp_path):
     assert main(["blends", str(folder), "--count", "30", "--seed", "3", "--content-from-id"]) == 0
     out = capsys.readouterr().out
     assert "wrote 30 blends" in out
-    ds = D.read_dataset(folder, check_blend_files=True)
+    ds = F.read_dataset(folder, check_blend_files=True)
     assert len(ds.blends) == 30
     assert all(b.fragment_i.split("_")[0] == b.fragment_j.split("_")[0] for b in ds.blends)
     ann = SimulatedAnnotator(seed=0)
     rows = label_items(ann, ds.fragments)
     rows += label_items(ann, {b.blend_id: ds.load_blend(b.blend_id) for b in ds.blends})
-    D.write_labels(folder, rows)
+    F.write_labels(folder, rows)
 
     model = tmp_path / "model.joblib"
     assert main(["train", str(folder), "--model", "krr", "-o", str(model)]) == 0
@@ -66,7 +66,7 @@ def test_blends_train_predict_evaluate(folder, capsys, tmp_path):
     # the same annotator rates 10 blends again (other noise): the floor comes from them
     again = SimulatedAnnotator(seed=1)
     retest = label_items(again, {b.blend_id: ds.load_blend(b.blend_id) for b in ds.blends[:10]})
-    D.write_labels(folder, rows + [dataclasses.replace(r, repeat=True) for r in retest])
+    F.write_labels(folder, rows + [dataclasses.replace(r, repeat=True) for r in retest])
     assert main(args[:-2]) == 0
     out = capsys.readouterr().out
     data = json.loads(report.read_text())
