@@ -1,6 +1,7 @@
 // The corpus page's long-running actions: content matching (clusters) and blend generation.
 
 import { get, idempotencyKey, post } from "../api.js";
+import { helpLine } from "../glossary.js";
 import { guarded, h, jobProgress, replace } from "../ui.js";
 
 /** Run a job-creating POST and show its progress bar in `slot`; resolves with the final job. */
@@ -28,12 +29,12 @@ export function clustersSection(errors, onDone) {
   async function load() {
     const list = await guarded(errors, () => get("/clusters"));
     if (!list) return;
-    replace(box, list.items.length ? h("table", {},
+    replace(box, list.items.length ? [helpLine("medoid", { label: "Medoid" }), h("table", {},
       h("caption", {}, `Content clusters (${list.total})`),
       h("thead", {}, h("tr", {}, ["cluster", "fragments", "medoid", "actions"].map((c) => h("th", { scope: "col" }, c)))),
       h("tbody", {}, list.items.map((c) => h("tr", {},
         h("td", {}, c.cluster), h("td", {}, c.fragment_ids.length), h("td", {}, `#${c.medoid_id}`),
-        h("td", {}, Object.entries(c.actions || {}).map(([a, n]) => `${a} × ${n}`).join(", "))))))
+        h("td", {}, Object.entries(c.actions || {}).map(([a, n]) => `${a} × ${n}`).join(", "))))))]
       : h("p", { class: "muted" }, "No clusters yet: define fragments, then run matching."));
   }
 
@@ -47,21 +48,25 @@ export function clustersSection(errors, onDone) {
     }
   });
 
-  const el = h("section", { class: "card" }, h("h2", {}, "Content clusters"), form, box);
+  const el = h("section", { class: "card", id: "clusters" }, h("h2", {}, "Content clusters"),
+    helpLine("cluster", { label: "Content cluster" }), form, box);
   return { el, load };
 }
 
-/** The "Generate blends" form (count, α range, seed) with its progress bar. */
+/** The "Generate blends" form (count, α range, random seed) with its progress bar and the
+ * plain-words help for seeds, α and the random seed. */
 export function blendsForm(errors) {
   const field = (id, label, attrs) => [h("label", { for: id }, label), h("input", { id, type: "number", ...attrs })];
   const [cl, count] = field("blend-count", "Count ", { min: 1, step: 1, value: 20, required: true });
   const [al, amin] = field("blend-amin", " α from ", { min: -0.25, max: 1.25, step: 0.05, value: -0.25, required: true });
   const [bl, amax] = field("blend-amax", " to ", { min: -0.25, max: 1.25, step: 0.05, value: 1.25, required: true });
-  const [sl, seed] = field("blend-seed", " Seed ", { step: 1, value: 0 });
+  const [sl, seed] = field("blend-seed", " Random seed ", { step: 1, value: 0 });
   const slot = h("div");
   const result = h("p", { class: "muted", role: "status" });
   const form = h("form", { class: "row wrap", "aria-label": "Generate blends" },
     cl, count, al, amin, bl, amax, sl, seed, h("button", { type: "submit", class: "primary" }, "Generate"), slot, result);
+  const help = h("div", { class: "blend-help" },
+    helpLine("seed", { label: "Seeds" }), helpLine("α"), helpLine("random seed", { label: "Random seed" }));
   form.addEventListener("submit", async (e) => {
     e.preventDefault();
     result.textContent = "";
@@ -70,5 +75,5 @@ export function blendsForm(errors) {
     const job = await runJob(errors, slot, "Blend generation", "/blends/generate", body);
     if (job) result.textContent = `Done${job.result ? ": " + JSON.stringify(job.result) : ""}.`;
   });
-  return form;
+  return h("div", { class: "blends-form" }, help, form);
 }

@@ -22,6 +22,7 @@ export async function mount(root) {
   const takesPager = pager({ id: "takes-pager", pageSize: PAGE_SIZE, noun: "takes", onPage: (o) => loadTakes(o) });
   const fragmentsPager = pager({ id: "fragments-pager", pageSize: FRAGMENTS_PAGE, noun: "fragments",
     onPage: (o) => loadFragments(o) });
+  fragmentsPager.show(0, 0, 0); // hidden until an open take has more than a page
   const errors = errorArea();
   const takesBox = h("div", { class: "table-box" });
   const fragmentsBox = h("div", { class: "table-box" });

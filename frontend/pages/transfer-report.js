@@ -1,9 +1,13 @@
 // The per-snippet report of a transfer: segments for the timeline and a table.
 
 import { rangeChart } from "../charts.js";
+import { helpLine } from "../glossary.js";
 import { fmt, h } from "../ui.js";
 
 const FACTORS = ["flow", "weight", "time"];
+
+/** Shown with three decimals as 0.000: the snippet is, to that precision, its matched fragment. */
+const ZERO_SSD = 0.0005;
 
 const effort = (e) => (e ? `F ${fmt(e.flow, 1)} W ${fmt(e.weight, 1)} T ${fmt(e.time, 1)}` : "—");
 
@@ -18,26 +22,48 @@ export function snippetSegments(transfer, inputFrames, masterFrames) {
     start: Math.round(s.input_start * scale),
     end: Math.round(s.input_end * scale),
     label: String(i + 1),
-    title: `Snippet ${i + 1}: input frames ${s.input_start}–${s.input_end}, fragment #${s.fragment}, ` +
-      `α ${fmt(s.alpha)}; predicted ${effort(s.predicted)}; target ${effort(s.target)}; ` +
+    title: `Snippet ${i + 1}: input frames ${s.input_start}–${s.input_end}, matched fragment #${s.fragment}, ` +
+      `seeds ${seeds(s)}, α ${fmt(s.alpha)}; predicted ${effort(s.predicted)}; target ${effort(s.target)}; ` +
       `distance ${fmt(s.distance, 3)}` +
       (s.unreachable ? `; target out of reach (${fmt(s.target_distance, 2)} from every blend)` : ""),
   }));
 }
 
+function seeds(s) {
+  return Array.isArray(s.pair) ? s.pair.map((p) => `#${p}`).join(" + ") : String(s.pair ?? "—");
+}
+
+/**
+ * The per-snippet table with a plain-words line for each of its terms (matched fragment,
+ * seeds, α, distance, content SSD), and, when a snippet's content SSD shows as 0.000, why.
+ */
 export function reportTable(transfer) {
   const report = transfer.report || {};
   const snippets = report.snippets || [];
   if (!snippets.length) return h("p", { class: "muted" }, "No snippet report yet.");
-  return h("table", { class: "snippets" },
-    h("caption", {}, `Per-snippet report (${snippets.length} snippets, ${report.output_frames ?? "?"} output frames)`),
-    h("thead", {}, h("tr", {}, ["#", "input frames", "fragment", "pair", "α", "predicted", "target", "distance", "content SSD"]
-      .map((c) => h("th", { scope: "col" }, c)))),
-    h("tbody", {}, snippets.map((s, i) => h("tr", {},
-      h("td", {}, i + 1), h("td", {}, `${s.input_start}–${s.input_end}`), h("td", {}, `#${s.fragment}`),
-      h("td", {}, Array.isArray(s.pair) ? s.pair.map((p) => `#${p}`).join(" + ") : String(s.pair ?? "—")),
-      h("td", {}, fmt(s.alpha)), h("td", {}, effort(s.predicted)), h("td", {}, effort(s.target)),
-      h("td", {}, fmt(s.distance, 3)), h("td", {}, fmt(s.content_ssd, 3))))));
+  const zero = snippets.map((s, i) => ({ s, i }))
+    .filter(({ s }) => s.content_ssd !== null && s.content_ssd !== undefined && Math.abs(s.content_ssd) < ZERO_SSD);
+  return h("div", { class: "snippet-report" },
+    h("table", { class: "snippets" },
+      h("caption", {}, `Per-snippet report (${snippets.length} snippets, ${report.output_frames ?? "?"} output frames)`),
+      h("thead", {}, h("tr", {}, ["#", "input frames", "matched fragment", "seeds", "α", "predicted", "target", "distance", "content SSD"]
+        .map((c) => h("th", { scope: "col" }, c)))),
+      h("tbody", {}, snippets.map((s, i) => h("tr", {},
+        h("td", {}, i + 1), h("td", {}, `${s.input_start}–${s.input_end}`), h("td", {}, `#${s.fragment}`),
+        h("td", {}, seeds(s)),
+        h("td", {}, fmt(s.alpha)), h("td", {}, effort(s.predicted)), h("td", {}, effort(s.target)),
+        h("td", {}, fmt(s.distance, 3)), h("td", {}, fmt(s.content_ssd, 3)))))),
+    helpLine("matched fragment", { label: "Matched fragment", text: "the corpus fragment whose "
+      + "movement this piece of the input is most like; the blends for it are made from "
+      + "fragments of the same kind of movement." }),
+    helpLine("seed", { label: "Seeds" }),
+    helpLine("α"),
+    helpLine("distance", { label: "Distance" }),
+    helpLine("content SSD", { label: "Content SSD" }),
+    zero.length ? h("p", { class: "muted help zero-ssd", role: "note" },
+      `A content SSD of 0.000 (snippet${zero.length > 1 ? "s" : ""} ${zero.map(({ i }) => `#${i + 1}`).join(", ")}) `
+      + "means that piece of the input is, to three decimals, the very fragment it was matched to: "
+      + "the input take is itself in the corpus, so its own recording was found.") : null);
 }
 
 /**
@@ -55,7 +81,7 @@ export function reachPanel(transfer) {
     ? h("p", { class: "warn reach-warning", role: "status" },
       `Target out of reach in ${out.length} of ${report.snippets.length} snippets ` +
       `(${out.map(({ s, i }) => `#${i + 1}, ${fmt(s.target_distance, 2)} away`).join("; ")}): ` +
-      "no blend of their content-neighbours is predicted that close, so they get the nearest reachable style" +
+      "no blend of the corpus fragments most like them is predicted that close, so they get the nearest reachable style" +
       (report.clip_to_reach ? " of the target clamped to their range." : "."))
     : h("p", { class: "muted reach-warning" }, "The target is within reach of every snippet's blends.");
   const chart = rangeChart({

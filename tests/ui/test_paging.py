@@ -136,6 +136,8 @@ def _wait_fragments_offset(page, offset: int) -> None:
 def test_the_corpus_page_pages_a_takes_fragments(open_as, take_with_many_fragments):
     ids = take_with_many_fragments["ids"]
     page = open_as("admin1", "corpus")
+    page.wait_for_selector(f"button[aria-label='Open take {FRAGMENT_TAKE}']")
+    assert page.locator("#fragments-pager").is_hidden()  # no take open: nothing to page
     page.click(f"button[aria-label='Open take {FRAGMENT_TAKE}']")
     page.wait_for_selector("#fragments-pager-range:text-is('fragments 1–100 of 201')")
     assert page.is_visible("#fragments-pager") and page.is_disabled("#fragments-pager-prev")
