@@ -1,6 +1,7 @@
 // The shell: who is logged in, which pages their role may see, and hash routing between them.
-// Routes: #/login #/label #/compare #/corpus #/models #/transfer #/jobs; a one-time login link
-// "/#login=CODE" exchanges that code for a session (cookie) and removes it from the address bar.
+// Routes: #/login #/label #/compare #/corpus #/models #/transfer (#/transfer/ID: that transfer)
+// #/jobs; a one-time login link "/#login=CODE" exchanges that code for a session (cookie) and
+// removes it from the address bar.
 
 import { ApiError, describe, get, post } from "./api.js";
 import { h } from "./ui.js";

@@ -60,19 +60,24 @@ export async function guarded(area, action) {
 }
 
 /**
- * A progress bar that follows a job until it finishes.
+ * A progress bar that follows a job until it finishes, headed "<label> #<job id>" or, given
+ * `name`, by that name.
  * @returns {{el: HTMLElement, done: Promise<object>}} `done` resolves with the final JobRead
  *   and rejects with an Error whose message is the job's error when it did not succeed.
  */
-export function jobProgress(job, { label = "Job", signal } = {}) {
-  const bar = h("progress", { max: 1, value: 0, "aria-label": `${label} progress` });
+export function jobProgress(job, { label = "Job", name, signal } = {}) {
+  // `name` ("Transfer #3") is what the user knows the work by; the job's own id then stays
+  // secondary (the element's title and data-job-id)
+  const called = (j) => name || `${label} #${j.id}`;
+  const bar = h("progress", { max: 1, value: 0, "aria-label": `${name || label} progress` });
   const text = h("span", { class: "job-text", "aria-live": "polite" });
-  const el = h("div", { class: "job-progress", dataset: { jobId: job.id } }, bar, text);
+  const el = h("div", { class: "job-progress", dataset: { jobId: job.id },
+    title: name ? `background job ${job.id}` : null }, bar, text);
   const update = (j) => {
     bar.value = j.status === "succeeded" ? 1 : Number(j.progress) || 0;
     const pct = Math.round(bar.value * 100);
     el.dataset.status = j.status;
-    text.textContent = `${label} #${j.id}: ${j.status} ${pct}%${j.message ? " — " + j.message : ""}`;
+    text.textContent = `${called(j)}: ${j.status} ${pct}%${j.message ? " — " + j.message : ""}`;
   };
   update(job);
   let shown = false; // stop polling once the bar was on the page and has left it
@@ -85,9 +90,9 @@ export function jobProgress(job, { label = "Job", signal } = {}) {
       update(final);
       if (final.status !== "succeeded") {
         const why = final.error ? `${final.error_type || "error"}: ${final.error}` : final.status;
-        text.textContent = `${label} #${final.id} ${final.status}: ${why}`;
+        text.textContent = `${called(final)} ${final.status}: ${why}`;
         el.classList.add("failed");
-        throw new Error(`${label} #${final.id} ${final.status}: ${why}`);
+        throw new Error(`${called(final)} ${final.status}: ${why}`);
       }
       return final;
     });

@@ -22,6 +22,10 @@ export async function mount(root) {
     if (await guarded(errors, () => post(`/jobs/${job.id}/cancel`))) refresh();
   }
 
+  /** What a job's work is known by elsewhere (a transfer's own id), once its result names it. */
+  const subject = (j) => (j.result && j.result.transfer_id
+    ? h("span", { class: "muted job-subject" }, ` (transfer #${j.result.transfer_id})`) : null);
+
   function jobsTable(list) {
     if (!list.items.length) {
       return h("p", { class: "muted empty-state" }, statusSelect.value
@@ -33,7 +37,7 @@ export async function mount(root) {
       h("thead", {}, h("tr", {}, ["id", "kind", "status", "progress", "attempts", "message / error", "created", ""]
         .map((c) => h("th", { scope: "col" }, c)))),
       h("tbody", {}, list.items.map((j) => h("tr", { dataset: { status: j.status } },
-        h("td", {}, j.id), h("td", {}, j.kind), h("td", {}, j.status),
+        h("td", {}, j.id), h("td", {}, j.kind, subject(j)), h("td", {}, j.status),
         h("td", {}, h("progress", { max: 1, value: j.status === "succeeded" ? 1 : j.progress || 0,
           "aria-label": `Job ${j.id} progress` })),
         h("td", {}, `${j.attempts} / ${j.max_attempts}`),

@@ -3,6 +3,8 @@
 // report on the timeline, and download the result BVH. With one style for the whole take, moving
 // the sliders shows a live preview in the result view (POST /transfers/preview: not saved, no job;
 // debounced, stale requests aborted); "Run transfer" queues the saved, downloadable transfer.
+// A transfer is known by its own id everywhere ("Transfer #3", transfer-3.bvh, the address
+// #/transfer/3 that opens it again); the job that computes it is background detail.
 
 import { API_ROOT, get, idempotencyKey, post, upload } from "../api.js";
 import { EffortSliders } from "../effort.js";
@@ -17,6 +19,20 @@ export const title = "Transfer";
 const PREVIEW_DEBOUNCE_MS = 150;
 const TAKES_PAGE = 500;
 const HISTORY_PAGE = 50;
+const TRANSFER_ROUTE = /^#\/transfer\/(\d+)$/;
+
+/** The transfer id in the address (#/transfer/3), or null. */
+export function transferFromHash(hash) {
+  const m = TRANSFER_ROUTE.exec(hash || "");
+  return m ? Number(m[1]) : null;
+}
+
+/** Point the address at transfer `id` (or at the plain page) without re-routing. */
+function showInAddress(id) {
+  const target = id ? `#/transfer/${id}` : "#/transfer";
+  if (location.hash !== target) history.replaceState(null, "", target);
+  document.title = `${id ? `Transfer #${id}` : "Transfer"} · motionstyle`;
+}
 
 export async function mount(root) {
   const errors = errorArea();
@@ -157,6 +173,7 @@ export async function mount(root) {
 
   async function chooseTake(id) {
     stopPreview();
+    showInAddress(null); // a new input: no transfer on screen any more
     take = await guarded(errors, () => get(`/takes/${id}`));
     if (!take) return;
     const motion = await guarded(errors, () => get(`/takes/${id}/motion`));
@@ -212,7 +229,9 @@ export async function mount(root) {
     drawSegments(player, snippetSegments(transfer, inputView.nFrames, player.nFrames));
     const done = transfer.status === "succeeded" && transfer.result_take_id;
     replace(resultBox,
-      h("h2", {}, `Transfer #${transfer.id}: ${transfer.status}`),
+      h("h2", { id: "transfer-title" }, `Transfer #${transfer.id}: ${transfer.status}`),
+      h("p", { class: "muted transfer-meta" }, `Input take #${transfer.take_id}, started ${shortTime(transfer.created_at)} · `,
+        h("a", { href: `#/transfer/${transfer.id}`, id: "transfer-link" }, "link to this transfer")),
       done ? h("a", { class: "button primary", id: "transfer-download", href: `${API_ROOT}/transfers/${transfer.id}/bvh`,
         download: `transfer-${transfer.id}.bvh` }, "Download the result BVH") : null,
       reachPanel(transfer),
@@ -220,6 +239,7 @@ export async function mount(root) {
     const el = pageEl();
     el.dataset.transfer = String(transfer.id);
     delete el.dataset.previewTarget;
+    showInAddress(transfer.id);
     replace(previewState, h("strong", {}, `Queued transfer #${transfer.id}`),
       done ? ": saved, downloadable." : `: ${transfer.status}.`);
   }
@@ -235,7 +255,7 @@ export async function mount(root) {
     const answer = await guarded(errors, () => post("/transfers", body,
       { headers: { "Idempotency-Key": idempotencyKey() } }));
     if (!answer) return;
-    const progress = jobProgress(answer.job, { label: "Transfer job" });
+    const progress = jobProgress(answer.job, { name: `Transfer #${answer.transfer.id}` });
     replace(jobSlot, progress.el);
     const ok = await progress.done.catch((err) => errors.show(err));
     const transfer = await guarded(errors, () => get(`/transfers/${answer.transfer.id}`));
@@ -249,9 +269,11 @@ export async function mount(root) {
     historyPager.show(offset, list.items.length, list.total);
     replace(historyBox, list.items.length ? h("table", {},
       h("caption", {}, `Earlier transfers (${list.total})`),
-      h("thead", {}, h("tr", {}, ["id", "input", "status", "created", ""].map((c) => h("th", { scope: "col" }, c)))),
-      h("tbody", {}, list.items.map((t) => h("tr", {},
-        h("td", {}, t.id), h("td", {}, `#${t.take_id}`), h("td", {}, t.status), h("td", {}, shortTime(t.created_at)),
+      h("thead", {}, h("tr", {}, ["transfer", "input take", "status", "created", ""].map((c) => h("th", { scope: "col" }, c)))),
+      h("tbody", {}, list.items.map((t) => h("tr", { dataset: { transfer: t.id } },
+        h("td", {}, h("a", { href: `#/transfer/${t.id}`, onClick: (e) => { e.preventDefault(); showTransfer(t); } },
+          `Transfer #${t.id}`)),
+        h("td", {}, `#${t.take_id}`), h("td", {}, t.status), h("td", {}, shortTime(t.created_at)),
         h("td", {}, h("button", { type: "button", "aria-label": `Open transfer ${t.id}`, onClick: () => showTransfer(t) }, "Open"))))))
       : h("p", { class: "muted" }, "No transfers yet."));
   }
@@ -274,6 +296,12 @@ export async function mount(root) {
       h("div", { class: "actions" }, runBtn), jobSlot, errors.el, historyPager.el, historyBox)));
   await loadTakes();
   await loadHistory();
+  const linked = transferFromHash(location.hash);
+  if (linked) {
+    const transfer = await guarded(errors, () => get(`/transfers/${linked}`));
+    if (transfer) await showTransfer(transfer);
+    else showInAddress(null);
+  }
 
   return () => {
     stopPreview();

@@ -41,6 +41,7 @@ def test_submit_read_download(client, client_user, admin, prepared, session_fact
     assert (transfer["take_id"], transfer["target"], transfer["status"]) == (take_id, TARGET,
                                                                               "queued")
     assert body["job"]["id"] == transfer["job_id"] and body["job"]["kind"] == "transfers.run"
+    assert r.headers["Location"] == f"{URL}/{transfer['id']}"  # the transfer's id, not the job's
     again = client.post(URL, json={"take_id": take_id, "target": TARGET}, headers=headers)
     assert again.json()["transfer"]["id"] == transfer["id"]
     r = client.get(f"{URL}/{transfer['id']}/bvh", headers=client_user.headers)

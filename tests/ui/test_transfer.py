@@ -35,6 +35,18 @@ def test_a_transfer_run_from_the_page_completes_and_offers_the_bvh(
     assert mine["status"] == "succeeded" and mine["take_id"] == take_id
     assert mine["target"] == {"flow": 1.0, "weight": -0.1, "time": 3.0}
     assert page.get_attribute(".transfer-page", "data-transfer") == str(mine["id"])
+    # one id for the user: the transfer's own, in the progress line, the title, the address and
+    # the history; the job that computed it stays background detail
+    tid = mine["id"]
+    progress = page.inner_text(".job-progress .job-text")
+    assert progress.startswith(f"Transfer #{tid}: succeeded"), progress
+    assert "job" not in progress.lower(), progress
+    assert page.get_attribute(".job-progress", "title") == f"background job {mine['job_id']}"
+    assert page.inner_text("#transfer-title") == f"Transfer #{tid}: succeeded"
+    assert page.evaluate("() => location.hash") == f"#/transfer/{tid}"
+    assert page.title().startswith(f"Transfer #{tid} ")
+    assert page.get_attribute("#transfer-link", "href") == f"#/transfer/{tid}"
+    page.wait_for_selector(f"tr[data-transfer='{tid}'] a:text-is('Transfer #{tid}')")
 
     # input and result play side by side in sync; the snippets are drawn on the timeline
     views = page.locator(".transfer-page .viewer")
@@ -61,10 +73,27 @@ def test_a_transfer_run_from_the_page_completes_and_offers_the_bvh(
     with page.expect_download() as info:
         page.click("#transfer-download")
     download = info.value
+    assert download.suggested_filename == f"transfer-{tid}.bvh"
     text = open(download.path(), encoding="utf-8").read()
     assert text.startswith("HIERARCHY") and "MOTION" in text
     with ui_server.api("client") as api:
         assert api.get(f"/transfers/{mine['id']}/bvh").text == text
+
+    # the address names the transfer: opened again, in a fresh page, it shows that transfer
+    again = open_as("client1", "transfer")
+    again.goto(f"{ui_server.url}/#/transfer/{tid}")
+    again.wait_for_selector(f"#transfer-title:text-is('Transfer #{tid}: succeeded')")
+    assert again.get_attribute("#transfer-download", "download") == f"transfer-{tid}.bvh"
+    assert again.get_attribute(".transfer-page", "data-transfer") == str(tid)
+    assert again.evaluate("() => location.hash") == f"#/transfer/{tid}"
+    # choosing another input leaves the transfer: the address is the plain page again
+    again.select_option("#transfer-take", str(ui_server.take_ids[1]))
+    again.wait_for_function("() => location.hash === '#/transfer'")
+    assert not again.console_errors, again.console_errors
+
+    # the admin's job list says which transfer a transfer job computed
+    jobs = open_as("admin1", "jobs")
+    jobs.wait_for_selector(f".job-subject:has-text('transfer #{tid}')")
 
 
 def test_a_keyframed_transfer_sends_the_keyframes_set_on_the_timeline(

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Annotated
 
-from fastapi import APIRouter, Query, Response, status
+from fastapi import APIRouter, Query, Request, Response, status
 
 from app.api.deps import ClientUser, IdempotencyKey, IdPath, PageDep, SessionDep, SettingsDep
 from app.api.downloads import attachment_headers
@@ -29,14 +29,17 @@ router = APIRouter(
 
 @router.post("", response_model=TransferCreated, status_code=status.HTTP_202_ACCEPTED)
 def create_transfer(
-    body: TransferCreate, session: SessionDep, user: ClientUser,
-    idempotency_key: IdempotencyKey = None,
+    body: TransferCreate, session: SessionDep, user: ClientUser, request: Request,
+    response: Response, idempotency_key: IdempotencyKey = None,
 ):
+    """Queue a transfer; the answer's ``transfer.id`` is the id to refer to it by (``Location``
+    names ``GET /transfers/{id}``), ``job`` the background job that computes it."""
     data = body.model_dump()
     row, job = transfers_service.create_transfer(
         session, **data, created_by_id=user.id, idempotency_key=idempotency_key, user=user
     )
     read = transfers_service.get_transfer(session, row.id)
+    response.headers["Location"] = request.url_for("get_transfer", transfer_id=row.id).path
     return {"transfer": read, "job": JobRead.model_validate(job)}
 
 
