@@ -36,6 +36,17 @@ def bandai_features(n_takes: int, rng: np.random.Generator) -> list[np.ndarray]:
     return [pose.content_features(pose.encode(bvh.parse(files[k].read_text()))) for k in picks]
 
 
+def warp_and_perturb(W: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """``W`` (T, D) time-warped by a random monotone warp to 0.8-1.25x its length, plus
+    Gaussian noise of 0.02."""
+    T = W.shape[0]
+    L = int(T * rng.uniform(0.8, 1.25))
+    u = np.linspace(0.0, 1.0, L)
+    w = (u + 0.15 * rng.uniform(-1, 1) * np.sin(np.pi * u)) * (T - 1)  # monotone warp
+    Y = np.stack([np.interp(w, np.arange(T), W[:, d]) for d in range(W.shape[1])], axis=1)
+    return np.ascontiguousarray(Y + rng.normal(scale=0.02, size=Y.shape))
+
+
 def make_fragments(takes, n: int, rng: np.random.Generator) -> list[np.ndarray]:
     out = []
     while len(out) < n:
@@ -44,12 +55,7 @@ def make_fragments(takes, n: int, rng: np.random.Generator) -> list[np.ndarray]:
         if F.shape[0] <= T:
             continue
         a = int(rng.integers(F.shape[0] - T))
-        W = F[a : a + T]
-        L = int(T * rng.uniform(0.8, 1.25))
-        u = np.linspace(0.0, 1.0, L)
-        w = (u + 0.15 * rng.uniform(-1, 1) * np.sin(np.pi * u)) * (T - 1)  # monotone warp
-        Y = np.stack([np.interp(w, np.arange(T), W[:, d]) for d in range(W.shape[1])], axis=1)
-        out.append(np.ascontiguousarray(Y + rng.normal(scale=0.02, size=Y.shape)))
+        out.append(warp_and_perturb(F[a : a + T], rng))
     return out
 
 

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
@@ -21,6 +22,7 @@ from app.motion.content_metric import can_learn, learn_content_metric
 from app.motion.dtw import ssd_matrix, ssd_path
 from app.motion.errors import ShapeError, SkeletonMismatch
 from app.motion.skeleton import Motion
+from app.motion.template_filter import TemplateIndex, build_index
 
 __all__ = [
     "MAX_CANDIDATES",
@@ -104,6 +106,12 @@ class TransferDatabase:
     @property
     def n_fragments(self) -> int:
         return len(self.motions)
+
+    @cached_property
+    def template_index(self) -> TemplateIndex:
+        """Summaries of the fragments' features for the segmentation prefilter
+        (`app.motion.template_filter`), built on first use."""
+        return build_index(self.features)
 
     def neighbours(self, i: int, k: int) -> np.ndarray:
         """The ``k`` content-neighbours of fragment ``i`` by SSD (eq. 3), ``i`` first.

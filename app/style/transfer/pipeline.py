@@ -27,6 +27,7 @@ from app.motion.errors import MotionError, ShapeError, SkeletonMismatch
 from app.motion.interpolation import from_chart, to_chart
 from app.motion.segmentation import DEFAULT_MIN_RATIO, segment
 from app.motion.skeleton import Motion
+from app.motion.template_filter import window_candidates
 from app.style.inversion import EXTRAPOLATION_PENALTY, PairGrid, invert_style, predict_grid
 from app.style.reach import DEFAULT_REACH_TOLERANCE, reach
 from app.style.transfer.database import (
@@ -54,6 +55,7 @@ __all__ = [
     "DEFAULT_K_NEIGHBOURS",
     "DEFAULT_MAX_JOIN_FRAMES",
     "DEFAULT_MAX_RATIO",
+    "PREFILTER_MIN_FRAGMENTS",
     "TIMINGS",
     "Segmented",
     "reach_warning",
@@ -80,6 +82,11 @@ DEFAULT_MAX_JOIN_FRAMES = 40
 #: 3.0 gets 13 content sequences and 5 sets of boundaries (within 2 frames) right, the
 #: segmentation default of 2.0 12 and 4; 4.0 or no bound gives the same as 3.0.
 DEFAULT_MAX_RATIO = 3.0
+#: Databases with at least this many fragments are segmented against the template
+#: prefilter's candidates (`app.motion.template_filter`): on 2,000 generated Bandai
+#: fragments a 60 s input took 2.0-2.2 s instead of 12-21 s, with the same result in 1 of
+#: 2 cases and a 0.45 % higher cost in the other (``bench.bench_segment_large``).
+PREFILTER_MIN_FRAGMENTS = 1000
 TIMINGS = ("blend", "input")
 CONTACT_SOURCES = ("output", "input")
 
@@ -131,6 +138,7 @@ def transfer_style(
     max_ratio: float | None = DEFAULT_MAX_RATIO,
     transition_penalty: float = 0.0,
     use_medoids: bool = False,
+    prefilter: bool | None = None,
     match_threshold: float | None = None,
     clean_feet: bool = True,
     contacts: str = "output",
@@ -177,6 +185,9 @@ def transfer_style(
     use_medoids : bool
         Segment against ``database.medoids`` only (faster on large databases; the
         neighbour search then starts from the representative).
+    prefilter : bool, optional
+        Segment against the fragments whose summary is near some window of the input
+        (`app.motion.template_filter`); default from `PREFILTER_MIN_FRAGMENTS` fragments.
     match_threshold : float, optional
         Normalised content SSD above which a snippet is flagged as far from the database;
         default `TransferDatabase.default_threshold`.
@@ -237,6 +248,7 @@ def transfer_style(
         max_ratio=max_ratio,
         transition_penalty=transition_penalty,
         use_medoids=use_medoids,
+        prefilter=prefilter,
         progress=progress,
     )
     return synthesize(
@@ -298,12 +310,16 @@ def segment_input(
     max_ratio: float | None = DEFAULT_MAX_RATIO,
     transition_penalty: float = 0.0,
     use_medoids: bool = False,
+    prefilter: bool | None = None,
     progress: Progress | None = None,
 ) -> Segmented:
     """Step 1 of `transfer_style`: check ``Y`` against ``database`` and segment it (eq. 8-11).
 
     ``target`` / ``keyframes``, when given, are validated before the (slow) segmentation.
-    Raises `SkeletonMismatch` and `ShapeError` as `transfer_style` does.
+    ``prefilter`` segments against the fragments near some window of the input only
+    (`app.motion.template_filter`); ``None`` does so from `PREFILTER_MIN_FRAGMENTS`
+    fragments on (``use_medoids`` takes precedence). Raises `SkeletonMismatch` and
+    `ShapeError` as `transfer_style` does.
     """
     if not isinstance(Y, Motion):
         raise ShapeError(f"Y must be a Motion, got {type(Y).__name__}")
@@ -335,10 +351,18 @@ def segment_input(
     report_progress(0.02, "segmenting")
     t0 = time.perf_counter()
     warnings: list[str] = []
-    seg_options = dict(
-        transition_penalty=transition_penalty,
-        candidates=database.medoids if use_medoids else None,
-    )
+    if prefilter is None:
+        prefilter = database.n_fragments >= PREFILTER_MIN_FRAGMENTS
+    candidates = None
+    if use_medoids:
+        candidates = database.medoids
+    elif prefilter:
+        candidates = window_candidates(feats_in, database.template_index)
+        log.info(
+            "segmenting against %d of %d fragments (template prefilter)",
+            len(candidates), database.n_fragments,
+        )
+    seg_options = dict(transition_penalty=transition_penalty, candidates=candidates)
     try:
         seg = segment(
             feats_in,

@@ -1,0 +1,133 @@
+"""Which database fragments a long input can match: a prefilter of the templates of the
+connected-word segmentation (`app.motion.segmentation`, paper eq. 8-11) for large
+databases.
+
+The segmentation's cost is linear in the input's length times the summed length of the
+fragments it matches against, so against 20,000 fragments a minute of input costs about
+4e9 DP cells and as many local costs. Most fragments cannot win anywhere: a snippet is
+matched to a fragment whose *shape* is close to it. The prefilter slides windows of a few
+lengths over the input (the fragments' 10th, 50th and 90th length percentiles, a quarter
+of the shortest apart) and keeps, for every window, the ``per_window`` fragments whose
+length-normalised summary (each sequence linearly resampled to `SUMMARY_FRAMES` frames)
+is nearest the window's. The segmentation then runs on their union.
+
+It is a heuristic, not a bound: a fragment whose summary is far from every window can
+still be the DP's choice when time warping matters more than shape. The bench
+(``bench.bench_segmentation --large``) measures how often the result differs from the
+segmentation against every fragment.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from app.motion.errors import ShapeError
+
+__all__ = [
+    "DEFAULT_PER_WINDOW",
+    "SUMMARY_FRAMES",
+    "TemplateIndex",
+    "build_index",
+    "summaries",
+    "window_candidates",
+]
+
+#: Frames of the length-normalised summary of a sequence.
+SUMMARY_FRAMES = 8
+#: Fragments kept per input window.
+DEFAULT_PER_WINDOW = 8
+#: Window-by-fragment distances are ranked in blocks of about this many values (16 MB).
+WINDOW_BLOCK_VALUES = 2**21
+
+
+def summaries(arrays: Sequence[np.ndarray], frames: int = SUMMARY_FRAMES) -> np.ndarray:
+    """Each (T, D) sequence linearly resampled to ``frames`` frames, flattened: (N, frames D)."""
+    if not len(arrays):
+        raise ShapeError("summaries of no sequences")
+    D = np.asarray(arrays[0]).shape[1]
+    out = np.empty((len(arrays), frames * D))
+    u = np.linspace(0.0, 1.0, frames)
+    for n, A in enumerate(arrays):
+        A = np.asarray(A, dtype=np.float64)
+        if A.ndim != 2 or A.shape[0] == 0 or A.shape[1] != D:
+            raise ShapeError(f"sequence {n} must have shape (T >= 1, {D}), got {A.shape}")
+        T = A.shape[0]
+        t = u * (T - 1)
+        k0 = np.minimum(np.floor(t).astype(np.int64), max(T - 2, 0))
+        k1 = np.minimum(k0 + 1, T - 1)
+        w = (t - k0)[:, None]
+        out[n] = ((1.0 - w) * A[k0] + w * A[k1]).ravel()
+    return out
+
+
+@dataclass(frozen=True)
+class TemplateIndex:
+    """Summaries of a database's fragments (`build_index`).
+
+    Attributes
+    ----------
+    summaries : (N, SUMMARY_FRAMES * D) array
+    norms : (N,) array
+        Squared norms of the summaries.
+    lengths : (N,) int array
+        Frames of each fragment.
+    """
+
+    summaries: np.ndarray
+    norms: np.ndarray
+    lengths: np.ndarray
+
+    @property
+    def n_fragments(self) -> int:
+        return int(self.lengths.shape[0])
+
+
+def build_index(fragments: Sequence[np.ndarray]) -> TemplateIndex:
+    """The `TemplateIndex` of ``fragments`` (each (T_j, D)); O(N D) memory."""
+    S = summaries(fragments)
+    lengths = np.array([len(f) for f in fragments], dtype=np.int64)
+    return TemplateIndex(S, np.einsum("nd,nd->n", S, S), lengths)
+
+
+def _windows(T: int, lengths: np.ndarray) -> list[tuple[int, int]]:
+    sizes = sorted({int(max(2, min(T, round(q)))) for q in np.percentile(lengths, (10, 50, 90))})
+    stride = max(1, sizes[0] // 4)
+    out = []
+    for L in sizes:
+        starts = list(range(0, T - L + 1, stride))
+        if not starts or starts[-1] != T - L:
+            starts.append(T - L)
+        out += [(a, a + L) for a in starts]
+    return out
+
+
+def window_candidates(
+    Y: np.ndarray, index: TemplateIndex, *, per_window: int = DEFAULT_PER_WINDOW
+) -> np.ndarray:
+    """Sorted indices of the fragments nearest (by summary) some window of ``Y`` (T, D).
+
+    Raises `ShapeError` if ``Y``'s width differs from the index's or ``per_window < 1``.
+    """
+    Y = np.asarray(Y, dtype=np.float64)
+    if per_window < 1:
+        raise ShapeError(f"per_window must be >= 1, got {per_window}")
+    if Y.ndim != 2 or Y.shape[0] == 0 or Y.shape[1] * SUMMARY_FRAMES != index.summaries.shape[1]:
+        raise ShapeError(
+            f"Y must have shape (T >= 1, {index.summaries.shape[1] // SUMMARY_FRAMES}), "
+            f"got {Y.shape}"
+        )
+    k = min(per_window, index.n_fragments)
+    wins = _windows(Y.shape[0], index.lengths)
+    if k == index.n_fragments:
+        return np.arange(k, dtype=np.int64)
+    W = summaries([Y[a:b] for a, b in wins])
+    rows = max(1, WINDOW_BLOCK_VALUES // index.n_fragments)
+    near = []
+    for r in range(0, len(W), rows):
+        # squared distances up to the windows' own norms, which do not change the ranking
+        d = index.norms[None, :] - 2.0 * (W[r : r + rows] @ index.summaries.T)
+        near.append(np.argpartition(d, k - 1, axis=1)[:, :k].ravel())
+    return np.unique(np.concatenate(near))
