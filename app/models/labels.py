@@ -12,6 +12,14 @@ the uniqueness rules (NULL foreign keys never collide in a unique constraint):
 - ``label_counts``: the number of first expert ratings (``source = 'expert'``, not a
   repeat) of each item that has any, kept by database triggers on ``labels`` (migration
   0003), so choosing the next item does not count every label on every request.
+- ``label_queue``: one row per fragment and blend, kept by triggers on ``fragments``,
+  ``blends`` and ``label_counts`` (migration 0009): its content cluster, whether it is
+  handed out (``labelable``), its first ratings ``n``, its information ``score`` (the active
+  model's posterior variance; 0 when unscored) and a fixed ``spread_key``. Its two indexes
+  are the order in which ``GET /labels/next`` walks the items
+  (:mod:`app.services.label_queue`).
+- ``label_queue_clusters``: labelable items per content cluster (``-1``: none), summed over
+  shards, for every expert's progress.
 - ``label_assignments``: the item handed to an expert by ``GET /labels/next`` until they
   submit it (``completed_at``) or skip it (``POST /labels/skip``: ``completed_at`` and
   ``skipped_at``); marks hidden repeats so the submission is stored as the repeat rating.
@@ -165,6 +173,38 @@ class LabelCount(Base):
     n: Mapped[int] = mapped_column(Integer)
 
 
+class LabelQueueItem(Base):
+    """An item as the labelling queue sees it; written only by triggers, except ``score``."""
+
+    __tablename__ = "label_queue"
+
+    item_key: Mapped[str] = mapped_column(String(32), primary_key=True)
+    cluster: Mapped[int | None] = mapped_column(Integer)
+    labelable: Mapped[bool] = mapped_column(Boolean)
+    n: Mapped[int] = mapped_column(Integer, server_default=text("0"))
+    #: the active model's summed posterior variance (Effort^2); 0 when unscored
+    score: Mapped[float] = mapped_column(Float, server_default=text("0"))
+    spread_key: Mapped[int] = mapped_column(Integer)
+
+
+# items still needing experts: the most advanced, then the most informative first
+Index("ix_label_queue_needs_experts", LabelQueueItem.labelable, LabelQueueItem.n.desc(),
+      LabelQueueItem.score.desc(), LabelQueueItem.spread_key)
+# the others: the least labelled, then the most informative first
+Index("ix_label_queue_covered", LabelQueueItem.labelable, LabelQueueItem.n,
+      LabelQueueItem.score.desc(), LabelQueueItem.spread_key)
+
+
+class LabelQueueCluster(Base):
+    """Labelable items per content cluster (``-1``: no cluster), in shards summed on read."""
+
+    __tablename__ = "label_queue_clusters"
+
+    cluster: Mapped[int] = mapped_column(Integer, primary_key=True)
+    shard: Mapped[int] = mapped_column(Integer, primary_key=True)
+    items: Mapped[int] = mapped_column(Integer)
+
+
 class LabelAssignment(_ItemMixin, Base):
     __tablename__ = "label_assignments"
 
@@ -202,6 +242,8 @@ __all__ = [
     "Label",
     "LabelAssignment",
     "LabelEvent",
+    "LabelQueueCluster",
+    "LabelQueueItem",
     "item_key",
     "parse_item_key",
 ]

@@ -7,7 +7,10 @@ Rules
 - Items are fragments and blends that are not flagged. An expert first gets items that
   still need experts (fewer than ``labels_per_item`` labels, counting items other experts
   hold, for up to ``ASSIGNMENT_HOLD_S``), the most advanced first so items complete; then
-  any item they have not labelled. Ties are broken by a per-expert hash so experts spread.
+  any item they have not labelled. Within one coverage rank, the item the active model is
+  most unsure of comes first (its stored posterior variance); remaining ties are broken by
+  a per-expert start on a hash ring so experts spread. Coverage always wins over
+  information, information over spread (:mod:`app.services.label_queue`).
 - With probability ``repeat_share`` (seeded per expert and label count, so reproducible)
   the next item is a hidden repeat of an item the expert labelled earlier (not among their
   last few). Its submission is stored as the repeat rating (``is_repeat``) for test-retest
@@ -18,7 +21,9 @@ Rules
   have neither labelled nor skipped, the longest-skipped first) and stop counting as held.
 - The choice, the counts and the progress are computed in SQL by statements built once
   with bound parameters; a request reads a few rows, not every item and label. How many
-  experts rated each item comes from ``label_counts``, which triggers on ``labels`` keep.
+  experts rated each item comes from ``label_counts``, which triggers on ``labels`` keep,
+  and the choice walks the indexes of ``label_queue`` (triggers keep it too), so its cost
+  does not grow with the number of items.
 - Undoing one's own rating (``delete_label``) hands the item back as the open assignment of
   the kind it was handed out as, so a re-rated repeat stays a repeat and Skip skips it.
 - Each expert writes only their own rows; a resubmission revises the row under a row lock,
@@ -30,22 +35,18 @@ Rules
 
 from __future__ import annotations
 
-import hashlib
 import random
 from dataclasses import dataclass, field
 from datetime import datetime, timedelta
 from typing import Any
 
 from sqlalchemy import (
-    BigInteger,
     DateTime,
     Integer,
-    Select,
     String,
     Subquery,
     and_,
     bindparam,
-    case,
     cast,
     func,
     insert,
@@ -68,12 +69,12 @@ from app.models.labels import (
     FACTORS,
     Label,
     LabelAssignment,
-    LabelCount,
     LabelEvent,
     item_key,
     parse_item_key,
 )
 from app.models.users import User
+from app.services.label_queue import choose_fresh, progress_rows
 from app.services.project import get_project_settings, motion_url
 
 RECENT_EXCLUDED_FROM_REPEATS = 3  # never repeat one of the expert's last N items
@@ -162,8 +163,6 @@ def labelable_items(session: Session) -> dict[str, int | None]:
 # cache-keying a large statement per request costs more than running it.
 _USER = bindparam("user_id", type_=Integer)
 _SINCE = bindparam("since", type_=DateTime(timezone=True))
-_LABELS_PER_ITEM = bindparam("labels_per_item", type_=Integer)
-_SPREAD = bindparam("spread", type_=BigInteger)
 
 _OWN_FIRST = (
     Label.annotator_id == _USER,
@@ -214,85 +213,6 @@ _REPEATED_KEYS = select(LabelAssignment.item_key).where(
     LabelAssignment.annotator_id == _USER, LabelAssignment.is_repeat.is_(True)
 )
 
-# (cluster, items, labelled by the expert): four grouped index scans, summed per cluster
-_PROGRESS = union_all(
-    select(Fragment.cluster, func.count(), literal(0)).group_by(Fragment.cluster),
-    select(Fragment.cluster, func.count(), literal(0))
-    .select_from(Blend)
-    .join(Fragment, Fragment.id == Blend.fragment_i_id)
-    .where(Blend.flagged.is_(False))
-    .group_by(Fragment.cluster),
-    select(Fragment.cluster, literal(0), func.count())
-    .select_from(Label)
-    .join(Fragment, Fragment.id == Label.fragment_id)
-    .where(*_OWN_FIRST)
-    .group_by(Fragment.cluster),
-    select(Fragment.cluster, literal(0), func.count())
-    .select_from(Label)
-    .join(Blend, Blend.id == Label.blend_id)
-    .join(Fragment, Fragment.id == Blend.fragment_i_id)
-    .where(*_OWN_FIRST, Blend.flagged.is_(False))
-    .group_by(Fragment.cluster),
-)
-
-
-def _build_choose_fresh() -> Select:
-    """The best item the expert has not labelled, in one statement (see ``_choose_fresh``)."""
-    items = _items_query(with_order=True).element.cte("items").prefix_with("MATERIALIZED")
-    # first ratings come counted (label_counts, kept by triggers); holds are few
-    held = _HELD_COUNTS.cte("held")
-    skipped = (
-        select(LabelAssignment.item_key, func.max(LabelAssignment.skipped_at).label("at"))
-        .where(LabelAssignment.annotator_id == _USER, LabelAssignment.skipped_at.is_not(None))
-        .group_by(LabelAssignment.item_key)
-        .cte("skipped")
-    )
-    taken = func.coalesce(LabelCount.n, 0) + func.coalesce(held.c.n, 0)
-    needs_experts = taken < _LABELS_PER_ITEM
-    ranked = (
-        select(
-            items.c.key,
-            items.c.kind_order,
-            items.c.number,
-            case((skipped.c.at.is_not(None), 2), (needs_experts, 0), else_=1).label("grp"),
-            case((skipped.c.at.is_not(None), 0), (needs_experts, -taken), else_=taken)
-            .label("within"),
-            skipped.c.at.label("skipped_at"),
-        )
-        .select_from(items)
-        .outerjoin(LabelCount, LabelCount.item_key == items.c.key)
-        .outerjoin(held, held.c.item_key == items.c.key)
-        .outerjoin(skipped, skipped.c.item_key == items.c.key)
-        .where(items.c.key.not_in(_OWN_FIRST_KEYS))
-        .cte("ranked")
-        .prefix_with("MATERIALIZED")
-    )
-    best = (
-        select(ranked.c.grp, ranked.c.within, ranked.c.skipped_at)
-        .order_by(ranked.c.grp, ranked.c.within, ranked.c.skipped_at)
-        .limit(1)
-        .cte("best")
-    )
-    tied = (
-        select(ranked.c.key, ranked.c.kind_order, ranked.c.number)
-        .join(
-            best,
-            and_(
-                ranked.c.grp == best.c.grp,
-                ranked.c.within == best.c.within,
-                ranked.c.skipped_at.is_not_distinct_from(best.c.skipped_at),
-            ),
-        )
-        .cte("tied")
-    )
-    tied_count = func.coalesce(func.nullif(func.count(), 0), 1)  # OFFSET must not be NULL
-    position = select(_SPREAD % tied_count).select_from(tied).scalar_subquery()
-    return select(tied.c.key).order_by(tied.c.kind_order, tied.c.number).limit(1).offset(position)
-
-
-_CHOOSE_FRESH = _build_choose_fresh()
-
-
 def _held_since() -> datetime:
     return utcnow() - timedelta(seconds=ASSIGNMENT_HOLD_S)
 
@@ -304,12 +224,6 @@ def _held_by_others(session: Session, user_id: int) -> dict[str, int]:
     return {key: int(n) for key, n in rows}
 
 
-def _spread(user_id: int, key: str) -> int:
-    """A stable per-expert hash (63 bits, so it fits a signed BIGINT parameter)."""
-    digest = hashlib.blake2b(f"{user_id}|{key}".encode(), digest_size=8).digest()
-    return int.from_bytes(digest, "big") >> 1
-
-
 def progress_for(
     session: Session,
     user_id: int,
@@ -318,15 +232,16 @@ def progress_for(
 ) -> Progress:
     """How many items the expert has labelled, overall and per content cluster.
 
-    Without ``items`` (the request path) this is one grouped query; with ``items`` (and
-    optionally the expert's labelled keys) it is counted from them.
+    Without ``items`` (the request path) this is one query: the per-cluster totals the
+    triggers keep and the expert's own first ratings; with ``items`` (and optionally the
+    expert's labelled keys) it is counted from them.
     """
     per: dict[int | None, list[int]] = {}
     if items is None:
-        for cluster, n, done in session.connection().execute(_PROGRESS, {"user_id": user_id}):
+        for cluster, n, done in progress_rows(session, user_id):
             counts = per.setdefault(cluster, [0, 0])
-            counts[0] += int(n)
-            counts[1] += int(done)
+            counts[0] += n
+            counts[1] += done
     else:
         if own_keys is None:
             own_keys = set(session.connection().scalars(_OWN_FIRST_KEYS, {"user_id": user_id}))
@@ -370,23 +285,9 @@ def _choose_repeat(session: Session, user_id: int, share: float) -> str | None:
 
 
 def _choose_fresh(session: Session, user_id: int, labels_per_item: int) -> str | None:
-    """The best item the expert has not labelled (one query).
-
-    Rank: items still needing experts (first ratings plus holds by others below
-    ``labels_per_item``), the most advanced first; then the least labelled; items this
-    expert skipped come last, the longest-skipped first. Among equally ranked items a
-    per-expert position (``_spread``) in the stable order (fragments, then blends, by id)
-    spreads experts.
-    """
-    return session.connection().scalar(
-        _CHOOSE_FRESH,
-        {
-            "user_id": user_id,
-            "since": _held_since(),
-            "labels_per_item": labels_per_item,
-            "spread": _spread(user_id, "tie"),
-        },
-    )
+    """The best item the expert has not labelled (one statement; the order, coverage, then
+    information, then spread, is :mod:`app.services.label_queue`'s)."""
+    return choose_fresh(session, user_id, labels_per_item, _held_since())
 
 
 def get_estimate(session: Session, item_type: str, item_id: int) -> dict[str, float] | None:

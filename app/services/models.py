@@ -11,6 +11,7 @@ from app.models import Fragment, Take, TrainedModel
 from app.models.blends import ALPHA_MAX, ALPHA_MIN
 from app.services.blends import check_blendable
 from app.services.estimates import estimate_items
+from app.services.label_queue import refresh_scores
 from app.services.matching import fragment_content
 from app.services.training import item_efforts
 from app.style.active import has_predictive_variance, uncertainty_band
@@ -87,6 +88,8 @@ def activate_model(session: Session, model_id: int) -> TrainedModel:
     decision = dict(row.decision or {})
     decision.update(activated=True, reason="activated manually")
     row.decision = decision
+    session.flush()
+    refresh_scores(session)  # the labelling queue orders items by the active model's variance
     session.commit()
     session.refresh(row)
     return row

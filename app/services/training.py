@@ -45,6 +45,7 @@ from app.errors import Conflict, InvalidInput
 from app.models import Blend, Fragment, Job, Label, Take, TrainedModel
 from app.models.trained_models import MODEL_KINDS
 from app.services.jobs import TaskContext, enqueue_job
+from app.services.label_queue import refresh_scores
 from app.services.labels import training_labels
 from app.services.matching import fragment_content, scoped_key
 from app.style.artifacts import load_artifact, save_artifact, train_artifact
@@ -366,5 +367,7 @@ def train_model(ctx: TaskContext, payload: dict) -> dict:
     decision["n_rows"] = int(len(Z))
     row.decision = decision
     session.flush()
+    if decision["activated"]:  # the labelling queue orders items by this model's variance
+        refresh_scores(session)
     logger.info("model %s (%s v%s): %s", row.id, kind, row.version, decision["reason"])
     return {"model_id": row.id, "activated": decision["activated"], "cv_scores": scores}
