@@ -61,8 +61,12 @@ _PREPARED: dict[tuple[str, int], dict[str, list[dict]]] = {}
 def _snapshot(engine: sa.Engine) -> dict[str, list[dict]]:
     tables = Base.metadata.tables
     with engine.connect() as conn:
+        # by primary key: rows come back in physical order otherwise, and a parent job
+        # updated after its children would be restored after them (a foreign key error)
         return {
-            name: [dict(r._mapping) for r in conn.execute(tables[name].select())]
+            name: [dict(r._mapping) for r in conn.execute(
+                tables[name].select().order_by(*tables[name].primary_key.columns)
+            )]
             for name in ML_TABLES
         }
 
