@@ -73,6 +73,17 @@ class Settings(BaseSettings):
     heartbeat_interval_s: float = Field(5.0, gt=0)
     max_attempts: int = Field(3, ge=1)
     retry_backoff_s: float = Field(2.0, ge=0)
+    worker_wakeup: bool = Field(
+        True,
+        description="wake idle workers when a job is queued (PostgreSQL LISTEN/NOTIFY; the "
+        "in-process worker also on SQLite); polling every worker_poll_interval_s stays the "
+        "fallback",
+    )
+    job_retention_s: float = Field(
+        7 * 24 * 3600.0, ge=0,
+        description="finished jobs older than this are deleted by the scheduler (0 keeps them)",
+    )
+    job_prune_batch_size: int = Field(1000, ge=1, description="jobs deleted per transaction")
 
     # Retraining
     retrain_interval_s: float = Field(600.0, ge=0, description="0 disables scheduled retraining")

@@ -45,9 +45,10 @@ if str(REPO_ROOT) not in sys.path:  # run as a script from anywhere
 from app.db import build_engine, build_session_factory  # noqa: E402
 from app.migrate import migrate  # noqa: E402
 from app.models import Job, WorkerHeartbeat  # noqa: E402
+from app.services.jobs import claim_next  # noqa: E402
 from app.settings import Settings  # noqa: E402
-from worker.loop import Worker, claim_next, run_worker_process  # noqa: E402
-from worker.pool import settings_values  # noqa: E402
+from worker.loop import Worker  # noqa: E402
+from worker.pool import run_worker_process, settings_values  # noqa: E402
 
 logger = logging.getLogger("bench_queue")
 

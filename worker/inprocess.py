@@ -1,8 +1,10 @@
 """A worker thread inside the API process, for ``motionstyle serve`` on the embedded SQLite.
 
 One thread claims and runs jobs exactly like ``motionstyle worker`` would (same loop, same
-lease and heartbeat), so switching to separate worker processes on PostgreSQL later changes
-nothing but where the loop runs. Signals stay with the server; call :meth:`stop` on shutdown.
+lease and heartbeat); it shares the API's session factory, so a request that queues a job
+wakes it at once (:class:`worker.wakeup.LocalWakeup`, on SQLite too). Switching to separate
+worker processes on PostgreSQL later changes nothing but where the loop runs. Signals stay
+with the server; call :meth:`stop` on shutdown.
 """
 
 from __future__ import annotations
@@ -60,5 +62,7 @@ def start_in_process_worker(
 ) -> InProcessWorker:
     """Start a worker thread on ``session_factory``; returns an object with ``.stop()``."""
     scheduler = RetrainScheduler(session_factory, settings) if with_scheduler else None
-    worker = Worker(session_factory, settings, tasks=tasks, scheduler=scheduler)
+    worker = Worker(
+        session_factory, settings, tasks=tasks, scheduler=scheduler, in_process=True
+    )
     return InProcessWorker(worker).start()

@@ -15,11 +15,12 @@ from __future__ import annotations
 import logging
 import multiprocessing
 import signal
+import threading
 from collections.abc import Mapping
 from typing import Any
 
 from app.settings import Settings
-from worker.loop import run_worker_process
+from worker.loop import Worker
 
 logger = logging.getLogger("worker")
 
@@ -102,3 +103,66 @@ def run_workers(
         logger.error("worker processes exited with an error: %s", failed)
         return 1
     return 0
+
+
+def install_signal_handlers(worker: Worker, *, grace_s: float) -> dict[int, Any]:
+    """SIGTERM/SIGINT: finish the current job; after ``grace_s`` or a second signal, release it.
+
+    Returns the previous handlers (for :func:`signal.signal`) so a caller can restore them.
+    Only the main thread may install handlers; elsewhere this does nothing.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        return {}
+    state = {"count": 0}
+
+    def handler(signum: int, _frame: Any) -> None:
+        state["count"] += 1
+        if state["count"] == 1:
+            logger.info("signal %d: finishing the current job, then stopping", signum)
+            worker.request_stop()
+            timer = threading.Timer(grace_s, worker.release_event.set)
+            timer.daemon = True
+            timer.start()
+        else:
+            logger.info("signal %d again: releasing the current job", signum)
+            worker.request_stop(release=True)
+
+    return {s: signal.signal(s, handler) for s in (signal.SIGTERM, signal.SIGINT)}
+
+
+def run_worker_process(
+    database_url: str,
+    settings_values: Mapping[str, Any] | None = None,
+    *,
+    tasks: Mapping[str, str] | None = None,
+    worker_id: str | None = None,
+    once: bool = False,
+    with_scheduler: bool = True,
+    grace_s: float = 30.0,
+) -> int:
+    """Body of one worker process (picklable arguments only; used with ``spawn``).
+
+    Builds its own engine, so it can run on another machine with the same arguments.
+    """
+    from app.db import build_engine, build_session_factory
+
+    settings = Settings(**{**dict(settings_values or {}), "database_url": database_url})
+    if not logging.getLogger().handlers:
+        logging.basicConfig(
+            level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s %(message)s"
+        )
+    engine = build_engine(settings.resolved_database_url)
+    factory = build_session_factory(engine)
+    scheduler = None
+    if with_scheduler and not once:
+        from worker.scheduler import RetrainScheduler
+
+        scheduler = RetrainScheduler(factory, settings)
+    worker = Worker(factory, settings, tasks=tasks, worker_id=worker_id, scheduler=scheduler)
+    previous = install_signal_handlers(worker, grace_s=grace_s)
+    try:
+        return worker.drain() if once else worker.run_forever()
+    finally:
+        for signum, old_handler in previous.items():
+            signal.signal(signum, old_handler)
+        engine.dispose()

@@ -18,6 +18,11 @@ Independently, every ``retrain_every_n_labels`` new label submissions (``label_e
 ``models.train:None:labels:<count // N>``.
 
 Whether the new model becomes active is decided by the training service, not here.
+
+The scheduler also prunes finished jobs older than ``settings.job_retention_s``
+(:func:`app.services.jobs.prune_finished_jobs`, in batches of ``job_prune_batch_size``; jobs a
+transfer, evaluation, dataset export or import or trained model references are kept), at most
+every ``PRUNE_INTERVAL_S`` per worker.
 """
 
 from __future__ import annotations
@@ -34,9 +39,10 @@ from sqlalchemy.orm import Session, sessionmaker
 
 from app.errors import Conflict, InvalidInput
 from app.models.base import utcnow
-from app.models.jobs import ACTIVE_STATUSES, Job, SchedulerLock
+from app.models.jobs import Job, SchedulerLock
 from app.models.labels import Label, LabelEvent
 from app.models.trained_models import TrainedModel
+from app.services import jobs as jobs_service
 from app.services.matching import scoped_key
 from app.services.training import enqueue_training
 from app.settings import Settings
@@ -46,6 +52,7 @@ logger = logging.getLogger("worker.scheduler")
 RETRAIN_TASK = "models.train"
 RETRAIN_LOCK = "retrain"
 SCHEDULER_TICK_INTERVAL_S = 5.0
+PRUNE_INTERVAL_S = 60.0
 ADVISORY_KEY = 0x6D735254  # PostgreSQL advisory lock id of the retrain schedule ("msRT")
 CRON_LOOKBACK_MINUTES = 24 * 60
 
@@ -162,7 +169,7 @@ def _reference_time(session: Session, model: TrainedModel) -> datetime | None:
     """When the model's training read its labels: its job's start, else the row's creation."""
     started = None
     if model.job_id is not None:
-        started = session.scalar(select(Job.started_at).where(Job.id == model.job_id))
+        started = jobs_service.job_started_at(session, model.job_id)
     return _aware(started or model.created_at)
 
 
@@ -257,6 +264,7 @@ class RetrainScheduler:
         self.min_interval_s = min_interval_s
         self._clock = clock
         self._last_tick: float | None = None
+        self._last_prune: float | None = None
 
     def period(self, now: datetime) -> int | None:
         """The schedule period containing ``now``, or None when scheduling is disabled."""
@@ -282,7 +290,21 @@ class RetrainScheduler:
         by_labels = self.tick_label_count()
         if by_labels is not None:
             jobs.append(by_labels)
+        if self._last_prune is None or mono - self._last_prune >= PRUNE_INTERVAL_S:
+            self._last_prune = mono
+            self.prune(now)
         return jobs
+
+    def prune(self, now: datetime) -> int:
+        """Delete finished jobs older than ``job_retention_s`` (0 keeps them); returns how many."""
+        retention = self.settings.job_retention_s
+        if retention <= 0:
+            return 0
+        return jobs_service.prune_finished_jobs(
+            self.session_factory,
+            older_than=now - timedelta(seconds=retention),
+            batch_size=self.settings.job_prune_batch_size,
+        )
 
     def tick_schedule(self, now: datetime) -> Job | None:
         """Claim the current period; when won and labels changed, enqueue one retrain."""
@@ -345,9 +367,7 @@ class RetrainScheduler:
             if bucket < 1:
                 return None
             key = f"labels:{bucket}"
-            if session.scalar(
-                select(Job.id).where(Job.idempotency_key == scoped_key(RETRAIN_TASK, None, key))
-            ):
+            if jobs_service.job_with_key_exists(session, scoped_key(RETRAIN_TASK, None, key)):
                 return None
             try:
                 job = enqueue_training(
@@ -361,9 +381,4 @@ class RetrainScheduler:
 
 
 def _retrain_in_flight(session: Session) -> bool:
-    return (
-        session.scalar(
-            select(Job.id).where(Job.kind == RETRAIN_TASK, Job.status.in_(ACTIVE_STATUSES)).limit(1)
-        )
-        is not None
-    )
+    return jobs_service.active_job_exists(session, RETRAIN_TASK)

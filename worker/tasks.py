@@ -1,4 +1,8 @@
-"""Task registry: job ``kind`` -> function ``fn(ctx: TaskContext, payload: dict) -> dict``.
+"""Task registry: job ``kind`` -> function ``fn(ctx: TaskContext, payload) -> dict``.
+
+``payload`` is the task's model from :data:`app.schemas.tasks.TASK_PAYLOADS`, validated when the
+job was enqueued and again when it is claimed; a task without a model, or listed in
+:data:`DICT_PAYLOAD_TASKS`, receives the (validated) payload as a dict.
 
 Targets are ``"module:function"`` strings imported on first use, so a missing optional module
 fails only the jobs that need it (with :class:`UnknownTask`, not retried) instead of the worker.
@@ -39,15 +43,20 @@ BUILTIN_TASKS: dict[str, str] = {
 }
 
 
+#: Tasks whose functions still index their payload as a dict: they get the validated model's
+#: JSON form (the blend generation tasks, until their module takes the models).
+DICT_PAYLOAD_TASKS = frozenset({"blends.generate", "blends.generate_chunk"})
+
+
 class UnknownTask(InvalidInput):
     """No function is registered (or importable) for a job's kind."""
 
     code = "unknown_task"
 
 
-def noop(ctx: Any, payload: dict) -> dict:
+def noop(ctx: Any, payload: Any) -> dict:
     """Do nothing and succeed (queue benchmarks, smoke tests)."""
-    return {"echo": payload.get("echo")}
+    return {"echo": payload.echo}
 
 
 class TaskRegistry:

@@ -53,7 +53,7 @@ def check_alive(settings) -> int:
     import socket
 
     from app.db import build_session_factory, engine_from_settings
-    from app.services.jobs import list_workers
+    from app.services.workers import list_workers
 
     engine = engine_from_settings(settings)
     try:

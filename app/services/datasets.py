@@ -39,9 +39,10 @@ from app.models import Blend, DatasetExport, Fragment, Job, Label, Take, User, i
 from app.models.blends import ALPHA_MAX, ALPHA_MIN
 from app.motion import bvh, quality
 from app.motion.errors import MotionError
+from app.schemas.tasks import EmptyPayload
 from app.services.blends import json_ready
 from app.services.estimates import store_motion_estimates
-from app.services.jobs import TaskContext, enqueue_job
+from app.services.jobs import TaskContext, enqueue_job, get_job
 from app.services.matching import UNNAMED_ACTION, scoped_key
 from app.services.motion_views import load_item_motion
 from app.services.skeletons import motion_to_npz
@@ -108,12 +109,14 @@ def enqueue_export(
 ) -> Job:
     """Queue a ``datasets.export`` job (committed); its zip is downloaded when it is done."""
     key = scoped_key(EXPORT_TASK, created_by_id, idempotency_key)
-    job = enqueue_job(session, EXPORT_TASK, {}, idempotency_key=key, created_by_id=created_by_id)
+    job = enqueue_job(
+        session, EXPORT_TASK, EmptyPayload(), idempotency_key=key, created_by_id=created_by_id
+    )
     session.commit()
     return job
 
 
-def run_export(ctx: TaskContext, payload: dict) -> dict[str, Any]:
+def run_export(ctx: TaskContext, payload: EmptyPayload) -> dict[str, Any]:
     """Task ``datasets.export``: write the zip into ``dataset_exports`` (a re-run of the job
     overwrites its row)."""
     session = ctx.session
@@ -130,7 +133,10 @@ def run_export(ctx: TaskContext, payload: dict) -> dict[str, Any]:
 def get_export_download(session: Session, job_id: int) -> tuple[str, bytes]:
     """``(file name, zip bytes)`` of the export job ``job_id``; :class:`NotFound` when it is
     not an export job, :class:`Conflict` until it has succeeded."""
-    job = session.get(Job, job_id)
+    try:
+        job = get_job(session, job_id)
+    except NotFound:
+        job = None
     if job is None or job.kind != EXPORT_TASK:
         raise NotFound(f"job {job_id} is not a dataset export")
     data = session.scalar(select(DatasetExport.data).where(DatasetExport.job_id == job_id))

@@ -3,9 +3,10 @@
 ``seed_demo_if_empty`` runs on the first start of an empty database (no takes): it stores the
 takes of :func:`app.demo.corpus.demo_corpus` (``source = "demo"``), one fragment per action,
 and a machine Effort estimate (``source = "estimate"``) for every fragment, in one
-transaction, then queues one ``demo.prepare`` job that runs content matching, generates
-blends (with estimates) and trains a first model, so training and transfer can be tried at
-once. The database part takes a few seconds; the job runs in the background worker.
+transaction, then queues one ``demo.prepare`` job whose child jobs run content matching,
+generate blends (with estimates) and train a first model, one after the other, so training
+and transfer can be tried at once. The database part takes a few seconds; the jobs run in
+the background worker.
 
 Seeding is idempotent: demo takes already stored (by name) are not stored again, and the
 job has a fixed idempotency key per seeding round. ``reset_demo`` deletes everything derived
@@ -23,13 +24,14 @@ from sqlalchemy import delete, func, or_, select, text
 from sqlalchemy.orm import Session, sessionmaker
 
 from app.demo.corpus import demo_corpus
-from app.models import Blend, Fragment, Job, Take, TrainedModel, Transfer
-from app.services import blends as blends_service
+from app.models import Blend, Fragment, Take, TrainedModel, Transfer
+from app.schemas.tasks import BlendGenerationPayload, DemoPayload, MatchingPayload, TrainPayload
+from app.services.blends import GENERATE_TASK
 from app.services.estimates import estimate_motions, store_estimate_values
-from app.services.jobs import TaskContext, enqueue_job
-from app.services.matching import run_matching
+from app.services.jobs import WAIT_FOR_CHILDREN, TaskContext, count_jobs, enqueue_job
+from app.services.matching import MATCHING_TASK
 from app.services.takes import add_take_from_motion
-from app.services.training import train_model
+from app.services.training import TRAIN_TASK
 from app.settings import Settings
 
 __all__ = [
@@ -60,9 +62,7 @@ def _lock(session: Session) -> None:
 
 def _demo_round(session: Session) -> int:
     """How many demo preparation jobs exist: the next round's idempotency key suffix."""
-    return int(
-        session.scalar(select(func.count()).select_from(Job).where(Job.kind == PREPARE_TASK)) or 0
-    )
+    return count_jobs(session, PREPARE_TASK)
 
 
 def seed_demo(
@@ -112,7 +112,7 @@ def seed_demo(
         job = enqueue_job(
             session,
             PREPARE_TASK,
-            {"n_clusters": DEMO_CLUSTERS, "blends": int(blends), "seed": DEMO_SEED},
+            DemoPayload.build(n_clusters=DEMO_CLUSTERS, blends=blends, seed=DEMO_SEED),
             priority=4,
             idempotency_key=f"{PREPARE_TASK}:{_demo_round(session)}",
         )
@@ -186,46 +186,35 @@ def reset_demo(
     return {"removed": removed, "seeded": seeded}
 
 
-class _Stage:
-    """A view of a TaskContext whose progress maps [0, 1] into [lo, hi] of the job."""
+def prepare_demo(ctx: TaskContext, payload: DemoPayload) -> dict:
+    """Task ``demo.prepare``: matching, then blends with estimates, then a first model.
 
-    def __init__(self, ctx: TaskContext, lo: float, hi: float, name: str) -> None:
-        self._ctx, self._lo, self._hi, self._name = ctx, lo, hi, name
-
-    def __getattr__(self, item: str) -> Any:
-        return getattr(self._ctx, item)
-
-    def progress(self, fraction: float, message: str = "", **kwargs: Any) -> bool:
-        value = self._lo + (self._hi - self._lo) * min(max(float(fraction), 0.0), 1.0)
-        return self._ctx.progress(value, f"{self._name}: {message}", **kwargs)
-
-
-def prepare_demo(ctx: TaskContext, payload: dict) -> dict:
-    """Task ``demo.prepare``: matching, blends with estimates, a first model.
-
-    Each stage is one of the ordinary service tasks run in this job (matching with 60
-    fragments and a few hundred blends stay below their fan-out thresholds' need, so no
-    child jobs are spawned); a re-run reuses the stored blends and rewrites the model row.
+    Each stage is an ordinary job of its own (``matching.run``, ``blends.generate``,
+    ``models.train``), spawned as this job's child when the stage before has succeeded, so
+    each commits with its own completion, shows its own progress and is retried on its own;
+    a failed stage fails the preparation.
     """
-    matching = run_matching(
-        _Stage(ctx, 0.0, 0.3, "matching"), {"n_clusters": payload["n_clusters"]}
-    )
-    ctx.session.commit()  # each stage is idempotent; committing frees SQLite's write lock
-    gen_payload = {
-        "count": int(payload["blends"]),
-        "alpha_min": -0.25,
-        "alpha_max": 1.25,
-        "seed": int(payload["seed"]),
-        "estimate": True,
-    }
-    made = blends_service.generate_blend_items(
-        _Stage(ctx, 0.3, 0.8, "blends"), gen_payload, 0, gen_payload["count"]
-    )
-    ctx.session.commit()
-    trained = train_model(_Stage(ctx, 0.8, 1.0, "training"), {"kind": DEMO_MODEL_KIND})
+    stages = [
+        (MATCHING_TASK, MatchingPayload.build(n_clusters=payload.n_clusters)),
+        (
+            GENERATE_TASK,
+            BlendGenerationPayload.build(
+                strategy="random", count=payload.blends, alpha_min=-0.25, alpha_max=1.25,
+                seed=payload.seed, estimate=True,
+            ),
+        ),
+        (TRAIN_TASK, TrainPayload.build(kind=DEMO_MODEL_KIND)),
+    ]
+    done = ctx.children_results() if ctx.resumed else []
+    if len(done) < len(stages):
+        kind, stage_payload = stages[len(done)]
+        ctx.progress(len(done) / len(stages), f"stage {len(done) + 1} of 3: {kind}", force=True)
+        ctx.spawn_children(kind, [stage_payload], another_round=bool(done))
+        return WAIT_FOR_CHILDREN
+    matching, made, trained = done[: len(stages)]
     return {
         "clusters": matching["n_clusters"],
-        "blends": len(made["blend_ids"]),
+        "blends": made["n_blends"],
         "flagged": made["flagged"],
         "model_id": trained["model_id"],
         "cv_scores": trained["cv_scores"],

@@ -26,6 +26,7 @@ from app.models.users import User
 from app.motion.errors import MotionError
 from app.motion.skeleton import Motion
 from app.schemas.common import EffortValues
+from app.schemas.tasks import RecomputeEstimatesPayload
 from app.services.jobs import TaskContext
 from app.services.labels import upsert_estimate
 from app.services.motion_views import load_item_motion
@@ -170,7 +171,7 @@ def items_without_estimate(session: Session) -> list[tuple[str, int]]:
     return out
 
 
-def recompute_estimates(ctx: TaskContext, payload: dict) -> dict[str, Any]:
+def recompute_estimates(ctx: TaskContext, payload: RecomputeEstimatesPayload) -> dict[str, Any]:
     """Task ``estimates.recompute``: store an estimate for every item that has none.
 
     Works in batches of :data:`RECOMPUTE_BATCH` items: each is computed before it is

@@ -30,7 +30,14 @@ from sqlalchemy.orm import Session
 
 from app.errors import Conflict, InvalidInput, NotFound
 from app.models import Evaluation, Job, Label
-from app.services.jobs import WAIT_FOR_CHILDREN, TaskContext, enqueue_job, find_job_result_row
+from app.schemas.tasks import EvaluationPayload, EvaluationSplitsPayload
+from app.services.jobs import (
+    WAIT_FOR_CHILDREN,
+    TaskContext,
+    enqueue_job,
+    find_job_result_row,
+    status_from_job,
+)
 from app.services.matching import scoped_key
 from app.services.training import CV_FOLDS, TrainingSet, combined_efforts, training_set
 from app.style import evaluation as protocol
@@ -59,8 +66,8 @@ CHUNK_SPLITS = 50
 FACTORS = protocol.FACTORS
 
 
-def _settings(payload: dict[str, Any], n: int) -> dict[str, Any]:
-    test_size = int(payload["test_size"])
+def _settings(payload: EvaluationPayload, n: int) -> dict[str, Any]:
+    test_size = payload.test_size
     if not 1 <= test_size <= n - 2:
         raise Conflict(
             f"test_size {test_size} leaves no room for training on {n} labelled blends "
@@ -70,9 +77,9 @@ def _settings(payload: dict[str, Any], n: int) -> dict[str, Any]:
     if cv < 2:
         raise Conflict(f"{n} labelled blends are too few for test_size {test_size}")
     return {
-        "splits": int(payload["splits"]),
+        "splits": payload.splits,
         "test_size": test_size,
-        "seed": int(payload["seed"]),
+        "seed": payload.seed,
         "cv": cv,
         "methods": list(MODEL_KINDS),
         "model_params": {k: ({} if k == "linear" else {"endpoints": True}) for k in MODEL_KINDS},
@@ -94,20 +101,22 @@ def create_evaluation(
     """
     if splits < 1:
         raise InvalidInput(f"splits must be >= 1, got {splits}")
-    payload = {"splits": splits, "test_size": test_size, "seed": seed}
     idempotency_key = scoped_key(EVALUATION_TASK, created_by_id, idempotency_key)
     earlier = find_job_result_row(session, idempotency_key, Evaluation)
     if earlier is not None:
         return earlier
     data = training_set(session)
-    settings = _settings(payload, len(data.E))
+    draft = EvaluationPayload.build(
+        evaluation_id=0, splits=splits, test_size=test_size, seed=seed
+    )
+    settings = _settings(draft, len(data.E))
     row = Evaluation(settings=settings, status="queued", created_by_id=created_by_id)
     session.add(row)
     session.flush()
     job = enqueue_job(
         session,
         EVALUATION_TASK,
-        {"evaluation_id": row.id, **payload},
+        draft.model_copy(update={"evaluation_id": row.id}),
         priority=1,
         idempotency_key=idempotency_key,
         created_by_id=created_by_id,
@@ -133,23 +142,23 @@ def enqueue_evaluation(
     )[1]
 
 
-def _get_row(ctx: TaskContext, payload: dict) -> Evaluation:
-    row = ctx.session.get(Evaluation, int(payload["evaluation_id"]))
+def _get_row(ctx: TaskContext, evaluation_id: int) -> Evaluation:
+    row = ctx.session.get(Evaluation, evaluation_id)
     if row is None:
-        raise NotFound(f"evaluation {payload['evaluation_id']} not found")
+        raise NotFound(f"evaluation {evaluation_id} not found")
     return row
 
 
-def run_evaluation_splits(ctx: TaskContext, payload: dict) -> dict:
-    """Child task: score splits ``payload["range"] = [s0, s1]`` of the seeded split list.
+def run_evaluation_splits(ctx: TaskContext, payload: EvaluationSplitsPayload) -> dict:
+    """Child task: score splits ``payload.range = (s0, s1)`` of the seeded split list.
 
     The parent passes the data (``Z``, ``E``) and settings, so every child scores the same
     rows even if labels change while the evaluation runs.
     """
-    Z = np.asarray(payload["Z"], dtype=np.float64)
-    E = np.asarray(payload["E"], dtype=np.float64)
-    st = payload["settings"]
-    s0, s1 = (int(v) for v in payload["range"])
+    Z = np.asarray(payload.Z, dtype=np.float64)
+    E = np.asarray(payload.E, dtype=np.float64)
+    st = payload.settings
+    s0, s1 = payload.range
     splits = protocol.random_splits(len(E), st["splits"], st["test_size"], st["seed"])[s0:s1]
     params = {
         k: (dict(p, cv=st["cv"], random_state=st["seed"]) if k != "linear" else {})
@@ -252,9 +261,9 @@ def _finite(value: Any) -> Any:
     return value
 
 
-def run_evaluation(ctx: TaskContext, payload: dict) -> dict:
+def run_evaluation(ctx: TaskContext, payload: EvaluationPayload) -> dict:
     """Task ``evaluations.run``: the whole protocol, split into child jobs when large."""
-    row = _get_row(ctx, payload)
+    row = _get_row(ctx, payload.evaluation_id)
     if ctx.resumed:
         parts = ctx.children_results()
         per_split = [s for p in parts for s in p["mse"]]
@@ -269,8 +278,10 @@ def run_evaluation(ctx: TaskContext, payload: dict) -> dict:
     row.status = "running"
     if st["splits"] > CHUNK_SPLITS:
         chunks = [
-            {"evaluation_id": row.id, "range": [s, min(s + CHUNK_SPLITS, st["splits"])],
-             "settings": st, "Z": Z.tolist(), "E": E.tolist()}
+            EvaluationSplitsPayload.build(
+                evaluation_id=row.id, range=(s, min(s + CHUNK_SPLITS, st["splits"])),
+                settings=st, Z=Z.tolist(), E=E.tolist(),
+            )
             for s in range(0, st["splits"], CHUNK_SPLITS)
         ]
         ctx.spawn_children(SPLITS_TASK, chunks)
@@ -294,21 +305,10 @@ def run_evaluation(ctx: TaskContext, payload: dict) -> dict:
     return _store(ctx, row, report)
 
 
-def _effective_status(session: Session, row: Evaluation) -> str:
-    if row.status in ("succeeded", "failed", "cancelled") or row.job_id is None:
-        return row.status
-    job = session.get(Job, row.job_id)
-    if job is not None and job.status in ("failed", "cancelled"):
-        return job.status
-    if job is not None and job.status in ("running", "waiting"):
-        return "running"
-    return row.status
-
-
 def _read(session: Session, row: Evaluation) -> dict[str, Any]:
     return {
         "id": row.id,
-        "status": _effective_status(session, row),
+        "status": status_from_job(session, row.status, row.job_id),
         "settings": row.settings or {},
         "report": row.report,
         "markdown": row.markdown,

@@ -1,100 +1,90 @@
-"""The durable job queue: enqueue, read, cancel, and the context a task function receives.
+"""The job queue: every statement on the ``jobs`` table, behind one lease-ownership guard.
 
-Writing a task
---------------
-A task is a plain function ``fn(ctx: TaskContext, payload: dict) -> dict`` registered by name
-in :mod:`worker.tasks`. It does its database work through ``ctx.session`` (a fresh session
-for this job) and should **not** commit: the worker commits the task's writes together with
-the job's completion in one transaction, so a job whose lease was lost, or that was cancelled
-while running, leaves nothing behind. (A task that must commit part-way, e.g. to free memory,
-may do so; it must then be idempotent, which every task has to be anyway because a crashed
-attempt is run again.) The returned dict is stored as ``jobs.result``.
+Services enqueue, read and cancel jobs here; the worker (:mod:`worker`) claims, heartbeats,
+reports progress, completes, fails, releases and sweeps them here; the scheduler prunes them
+here. No other module issues SQL on ``jobs``.
 
-- ``ctx.progress(fraction, message)`` records progress (0..1) in a separate short transaction,
-  so the API sees it while the job runs; calls are throttled, call it as often as you like.
-- ``ctx.check_cancelled()`` raises :class:`JobCancelled` when someone asked to cancel the job
-  (or :class:`JobReleased` when the worker is shutting down or lost the lease). Call it between
-  units of work; the worker then rolls back the task's writes.
+The guard
+---------
+A claim sets ``status = 'running'``, the claiming ``worker_id`` and ``attempts + 1``. That
+triple is the job's :class:`Lease`; every later write of the running job (heartbeat,
+progress, completion, failure, release, cancellation while running) is an ``UPDATE ... WHERE``
+:func:`_owned` ``(lease)``, so a worker that lost its lease (swept, re-claimed by another)
+matches no row and writes nothing. Row locks are taken parent first, then child.
 
-Parent / children (chunked scale-out work)
-------------------------------------------
-Work that splits into independent chunks runs as one parent job plus child jobs that any
-worker may claim in parallel::
+Wake-ups
+--------
+:func:`enqueue_job` (and every re-queue that is due now) sends ``NOTIFY motionstyle_jobs`` on
+PostgreSQL inside the enqueuing transaction, so idle workers listening on the channel wake
+when it commits (and not at all when it rolls back). On every database it also marks the
+session, so :func:`on_jobs_committed` can wake a worker thread in the same process.
 
-    def build_matrix(ctx: TaskContext, payload: dict) -> dict:
-        if not ctx.resumed:                                   # first call: fan out
-            chunks = [{"rows": [i, min(i + 64, n)]} for i in range(0, n, 64)]
-            ctx.spawn_children("matching.ssd_chunk", chunks)
-            return WAIT_FOR_CHILDREN
-        parts = ctx.children_results()                        # second call: fan in
-        return {"n_chunks": len(parts), ...}
-
-1. ``ctx.spawn_children(kind, payloads)`` adds one child job per payload (same priority and
-   creator as the parent) in the parent's transaction, and returns their ids.
-2. Returning :data:`WAIT_FOR_CHILDREN` commits the children and puts the parent in status
-   ``waiting`` (no lease, no worker).
-3. When the last child succeeds, the parent goes back to ``queued`` and its function is called
-   again, now with ``ctx.resumed`` true; ``ctx.children_results()`` returns the children's
-   results in spawn order. A resume is not a new attempt.
-4. When a child fails for good (retries exhausted) or is cancelled, the parent fails with
-   ``error_type = "ChildFailed"`` and the child's message; its other unfinished children are
-   cancelled. Cancelling the parent cancels its unfinished children.
-
-One fan-out round per parent: ``spawn_children`` refuses to run on a resumed parent (chain
-parents for multi-stage work).
+Tasks see :class:`TaskContext` (a protocol; the worker's implementation is
+:class:`worker.context.JobContext`) and receive their payload validated against
+:data:`app.schemas.tasks.TASK_PAYLOADS`.
 """
 
 from __future__ import annotations
 
 import logging
-import math
-import threading
-import time
-from collections.abc import Iterable, Mapping, Sequence
-from datetime import UTC, datetime
-from typing import Any
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from dataclasses import dataclass
+from datetime import datetime, timedelta
+from typing import Any, NamedTuple, Protocol
 
-from sqlalchemy import func, select, update
-from sqlalchemy.exc import IntegrityError, OperationalError
-from sqlalchemy.orm import Session, sessionmaker
+from sqlalchemy import delete, event, exists, func, select, text, update
+from sqlalchemy.exc import IntegrityError, OperationalError, SQLAlchemyError
+from sqlalchemy.orm import Session, aliased, sessionmaker
 
 from app import access
 from app.errors import Conflict, InvalidInput, NotFound
-from app.models.base import utcnow
-from app.models.jobs import ACTIVE_STATUSES, FINISHED_STATUSES, JOB_STATUSES, Job, WorkerHeartbeat
+from app.models.base import Base, utcnow
+from app.models.jobs import ACTIVE_STATUSES, FINISHED_STATUSES, JOB_STATUSES, Job
 from app.models.users import User
+from app.schemas.tasks import TaskPayload, parse_payload, payload_json
 from app.settings import Settings
 
 __all__ = [
-    "DEFAULT_MAX_ATTEMPTS",
+    "ClaimedJob",
     "JobCancelled",
     "JobReleased",
+    "Lease",
+    "LeaseCheck",
+    "NOTIFY_CHANNEL",
     "TaskContext",
     "WAIT_FOR_CHILDREN",
     "cancel_job",
-    "cancel_tree",
+    "claim_next",
+    "complete_job",
     "enqueue_job",
+    "fail_job",
     "get_job",
     "get_job_for_user",
     "list_jobs",
-    "list_workers",
+    "on_jobs_committed",
+    "prune_finished_jobs",
+    "release_job",
+    "report_progress",
+    "status_from_job",
+    "sweep_expired_leases",
 ]
 
-logger = logging.getLogger(__name__)
+logger = logging.getLogger("worker")
 
 DEFAULT_MAX_ATTEMPTS = 3
-PROGRESS_MIN_INTERVAL_S = 0.5
-CANCEL_POLL_INTERVAL_S = 0.5
-SIDE_WRITE_BUSY_TIMEOUT_MS = 250  # SQLite: progress writes give up rather than stall a task
 MAX_ERROR_CHARS = 10_000
 MAX_KIND_CHARS = 64
+MAX_MESSAGE_CHARS = 2000
+SIDE_WRITE_BUSY_TIMEOUT_MS = 250  # SQLite: progress writes give up rather than stall a task
+DEFAULT_BUSY_TIMEOUT_MS = 30_000
+NOTIFY_CHANNEL = "motionstyle_jobs"
+_ENQUEUED = "motionstyle.jobs_enqueued"  # Session.info flag: this transaction queued work
 #: Priorities: a job a user waits for goes before background work.
 PRIORITY_INTERACTIVE = 10
 PRIORITY_DEFAULT = 0
 PRIORITY_BACKGROUND = -10
-WORKER_ALIVE_HEARTBEATS = 3  # a worker is alive if seen within this many heartbeat intervals
 
-_JOBS = Job.__table__
+JOBS = Job.__table__
 
 
 class _WaitForChildren:
@@ -116,24 +106,149 @@ WAIT_FOR_CHILDREN = _WaitForChildren()
 
 
 class JobCancelled(Exception):
-    """Raised by :meth:`TaskContext.check_cancelled` when cancellation was requested."""
+    """Raised by ``ctx.check_cancelled()`` when cancellation was requested."""
 
 
 class JobReleased(Exception):
-    """Raised by :meth:`TaskContext.check_cancelled` when this worker must give the job up.
+    """Raised by ``ctx.check_cancelled()`` when this worker must give the job up.
 
     Either the worker is shutting down (the job is put back in the queue) or its lease was
     taken over by another worker (nothing is written).
     """
 
 
-# --------------------------------------------------------------------------- queue use cases
+class TaskContext(Protocol):
+    """What a task function receives besides its payload (see :mod:`worker.context`).
+
+    ``session`` is a fresh session for the job; do not commit it: the worker commits the
+    task's writes together with the job's completion, guarded by the lease.
+    """
+
+    session: Session
+    settings: Settings
+    job_id: int
+    attempt: int
+    worker_id: str
+    created_by_id: int | None
+
+    @property
+    def resumed(self) -> bool: ...
+
+    def progress(self, fraction: float, message: str = "", *, force: bool = False) -> bool: ...
+
+    def check_cancelled(self) -> None: ...
+
+    def spawn_children(
+        self,
+        kind: str,
+        payloads: Iterable[TaskPayload | Mapping[str, Any]],
+        *,
+        priority: int | None = None,
+        max_attempts: int | None = None,
+        another_round: bool = False,
+    ) -> list[int]: ...
+
+    def children_results(self) -> list[dict[str, Any]]: ...
+
+
+def job_logger(job_id: int | None, task: str | None) -> logging.LoggerAdapter:
+    """A logger whose lines start ``[job <id> <task>]`` and carry both in ``extra``."""
+    return _JobLogger(logger, {"job_id": job_id, "task": task})
+
+
+class _JobLogger(logging.LoggerAdapter):
+    def process(self, msg: Any, kwargs: Any) -> tuple[Any, Any]:
+        extra = dict(self.extra or {})
+        kwargs["extra"] = {**extra, **kwargs.get("extra", {})}
+        return f"[job {extra.get('job_id')} {extra.get('task')}] {msg}", kwargs
+
+
+# --------------------------------------------------------------------------- the guard
+
+
+@dataclass(frozen=True)
+class Lease:
+    """The ownership token of a running job: which worker claimed which attempt."""
+
+    job_id: int
+    worker_id: str
+    attempt: int
+
+
+def _owned(lease: Lease) -> list[Any]:
+    """The one ownership guard: the row is still this lease's running attempt."""
+    return [
+        JOBS.c.id == lease.job_id,
+        JOBS.c.status == "running",
+        JOBS.c.worker_id == lease.worker_id,
+        JOBS.c.attempts == lease.attempt,
+    ]
+
+
+@dataclass(frozen=True)
+class ClaimedJob:
+    """The fields of a claimed job row the worker needs."""
+
+    id: int
+    kind: str
+    payload: dict[str, Any]
+    attempts: int
+    max_attempts: int
+    priority: int
+    parent_id: int | None
+    created_by_id: int | None
+    worker_id: str
+
+    @property
+    def lease(self) -> Lease:
+        return Lease(self.id, self.worker_id, self.attempts)
+
+
+class LeaseCheck(NamedTuple):
+    """Answer of a guarded side write: was it written, and what the row says."""
+
+    written: bool
+    lost: bool
+    cancel_requested: bool
+
+
+# --------------------------------------------------------------------------- enqueue
+
+
+def _notify(session: Session) -> None:
+    """Wake idle workers when this transaction commits (see the module notes)."""
+    session.info[_ENQUEUED] = True
+    if session.get_bind().dialect.name == "postgresql":
+        session.execute(text("SELECT pg_notify(:channel, '')"), {"channel": NOTIFY_CHANNEL})
+
+
+def on_jobs_committed(
+    session_factory: sessionmaker[Session], callback: Callable[[], None]
+) -> Callable[[], None]:
+    """Call ``callback`` after every commit of a ``session_factory`` session that queued a job
+    (an in-process worker's wake-up). Returns a function that removes the hook."""
+
+    def _committed(session: Session) -> None:
+        if session.info.pop(_ENQUEUED, False):
+            callback()
+
+    def _rolled_back(session: Session) -> None:
+        session.info.pop(_ENQUEUED, None)
+
+    event.listen(session_factory, "after_commit", _committed)
+    event.listen(session_factory, "after_rollback", _rolled_back)
+
+    def remove() -> None:
+        event.remove(session_factory, "after_commit", _committed)
+        event.remove(session_factory, "after_rollback", _rolled_back)
+
+    return remove
 
 
 def enqueue_job(
     session: Session,
     kind: str,
-    payload: Mapping[str, Any] | None = None,
+    payload: TaskPayload | Mapping[str, Any] | None = None,
     *,
     priority: int = 0,
     idempotency_key: str | None = None,
@@ -151,8 +266,9 @@ def enqueue_job(
         The caller's session; the caller commits (usually together with its own rows).
     kind : str
         Task name registered in :mod:`worker.tasks`, e.g. ``"transfers.run"``.
-    payload : mapping
-        JSON-serialisable arguments of the task.
+    payload : TaskPayload or mapping
+        The task's arguments, checked against its model in
+        :data:`app.schemas.tasks.TASK_PAYLOADS` (:class:`InvalidInput` when they do not fit).
     priority : int
         Higher runs first (a transfer a user waits for: 10; nightly retrain: 0).
     idempotency_key : str, optional
@@ -169,6 +285,7 @@ def enqueue_job(
     """
     if not kind or len(kind) > MAX_KIND_CHARS:
         raise InvalidInput(f"job kind must be 1..{MAX_KIND_CHARS} characters, got {kind!r}")
+    data = payload_json(parse_payload(kind, payload))
     if max_attempts is None:
         max_attempts = settings.max_attempts if settings is not None else DEFAULT_MAX_ATTEMPTS
     if max_attempts < 1:
@@ -177,16 +294,17 @@ def enqueue_job(
         existing = session.scalar(select(Job).where(Job.idempotency_key == idempotency_key))
         if existing is not None:
             return existing
+    now = utcnow()
     job = Job(
         kind=kind,
-        payload=dict(payload or {}),
+        payload=data,
         status="queued",
         priority=int(priority),
         progress=0.0,
         message="",
         attempts=0,
         max_attempts=int(max_attempts),
-        scheduled_at=scheduled_at or utcnow(),
+        scheduled_at=scheduled_at or now,
         cancel_requested=False,
         idempotency_key=idempotency_key,
         created_by_id=created_by_id,
@@ -195,18 +313,23 @@ def enqueue_job(
     if idempotency_key is None:
         session.add(job)
         session.flush()
-        return job
-    try:
-        with session.begin_nested():
-            session.add(job)
-            session.flush()
-    except IntegrityError:
-        # another transaction inserted the same key concurrently and committed first
-        existing = session.scalar(select(Job).where(Job.idempotency_key == idempotency_key))
-        if existing is None:
-            raise
-        return existing
+    else:
+        try:
+            with session.begin_nested():
+                session.add(job)
+                session.flush()
+        except IntegrityError:
+            # another transaction inserted the same key concurrently and committed first
+            existing = session.scalar(select(Job).where(Job.idempotency_key == idempotency_key))
+            if existing is None:
+                raise
+            return existing
+    if job.scheduled_at <= now:
+        _notify(session)
     return job
+
+
+# --------------------------------------------------------------------------- reads
 
 
 def find_job_result_row(session: Session, idempotency_key: str | None, row_type: type):
@@ -276,6 +399,71 @@ def list_jobs(
     return list(items), int(total)
 
 
+def status_from_job(session: Session, row_status: str, job_id: int | None) -> str:
+    """The status of a row a job produces (a transfer, an evaluation), derived from its job.
+
+    A finished row keeps its own status; otherwise a failed or cancelled job shows as such,
+    a running or waiting job (parent of child jobs) as ``running``, a queued one as the row.
+    """
+    if row_status in FINISHED_STATUSES or job_id is None:
+        return row_status
+    job_status = session.scalar(select(JOBS.c.status).where(JOBS.c.id == job_id))
+    if job_status in ("failed", "cancelled"):
+        return job_status
+    if job_status in ("running", "waiting"):
+        return "running"
+    return row_status
+
+
+def job_started_at(session: Session, job_id: int) -> datetime | None:
+    """When job ``job_id``'s latest attempt started (None when it never ran or is gone)."""
+    return session.scalar(select(JOBS.c.started_at).where(JOBS.c.id == job_id))
+
+
+def job_with_key_exists(session: Session, idempotency_key: str) -> bool:
+    return session.scalar(
+        select(JOBS.c.id).where(JOBS.c.idempotency_key == idempotency_key)
+    ) is not None
+
+
+def active_job_exists(session: Session, kind: str) -> bool:
+    """Whether a job of ``kind`` is queued, running or waiting."""
+    return session.scalar(
+        select(JOBS.c.id).where(JOBS.c.kind == kind, JOBS.c.status.in_(ACTIVE_STATUSES)).limit(1)
+    ) is not None
+
+
+def count_jobs(session: Session, kind: str) -> int:
+    """How many jobs of ``kind`` exist (any status)."""
+    return int(
+        session.scalar(select(func.count()).select_from(JOBS).where(JOBS.c.kind == kind)) or 0
+    )
+
+
+def count_children(session: Session, job_id: int) -> int:
+    return int(
+        session.scalar(
+            select(func.count()).select_from(JOBS).where(JOBS.c.parent_id == job_id)
+        ) or 0
+    )
+
+
+def children_results(session: Session, job_id: int) -> list[dict[str, Any]]:
+    """Results of job ``job_id``'s children in spawn order (all must have succeeded)."""
+    rows = session.execute(
+        select(JOBS.c.id, JOBS.c.status, JOBS.c.result)
+        .where(JOBS.c.parent_id == job_id)
+        .order_by(JOBS.c.id)
+    ).all()
+    unfinished = [r.id for r in rows if r.status != "succeeded"]
+    if unfinished:
+        raise Conflict(f"job {job_id}: children {unfinished[:10]} have not succeeded yet")
+    return [dict(r.result or {}) for r in rows]
+
+
+# --------------------------------------------------------------------------- cancel
+
+
 def cancel_job(session: Session, job_id: int) -> Job:
     """Cancel a job and its unfinished children, and commit.
 
@@ -292,63 +480,19 @@ def cancel_job(session: Session, job_id: int) -> Job:
         raise NotFound(f"job {job_id} not found")
     if job.status in FINISHED_STATUSES:
         raise Conflict(f"job {job_id} has already finished ({job.status})")
-    cancel_tree(session, [job_id], now, reason=f"cancelled (job {job_id})")
+    _cancel_tree(session, [job_id], now, reason=f"cancelled (job {job_id})")
     session.commit()
     session.refresh(job)
     return job
 
 
-def list_workers(
-    session: Session,
-    settings: Settings,
-    *,
-    now: datetime | None = None,
-    include_stopped: bool = True,
-    limit: int = 100,
-    offset: int = 0,
-) -> tuple[list[dict[str, Any]], int]:
-    """Worker heartbeats, most recently seen first, each with ``alive``.
-
-    A worker is alive when its state is not ``stopped`` and it was seen within
-    ``WORKER_ALIVE_HEARTBEATS`` heartbeat intervals.
-    """
-    now = now or utcnow()
-    window_s = WORKER_ALIVE_HEARTBEATS * settings.heartbeat_interval_s
-    conditions = [] if include_stopped else [WorkerHeartbeat.state != "stopped"]
-    total = (
-        session.scalar(select(func.count()).select_from(WorkerHeartbeat).where(*conditions)) or 0
-    )
-    rows = session.scalars(
-        select(WorkerHeartbeat)
-        .where(*conditions)
-        .order_by(WorkerHeartbeat.last_seen_at.desc(), WorkerHeartbeat.worker_id)
-        .limit(limit)
-        .offset(offset)
-    ).all()
-    items = []
-    for hb in rows:
-        seen = hb.last_seen_at if hb.last_seen_at.tzinfo else hb.last_seen_at.replace(tzinfo=UTC)
-        items.append(
-            {
-                "worker_id": hb.worker_id,
-                "hostname": hb.hostname,
-                "pid": hb.pid,
-                "state": hb.state,
-                "current_job_id": hb.current_job_id,
-                "last_seen_at": seen,
-                "alive": hb.state != "stopped" and (now - seen).total_seconds() <= window_s,
-            }
-        )
-    return items, int(total)
-
-
-def cancel_tree(session: Session, job_ids: Sequence[int], now: datetime, *, reason: str) -> None:
+def _cancel_tree(session: Session, job_ids: Sequence[int], now: datetime, *, reason: str) -> None:
     """Cancel ``job_ids`` and, breadth first, all their unfinished descendants (no commit)."""
     level = list(job_ids)
     while level:
         session.execute(
-            update(_JOBS)
-            .where(_JOBS.c.id.in_(level), _JOBS.c.status.in_(("queued", "waiting")))
+            update(JOBS)
+            .where(JOBS.c.id.in_(level), JOBS.c.status.in_(("queued", "waiting")))
             .values(
                 status="cancelled",
                 finished_at=now,
@@ -358,267 +502,528 @@ def cancel_tree(session: Session, job_ids: Sequence[int], now: datetime, *, reas
             )
         )
         session.execute(
-            update(_JOBS)
-            .where(_JOBS.c.id.in_(level), _JOBS.c.status == "running")
+            update(JOBS)
+            .where(JOBS.c.id.in_(level), JOBS.c.status == "running")
             .values(cancel_requested=True, message="cancellation requested")
         )
         level = list(
             session.scalars(
-                select(_JOBS.c.id).where(
-                    _JOBS.c.parent_id.in_(level), _JOBS.c.status.in_(ACTIVE_STATUSES)
+                select(JOBS.c.id).where(
+                    JOBS.c.parent_id.in_(level), JOBS.c.status.in_(ACTIVE_STATUSES)
                 )
             )
         )
 
 
-# --------------------------------------------------------------------------- task context
+def _lock(session: Session, job_id: int) -> None:
+    """Row-lock job ``job_id`` (PostgreSQL; SQLite already has one writer). Parents first."""
+    session.execute(select(JOBS.c.id).where(JOBS.c.id == job_id).with_for_update())
 
 
-class TaskContext:
-    """What a task function receives besides its payload.
+# --------------------------------------------------------------------------- claim and lease
 
-    Attributes
-    ----------
-    session : Session
-        A fresh session for this job; the worker commits it with the job's completion.
-    settings : Settings
-        The worker's settings.
-    job_id : int
-    kind : str
-        The task name.
-    payload : dict
-    attempt : int
-        1-based attempt number.
-    worker_id : str
+
+def claim_next(
+    session: Session, worker_id: str, lease_s: float, *, now: datetime | None = None
+) -> ClaimedJob | None:
+    """Claim the most urgent runnable job for ``worker_id`` and commit; None when none is due.
+
+    One ``UPDATE ... WHERE id = (SELECT id ... ORDER BY priority DESC, scheduled_at, id
+    LIMIT 1) AND status = 'queued' RETURNING ...``; on PostgreSQL the sub-select carries
+    ``FOR UPDATE SKIP LOCKED``, on SQLite the statement itself is the single-writer claim.
     """
-
-    def __init__(
-        self,
-        *,
-        session: Session,
-        settings: Settings,
-        job_id: int,
-        kind: str,
-        payload: dict[str, Any],
-        session_factory: sessionmaker[Session],
-        worker_id: str,
-        attempt: int,
-        priority: int = 0,
-        created_by_id: int | None = None,
-        stop_event: threading.Event | None = None,
-        clock: Any = time.monotonic,
-    ) -> None:
-        self.session = session
-        self.settings = settings
-        self.job_id = job_id
-        self.kind = kind
-        self.payload = payload
-        self.worker_id = worker_id
-        self.attempt = attempt
-        self.priority = priority
-        self.created_by_id = created_by_id
-        self._factory = session_factory
-        self._stop_event = stop_event
-        self._clock = clock
-        self._last_progress_at: float | None = None
-        self._last_cancel_check_at: float | None = None
-        self._cancel_requested = False
-        self._lost = False
-        self._spawned: list[int] = []
-        self._resumed: bool | None = None
-        self.last_progress: tuple[float, str] = (0.0, "")
-
-    # -- flags set by the worker's heartbeat -------------------------------------------------
-
-    def mark_cancel_requested(self) -> None:
-        self._cancel_requested = True
-
-    def mark_lost(self) -> None:
-        """The lease was taken over (or the job row changed hands); stop as soon as possible."""
-        self._lost = True
-
-    @property
-    def lost(self) -> bool:
-        return self._lost
-
-    # -- progress ----------------------------------------------------------------------------
-
-    def progress(self, fraction: float, message: str = "", *, force: bool = False) -> bool:
-        """Record progress ``fraction`` (0..1) and a short ``message``; returns True if written.
-
-        Writes happen in their own short transaction (visible to the API at once), at most
-        every ``PROGRESS_MIN_INTERVAL_S`` seconds unless ``force`` or ``fraction >= 1``.
-        """
-        value = float(fraction)
-        if not math.isfinite(value):
-            raise InvalidInput(f"progress fraction must be finite, got {fraction!r}")
-        value = min(max(value, 0.0), 1.0)
-        self.last_progress = (value, message)
-        now = self._clock()
-        due = (
-            force
-            or value >= 1.0
-            or self._last_progress_at is None
-            or now - self._last_progress_at >= PROGRESS_MIN_INTERVAL_S
+    now = now or utcnow()
+    pick = (
+        select(JOBS.c.id)
+        .where(JOBS.c.status == "queued", JOBS.c.scheduled_at <= now)
+        .order_by(JOBS.c.priority.desc(), JOBS.c.scheduled_at, JOBS.c.id)
+        .limit(1)
+    )
+    if session.get_bind().dialect.name == "postgresql":
+        pick = pick.with_for_update(skip_locked=True)
+    stmt = (
+        update(JOBS)
+        .where(JOBS.c.id == pick.scalar_subquery(), JOBS.c.status == "queued")
+        .values(
+            status="running",
+            worker_id=worker_id,
+            attempts=JOBS.c.attempts + 1,
+            started_at=now,
+            lease_expires_at=now + timedelta(seconds=lease_s),
         )
-        if not due:
-            return False
-        self._last_progress_at = now
-        written = self._side_update(progress=value, message=message[:2000])
-        return written
+        .returning(
+            JOBS.c.id,
+            JOBS.c.kind,
+            JOBS.c.payload,
+            JOBS.c.attempts,
+            JOBS.c.max_attempts,
+            JOBS.c.priority,
+            JOBS.c.parent_id,
+            JOBS.c.created_by_id,
+        )
+    )
+    try:
+        row = session.execute(stmt).first()
+        session.commit()
+    except BaseException:
+        session.rollback()
+        raise
+    if row is None:
+        return None
+    return ClaimedJob(
+        id=row.id,
+        kind=row.kind,
+        payload=dict(row.payload or {}),
+        attempts=row.attempts,
+        max_attempts=row.max_attempts,
+        priority=row.priority,
+        parent_id=row.parent_id,
+        created_by_id=row.created_by_id,
+        worker_id=worker_id,
+    )
 
-    # -- cancellation ------------------------------------------------------------------------
 
-    def check_cancelled(self) -> None:
-        """Raise :class:`JobCancelled` / :class:`JobReleased` if the job must stop now."""
-        if self._stop_event is not None and self._stop_event.is_set():
-            raise JobReleased(f"job {self.job_id}: worker {self.worker_id} is shutting down")
-        now = self._clock()
-        if (
-            not self._cancel_requested
-            and not self._lost
-            and (
-                self._last_cancel_check_at is None
-                or now - self._last_cancel_check_at >= CANCEL_POLL_INTERVAL_S
-            )
-        ):
-            self._last_cancel_check_at = now
-            self._refresh_flags()
-        if self._lost:
-            raise JobReleased(f"job {self.job_id}: worker {self.worker_id} lost its lease")
-        if self._cancel_requested:
-            raise JobCancelled(f"job {self.job_id} was cancelled")
+def extend_lease(conn: Any, lease: Lease, lease_s: float, now: datetime) -> LeaseCheck:
+    """Heartbeat: push the lease ``lease_s`` past ``now`` on connection ``conn`` (caller
+    commits)."""
+    row = conn.execute(
+        update(JOBS)
+        .where(*_owned(lease))
+        .values(lease_expires_at=now + timedelta(seconds=lease_s))
+        .returning(JOBS.c.cancel_requested)
+    ).first()
+    if row is None:
+        return LeaseCheck(written=False, lost=True, cancel_requested=False)
+    return LeaseCheck(written=True, lost=False, cancel_requested=bool(row.cancel_requested))
 
-    def _refresh_flags(self) -> None:
-        with self._factory() as side:
-            row = side.execute(
-                select(
-                    _JOBS.c.status, _JOBS.c.worker_id, _JOBS.c.attempts, _JOBS.c.cancel_requested
-                ).where(_JOBS.c.id == self.job_id)
-            ).first()
-        if row is None:
-            self._lost = True
-            return
-        if row.cancel_requested:
-            self._cancel_requested = True
-        if (
-            row.status != "running"
-            or row.worker_id != self.worker_id
-            or row.attempts != (self.attempt)
-        ):
-            self._lost = True
 
-    def _task_holds_sqlite_write_lock(self) -> bool:
-        """SQLite allows one writer: while the task's own transaction has written, another
-        connection's write could only wait for it, so progress is not written then."""
-        if not self.session.in_transaction():
-            return False
-        conn = self.session.connection()
-        if conn.dialect.name != "sqlite":
-            return False
-        return bool(getattr(conn.connection.dbapi_connection, "in_transaction", False))
+def check_lease(session_factory: sessionmaker[Session], lease: Lease) -> LeaseCheck:
+    """Read whether ``lease`` still holds its job and whether cancellation was requested."""
+    with session_factory() as side:
+        row = side.execute(select(JOBS.c.cancel_requested).where(*_owned(lease))).first()
+    if row is None:
+        return LeaseCheck(written=False, lost=True, cancel_requested=False)
+    return LeaseCheck(written=False, lost=False, cancel_requested=bool(row.cancel_requested))
 
-    def _side_update(self, **values: Any) -> bool:
-        """Update this job's row in a separate short transaction, guarded by ownership."""
-        if self._task_holds_sqlite_write_lock():
-            return False
-        try:
-            with self._factory() as side:
-                conn = side.connection()
-                sqlite = conn.dialect.name == "sqlite"
+
+def report_progress(
+    session_factory: sessionmaker[Session], lease: Lease, fraction: float, message: str
+) -> LeaseCheck:
+    """Write progress in its own short transaction (visible to the API at once).
+
+    On SQLite a busy database (the task's own transaction holds the write lock) gives up
+    after ``SIDE_WRITE_BUSY_TIMEOUT_MS`` and reports not written.
+    """
+    try:
+        with session_factory() as side:
+            conn = side.connection()
+            sqlite = conn.dialect.name == "sqlite"
+            if sqlite:
+                conn.exec_driver_sql(f"PRAGMA busy_timeout={SIDE_WRITE_BUSY_TIMEOUT_MS}")
+            try:
+                row = conn.execute(
+                    update(JOBS)
+                    .where(*_owned(lease))
+                    .values(progress=fraction, message=message[:MAX_MESSAGE_CHARS])
+                    .returning(JOBS.c.cancel_requested)
+                ).first()
+            finally:
                 if sqlite:
-                    conn.exec_driver_sql(f"PRAGMA busy_timeout={SIDE_WRITE_BUSY_TIMEOUT_MS}")
-                try:
-                    row = conn.execute(
-                        update(_JOBS)
-                        .where(
-                            _JOBS.c.id == self.job_id,
-                            _JOBS.c.status == "running",
-                            _JOBS.c.worker_id == self.worker_id,
-                            _JOBS.c.attempts == self.attempt,
-                        )
-                        .values(**values)
-                        .returning(_JOBS.c.cancel_requested)
-                    ).first()
-                finally:
-                    if sqlite:
-                        conn.exec_driver_sql("PRAGMA busy_timeout=30000")
-                side.commit()
-        except OperationalError as exc:  # SQLite busy: the task holds the write lock
-            logger.debug(
-                "progress not written: %s",
-                exc.orig,
-                extra={"job_id": self.job_id, "task": self.kind},
+                    conn.exec_driver_sql(f"PRAGMA busy_timeout={DEFAULT_BUSY_TIMEOUT_MS}")
+            side.commit()
+    except OperationalError as exc:  # SQLite busy: the task holds the write lock
+        logger.debug("progress of job %s not written: %s", lease.job_id, exc.orig)
+        return LeaseCheck(written=False, lost=False, cancel_requested=False)
+    if row is None:
+        return LeaseCheck(written=False, lost=True, cancel_requested=False)
+    return LeaseCheck(written=True, lost=False, cancel_requested=bool(row.cancel_requested))
+
+
+# --------------------------------------------------------------------------- finishing
+
+
+def complete_job(
+    session: Session,
+    job: ClaimedJob,
+    result: Any,
+    *,
+    spawned: int = 0,
+    message: str = "",
+    before_commit: Callable[[Any, datetime], None] | None = None,
+) -> str:
+    """Commit the task's writes (in ``session``) with the job's completion; returns the new
+    status: ``succeeded``, ``waiting`` (for ``spawned`` children), ``cancelled`` or ``lost``.
+
+    ``before_commit(connection, now)`` runs in the same transaction (the worker's own row).
+    Raises TypeError for a result that is not a dict (or ``WAIT_FOR_CHILDREN`` without
+    children); the caller records that as the job's failure.
+    """
+    now = utcnow()
+    if result is WAIT_FOR_CHILDREN:
+        if not spawned:
+            raise TypeError(
+                f"task {job.kind} returned WAIT_FOR_CHILDREN without spawning children"
             )
-            return False
-        if row is None:
-            self._lost = True
-            return False
-        if row.cancel_requested:
-            self._cancel_requested = True
-        return True
+        values: dict[str, Any] = dict(
+            status="waiting",
+            lease_expires_at=None,
+            worker_id=None,
+            message=f"waiting for {spawned} child jobs",
+        )
+    else:
+        if result is None:
+            result = {}
+        if not isinstance(result, dict):
+            raise TypeError(f"task {job.kind} returned {type(result).__name__}, expected a dict")
+        values = dict(
+            status="succeeded",
+            result=result,
+            progress=1.0,
+            finished_at=now,
+            lease_expires_at=None,
+            error_type=None,
+            error=None,
+            message=message or "done",
+        )
+    if job.parent_id is not None:
+        _lock(session, job.parent_id)
+    res = session.execute(
+        update(JOBS)
+        .where(*_owned(job.lease), JOBS.c.cancel_requested.is_(False))
+        .values(**values)
+    )
+    if res.rowcount != 1:
+        session.rollback()
+        row = session.execute(
+            select(JOBS.c.cancel_requested).where(*_owned(job.lease))
+        ).first()
+        session.rollback()
+        if row is not None and row.cancel_requested:
+            return finish_cancelled(session, job)
+        job_logger(job.id, job.kind).warning("lease lost before completion; result discarded")
+        return "lost"
+    if values["status"] == "succeeded" and job.parent_id is not None:
+        _settle_parent(session, job.parent_id, now)
+    if before_commit is not None:
+        before_commit(session.connection(), now)
+    session.commit()
+    return values["status"]
 
-    # -- parent / children -------------------------------------------------------------------
 
-    @property
-    def resumed(self) -> bool:
-        """True when this call follows the completion of children spawned earlier."""
-        if self._resumed is None:
-            n = self.session.scalar(
-                select(func.count()).select_from(_JOBS).where(_JOBS.c.parent_id == self.job_id)
+def finish_cancelled(session: Session, job: ClaimedJob) -> str:
+    """A running job whose cancellation was requested: ``cancelled``, result discarded, its
+    unfinished children cancelled, its parent settled; commits. ``lost`` without the lease."""
+    now = utcnow()
+    if job.parent_id is not None:
+        _lock(session, job.parent_id)
+    res = session.execute(
+        update(JOBS)
+        .where(*_owned(job.lease))
+        .values(
+            status="cancelled",
+            finished_at=now,
+            lease_expires_at=None,
+            result=None,
+            message="cancelled while running; result discarded",
+        )
+    )
+    if res.rowcount != 1:
+        session.rollback()
+        return "lost"
+    kids = list(
+        session.scalars(
+            select(JOBS.c.id).where(
+                JOBS.c.parent_id == job.id, JOBS.c.status.in_(ACTIVE_STATUSES)
             )
-            self._resumed = bool(n) and not self._spawned
-        return self._resumed
+        )
+    )
+    if kids:
+        _cancel_tree(session, kids, now, reason=f"cancelled: parent {job.id} cancelled")
+    if job.parent_id is not None:
+        _settle_parent(session, job.parent_id, now)
+    session.commit()
+    return "cancelled"
 
-    def spawn_children(
-        self,
-        kind: str,
-        payloads: Iterable[Mapping[str, Any]],
-        *,
-        priority: int | None = None,
-        max_attempts: int | None = None,
-    ) -> list[int]:
-        """Add one child job per payload (committed with the parent); return their ids.
 
-        Return :data:`WAIT_FOR_CHILDREN` afterwards. See the module docstring.
-        """
-        if self.resumed:
-            raise InvalidInput(
-                f"job {self.job_id} already has children; one fan-out round per parent"
-            )
-        items = [dict(p) for p in payloads]
-        if not items:
-            raise InvalidInput(f"job {self.job_id}: spawn_children needs at least one payload")
-        ids: list[int] = []
-        for item in items:
-            child = enqueue_job(
-                self.session,
-                kind,
-                item,
-                priority=self.priority if priority is None else priority,
-                created_by_id=self.created_by_id,
-                parent_id=self.job_id,
-                max_attempts=max_attempts,
-                settings=self.settings,
-            )
-            ids.append(child.id)
-        self._spawned.extend(ids)
-        self._resumed = False
-        return ids
+def release_job(session: Session, job: ClaimedJob, reason: str) -> str:
+    """Give a running job back to the queue (not a failed attempt); commits. ``queued`` or
+    ``lost``."""
+    res = session.execute(
+        update(JOBS)
+        .where(*_owned(job.lease))
+        .values(
+            status="queued",
+            worker_id=None,
+            lease_expires_at=None,
+            attempts=JOBS.c.attempts - 1,
+            scheduled_at=utcnow(),
+            message=reason[:MAX_MESSAGE_CHARS],
+        )
+    )
+    if res.rowcount == 1:
+        _notify(session)
+    session.commit()
+    return "queued" if res.rowcount == 1 else "lost"
 
-    @property
-    def spawned(self) -> list[int]:
-        """Ids of children spawned during this call."""
-        return list(self._spawned)
 
-    def children_results(self) -> list[dict[str, Any]]:
-        """Results of this job's children in spawn order (all must have succeeded)."""
-        rows = self.session.execute(
-            select(_JOBS.c.id, _JOBS.c.status, _JOBS.c.result)
-            .where(_JOBS.c.parent_id == self.job_id)
-            .order_by(_JOBS.c.id)
+def fail_job(
+    session: Session, job: ClaimedJob, exc: BaseException, retry_at: datetime | None
+) -> str:
+    """Record a failed attempt: re-queued at ``retry_at``, or ``failed`` for good when it is
+    None (the parent is then settled); commits. Returns ``queued``, ``failed`` or ``lost``."""
+    now = utcnow()
+    error_type = type(exc).__name__
+    error = (str(exc) or repr(exc))[:MAX_ERROR_CHARS]
+    if retry_at is not None:
+        values: dict[str, Any] = dict(
+            status="queued",
+            worker_id=None,
+            lease_expires_at=None,
+            scheduled_at=retry_at,
+            error_type=error_type,
+            error=error,
+            message=f"attempt {job.attempts} failed ({error_type}); retrying",
+        )
+    else:
+        values = dict(
+            status="failed",
+            finished_at=now,
+            lease_expires_at=None,
+            error_type=error_type,
+            error=error,
+            message=f"failed after {job.attempts} attempt(s)",
+        )
+        if job.parent_id is not None:
+            _lock(session, job.parent_id)
+    res = session.execute(update(JOBS).where(*_owned(job.lease)).values(**values))
+    if res.rowcount != 1:
+        session.rollback()
+        job_logger(job.id, job.kind).warning(
+            "failure not recorded: lease lost (%s: %s)", error_type, error
+        )
+        return "lost"
+    if retry_at is None and job.parent_id is not None:
+        _settle_parent(session, job.parent_id, now)
+    if retry_at is not None and retry_at <= now:
+        _notify(session)
+    session.commit()
+    return "queued" if retry_at is not None else "failed"
+
+
+def _settle_parent(session: Session, parent_id: int, now: datetime) -> None:
+    """After a child finished: resume, fail or keep waiting its parent (caller commits).
+
+    The caller has locked the parent row before changing the child, so concurrent children
+    finishing see each other's updates.
+    """
+    parent = session.execute(
+        select(JOBS.c.id, JOBS.c.status, JOBS.c.kind).where(JOBS.c.id == parent_id)
+    ).first()
+    if parent is None or parent.status != "waiting":
+        return
+    counts = dict(
+        session.execute(
+            select(JOBS.c.status, func.count())
+            .where(JOBS.c.parent_id == parent_id)
+            .group_by(JOBS.c.status)
         ).all()
-        unfinished = [r.id for r in rows if r.status != "succeeded"]
-        if unfinished:
-            raise Conflict(f"job {self.job_id}: children {unfinished[:10]} have not succeeded yet")
-        return [dict(r.result or {}) for r in rows]
+    )
+    bad_child = (
+        select(JOBS.c.id, JOBS.c.kind, JOBS.c.status, JOBS.c.error_type, JOBS.c.error)
+        .order_by(JOBS.c.id)
+        .limit(1)
+    )
+    if any(counts.get(s, 0) for s in ACTIVE_STATUSES):
+        # a failed or cancelled child fails the parent at once
+        bad = session.execute(
+            bad_child.where(
+                JOBS.c.parent_id == parent_id, JOBS.c.status.in_(("failed", "cancelled"))
+            )
+        ).first()
+        if bad is None:
+            return
+    else:
+        bad = session.execute(
+            bad_child.where(JOBS.c.parent_id == parent_id, JOBS.c.status != "succeeded")
+        ).first()
+    log = job_logger(parent.id, parent.kind)
+    if bad is None:
+        session.execute(
+            update(JOBS)
+            .where(JOBS.c.id == parent_id, JOBS.c.status == "waiting")
+            .values(
+                status="queued",
+                scheduled_at=now,
+                # the resumed call is the same attempt, not a new one
+                attempts=JOBS.c.attempts - 1,
+                message="children done; resuming",
+            )
+        )
+        _notify(session)
+        log.info("all %d children succeeded; parent re-queued", counts.get("succeeded", 0))
+        return
+    if bad.status == "cancelled":
+        detail = f"child job {bad.id} ({bad.kind}) was cancelled"
+    else:
+        detail = f"child job {bad.id} ({bad.kind}) failed: {bad.error_type}: {bad.error}"
+    session.execute(
+        update(JOBS)
+        .where(JOBS.c.id == parent_id, JOBS.c.status == "waiting")
+        .values(
+            status="failed",
+            finished_at=now,
+            error_type="ChildFailed",
+            error=detail[:MAX_ERROR_CHARS],
+            message="failed: a child job failed",
+        )
+    )
+    siblings = list(
+        session.scalars(
+            select(JOBS.c.id).where(
+                JOBS.c.parent_id == parent_id, JOBS.c.status.in_(ACTIVE_STATUSES)
+            )
+        )
+    )
+    if siblings:
+        _cancel_tree(session, siblings, now, reason=f"cancelled: parent {parent_id} failed")
+    log.warning("parent failed: %s", detail)
+
+
+def sweep_expired_leases(
+    session_factory: sessionmaker[Session], *, now: datetime | None = None
+) -> int:
+    """Re-queue (or fail, when attempts are used up) running jobs whose lease has expired.
+
+    Returns the number of jobs changed. Safe to run from every worker at once: each change is
+    guarded by the expired lease, so only one of them wins.
+    """
+    now = now or utcnow()
+    with session_factory() as session:
+        expired = session.execute(
+            select(
+                JOBS.c.id,
+                JOBS.c.kind,
+                JOBS.c.attempts,
+                JOBS.c.max_attempts,
+                JOBS.c.cancel_requested,
+                JOBS.c.parent_id,
+                JOBS.c.worker_id,
+            ).where(JOBS.c.status == "running", JOBS.c.lease_expires_at < now)
+        ).all()
+    changed = 0
+    for job in expired:
+        log = job_logger(job.id, job.kind)
+        lease = Lease(job.id, job.worker_id, job.attempts)
+        lost = f"worker {job.worker_id} lost its lease on attempt {job.attempts}"
+        if job.cancel_requested:
+            values: dict[str, Any] = dict(status="cancelled", message="cancelled")
+        elif job.attempts >= job.max_attempts:
+            values = dict(
+                status="failed",
+                error_type="LeaseExpired",
+                error=f"{lost} (attempts used up: {job.attempts}/{job.max_attempts})",
+                message="failed: lease expired",
+            )
+        else:
+            values = dict(status="queued", scheduled_at=now, message=f"re-queued: {lost}")
+        final = values["status"] != "queued"
+        if final:
+            values["finished_at"] = now
+        with session_factory() as session:
+            try:
+                if job.parent_id is not None:
+                    _lock(session, job.parent_id)
+                res = session.execute(
+                    update(JOBS)
+                    .where(*_owned(lease), JOBS.c.lease_expires_at < now)
+                    .values(worker_id=None, lease_expires_at=None, **values)
+                )
+                if res.rowcount != 1:
+                    session.rollback()
+                    continue
+                if final and job.parent_id is not None:
+                    _settle_parent(session, job.parent_id, now)
+                if not final:
+                    _notify(session)
+                session.commit()
+                changed += 1
+                log.warning("lease expired (%s): %s", lost, values["status"])
+            except SQLAlchemyError:
+                session.rollback()
+                log.exception("sweep failed for this job; will try again")
+    return changed
+
+
+# --------------------------------------------------------------------------- pruning
+
+
+#: Columns that point at a job without keeping its result: pruning clears them instead of
+#: keeping the job (a blend remembers which job made it, but is complete without it).
+PROVENANCE_COLUMNS = frozenset({("blends", "created_by_job_id")})
+
+
+def _job_references() -> tuple[list[Any], list[Any]]:
+    """(columns that keep a job alive, provenance columns) of every foreign key to jobs.id."""
+    keep, provenance = [], []
+    for table in Base.metadata.tables.values():
+        if table is JOBS:
+            continue
+        for fk in table.foreign_keys:
+            if fk.column.table is JOBS:
+                target = provenance if (table.name, fk.parent.name) in PROVENANCE_COLUMNS else keep
+                target.append(fk.parent)
+    return keep, provenance
+
+
+def prune_finished_jobs(
+    session_factory: sessionmaker[Session],
+    *,
+    older_than: datetime,
+    batch_size: int = 1000,
+    max_batches: int = 100,
+) -> int:
+    """Delete finished jobs that finished before ``older_than``, ``batch_size`` per
+    transaction; returns how many were deleted.
+
+    Never deleted: a job a row still references for its result (a transfer, an evaluation,
+    a dataset export or import, a trained model: every foreign key to ``jobs.id`` except the
+    :data:`PROVENANCE_COLUMNS`, which are cleared), a job with children left (children go
+    first, so a parent goes in a later batch), or a child whose parent is unfinished.
+    """
+    if batch_size < 1:
+        raise InvalidInput(f"batch_size must be >= 1, got {batch_size}")
+    keep, provenance = _job_references()
+    child = aliased(JOBS)
+    parent = aliased(JOBS)
+    conditions = [
+        JOBS.c.status.in_(FINISHED_STATUSES),
+        JOBS.c.finished_at < older_than,
+        ~exists().where(child.c.parent_id == JOBS.c.id),
+        ~exists().where(
+            parent.c.id == JOBS.c.parent_id, parent.c.status.not_in(FINISHED_STATUSES)
+        ),
+        *(~exists().where(col == JOBS.c.id) for col in keep),
+    ]
+    deleted = 0
+    for _ in range(max_batches):
+        with session_factory() as session:
+            ids = list(
+                session.scalars(
+                    select(JOBS.c.id).where(*conditions).order_by(JOBS.c.id).limit(batch_size)
+                )
+            )
+            if not ids:
+                break
+            for col in provenance:
+                session.execute(update(col.table).where(col.in_(ids)).values({col.name: None}))
+            res = session.execute(
+                delete(JOBS).where(
+                    JOBS.c.id.in_(ids), JOBS.c.status.in_(FINISHED_STATUSES),
+                    ~exists().where(child.c.parent_id == JOBS.c.id),
+                )
+            )
+            session.commit()
+        deleted += res.rowcount  # parents whose children went are leaves in the next batch
+    if deleted:
+        logger.info("pruned %d finished jobs older than %s", deleted, older_than.isoformat())
+    return deleted

@@ -30,6 +30,7 @@ from app.errors import Conflict
 from app.models import ContentMatch, Fragment, Job, Take
 from app.motion import clustering, dtw, pose
 from app.motion.skeleton import Motion
+from app.schemas.tasks import MatchingPayload, SsdRowsPayload
 from app.services.jobs import WAIT_FOR_CHILDREN, TaskContext, enqueue_job
 from app.services.takes import load_take_motion
 
@@ -129,7 +130,7 @@ def enqueue_matching(
     job = enqueue_job(
         session,
         MATCHING_TASK,
-        {"n_clusters": n_clusters},
+        MatchingPayload.build(n_clusters=n_clusters),
         priority=5,
         idempotency_key=scoped_key(MATCHING_TASK, created_by_id, idempotency_key),
         created_by_id=created_by_id,
@@ -215,10 +216,10 @@ def _read_matrix(session: Session, ids: Sequence[int]) -> np.ndarray:
     return D
 
 
-def run_ssd_rows(ctx: TaskContext, payload: dict) -> dict:
-    """Child task: SSD rows ``payload["rows"] = [r0, r1]`` of the fragments ``payload["ids"]``."""
-    ids = [int(i) for i in payload["ids"]]
-    r0, r1 = (int(v) for v in payload["rows"])
+def run_ssd_rows(ctx: TaskContext, payload: SsdRowsPayload) -> dict:
+    """Child task: SSD rows ``payload.rows = (r0, r1)`` of the fragments ``payload.ids``."""
+    ids = list(payload.ids)
+    r0, r1 = payload.rows
     frags = _fragments_by_id(ctx.session, ids)
     if len(frags) != len(ids):
         raise Conflict("a fragment was deleted while matching ran; run matching again")
@@ -232,7 +233,7 @@ def run_ssd_rows(ctx: TaskContext, payload: dict) -> dict:
     written = _write_pairs(ctx.session, ids, range(r0, r1), D)
     out: dict[str, Any] = {"rows": [r0, r1], "pairs": written}
     if r0 == 0:  # the first block tells the parent which fragments the matrix covers
-        out.update(ids=ids, skeleton_id=int(payload["skeleton_id"]))
+        out.update(ids=ids, skeleton_id=payload.skeleton_id)
     return out
 
 
@@ -281,10 +282,10 @@ def _cluster_group(
     return len(uniq)
 
 
-def run_matching(ctx: TaskContext, payload: dict) -> dict:
+def run_matching(ctx: TaskContext, payload: MatchingPayload) -> dict:
     """Task ``matching.run``: all-pairs SSD + clustering of every fragment."""
     session = ctx.session
-    n_clusters = payload.get("n_clusters")
+    n_clusters = payload.n_clusters
     if ctx.resumed:  # the children wrote the matrices of the fragments they were given
         groups = {
             int(part["skeleton_id"]): [int(i) for i in part["ids"]]
@@ -298,7 +299,7 @@ def run_matching(ctx: TaskContext, payload: dict) -> dict:
             raise Conflict("content matching needs at least 2 fragments")
         if any(len(ids) > SPLIT_ABOVE_FRAGMENTS for ids in groups.values()):
             chunks = [
-                {"ids": ids, "rows": [r0, r1], "skeleton_id": sid}
+                SsdRowsPayload.build(ids=ids, rows=(r0, r1), skeleton_id=sid)
                 for sid, ids in groups.items()
                 for r0, r1 in row_blocks(len(ids), -(-len(ids) // CHUNK_ROWS))
             ]

@@ -44,6 +44,7 @@ from sqlalchemy.orm import Session
 from app.errors import Conflict, InvalidInput
 from app.models import Blend, Fragment, Job, Label, Take, TrainedModel
 from app.models.trained_models import MODEL_KINDS
+from app.schemas.tasks import TrainPayload
 from app.services.jobs import TaskContext, enqueue_job
 from app.services.label_queue import refresh_scores
 from app.services.labels import training_labels
@@ -228,7 +229,7 @@ def enqueue_training(
         _check_enough_labels(session)
     job = enqueue_job(
         session, TRAIN_TASK,
-        {"kind": kind, **({"model_params": model_params} if model_params else {})}, priority=2,
+        TrainPayload.build(kind=kind, model_params=model_params or None), priority=2,
         idempotency_key=scoped_key(TRAIN_TASK, created_by_id, idempotency_key),
         created_by_id=created_by_id,
     )
@@ -306,16 +307,14 @@ def _decide(
     return decision
 
 
-def train_model(ctx: TaskContext, payload: dict) -> dict:
+def train_model(ctx: TaskContext, payload: TrainPayload) -> dict:
     """Task ``models.train``: fit, score, store the artefact, decide activation.
 
     Idempotent: a re-run of the same job rewrites the model row it created.
     """
     session = ctx.session
-    kind = str(payload.get("kind", "krr"))
-    if kind not in MODEL_KINDS:
-        raise InvalidInput(f"unknown model kind {kind!r}")
-    model_params = dict(payload.get("model_params") or {})
+    kind = payload.kind
+    model_params = dict(payload.model_params or {})
     ctx.progress(0.05, "assembling training data")
     data = training_set(session)
     Z, E = data.Z, data.E

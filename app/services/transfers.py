@@ -23,8 +23,9 @@ from sqlalchemy.orm import Session
 from app import access
 from app.errors import Conflict, NotFound
 from app.models import ContentMatch, Fragment, Job, Take, TrainedModel, Transfer, User
+from app.schemas.tasks import TransferPayload
 from app.services.blends import json_ready
-from app.services.jobs import TaskContext, enqueue_job, find_job_result_row
+from app.services.jobs import TaskContext, enqueue_job, find_job_result_row, status_from_job
 from app.services.matching import content_name, scoped_key
 from app.services.models import (
     active_model,
@@ -118,7 +119,9 @@ def create_transfer(
     job = enqueue_job(
         session,
         TRANSFER_TASK,
-        {"transfer_id": row.id, "model_id": model.id, "clip_to_reach": bool(clip_to_reach)},
+        TransferPayload.build(
+            transfer_id=row.id, model_id=model.id, clip_to_reach=bool(clip_to_reach)
+        ),
         priority=TRANSFER_PRIORITY,
         idempotency_key=idempotency_key,
         created_by_id=created_by_id,
@@ -179,16 +182,16 @@ def model_fragment_table(
     return fragments
 
 
-def run_transfer(ctx: TaskContext, payload: dict) -> dict:
+def run_transfer(ctx: TaskContext, payload: TransferPayload) -> dict:
     """Task ``transfers.run``. A re-run after success returns the stored result."""
     session = ctx.session
-    row = session.get(Transfer, int(payload["transfer_id"]))
+    row = session.get(Transfer, payload.transfer_id)
     if row is None:
-        raise NotFound(f"transfer {payload['transfer_id']} not found")
+        raise NotFound(f"transfer {payload.transfer_id} not found")
     if row.status == "succeeded" and row.result_take_id is not None:
         return {"transfer_id": row.id, "result_take_id": row.result_take_id, "reused": True}
     row.status = "running"
-    model = get_model(session, int(payload["model_id"]))
+    model = get_model(session, payload.model_id)
     artifact = load_model_artifact(model)
     fragments = model_fragment_table(session, model, artifact, progress=ctx.progress)
     ctx.check_cancelled()
@@ -206,7 +209,7 @@ def run_transfer(ctx: TaskContext, payload: dict) -> dict:
 
     result = restyle(
         Y, fragments, artifact.model, target, keyframes=keyframes,
-        clip_to_reach=bool(payload.get("clip_to_reach", False)), progress=_progress,
+        clip_to_reach=payload.clip_to_reach, progress=_progress,
     )
     unreachable = list(result.report.unreachable_snippets)
     if unreachable:
@@ -235,17 +238,10 @@ def run_transfer(ctx: TaskContext, payload: dict) -> dict:
 
 
 def _read(session: Session, row: Transfer) -> dict[str, Any]:
-    status = row.status
-    if status not in ("succeeded", "failed", "cancelled") and row.job_id is not None:
-        job = session.get(Job, row.job_id)
-        if job is not None and job.status in ("failed", "cancelled"):
-            status = job.status
-        elif job is not None and job.status == "running":
-            status = "running"
     return {
         "id": row.id,
         "take_id": row.input_take_id,
-        "status": status,
+        "status": status_from_job(session, row.status, row.job_id),
         "target": row.target,
         "keyframes": row.keyframes,
         "result_take_id": row.result_take_id,

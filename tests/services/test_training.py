@@ -8,12 +8,14 @@ import sqlalchemy as sa
 
 from app.errors import Conflict, InvalidInput, NotFound
 from app.models import Blend, Fragment, Job, Label, TrainedModel
+from app.schemas.tasks import TrainPayload
 from app.services import models as models_service
 from app.services import training
-from app.services.jobs import TaskContext, enqueue_job
+from app.services.jobs import ClaimedJob, enqueue_job
 from app.style.artifacts import load_artifact
 from tests.factories import FragmentFactory, LabelFactory, UserFactory
 from tests.ml_data import assert_succeeded, count, prepare_small, run_jobs, seed_small
+from worker.context import JobContext
 
 
 @pytest.fixture
@@ -123,10 +125,12 @@ def test_rerun_of_a_job_rewrites_its_model_row(prepared, session_factory, test_s
     prepared.commit()
     for _ in range(2):
         with session_factory() as s:
-            ctx = TaskContext(session=s, settings=test_settings, job_id=job.id, kind=job.kind,
-                              payload={"kind": "ridge"}, session_factory=session_factory,
-                              worker_id="test", attempt=1)
-            training.train_model(ctx, {"kind": "ridge"})
+            claimed = ClaimedJob(id=job.id, kind=job.kind, payload={"kind": "ridge"},
+                                 attempts=1, max_attempts=3, priority=0, parent_id=None,
+                                 created_by_id=None, worker_id="test")
+            ctx = JobContext(session=s, settings=test_settings, job=claimed,
+                             session_factory=session_factory)
+            training.train_model(ctx, TrainPayload(kind="ridge"))
             s.commit()
     assert [m.kind for m in _models(prepared)] == ["krr", "ridge"]
 

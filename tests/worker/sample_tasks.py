@@ -13,6 +13,7 @@ import time
 
 import sqlalchemy as sa
 
+from app.schemas.tasks import TrainPayload
 from app.services.jobs import WAIT_FOR_CHILDREN, TaskContext
 
 META = sa.MetaData()
@@ -42,6 +43,7 @@ SAMPLE_TASKS = {
     "test.sum_squares": "tests.worker.sample_tasks:sum_squares",
     "test.bad_result": "tests.worker.sample_tasks:bad_result",
     "test.write_then_progress": "tests.worker.sample_tasks:write_then_progress",
+    "test.stages": "tests.worker.sample_tasks:stages",
 }
 
 
@@ -120,6 +122,17 @@ def sum_squares(ctx: TaskContext, payload: dict) -> dict:
     return {"ys": ys, "sum": sum(ys)}
 
 
+def stages(ctx: TaskContext, payload: dict) -> dict:
+    """Parent of sequential rounds: one ``test.square`` child per x, each after the last."""
+    _record_start(ctx)
+    done = ctx.children_results() if ctx.resumed else []
+    xs = payload["xs"]
+    if len(done) < len(xs):
+        ctx.spawn_children("test.square", [{"x": xs[len(done)]}], another_round=bool(done))
+        return WAIT_FOR_CHILDREN
+    return {"ys": [r["y"] for r in done]}
+
+
 def write_then_progress(ctx: TaskContext, payload: dict) -> dict:
     """Write through the task's session, then report progress several times."""
     ctx.session.execute(TASK_MARKS.insert().values(key="written", job_id=ctx.job_id))
@@ -132,7 +145,7 @@ def bad_result(ctx: TaskContext, payload: dict) -> object:
     return [1, 2, 3]
 
 
-def fake_train(ctx: TaskContext, payload: dict) -> dict:
+def fake_train(ctx: TaskContext, payload: TrainPayload) -> dict:
     """Stand-in for ``models.train``: record a model trained on the current expert labels."""
     from app.models.labels import Label
     from app.models.trained_models import TrainedModel
@@ -144,7 +157,7 @@ def fake_train(ctx: TaskContext, payload: dict) -> dict:
     )
     ctx.session.execute(sa.update(TrainedModel).values(active=False))
     model = TrainedModel(
-        kind=payload.get("kind", "krr"),
+        kind=payload.kind,
         training_label_ids=ids,
         n_labels=len(ids),
         artifact=b"",

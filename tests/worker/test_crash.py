@@ -14,8 +14,8 @@ import sqlalchemy as sa
 from app.models.jobs import Job
 from tests.worker.conftest import wait_until
 from tests.worker.sample_tasks import SAMPLE_TASKS, TASK_MARKS, TASK_RUNS
-from worker.loop import Worker, run_worker_process
-from worker.pool import settings_values
+from worker.loop import Worker
+from worker.pool import run_worker_process, settings_values
 
 SPAWN = multiprocessing.get_context("spawn")
 START_TIMEOUT_S = 60  # a spawned interpreter imports the app; the test machine may be busy

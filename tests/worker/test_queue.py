@@ -12,10 +12,17 @@ import sqlalchemy as sa
 from app.errors import Conflict, NotFound
 from app.models.base import utcnow
 from app.models.jobs import Job, WorkerHeartbeat
-from app.services.jobs import cancel_job, enqueue_job, get_job, list_jobs
+from app.services.jobs import (
+    cancel_job,
+    claim_next,
+    enqueue_job,
+    get_job,
+    list_jobs,
+    sweep_expired_leases,
+)
 from tests.worker.conftest import wait_until
 from tests.worker.sample_tasks import TASK_MARKS, TASK_RUNS
-from worker.loop import Worker, claim_next, drain, sweep_expired_leases
+from worker.loop import Worker, drain
 from worker.retry import RetryPolicy
 from worker.tasks import TaskRegistry, UnknownTask
 

@@ -8,7 +8,7 @@ from app.api.deps import AdminUser, PageDep, SessionDep, SettingsDep
 from app.api.routing import AppRoute
 from app.schemas.common import ERROR_RESPONSES
 from app.schemas.jobs import WorkerList
-from app.services import jobs as jobs_service
+from app.services import workers as workers_service
 
 router = APIRouter(
     prefix="/workers", tags=["workers"], responses=ERROR_RESPONSES, route_class=AppRoute
@@ -17,7 +17,7 @@ router = APIRouter(
 
 @router.get("", response_model=WorkerList)
 def list_workers(session: SessionDep, settings: SettingsDep, _admin: AdminUser, page: PageDep):
-    items, total = jobs_service.list_workers(
+    items, total = workers_service.list_workers(
         session, settings, limit=page.limit, offset=page.offset
     )
     return {"items": items, "total": total}
