@@ -130,6 +130,7 @@ export async function mount(root) {
       el.dataset.previewServerMs = String(Math.round(answer.seconds * 1000));
       el.dataset.previewFetchMs = String(Math.round(fetchedAt - startedAt));
       el.dataset.previewTarget = targetKey(target);
+      el.dataset.previewCached = String(Boolean(answer.segmentation_cached));
       delete el.dataset.transfer;
       replace(previewState, h("strong", {}, "Preview (not saved)"),
         `: ${effortText(target)}, shown ${Math.round(ms)} ms after the last slider move` +

@@ -59,8 +59,8 @@ def test_the_shortcut_list_is_inside_the_viewport_without_scrolling(
         assert _inside(box, width, height), (k, box, viewport)
     assert not page.evaluate(HIDDEN_ENTRIES)
     # still on screen once the panel grows (a notice after undo)
-    page.keyboard.press("Enter")
     first = page.eval_on_selector(".label-page", "el => el.dataset.item")
+    page.keyboard.press("Enter")
     wait_for_new_item(page, first)
     page.keyboard.press("u")
     page.wait_for_function(
