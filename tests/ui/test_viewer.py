@@ -90,7 +90,12 @@ def test_viewer_draws_the_figure_and_plays_at_the_take_frame_rate(open_as, ui_se
     page.click(".player .play")
     assert page.eval_on_selector(".player", "el => el.dataset.playing") == "false"
     held = _frame(page)
-    page.wait_for_timeout(300)
+    # ten animation frames later (a playing one would have moved on by several): the same frame
+    page.evaluate("""() => new Promise(done => {
+        let n = 0;
+        const tick = () => (++n >= 10 ? done() : requestAnimationFrame(tick));
+        requestAnimationFrame(tick);
+    })""")
     assert _frame(page) == held
     page.eval_on_selector(
         ".scrub", "el => { el.value = '42'; el.dispatchEvent(new Event('input')); }"
