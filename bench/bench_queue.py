@@ -12,10 +12,15 @@ dropped at the end. Stages:
    request to the parent's success with 1, 2 and 4 worker processes.
    Also a **sleep stand-in** (clearly not ML work): a parent fanning out C children that
    each sleep S seconds, which shows the queue's scale-out without competing for CPU.
-3. **Transfer**: blends with estimated Effort and a ridge model are built on those fragments,
+3. **Wake-up**: request -> result of a no-op job with one idle worker, woken by the enqueue
+   (PostgreSQL LISTEN/NOTIFY in a worker process; the in-process event of ``motionstyle
+   serve`` on SQLite) against polling every ``worker_poll_interval_s`` only
+   (``MOTIONSTYLE_WORKER_WAKEUP=false``, the code before). Both are measured in the same run,
+   interleaved in rounds (ABBA), each request at a random moment of the poll period.
+4. **Transfer**: blends with estimated Effort and a ridge model are built on those fragments,
    then a 20-second input (the first 600 frames of a 30 fps take) is restyled; the time from
-   ``create_transfer`` to the job's success with one idle worker process (polling every
-   ``worker_poll_interval_s``), twice (the first run may still load compiled kernels).
+   ``create_transfer`` to the job's success with one idle worker process, polling only and
+   woken by NOTIFY, interleaved; each worker first runs one untimed transfer (kernels, model).
 
 Bounded: every wait has a timeout. Figures depend on the machine's load; report them as
 measured.
@@ -349,7 +354,105 @@ def _status(factory, job_id: int) -> str:
         return s.scalar(sa.select(Job.status).where(Job.id == job_id))
 
 
-# --------------------------------------------------------------------------- stage 3: transfer
+# --------------------------------------------------------------------------- stage 3: wake-up
+
+
+def _noop_latency(factory, settle_s: float, rng) -> tuple[float, float, float]:
+    """(client request->result s, enqueue->claim s, enqueue->finish s) of one no-op job."""
+    from app.services.jobs import enqueue_job
+
+    time.sleep(rng.uniform(0.0, settle_s))  # a random moment of the worker's poll period
+    t0 = time.perf_counter()
+    with factory() as s:
+        job = enqueue_job(s, "jobs.noop", {})
+        s.commit()
+        job_id = job.id
+    wait_for(lambda: _status(factory, job_id) == "succeeded", 60, "the no-op job", poll_s=0.001)
+    client = time.perf_counter() - t0
+    with factory() as s:
+        done = s.get(Job, job_id)
+        claim = (done.started_at - done.created_at).total_seconds()
+        finish = (done.finished_at - done.created_at).total_seconds()
+    return client, claim, finish
+
+
+def _latency_rows(samples: dict[str, list[tuple[float, float, float]]], where: str) -> list[dict]:
+    rows = []
+    for mode, values in samples.items():
+        client = [v[0] for v in values]
+        rows.append(
+            {
+                "database": where,
+                "mode": mode,
+                "jobs": len(values),
+                "median_ms": 1e3 * statistics.median(client),
+                "p95_ms": 1e3 * _quantile(client, 0.95),
+                "max_ms": 1e3 * max(client),
+                "claim_ms": 1e3 * statistics.median(v[1] for v in values),
+            }
+        )
+    return rows
+
+
+def _abba(rounds: int) -> list[bool]:
+    order = []
+    for r in range(rounds):
+        order += [False, True] if r % 2 == 0 else [True, False]
+    return order
+
+
+def bench_wakeup_postgres(url: str, settings: Settings, rounds: int, per_round: int) -> list[dict]:
+    import random
+
+    rng = random.Random(0)
+    factory = build_session_factory(build_engine(url))
+    samples: dict[str, list] = {"polling": [], "LISTEN/NOTIFY": []}
+    for wake in _abba(rounds):
+        reset_queue(factory)
+        mode = settings.model_copy(update={"worker_wakeup": wake})
+        with worker_processes(url, mode, 1, factory):
+            _noop_latency(factory, 0.0, rng)  # the worker's first claim is out of the way
+            for _ in range(per_round):
+                samples["LISTEN/NOTIFY" if wake else "polling"].append(
+                    _noop_latency(factory, settings.worker_poll_interval_s, rng)
+                )
+    return _latency_rows(samples, "PostgreSQL, worker process")
+
+
+def bench_wakeup_sqlite(settings: Settings, rounds: int, per_round: int) -> list[dict]:
+    """The in-process worker thread of ``motionstyle serve`` on a temporary SQLite file."""
+    import random
+    import tempfile
+    import threading
+
+    rng = random.Random(1)
+    samples: dict[str, list] = {"polling": [], "in-process event": []}
+    with tempfile.TemporaryDirectory(prefix="ms-bench-queue-") as tmp:
+        url = f"sqlite:///{tmp}/queue.db"
+        migrate(url)
+        engine = build_engine(url)
+        factory = build_session_factory(engine)
+        try:
+            for wake in _abba(rounds):
+                mode = settings.model_copy(update={"worker_wakeup": wake, "database_url": url})
+                worker = Worker(factory, mode, in_process=True)
+                thread = threading.Thread(target=worker.run_forever, daemon=True)
+                thread.start()
+                try:
+                    _noop_latency(factory, 0.0, rng)
+                    for _ in range(per_round):
+                        samples["in-process event" if wake else "polling"].append(
+                            _noop_latency(factory, settings.worker_poll_interval_s, rng)
+                        )
+                finally:
+                    worker.request_stop()
+                    thread.join(30)
+        finally:
+            engine.dispose()
+    return _latency_rows(samples, "SQLite, in-process worker")
+
+
+# --------------------------------------------------------------------------- stage 4: transfer
 
 
 def bench_transfer(url: str, settings: Settings, n_blends: int, repeats: int) -> list[dict]:
@@ -382,36 +485,48 @@ def bench_transfer(url: str, settings: Settings, n_blends: int, repeats: int) ->
         take = add_take_from_motion(s, motion.slice(0, n_frames), name="bench-20s", source="upload")
         s.commit()
         take_id = take.id
+    def one_transfer() -> tuple[float, float, float]:
+        t0 = time.perf_counter()
+        with factory() as s:
+            _, job = create_transfer(
+                s, take_id=take_id, target={"flow": 1.5, "weight": -1.0, "time": 0.5}
+            )
+        wait_for(
+            lambda job_id=job.id: _status(factory, job_id) in ("succeeded", "failed"),
+            WAIT_S,
+            "the transfer",
+            poll_s=0.002,
+        )
+        elapsed = time.perf_counter() - t0
+        with factory() as s:
+            done = s.get(Job, job.id)
+            if done.status != "succeeded":
+                raise RuntimeError(f"transfer failed: {done.error_type}: {done.error}")
+            claim = (done.started_at - done.created_at).total_seconds()
+            return elapsed, (done.finished_at - done.started_at).total_seconds(), claim
+
+    import random
+
+    rng = random.Random(2)
     rows = []
-    with worker_processes(url, settings, 1, factory):
-        for i in range(repeats):
-            t0 = time.perf_counter()
-            with factory() as s:
-                _, job = create_transfer(
-                    s, take_id=take_id, target={"flow": 1.5, "weight": -1.0, "time": 0.5}
-                )
-            wait_for(
-                lambda job_id=job.id: _status(factory, job_id) in ("succeeded", "failed"),
-                WAIT_S,
-                "the transfer",
-                poll_s=0.02,
-            )
-            elapsed = time.perf_counter() - t0
-            with factory() as s:
-                done = s.get(Job, job.id)
-                if done.status != "succeeded":
-                    raise RuntimeError(f"transfer failed: {done.error_type}: {done.error}")
-                run_s = (done.finished_at - done.started_at).total_seconds()
-            rows.append(
-                {
-                    "run": i + 1,
-                    "input_s": n_frames / motion.fps,
-                    "request_to_result_s": elapsed,
-                    "job_run_s": run_s,
-                    "prepare_s": prep_s,
-                }
-            )
-            logger.info("transfer %d: %.1f s", i + 1, elapsed)
+    for i, wake in enumerate(_abba(repeats)):
+        mode = settings.model_copy(update={"worker_wakeup": wake})
+        with worker_processes(url, mode, 1, factory):
+            one_transfer()  # untimed: the worker loads kernels and the model
+            time.sleep(rng.uniform(0.0, settings.worker_poll_interval_s))
+            elapsed, run_s, claim_s = one_transfer()
+        rows.append(
+            {
+                "run": i + 1,
+                "mode": "LISTEN/NOTIFY" if wake else "polling",
+                "input_s": n_frames / motion.fps,
+                "request_to_result_s": elapsed,
+                "job_run_s": run_s,
+                "claim_ms": 1e3 * claim_s,
+                "prepare_s": prep_s,
+            }
+        )
+        logger.info("transfer %d (%s): %.2f s", i + 1, rows[-1]["mode"], elapsed)
     return rows
 
 
@@ -435,9 +550,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--fragments", type=int, default=250, help="fragments to match")
     parser.add_argument("--window", type=int, default=40, help="frames per fragment")
     parser.add_argument("--blends", type=int, default=40, help="blends for the transfer model")
-    parser.add_argument("--transfers", type=int, default=2, help="timed transfer runs")
+    parser.add_argument("--transfers", type=int, default=4, help="timed transfer runs (ABBA)")
     parser.add_argument("--children", type=int, default=8, help="sleep stand-in children")
     parser.add_argument("--sleep", type=float, default=1.0, help="seconds per stand-in child")
+    parser.add_argument("--wakeup-rounds", type=int, default=4, help="ABBA rounds of wake-up")
+    parser.add_argument("--wakeup-jobs", type=int, default=10, help="no-op jobs per round")
     parser.add_argument("--skip", default="", help="comma list of stages to skip")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s")
@@ -467,6 +584,17 @@ def main(argv: list[str] | None = None) -> int:
                 [("workers", "workers", "d"), ("seconds", "seconds", ".2f"),
                  ("speed-up", "speedup", ".2f"), ("ideal", "ideal", ".2f")],
             ))  # fmt: skip
+        if "wakeup" not in skip:
+            rows = bench_wakeup_postgres(url, settings, args.wakeup_rounds, args.wakeup_jobs)
+            rows += bench_wakeup_sqlite(settings, args.wakeup_rounds, args.wakeup_jobs)
+            report.append(table(
+                f"Wake-up: request -> result of a no-op job, 1 idle worker polling every "
+                f"{settings.worker_poll_interval_s:g} s, {args.wakeup_rounds} interleaved rounds",
+                rows,
+                [("database", "database", "s"), ("mode", "mode", "s"), ("jobs", "jobs", "d"),
+                 ("median ms", "median_ms", ".1f"), ("p95 ms", "p95_ms", ".1f"),
+                 ("max ms", "max_ms", ".1f"), ("claim ms median", "claim_ms", ".1f")],
+            ))  # fmt: skip
         if not {"chunked", "transfer"} <= skip:
             staged = stage_fragments(url, args.fragments, args.window)
             logger.info("staged %d fragments", staged["fragments"])
@@ -484,11 +612,12 @@ def main(argv: list[str] | None = None) -> int:
                 bench_chunked(url, settings, [1])  # the model needs matched fragments
             rows = bench_transfer(url, settings, args.blends, args.transfers)
             report.append(table(
-                "Transfer: request to result, 1 idle worker process",
+                "Transfer: request to result, 1 idle worker process (warm), interleaved",
                 rows,
-                [("run", "run", "d"), ("input s", "input_s", ".1f"),
-                 ("request->result s", "request_to_result_s", ".1f"),
-                 ("job run s", "job_run_s", ".1f"), ("model prep s", "prepare_s", ".1f")],
+                [("run", "run", "d"), ("mode", "mode", "s"), ("input s", "input_s", ".1f"),
+                 ("request->result s", "request_to_result_s", ".2f"),
+                 ("job run s", "job_run_s", ".2f"), ("claim ms", "claim_ms", ".0f"),
+                 ("model prep s", "prepare_s", ".1f")],
             ))  # fmt: skip
     print("\n\n".join(report))  # noqa: T201 - the benchmark's output
     return 0

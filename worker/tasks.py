@@ -39,6 +39,7 @@ BUILTIN_TASKS: dict[str, str] = {
     "evaluations.run": "app.services.evaluations:run_evaluation",
     "transfers.run": "app.services.transfers:run_transfer",
     "datasets.export": "app.services.datasets:run_export",
+    "datasets.import": "app.services.datasets:run_import",
     "jobs.noop": "worker.tasks:noop",
 }
 

@@ -20,7 +20,6 @@ from app.schemas.models import ModelKind
 __all__ = [
     "BlendChunkPayload",
     "BlendGenerationPayload",
-    "DatasetImportPayload",
     "DemoPayload",
     "EmptyPayload",
     "EvaluationPayload",
@@ -60,7 +59,7 @@ def _problems(exc: ValidationError) -> str:
 
 
 class EmptyPayload(TaskPayload):
-    """A task that takes no arguments (``datasets.export``)."""
+    """A task that takes no arguments (``datasets.export``, ``datasets.import``)."""
 
 
 class RecomputeEstimatesPayload(TaskPayload):
@@ -128,10 +127,6 @@ class DemoPayload(TaskPayload):
     seed: int = 0
 
 
-class DatasetImportPayload(TaskPayload):
-    import_id: int
-
-
 #: Task name -> its payload model.
 TASK_PAYLOADS: dict[str, type[TaskPayload]] = {
     "matching.run": MatchingPayload,
@@ -145,6 +140,7 @@ TASK_PAYLOADS: dict[str, type[TaskPayload]] = {
     "models.train": TrainPayload,
     "transfers.run": TransferPayload,
     "datasets.export": EmptyPayload,
+    "datasets.import": EmptyPayload,  # the zip waits in job_uploads
     "jobs.noop": NoopPayload,
 }
 

@@ -12,7 +12,9 @@ Item ids are ``f<id>`` / ``b<id>`` so fragments and blends never collide. ``anno
 expert's user name; machine estimates carry the reserved annotator ``@estimate``; hidden
 test-retest repeats are not exported. The offline CLI reads the same folder.
 
-Import reads a zip of that layout into this database in one transaction: each fragment
+Import runs as a job (``datasets.import``): :func:`enqueue_import` checks what needs no
+unpacking (a zip, file count, size, layout), keeps the upload for the job and queues it;
+:func:`run_import` reads the zip into this database in one transaction: each fragment
 becomes a take of its own (``whole`` fragment), blends keep their alpha and stored motion
 (``method = "imported"``), labels keep their values and annotators (unknown annotators are
 created as expert accounts without a usable token; an admin rotates it to hand it out);
@@ -27,6 +29,7 @@ import io
 import logging
 import tempfile
 import zipfile
+from collections.abc import Callable
 from pathlib import Path, PurePosixPath
 from typing import Any
 
@@ -42,7 +45,14 @@ from app.motion.errors import MotionError
 from app.schemas.tasks import EmptyPayload
 from app.services.blends import json_ready
 from app.services.estimates import store_motion_estimates
-from app.services.jobs import TaskContext, enqueue_job, get_job
+from app.services.jobs import (
+    TaskContext,
+    attach_upload,
+    discard_upload,
+    enqueue_job,
+    get_job,
+    read_upload,
+)
 from app.services.matching import UNNAMED_ACTION, scoped_key
 from app.services.motion_views import load_item_motion
 from app.services.skeletons import motion_to_npz
@@ -53,13 +63,18 @@ __all__ = [
     "ESTIMATE_ANNOTATOR",
     "EXPORT_TASK",
     "MAX_FILES",
+    "IMPORT_TASK",
     "enqueue_export",
+    "enqueue_import",
     "export_dataset",
     "get_export_download",
     "import_dataset",
     "run_export",
+    "run_import",
 ]
 EXPORT_TASK = "datasets.export"
+IMPORT_TASK = "datasets.import"
+IMPORT_PRIORITY = 3
 EXPORT_FILENAME = "motionstyle-dataset.zip"
 
 logger = logging.getLogger(__name__)
@@ -170,37 +185,47 @@ def _allowed(name: str) -> bool:
     return len(p.parts) == 2 and p.parts[0] in ("fragments", "blends") and p.suffix == ".bvh"
 
 
-def _extract(data: bytes, root: Path, max_bytes: int) -> None:
+def _open_zip(data: bytes) -> zipfile.ZipFile:
     try:
-        zf = zipfile.ZipFile(io.BytesIO(data))
+        return zipfile.ZipFile(io.BytesIO(data))
     except zipfile.BadZipFile as exc:
         raise InvalidInput(f"the upload is not a zip file ({exc})") from None
-    with zf:
-        members = [m for m in zf.infolist() if not m.is_dir()]
-        if len(members) > MAX_FILES:
-            raise InvalidInput(f"the zip holds {len(members)} files; the limit is {MAX_FILES}")
-        total = sum(m.file_size for m in members)
-        if total > max_bytes:
-            raise PayloadTooLarge(
-                f"the zip expands to {total} bytes; the limit is {max_bytes} bytes"
+
+
+def _members(zf: zipfile.ZipFile, max_bytes: int) -> list[tuple[zipfile.ZipInfo, str]]:
+    """The zip's files with their names in the folder layout; refuses (nothing read yet) too
+    many files, too many bytes, unsafe paths and files outside the layout."""
+    members = [m for m in zf.infolist() if not m.is_dir()]
+    if len(members) > MAX_FILES:
+        raise InvalidInput(f"the zip holds {len(members)} files; the limit is {MAX_FILES}")
+    total = sum(m.file_size for m in members)
+    if total > max_bytes:
+        raise PayloadTooLarge(f"the zip expands to {total} bytes; the limit is {max_bytes} bytes")
+    names = [m.filename for m in members]
+    for n in names:
+        p = PurePosixPath(n)
+        if p.is_absolute() or ".." in p.parts or "\\" in n:
+            raise InvalidInput(f"unsafe path {n!r} in the zip")
+    # a folder zipped with its top directory: strip a common first component
+    prefix = ""
+    firsts = {PurePosixPath(n).parts[0] for n in names if PurePosixPath(n).parts}
+    if len(firsts) == 1 and not any(_allowed(n) for n in names):
+        prefix = next(iter(firsts)) + "/"
+    out = []
+    for m in members:
+        name = m.filename[len(prefix):] if m.filename.startswith(prefix) else m.filename
+        if not _allowed(name):
+            raise InvalidInput(
+                f"unexpected file {m.filename!r} in the zip; expected fragments/*.bvh, "
+                "blends/*.bvh and *.csv"
             )
-        names = [m.filename for m in members]
-        for n in names:
-            p = PurePosixPath(n)
-            if p.is_absolute() or ".." in p.parts or "\\" in n:
-                raise InvalidInput(f"unsafe path {n!r} in the zip")
-        # a folder zipped with its top directory: strip a common first component
-        prefix = ""
-        firsts = {PurePosixPath(n).parts[0] for n in names if PurePosixPath(n).parts}
-        if len(firsts) == 1 and not any(_allowed(n) for n in names):
-            prefix = next(iter(firsts)) + "/"
-        for m in members:
-            name = m.filename[len(prefix):] if m.filename.startswith(prefix) else m.filename
-            if not _allowed(name):
-                raise InvalidInput(
-                    f"unexpected file {m.filename!r} in the zip; expected fragments/*.bvh, "
-                    "blends/*.bvh and *.csv"
-                )
+        out.append((m, name))
+    return out
+
+
+def _extract(data: bytes, root: Path, max_bytes: int) -> None:
+    with _open_zip(data) as zf:
+        for m, name in _members(zf, max_bytes):
             target = root / name
             target.parent.mkdir(parents=True, exist_ok=True)
             with zf.open(m) as src:
@@ -222,10 +247,67 @@ def _annotators(session: Session, names: set[str]) -> dict[str, int]:
     return out
 
 
+def enqueue_import(
+    session: Session,
+    data: bytes,
+    *,
+    created_by_id: int | None,
+    max_bytes: int,
+    idempotency_key: str | None = None,
+) -> Job:
+    """Queue a ``datasets.import`` job for the zip ``data`` (committed) after the checks that
+    need no unpacking (a zip, its file count and size, its layout: :class:`InvalidInput` or
+    :class:`PayloadTooLarge`, nothing stored). The job's result holds the counts."""
+    with _open_zip(data) as zf:
+        _members(zf, max_bytes * MAX_EXPANSION)
+    key = scoped_key(IMPORT_TASK, created_by_id, idempotency_key)
+    job = enqueue_job(
+        session, IMPORT_TASK, EmptyPayload(), idempotency_key=key, created_by_id=created_by_id,
+        priority=IMPORT_PRIORITY,
+    )
+    if read_upload(session, job.id) is None:  # not a repeated request
+        attach_upload(session, job.id, data)
+    session.commit()
+    return job
+
+
+def run_import(ctx: TaskContext, payload: EmptyPayload) -> dict[str, int]:
+    """Task ``datasets.import``: import the job's uploaded zip (committed with the job's
+    completion, so a failed or cancelled import writes nothing); the upload is then dropped."""
+    data = read_upload(ctx.session, ctx.job_id)
+    if data is None:
+        raise NotFound(f"job {ctx.job_id} has no uploaded dataset (already imported?)")
+    counts = _import(
+        ctx.session, data, created_by_id=ctx.created_by_id,
+        max_bytes=ctx.settings.max_upload_bytes, progress=ctx.progress,
+    )
+    discard_upload(ctx.session, ctx.job_id)
+    return counts
+
+
 def import_dataset(
     session: Session, data: bytes, *, created_by_id: int, max_bytes: int
 ) -> dict[str, int]:
-    """Import a dataset zip (commits once); returns ``{"fragments", "blends", "labels"}``."""
+    """Import a dataset zip now (commits once); returns ``{"fragments", "blends", "labels"}``.
+
+    ``POST /dataset/import`` queues :func:`run_import` instead (:func:`enqueue_import`).
+    """
+    counts = _import(session, data, created_by_id=created_by_id, max_bytes=max_bytes)
+    session.commit()
+    return counts
+
+
+def _import(
+    session: Session,
+    data: bytes,
+    *,
+    created_by_id: int | None,
+    max_bytes: int,
+    progress: Callable[[float, str], Any] | None = None,
+) -> dict[str, int]:
+    """Read, check and store a dataset zip (flushes, does not commit)."""
+    step = progress or (lambda fraction, message: None)
+    step(0.02, "reading the zip")
     with tempfile.TemporaryDirectory(prefix="motionstyle-import-") as tmp:
         root = Path(tmp)
         _extract(data, root, max_bytes * MAX_EXPANSION)
@@ -252,6 +334,7 @@ def import_dataset(
                 f"blends/{row.blend_id}.bvh is not on the skeleton of its fragments"
             )
     # compute before writing (quality of every blend), then insert everything
+    step(0.3, f"checking {len(ds.blends)} blends of {len(ds.fragments)} fragments")
     seed_quality = {fid: quality.quality_report(m) for fid, m in ds.fragments.items()}
     blend_quality = {}
     for row in ds.blends:
@@ -260,6 +343,8 @@ def import_dataset(
             report, [seed_quality[row.fragment_i], seed_quality[row.fragment_j]]
         )
         blend_quality[row.blend_id] = (report, flagged, reasons)
+    step(0.6, f"storing {len(ds.fragments)} fragments, {len(ds.blends)} blends, "
+         f"{len(ds.labels)} labels")
     frag_ids: dict[str, int] = {}
     for fid, motion in ds.fragments.items():
         info = meta.get(fid, {})
@@ -328,7 +413,7 @@ def import_dataset(
     store_motion_estimates(
         session, [(kind, number) for kind, number, _ in missing], [m for _, _, m in missing]
     )
-    session.commit()
+    session.flush()
     counts = {"fragments": len(frag_ids), "blends": len(blend_ids), "labels": len(ds.labels)}
     logger.info("dataset imported: %s", counts)
     return counts

@@ -39,7 +39,7 @@ from sqlalchemy.orm import Session, aliased, sessionmaker
 from app import access
 from app.errors import Conflict, InvalidInput, NotFound
 from app.models.base import Base, utcnow
-from app.models.jobs import ACTIVE_STATUSES, FINISHED_STATUSES, JOB_STATUSES, Job
+from app.models.jobs import ACTIVE_STATUSES, FINISHED_STATUSES, JOB_STATUSES, Job, JobUpload
 from app.models.users import User
 from app.schemas.tasks import TaskPayload, parse_payload, payload_json
 from app.settings import Settings
@@ -459,6 +459,22 @@ def children_results(session: Session, job_id: int) -> list[dict[str, Any]]:
     if unfinished:
         raise Conflict(f"job {job_id}: children {unfinished[:10]} have not succeeded yet")
     return [dict(r.result or {}) for r in rows]
+
+
+def attach_upload(session: Session, job_id: int, data: bytes) -> None:
+    """Keep ``data`` for job ``job_id`` to read when it runs (flushes; the caller commits)."""
+    session.add(JobUpload(job_id=job_id, data=data))
+    session.flush()
+
+
+def read_upload(session: Session, job_id: int) -> bytes | None:
+    """The bytes attached to job ``job_id`` (None when there are none, or no longer)."""
+    return session.scalar(select(JobUpload.data).where(JobUpload.job_id == job_id))
+
+
+def discard_upload(session: Session, job_id: int) -> None:
+    """Drop job ``job_id``'s upload once used (in the task's transaction)."""
+    session.execute(delete(JobUpload).where(JobUpload.job_id == job_id))
 
 
 # --------------------------------------------------------------------------- cancel
@@ -960,19 +976,27 @@ def sweep_expired_leases(
 #: Columns that point at a job without keeping its result: pruning clears them instead of
 #: keeping the job (a blend remembers which job made it, but is complete without it).
 PROVENANCE_COLUMNS = frozenset({("blends", "created_by_job_id")})
+#: Rows that are a job's input: pruned with the job.
+INPUT_COLUMNS = frozenset({("job_uploads", "job_id")})
 
 
-def _job_references() -> tuple[list[Any], list[Any]]:
-    """(columns that keep a job alive, provenance columns) of every foreign key to jobs.id."""
-    keep, provenance = [], []
+def _job_references() -> tuple[list[Any], list[Any], list[Any]]:
+    """(columns that keep a job alive, provenance columns, input columns) of every foreign
+    key to jobs.id."""
+    keep, provenance, inputs = [], [], []
     for table in Base.metadata.tables.values():
         if table is JOBS:
             continue
         for fk in table.foreign_keys:
             if fk.column.table is JOBS:
-                target = provenance if (table.name, fk.parent.name) in PROVENANCE_COLUMNS else keep
-                target.append(fk.parent)
-    return keep, provenance
+                name = (table.name, fk.parent.name)
+                if name in PROVENANCE_COLUMNS:
+                    provenance.append(fk.parent)
+                elif name in INPUT_COLUMNS:
+                    inputs.append(fk.parent)
+                else:
+                    keep.append(fk.parent)
+    return keep, provenance, inputs
 
 
 def prune_finished_jobs(
@@ -986,13 +1010,14 @@ def prune_finished_jobs(
     transaction; returns how many were deleted.
 
     Never deleted: a job a row still references for its result (a transfer, an evaluation,
-    a dataset export or import, a trained model: every foreign key to ``jobs.id`` except the
-    :data:`PROVENANCE_COLUMNS`, which are cleared), a job with children left (children go
+    a dataset export, a trained model: every foreign key to ``jobs.id`` except the
+    :data:`PROVENANCE_COLUMNS`, which are cleared, and the :data:`INPUT_COLUMNS`, deleted with
+    the job), a job with children left (children go
     first, so a parent goes in a later batch), or a child whose parent is unfinished.
     """
     if batch_size < 1:
         raise InvalidInput(f"batch_size must be >= 1, got {batch_size}")
-    keep, provenance = _job_references()
+    keep, provenance, inputs = _job_references()
     child = aliased(JOBS)
     parent = aliased(JOBS)
     conditions = [
@@ -1016,6 +1041,8 @@ def prune_finished_jobs(
                 break
             for col in provenance:
                 session.execute(update(col.table).where(col.in_(ids)).values({col.name: None}))
+            for col in inputs:
+                session.execute(delete(col.table).where(col.in_(ids)))
             res = session.execute(
                 delete(JOBS).where(
                     JOBS.c.id.in_(ids), JOBS.c.status.in_(FINISHED_STATUSES),

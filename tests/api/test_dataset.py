@@ -7,7 +7,8 @@ import zipfile
 
 import pytest
 
-from app.models import Blend, Fragment, Label, Take
+from app.models import Blend, Fragment, Job, Label, Take
+from app.models.jobs import JobUpload
 from tests.dbfixtures import empty_all_tables, make_user
 from tests.ml_data import count, prepare_small
 
@@ -50,10 +51,41 @@ def test_export_then_import_into_an_empty_database(client, admin, prepared, engi
     root = make_user(session_factory, "root2", "admin")
     r = client.post("/api/v1/dataset/import", files={"file": ("d.zip", data, "application/zip")},
                     headers=root.headers)
-    assert r.status_code == 201, r.text
-    assert r.json() == {"fragments": 20, "blends": 6, "labels": 26}
+    assert r.status_code == 202, r.text
+    job = r.json()
+    assert (job["kind"], job["status"]) == ("datasets.import", "queued")
+    assert count(prepared, Fragment) == 0  # nothing before the job runs
+    _drain(session_factory, test_settings)
+    job = client.get(f"/api/v1/jobs/{job['id']}", headers=root.headers).json()
+    assert (job["status"], job["progress"]) == ("succeeded", 1.0), job
+    assert job["result"] == {"fragments": 20, "blends": 6, "labels": 26}
     assert count(prepared, Fragment) == 20 and count(prepared, Blend) == 6
     assert count(prepared, Label) == 26
+    assert count(prepared, JobUpload) == 0  # the upload is dropped once imported
+
+
+def _drain(session_factory, test_settings) -> None:
+    from worker.loop import drain
+
+    drain(session_factory, test_settings)
+
+
+def test_a_malformed_dataset_fails_its_job_and_writes_nothing(
+    client, admin, session, session_factory, test_settings
+):
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w") as zf:
+        zf.writestr("blends.csv", "blend_id,fragment_i,fragment_j,alpha\nb1,f1,f2,0.5\n")
+        zf.writestr("labels.csv", "item_id,flow,weight,time,annotator\n")
+    r = client.post("/api/v1/dataset/import",
+                    files={"file": ("d.zip", buf.getvalue(), "application/zip")},
+                    headers=admin.headers)
+    assert r.status_code == 202, r.text
+    _drain(session_factory, test_settings)
+    job = client.get(f"/api/v1/jobs/{r.json()['id']}", headers=admin.headers).json()
+    assert (job["status"], job["error_type"], job["attempts"]) == ("failed", "InvalidInput", 1)
+    assert job["error"].startswith("dataset: ")
+    assert count(session, Take) == 0 and count(session, Fragment) == 0
 
 
 @pytest.mark.parametrize(
@@ -67,7 +99,7 @@ def test_bad_uploads_write_nothing(client, admin, session, content, status):
     r = client.post("/api/v1/dataset/import",
                     files={"file": ("d.zip", content, "application/zip")}, headers=admin.headers)
     assert r.status_code == status and r.json()["code"] == "invalid_input", r.text
-    assert count(session, Take) == 0
+    assert count(session, Take) == 0 and count(session, Job) == 0
 
 
 def test_too_large_upload_is_413(client, admin, session, app):
@@ -76,7 +108,7 @@ def test_too_large_upload_is_413(client, admin, session, app):
                     files={"file": ("d.zip", b"x" * 1000, "application/zip")},
                     headers=admin.headers)
     assert r.status_code == 413 and r.json()["code"] == "payload_too_large"
-    assert count(session, Take) == 0
+    assert count(session, Take) == 0 and count(session, Job) == 0
 
 
 def test_export_download_of_an_unknown_or_other_job_is_404(client, admin, session):

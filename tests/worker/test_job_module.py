@@ -267,7 +267,7 @@ def test_pruning_goes_children_first_in_batches_and_waits_for_the_parent(
 
 
 def test_every_foreign_key_to_jobs_is_a_decision():
-    keep, provenance = jobs._job_references()
+    keep, provenance, inputs = jobs._job_references()
     assert {f"{c.table.name}.{c.name}" for c in keep} == {
         "transfers.job_id",
         "evaluations.job_id",
@@ -275,6 +275,7 @@ def test_every_foreign_key_to_jobs_is_a_decision():
         "trained_models.job_id",
     }
     assert {f"{c.table.name}.{c.name}" for c in provenance} == {"blends.created_by_job_id"}
+    assert {f"{c.table.name}.{c.name}" for c in inputs} == {"job_uploads.job_id"}
 
 
 def test_the_scheduler_prunes_with_the_retention_setting(session_factory, session, wsettings,

@@ -1,4 +1,5 @@
-"""Dataset export (a job, then a download) and import (zip of the DATASET folder format)."""
+"""Dataset export (a job, then a download) and import (a job reading a zip of the DATASET
+folder format)."""
 
 from __future__ import annotations
 
@@ -11,7 +12,6 @@ from app.api.downloads import attachment_headers
 from app.api.routes.takes import read_capped
 from app.api.routing import AppRoute
 from app.schemas.common import ERROR_RESPONSES, ErrorRead
-from app.schemas.dataset import DatasetImportResult
 from app.schemas.jobs import JobRead
 from app.services import datasets as datasets_service
 
@@ -46,14 +46,20 @@ def download_export(job_id: IdPath, session: SessionDep, _admin: AdminUser) -> R
     )
 
 
-@router.post("/import", response_model=DatasetImportResult, status_code=status.HTTP_201_CREATED)
+@router.post("/import", response_model=JobRead, status_code=status.HTTP_202_ACCEPTED)
 def import_dataset(
     session: SessionDep,
     settings: SettingsDep,
     admin: AdminUser,
     file: Annotated[UploadFile, File(description="a dataset zip")],
+    idempotency_key: IdempotencyKey = None,
 ):
+    """Queue the import (job ``datasets.import``) after checking the zip's layout and size;
+    ``GET /jobs/{id}`` shows its progress, and its ``result`` the counts
+    ``{"fragments", "blends", "labels"}`` when it has succeeded (a malformed file fails the
+    job with the file and line, and nothing is written)."""
     data = read_capped(file, settings.max_upload_bytes)
-    return datasets_service.import_dataset(
-        session, data, created_by_id=admin.id, max_bytes=settings.max_upload_bytes
+    return datasets_service.enqueue_import(
+        session, data, created_by_id=admin.id, max_bytes=settings.max_upload_bytes,
+        idempotency_key=idempotency_key,
     )
