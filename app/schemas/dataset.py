@@ -6,6 +6,8 @@ from pydantic import BaseModel
 
 
 class DatasetImportResult(BaseModel):
+    """The ``result`` of a ``datasets.import`` job."""
+
     fragments: int
     blends: int
     labels: int

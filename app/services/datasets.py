@@ -42,6 +42,7 @@ from app.models import Blend, DatasetExport, Fragment, Job, Label, Take, User, i
 from app.models.blends import ALPHA_MAX, ALPHA_MIN
 from app.motion import bvh, quality
 from app.motion.errors import MotionError
+from app.schemas.dataset import DatasetImportResult
 from app.schemas.tasks import EmptyPayload
 from app.services.blends import json_ready
 from app.services.estimates import store_motion_estimates
@@ -265,7 +266,7 @@ def enqueue_import(
         session, IMPORT_TASK, EmptyPayload(), idempotency_key=key, created_by_id=created_by_id,
         priority=IMPORT_PRIORITY,
     )
-    if read_upload(session, job.id) is None:  # not a repeated request
+    if job.status == "queued" and read_upload(session, job.id) is None:  # a new job
         attach_upload(session, job.id, data)
     session.commit()
     return job
@@ -282,7 +283,7 @@ def run_import(ctx: TaskContext, payload: EmptyPayload) -> dict[str, int]:
         max_bytes=ctx.settings.max_upload_bytes, progress=ctx.progress,
     )
     discard_upload(ctx.session, ctx.job_id)
-    return counts
+    return DatasetImportResult(**counts).model_dump()
 
 
 def import_dataset(
