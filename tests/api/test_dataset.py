@@ -70,6 +70,19 @@ def _drain(session_factory, test_settings) -> None:
     drain(session_factory, test_settings)
 
 
+def test_a_repeated_import_request_returns_the_same_job(client, admin, session):
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w") as zf:
+        zf.writestr("labels.csv", "item_id,flow,weight,time,annotator\n")
+    headers = {**admin.headers, "Idempotency-Key": "import-1"}
+    files = {"file": ("d.zip", buf.getvalue(), "application/zip")}
+    first = client.post("/api/v1/dataset/import", files=files, headers=headers)
+    again = client.post("/api/v1/dataset/import", files=files, headers=headers)
+    assert first.status_code == again.status_code == 202
+    assert first.json()["id"] == again.json()["id"]
+    assert count(session, Job) == 1 and count(session, JobUpload) == 1
+
+
 def test_a_malformed_dataset_fails_its_job_and_writes_nothing(
     client, admin, session, session_factory, test_settings
 ):

@@ -315,3 +315,36 @@ def test_no_module_but_the_job_module_issues_sql_on_the_jobs_table():
                 if pattern.search(line):
                     offenders.append(f"{rel}:{n}: {line.strip()}")
     assert offenders == []
+
+
+def test_services_do_not_import_the_worker():
+    """worker -> services, never back: services see the TaskContext protocol only."""
+    offenders = [
+        f"{path.relative_to(ROOT).as_posix()}:{n}"
+        for path in sorted((ROOT / "app" / "services").rglob("*.py"))
+        for n, line in enumerate(path.read_text(encoding="utf-8").splitlines(), 1)
+        if re.match(r"\s*(from|import) worker\b", line)
+    ]
+    assert offenders == []
+
+
+def test_demo_preparation_runs_its_stages_as_child_jobs_in_order(
+    session_factory, session, wsettings
+):
+    from app.services.demo import seed_demo
+
+    seeded = seed_demo(session, n_performers=4, blends=8)
+    drain(session_factory, wsettings)
+    with session_factory() as s:
+        parent = s.get(Job, seeded["job_id"])
+        children, _ = jobs.list_jobs(s, parent_id=parent.id)
+    assert (parent.status, parent.attempts) == ("succeeded", 1)
+    assert [c.kind for c in sorted(children, key=lambda c: c.id)] == [
+        "matching.run", "blends.generate", "models.train",
+    ]
+    assert {c.status for c in children} == {"succeeded"}
+    assert set(parent.result) == {"clusters", "blends", "flagged", "model_id", "cv_scores"}
+    assert parent.result["blends"] == 8
+    train = max(children, key=lambda c: c.id)
+    with session_factory() as s:
+        assert s.get(TrainedModel, parent.result["model_id"]).job_id == train.id
