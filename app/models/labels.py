@@ -20,6 +20,8 @@ the uniqueness rules (NULL foreign keys never collide in a unique constraint):
   (:mod:`app.services.label_queue`).
 - ``label_queue_clusters``: labelable items per content cluster (``-1``: none), summed over
   shards, for every expert's progress.
+- ``label_progress``: each expert's first ratings of labelable items per cluster, kept by
+  triggers on ``labels`` and ``label_queue`` (migration 0011).
 - ``label_assignments``: the item handed to an expert by ``GET /labels/next`` until they
   submit it (``completed_at``) or skip it (``POST /labels/skip``: ``completed_at`` and
   ``skipped_at``); marks hidden repeats so the submission is stored as the repeat rating.
@@ -205,6 +207,17 @@ class LabelQueueCluster(Base):
     items: Mapped[int] = mapped_column(Integer)
 
 
+class LabelProgress(Base):
+    """An expert's first ratings of labelable items per content cluster (``-1``: none);
+    written only by triggers (migration 0011)."""
+
+    __tablename__ = "label_progress"
+
+    annotator_id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    cluster: Mapped[int] = mapped_column(Integer, primary_key=True)
+    n: Mapped[int] = mapped_column(Integer)
+
+
 class LabelAssignment(_ItemMixin, Base):
     __tablename__ = "label_assignments"
 
@@ -242,6 +255,7 @@ __all__ = [
     "Label",
     "LabelAssignment",
     "LabelEvent",
+    "LabelProgress",
     "LabelQueueCluster",
     "LabelQueueItem",
     "item_key",

@@ -36,8 +36,8 @@ not skipped by the expert); the candidates of every rank are compared in one sta
 The work does not grow with the number of items; it grows with the number of rows the walk
 passes over at the front of a range, which are the expert's own rated or skipped items and
 the items others hold (about ``1 / (1 - share)`` rows, ``share`` the part of the front
-rank the expert has already rated). Progress reads per-cluster totals that triggers keep
-(``label_queue_clusters``) and the expert's own first ratings.
+rank the expert has already rated). Progress reads per-cluster totals and the expert's own
+per-cluster counts, both kept by triggers (``label_queue_clusters``, ``label_progress``).
 """
 
 from __future__ import annotations
@@ -49,13 +49,19 @@ from typing import Any
 import numpy as np
 from sqlalchemy import (
     BigInteger,
+    Column,
     DateTime,
+    Float,
     Integer,
+    MetaData,
     Select,
+    String,
+    Table,
     bindparam,
     case,
     cast,
     func,
+    insert,
     literal,
     null,
     select,
@@ -69,6 +75,7 @@ from app.models.blends import Blend
 from app.models.labels import (
     Label,
     LabelAssignment,
+    LabelProgress,
     LabelQueueCluster,
     LabelQueueItem,
     item_key,
@@ -274,8 +281,18 @@ _CHOOSE_FRESH = _build_choose_fresh()
 def choose_fresh(
     session: Session, user_id: int, labels_per_item: int, held_since: Any
 ) -> str | None:
-    """The key of the expert's next fresh item (one statement; see the module notes)."""
-    return session.connection().scalar(
+    """The key of the expert's next fresh item (one statement; see the module notes).
+
+    On PostgreSQL the statement runs with a generic plan (``plan_cache_mode`` for the rest of
+    the transaction): its plan is the same index walk for every expert, and planning it
+    afresh on each call cost 2-10 ms against 0.3-0.5 ms to run it. psycopg prepares a
+    statement on its fifth use on a connection, so from then on it is planned once per
+    connection.
+    """
+    connection = session.connection()
+    if connection.dialect.name == "postgresql":
+        connection.exec_driver_sql("SET LOCAL plan_cache_mode = force_generic_plan")
+    return connection.scalar(
         _CHOOSE_FRESH,
         {
             "user_id": user_id,
@@ -288,21 +305,12 @@ def choose_fresh(
 
 # --- progress ---------------------------------------------------------------------------
 
-# (cluster, items, rated by the expert): the kept totals, and the expert's own first ratings
+# (cluster, items, rated by the expert): both kept by triggers, a few rows per cluster
 _PROGRESS = union_all(
-    select(
-        case((LabelQueueCluster.cluster == -1, null()), else_=LabelQueueCluster.cluster),
-        func.sum(LabelQueueCluster.items),
-        literal(0),
-    ).group_by(LabelQueueCluster.cluster),
-    select(LabelQueueItem.cluster, literal(0), func.count())
-    .select_from(Label)
-    .join(LabelQueueItem, LabelQueueItem.item_key == Label.item_key)
-    .where(
-        Label.annotator_id == _USER, Label.source == "expert", Label.is_repeat.is_(False),
-        LabelQueueItem.labelable == true(),
-    )
-    .group_by(LabelQueueItem.cluster),
+    select(LabelQueueCluster.cluster, func.sum(LabelQueueCluster.items), literal(0))
+    .group_by(LabelQueueCluster.cluster),
+    select(LabelProgress.cluster, literal(0), LabelProgress.n)
+    .where(LabelProgress.annotator_id == _USER),
 )
 
 
@@ -310,7 +318,9 @@ def progress_rows(session: Session, user_id: int) -> list[tuple[int | None, int,
     """``[(cluster or None, items, rated by the expert), ...]``, possibly several per cluster
     (to be summed)."""
     rows = session.connection().execute(_PROGRESS, {"user_id": user_id})
-    return [(cluster, int(n or 0), int(done)) for cluster, n, done in rows]
+    return [
+        (None if cluster == -1 else cluster, int(n or 0), int(done)) for cluster, n, done in rows
+    ]
 
 
 # --- information scores -----------------------------------------------------------------
@@ -359,11 +369,40 @@ def information_scores(session: Session) -> tuple[dict[str, float], int | None]:
     return dict(zip(keys, (float(v) for v in variance), strict=True)), int(row.id)
 
 
-_SET_SCORE = (
+_SET_SCORE = (  # one item's score (the benches' bulk writes)
     update(LabelQueueItem)
     .where(LabelQueueItem.item_key == bindparam("key"))
     .values(score=bindparam("score"))
 )
+
+
+def _store_scores(session: Session, scores: dict[str, float]) -> None:
+    """Write ``scores`` and zero every other score, through a temporary table: a bulk insert
+    and two set-based updates, instead of one UPDATE per item."""
+    scratch = Table(
+        "label_scores_new", MetaData(),
+        Column("item_key", String(32), primary_key=True), Column("score", Float),
+        prefixes=["TEMPORARY"],
+    )
+    connection = session.connection()
+    scratch.create(connection)
+    try:
+        if scores:
+            connection.execute(
+                insert(scratch), [{"item_key": k, "score": v} for k, v in scores.items()]
+            )
+        new_keys = select(scratch.c.item_key)
+        connection.execute(
+            update(Q).where(Q.c.score != 0, Q.c.item_key.not_in(new_keys)).values(score=0)
+        )
+        connection.execute(
+            update(Q)
+            .where(Q.c.item_key.in_(new_keys))
+            .values(score=select(scratch.c.score)
+                    .where(scratch.c.item_key == Q.c.item_key).scalar_subquery())
+        )
+    finally:
+        scratch.drop(connection)
 
 
 def refresh_scores(session: Session) -> dict[str, Any]:
@@ -374,15 +413,7 @@ def refresh_scores(session: Session) -> dict[str, Any]:
     """
     scores, model_id = information_scores(session)
     session.flush()
-    session.execute(
-        update(LabelQueueItem).where(LabelQueueItem.score != 0).values(score=0),
-        execution_options={"synchronize_session": False},
-    )
-    if scores:
-        session.connection().execute(
-            _SET_SCORE.execution_options(synchronize_session=False),
-            [{"key": k, "score": v} for k, v in scores.items()],
-        )
+    _store_scores(session, scores)
     logger.info("labelling queue: %d items scored by model %s", len(scores), model_id)
     return {"model_id": model_id, "scored": len(scores)}
 

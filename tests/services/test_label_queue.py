@@ -8,7 +8,7 @@ import pytest
 import sqlalchemy as sa
 
 from app.models import Blend, Fragment, Take, TrainedModel, User
-from app.models.labels import LabelQueueCluster, LabelQueueItem, item_key
+from app.models.labels import LabelProgress, LabelQueueCluster, LabelQueueItem, item_key
 from app.services import label_queue as queue
 from app.services import labels as svc
 from app.services.models import activate_model, active_model, load_model_artifact
@@ -65,9 +65,29 @@ def _expected_totals(session) -> dict[int | None, int]:
     return out
 
 
+def _progress(session) -> dict[tuple[int, int | None], int]:
+    rows = session.execute(sa.select(
+        LabelProgress.annotator_id, LabelProgress.cluster, LabelProgress.n))
+    return {(a, None if c == -1 else c): n for a, c, n in rows if n}
+
+
+def _expected_progress(session) -> dict[tuple[int, int | None], int]:
+    items = _expected(session)
+    out: dict[tuple[int, int | None], int] = {}
+    for label in session.scalars(sa.select(svc.Label).where(
+        svc.Label.source == "expert", svc.Label.is_repeat.is_(False)
+    )):
+        cluster, labelable, _, _ = items[label.item_key]
+        if labelable:
+            key = (label.annotator_id, cluster)
+            out[key] = out.get(key, 0) + 1
+    return out
+
+
 def _check(session) -> None:
     assert _queue(session) == _expected(session)
     assert _totals(session) == _expected_totals(session)
+    assert _progress(session) == _expected_progress(session)
 
 
 def test_the_queue_follows_every_write_to_items_and_labels(session):
@@ -88,6 +108,7 @@ def test_the_queue_follows_every_write_to_items_and_labels(session):
     session.commit()
     _check(session)
     assert _queue(session)[item_key("blend", blend.id)][2] == 2
+    assert _progress(session) == {(a.id, 0): 1, (b.id, 0): 1, (a.id, None): 1}
     own = session.scalar(sa.select(svc.Label).where(svc.Label.annotator_id == b.id))
     svc.delete_label(session, b, own.id)
     session.execute(sa.update(Blend).where(Blend.id == flagged.id).values(flagged=False))
@@ -102,7 +123,7 @@ def test_the_queue_follows_every_write_to_items_and_labels(session):
     session.execute(sa.delete(Blend))
     session.execute(sa.delete(Take).where(Take.id == take.id))  # cascades to its fragments
     session.commit()
-    assert _queue(session) == {} and _totals(session) == {}
+    assert _queue(session) == {} and _totals(session) == {} and _progress(session) == {}
 
 
 def _score(session, scores: dict[str, float]) -> None:
@@ -225,7 +246,7 @@ def test_with_a_model_the_most_uncertain_item_comes_first(with_model):
 def test_activating_a_model_stores_its_scores(with_model):
     session = with_model
     model_id = active_model(session).id
-    session.execute(sa.update(LabelQueueItem).values(score=0))
+    session.execute(sa.update(LabelQueueItem).values(score=9.0))  # stale: all replaced
     session.execute(sa.update(TrainedModel).values(active=False))
     session.commit()
     activate_model(session, model_id)

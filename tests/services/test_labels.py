@@ -292,8 +292,11 @@ def test_request_paths_use_a_few_statements_whatever_the_item_count(session):
     for f in frags[:10]:
         svc.submit_label(session, other, "fragment", f.id, V)
     nxt, fresh = _statements(session, lambda: svc.next_item(session, user))
-    # open assignment, fresh choice (one WITH statement), insert, progress
-    assert fresh.count("INSERT") == 1 and len(fresh) == 4
+    # open assignment, fresh choice (one WITH statement), insert, progress; on PostgreSQL
+    # the choice is preceded by SET LOCAL plan_cache_mode (a generic plan)
+    sets = fresh.count("SET")
+    assert sets == (session.get_bind().dialect.name == "postgresql")
+    assert fresh.count("INSERT") == 1 and len(fresh) - sets == 4
     assert nxt.item_id in {f.id for f in frags[:10]}  # items with a label come first
     assert (nxt.progress.labelled, nxt.progress.total) == (0, 40)
     again, reread = _statements(session, lambda: svc.next_item(session, user))
