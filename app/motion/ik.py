@@ -175,6 +175,7 @@ def solve_two_bone(
     target: np.ndarray,
     *,
     bend_axis: np.ndarray | None = None,
+    soft: float = 0.0,
 ) -> tuple[np.ndarray, np.ndarray]:
     """World-space corrections placing the ankle of a two-bone chain on a target.
 
@@ -185,6 +186,16 @@ def solve_two_bone(
     bend_axis : (N, 3) float, optional
         Axis to bend the knee about where the leg is (nearly) straight and the bend
         direction is therefore undefined. Default: the world X axis.
+    soft : float
+        Share of the leg's length ``a + b`` over which a stretch towards full extension is
+        softened (``>= 0``; 0 reaches as far as the bones do). Near full extension the
+        knee angle changes fastest for a small change of the hip-target distance, so a
+        correction that straightens the leg there makes the knee snap. With ``soft``
+        ``s > 0`` a distance ``d`` past ``(a + b)(1 - s)`` becomes
+        ``(a + b)(1 - s) + (a + b) s (1 - exp(-excess / ((a + b) s)))``, which nears full
+        extension without reaching it, but never shorter than the leg already is: a leg
+        the motion itself straightens stays as straight. The ankle then stops short of
+        a target out in that band (by at most ``(a + b) s``).
 
     Returns
     -------
@@ -213,6 +224,14 @@ def solve_two_bone(
     b = np.linalg.norm(v, axis=-1)
     margin = _REACH_MARGIN * np.minimum(a, b)
     d = np.linalg.norm(P - H, axis=-1)
+    if soft < 0 or not np.isfinite(soft):
+        raise ShapeError(f"soft must be finite and >= 0, got {soft}")
+    if soft > 0:
+        band = (a + b) * soft
+        start = a + b - band
+        eased = start + band * (1.0 - np.exp(-np.maximum(d - start, 0.0) / band))
+        own = np.linalg.norm(A - H, axis=-1)
+        d = np.where(d > start, np.minimum(d, np.maximum(eased, own)), d)
     d = np.clip(d, np.abs(a - b) + margin, a + b - margin)
     cos_new = np.clip((a * a + b * b - d * d) / (2 * a * b), -1.0, 1.0)
     un, _ = _normalise(u)
@@ -369,6 +388,7 @@ def remove_foot_skating(
     blend_frames: int = DEFAULT_BLEND_FRAMES,
     carry_frames: int = 0,
     hold=None,
+    soft_reach: float = 0.0,
 ) -> Motion:
     """Pin the feet during contact phases with two-bone leg IK.
 
@@ -390,6 +410,9 @@ def remove_foot_skating(
     hold : like ``contacts``, optional
         Frames of each leg on which a carried correction must not change (contacts that
         are not pinned), so those feet do not slide.
+    soft_reach : float
+        `solve_two_bone`'s ``soft``: share of the leg's length over which straightening
+        the leg is softened (0: pinned feet reach as far as the bones do).
 
     Returns
     -------
@@ -449,7 +472,8 @@ def remove_foot_skating(
             local_axis = np.array([1.0, 0.0, 0.0])
         bend_axis = np.einsum("fab,b->fa", Rh, local_axis)
         R_knee, R_hip = solve_two_bone(
-            p_w[frames, h], p_w[frames, k], p_w[frames, a], target[frames], bend_axis=bend_axis
+            p_w[frames, h], p_w[frames, k], p_w[frames, a], target[frames],
+            bend_axis=bend_axis, soft=soft_reach,
         )
         Rh_new = R_hip @ Rh
         Rk_new = R_hip @ R_knee @ Rk

@@ -259,3 +259,25 @@ def test_carrying_through_remove_foot_skating(walk):
     step_f = np.linalg.norm(np.diff(pf[23:42] - p0[23:42], axis=0), axis=1).max()
     step_c = np.linalg.norm(np.diff(pc[23:42] - p0[23:42], axis=0), axis=1).max()
     assert step_c < 0.6 * step_f
+
+
+def test_soft_reach_eases_a_stretch_to_full_extension_but_keeps_a_straight_leg():
+    hip = np.zeros((3, 3))
+    knee = np.array([[0.0, -1.0, 0.3]] * 3)  # bones 1.044 and 0.949: a + b = 1.993
+    ankle = np.array([[0.0, -1.9, 0.0]] * 3)  # own extension |ankle - hip| = 1.9
+    # targets 1.95 (in the band), 3.0 (out of reach) and 1.5 (bending the knee more)
+    target = np.array([[0.0, -1.95, 0.0], [0.0, -3.0, 0.0], [0.0, -1.5, 0.0]])
+    a = np.linalg.norm(knee[0] - hip[0])
+    b = np.linalg.norm(ankle[0] - knee[0])
+
+    def reached(soft):
+        R_knee, R_hip = solve_two_bone(hip, knee, ankle, target, soft=soft)
+        v = np.einsum("nab,nb->na", R_knee, ankle - knee)
+        return np.linalg.norm(knee + v - hip, axis=1)  # hip-ankle distance: R_hip keeps it
+
+    hard, soft = reached(0.0), reached(0.1)
+    assert hard[0] == pytest.approx(1.95) and soft[0] < 1.95 - 1e-3  # eased in the band
+    assert 1.9 <= soft[0] and soft[1] <= hard[1] < a + b  # never shorter than the leg was
+    assert soft[2] == pytest.approx(hard[2]) == pytest.approx(1.5)  # bending is untouched
+    with pytest.raises(ShapeError, match="soft"):
+        solve_two_bone(hip, knee, ankle, target, soft=-0.1)

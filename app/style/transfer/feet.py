@@ -40,6 +40,16 @@ DEFAULT_MIN_SLIDE = 0.0
 #: carried 30 frames, same contacts: 0.15, 4.1; carried 30, every contact of 3+ frames:
 #: 0.14, 3.8; carried 45: 0.14, 3.9 (with K = 5 candidates 0.14 against 0.15 at 30).
 DEFAULT_CARRY_FRAMES = 45
+#: Share of the leg's length over which the clean-up softens straightening a leg
+#: (`app.motion.ik.solve_two_bone`'s ``soft``). Pinning a foot often asks a leg that is
+#: nearly straight to straighten further, and there the knee snaps: over 6 walk blends
+#: the clean-up doubled the frames with the hip-ankle distance above 0.995 of the leg's
+#: length and raised the knees' mean squared speed by 15-35 %, which the Effort rating
+#: reads as strength. Largest drift of a slice from its standalone blend on the 60 s bench
+#: input (part b) for soft 0 / 0.01 / 0.02 / 0.04: 0.092 / 0.094 / 0.069 / 0.071 with the
+#: bench's database seed 0, 0.289 / 0.267 / 0.249 / 0.243 with seed 1; skating after the
+#: clean-up unchanged (4.04-4.08 and 3.76-3.77 cm/s).
+DEFAULT_SOFT_REACH = 0.04
 
 
 def _below(feet, leg, parents) -> list[int]:
@@ -143,6 +153,7 @@ def foot_cleanup(
     min_frames: int = DEFAULT_MIN_CONTACT_FRAMES,
     min_slide: float = DEFAULT_MIN_SLIDE,
     carry_frames: int = DEFAULT_CARRY_FRAMES,
+    soft_reach: float = DEFAULT_SOFT_REACH,
 ) -> tuple[Motion, float, float]:
     """Pin the feet during contacts and measure skating before/after.
 
@@ -180,7 +191,8 @@ def foot_cleanup(
         below = _below(feet, leg, parents)
         touching[:, n] = np.asarray(contacts, dtype=bool)[:, below].any(axis=1) if below else False
     fixed = ik.remove_foot_skating(
-        motion, per_leg, legs=legs, carry_frames=carry_frames, hold=touching
+        motion, per_leg, legs=legs, carry_frames=carry_frames, hold=touching,
+        soft_reach=soft_reach,
     )
     after = skating_speed(fixed, feet, contacts)
     return fixed, before, after
