@@ -28,19 +28,18 @@ from collections.abc import Callable, Mapping
 from datetime import datetime
 from typing import Any
 
-from pydantic import BaseModel
 from sqlalchemy.exc import SQLAlchemyError
 from sqlalchemy.orm import Session, sessionmaker
 
 from app.models.base import utcnow
-from app.schemas.tasks import parse_payload, payload_json
+from app.schemas.tasks import parse_payload
 from app.services import jobs
 from app.services.workers import register_worker, write_worker_state
 from app.settings import Settings
 from worker.context import JobContext
 from worker.heartbeat import Heartbeat
 from worker.retry import RetryPolicy
-from worker.tasks import DICT_PAYLOAD_TASKS, TaskRegistry, TaskTarget
+from worker.tasks import TaskRegistry, TaskTarget
 from worker.wakeup import PollingWakeup, make_wakeup
 
 logger = logging.getLogger("worker")
@@ -255,12 +254,8 @@ class Worker:
 
     @staticmethod
     def _payload(job: jobs.ClaimedJob) -> Any:
-        """The task's argument: its validated payload model (a dict for the tasks that still
-        take one, validated all the same)."""
-        payload = parse_payload(job.kind, job.payload)
-        if job.kind in DICT_PAYLOAD_TASKS and isinstance(payload, BaseModel):
-            return payload_json(payload)
-        return payload
+        """The task's argument: its validated payload model (a dict for a task without one)."""
+        return parse_payload(job.kind, job.payload)
 
     def _freed(self, conn: Any, now: datetime) -> None:
         """In the completing transaction: this worker is free again."""

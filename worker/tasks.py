@@ -1,8 +1,8 @@
 """Task registry: job ``kind`` -> function ``fn(ctx: TaskContext, payload) -> dict``.
 
 ``payload`` is the task's model from :data:`app.schemas.tasks.TASK_PAYLOADS`, validated when the
-job was enqueued and again when it is claimed; a task without a model, or listed in
-:data:`DICT_PAYLOAD_TASKS`, receives the (validated) payload as a dict.
+job was enqueued and again when it is claimed; a task without a model receives its payload as
+a dict.
 
 Targets are ``"module:function"`` strings imported on first use, so a missing optional module
 fails only the jobs that need it (with :class:`UnknownTask`, not retried) instead of the worker.
@@ -42,11 +42,6 @@ BUILTIN_TASKS: dict[str, str] = {
     "datasets.import": "app.services.datasets:run_import",
     "jobs.noop": "worker.tasks:noop",
 }
-
-
-#: Tasks whose functions still index their payload as a dict: they get the validated model's
-#: JSON form (the blend generation tasks, until their module takes the models).
-DICT_PAYLOAD_TASKS = frozenset({"blends.generate", "blends.generate_chunk"})
 
 
 class UnknownTask(InvalidInput):

@@ -19,6 +19,7 @@ than its two seeds (foot skating, jitter, speed outliers), and its machine Effor
 from __future__ import annotations
 
 import logging
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
@@ -30,6 +31,7 @@ from app.models import Blend, ContentMatch, Fragment, Job, Take, TrainedModel
 from app.models.blends import ALPHA_MAX, ALPHA_MIN
 from app.motion import interpolation, quality
 from app.motion.skeleton import Motion
+from app.schemas.tasks import BlendChunkPayload, BlendGenerationPayload, parse_payload
 from app.services.estimates import estimate_motions, store_estimate_values
 from app.services.jobs import WAIT_FOR_CHILDREN, TaskContext, enqueue_job
 from app.services.matching import content_name, scoped_key
@@ -180,16 +182,10 @@ def enqueue_blend_generation(
         strategy = "active" if has_model else "random"
     if strategy == "active" and not has_model:
         raise Conflict("strategy 'active' needs an active model; train one or use 'random'")
-    payload: dict[str, Any] = {
-        "strategy": strategy,
-        "count": int(count),
-        "alpha_min": float(alpha_min),
-        "alpha_max": float(alpha_max),
-        "seed": int(seed),
-        "estimate": bool(estimate),
-    }
-    if pair is not None:
-        payload["pair"] = sorted(pair)
+    payload = BlendGenerationPayload(
+        strategy=strategy, count=count, alpha_min=alpha_min, alpha_max=alpha_max, seed=seed,
+        estimate=estimate, pair=tuple(sorted(pair)) if pair is not None else None,
+    )
     job = enqueue_job(
         session,
         GENERATE_TASK,
@@ -264,41 +260,41 @@ def json_ready(value: Any) -> Any:
     return value
 
 
-def plan_generation(session: Session, payload: dict) -> list[tuple[int, int, float]]:
+def plan_generation(
+    session: Session, payload: BlendGenerationPayload | Mapping[str, Any]
+) -> list[tuple[int, int, float]]:
     """The generation plan ``[(i, j, alpha), ...]`` of a ``blends.generate`` payload.
 
     Candidate pairs and their lengths from the database, the plan from
     :func:`app.style.blend_plan.plan_blends` (strategy "active" through
     :func:`app.services.active.plan_active_blends`, which calls it too).
     """
-    pair = tuple(payload["pair"]) if payload.get("pair") else None
-    pairs = candidate_pairs(session, pair)
+    p = parse_payload(GENERATE_TASK, payload)
+    pairs = candidate_pairs(session, p.pair)
     lengths = pair_lengths(session, pairs)
-    count, a0, a1 = int(payload["count"]), float(payload["alpha_min"]), float(payload["alpha_max"])
-    if payload.get("strategy") == "active":
+    if p.strategy == "active":
         from app.services.active import plan_active_blends  # it imports the models service
 
-        plan = plan_active_blends(session, pairs, count, a0, a1, lengths=lengths)[0]
+        plan = plan_active_blends(
+            session, pairs, p.count, p.alpha_min, p.alpha_max, lengths=lengths
+        )[0]
     else:
-        plan = plan_blends(pairs, count, a0, a1, seed=int(payload["seed"]), lengths=lengths)
+        plan = plan_blends(pairs, p.count, p.alpha_min, p.alpha_max, seed=p.seed, lengths=lengths)
     if plan.n_short:
         logger.info("blend plan: %d draws replaced, their blends would be too short",
                     plan.n_short)
     return plan.items()
 
 
-def generate_blend_items(ctx: TaskContext, payload: dict, start: int, end: int) -> dict[str, Any]:
-    """Compute (or reuse) items ``[start, end)`` of the generation plan of ``payload``.
+def generate_blend_items(
+    ctx: TaskContext, seed: int, plan: list[tuple[int, int, float]]
+) -> dict[str, Any]:
+    """Compute (or reuse) the blends ``plan`` lists, each ``(i, j, alpha)``.
 
     Everything is computed before the first write, so on SQLite the write lock is held
     only for the final inserts.
     """
     session = ctx.session
-    seed = int(payload["seed"])
-    if "plan" in payload:  # a chunk: the parent's plan slice
-        plan = [(int(i), int(j), float(a)) for i, j, a in payload["plan"]]
-    else:
-        plan = plan_generation(session, payload)[start:end]
     cache: dict[int, tuple[Motion, dict]] = {}
     rows: list[Blend] = []
     new_rows: list[tuple[Blend, Motion]] = []
@@ -322,7 +318,7 @@ def generate_blend_items(ctx: TaskContext, payload: dict, start: int, end: int) 
     }
 
 
-def generate_blends(ctx: TaskContext, payload: dict) -> dict:
+def generate_blends(ctx: TaskContext, payload: BlendGenerationPayload) -> dict:
     """Task ``blends.generate``: the whole plan, split into child jobs when large."""
     if ctx.resumed:
         parts = ctx.children_results()
@@ -335,15 +331,18 @@ def generate_blends(ctx: TaskContext, payload: dict) -> dict:
         }
     plan = plan_generation(ctx.session, payload)  # one plan for all children
     if len(plan) > CHUNK_ITEMS:
+        fields = payload.model_dump()
         chunks = [
-            dict(payload, items=[k, min(k + CHUNK_ITEMS, len(plan))],
-                 plan=[list(p) for p in plan[k : k + CHUNK_ITEMS]])
+            BlendChunkPayload(
+                **fields, items=(k, min(k + CHUNK_ITEMS, len(plan))),
+                plan=plan[k : k + CHUNK_ITEMS],
+            )
             for k in range(0, len(plan), CHUNK_ITEMS)
         ]
         ctx.progress(0.01, f"queueing {len(chunks)} chunks")
         ctx.spawn_children(CHUNK_TASK, chunks)
         return WAIT_FOR_CHILDREN
-    out = generate_blend_items(ctx, dict(payload, plan=[list(p) for p in plan]), 0, len(plan))
+    out = generate_blend_items(ctx, payload.seed, plan)
     return {
         "created": out["created"],
         "reused": out["reused"],
@@ -353,10 +352,9 @@ def generate_blends(ctx: TaskContext, payload: dict) -> dict:
     }
 
 
-def generate_blends_chunk(ctx: TaskContext, payload: dict) -> dict:
-    """Child task ``blends.generate_chunk``: the parent's plan items ``payload["plan"]``."""
-    start, end = (int(v) for v in payload["items"])
-    return generate_blend_items(ctx, payload, start, end)
+def generate_blends_chunk(ctx: TaskContext, payload: BlendChunkPayload) -> dict:
+    """Child task ``blends.generate_chunk``: the parent's plan items ``payload.plan``."""
+    return generate_blend_items(ctx, payload.seed, [tuple(p) for p in payload.plan])
 
 
 def get_blend(session: Session, blend_id: int) -> Blend:
