@@ -16,6 +16,21 @@ result over the full one (1 when it finds the same optimum, > 1 when it misses t
 fragment somewhere). The index (summaries of every fragment, built once per database)
 is timed on its own.
 
+Figures (one machine with 2 shared cores, loaded by other test runs at the time; load
+average 7-12, matmul 12-28 GFLOP/s):
+
+* 20,000 fragments (2.26 M frames), index 0.8 s: candidates 900-1,190 per input;
+  prefiltered 3.4-24 s against 99-513 s for every fragment (16-59x); the same result in
+  0 of 6 cases: 59-94 % of the input frames on the same fragment, total cost 0.3-2.3 %
+  above the optimum. Target (< 5 s, same result) not met.
+* 2,000 fragments: prefiltered 2.0-8.2 s against 12-59 s; the same result in 3 of 4 cases
+  (the other +0.45 % cost). With 32 fragments per window the fourth matched too (7.4 s);
+  adding, per snippet of the prefiltered result, its 64 nearest fragments by summary and
+  segmenting again changed nothing.
+
+The misses are near-duplicates: generated fragments cut from the same takes differ by
+their warp and noise, and the summary cannot tell which of them the DP prefers.
+
 Run: ``.venv/bin/python -m bench.bench_segment_large [--fragments 20000] [--cases 4]``.
 """
 
@@ -43,7 +58,7 @@ def _features(files) -> list[np.ndarray]:
 def make_input(takes, frames: int, rng: np.random.Generator) -> np.ndarray:
     """Pieces of 90-240 frames of ``takes``, concatenated, warped and perturbed."""
     pieces, n = [], 0
-    while n < frames:
+    while n < 1.3 * frames:  # the warp may shorten it by up to 0.8x
         F = takes[int(rng.integers(len(takes)))]
         L = int(rng.integers(90, 241))
         if F.shape[0] <= L:
@@ -51,7 +66,9 @@ def make_input(takes, frames: int, rng: np.random.Generator) -> np.ndarray:
         a = int(rng.integers(F.shape[0] - L))
         pieces.append(F[a : a + L])
         n += L
-    return warp_and_perturb(np.concatenate(pieces), rng)[:frames]
+    Y = warp_and_perturb(np.concatenate(pieces), rng)[:frames]
+    assert len(Y) == frames
+    return Y
 
 
 def same_fragment_share(a, b, T: int) -> float:

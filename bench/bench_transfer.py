@@ -22,43 +22,52 @@ Parts (``--parts rater,model,a,b,c,d,speed``; figures of one run, seed 0):
   noise-free one on average (90th percentile 0.73), so with a noisy rater no distance
   below ~0.5 can be told apart from a perfect hit.
 * model: held-out error (f against the noise-free rating of the blend, 25 same-content
-  pairs) by alpha -0.25: 0.63, -0.1: 0.47, 0: 0.43, 0.25: 0.39, 0.5: 0.38, 0.75: 0.41,
-  1: 0.47, 1.1: 0.46, 1.25: 0.67; interior 0.42, range ends 0.65. The excess at the ends
-  fits 3.2 * excess^2, the eq. 12 guard `app.style.inversion.EXTRAPOLATION_PENALTY`.
+  pairs) by alpha -0.25: 0.59, -0.1: 0.48, 0: 0.45, 0.25: 0.42, 0.5: 0.44, 0.75: 0.44,
+  1: 0.48, 1.1: 0.46, 1.25: 0.64; interior 0.44, range ends 0.62. The excess at the ends
+  fits 2.4 * excess^2 (3.2 on the blend set drawn before the one blend planner, which
+  `app.style.inversion.EXTRAPOLATION_PENALTY` keeps).
 * (a) eq. 12 on 60 reachable targets (one per fragment), chosen blend synthesized and
-  rated: with the guard 90 % within 0.5, median 0.22, mean 0.27, p90 0.49, alpha at an
-  end of the range 0 % (outside [0, 1] 15 %); plain eq. 12 87 %, 0.24, 0.33, 0.53, 8 %;
-  alpha restricted to [-0.1, 1.1] 90 %, 0.23, 0.27, 0.49, 7 % at its ends. Rated with
-  noise the median is 0.50 (floor 0.48); the model predicts a median distance of 0.10.
+  rated: with the guard 87 % within 0.5, median 0.25, mean 0.31, p90 0.54, alpha at an
+  end of the range 0 % (outside [0, 1] 23 %); plain eq. 12 85 %, 0.30, 0.34, 0.59, 15 %;
+  alpha restricted to [-0.1, 1.1] 85 %, 0.27, 0.32, 0.59, 23 % at its ends. Rated with
+  noise the median is 0.50 (floor 0.48); the model predicts a median distance of 0.13.
   Acceptance (>= 80 %, median <= 0.35, ends <= 10 %) met.
 * (b) 60 s input, segmented once, a reachable target per snippet from its matched
   fragment's neighbours, passed as an (F_in, 3) trajectory: frame-weighted distance of
-  each output slice's rating to its target 0.40 against the input snippets' 1.52 (0.26 x),
-  10 of 12 snippets closer (not: the run, 0.40 -> 0.43, and a walk 0.62 -> 0.64); with
-  noise 0.58. Plain eq. 12 0.51; no joins and no foot clean-up 0.38 (the standalone blends
-  0.38); drift 0.12, largest 0.18. Acceptance (<= 0.5 x, >= 10 of 12) met. With K = 5
-  (the targets' own candidate sets; the default before the whole-content candidates):
-  0.30 (0.20 x), 11 of 12: searching all 12 takes of a content gives the model's error
-  more pairs to be wrong on.
+  each output slice's rating to its target 0.55 against the input snippets' 1.52 (0.36 x),
+  11 of 12 snippets closer (not: a bye, 0.24 -> 1.07, whose standalone blend is as far);
+  with noise 0.74. Plain eq. 12 0.56; no joins and no foot clean-up 0.53 (the standalone
+  blends 0.53); drift 0.03, largest 0.07. Acceptance (<= 0.5 x, >= 10 of 12) met. The
+  blend set the model learns from moves these figures: on the set drawn before the one
+  blend planner (`app.style.blend_plan`; same seed, other draws) the output was 0.39
+  (0.26 x), 10 of 12, the standalone blends 0.38 from their targets.
 * joins keep each snippet's style (distance of a slice's rating from its standalone blend,
-  same pair and alpha, no joins/feet): frame-weighted 0.12, largest 0.18 (0.14, 0.24 with
-  K = 5, whose slices the rest of this paragraph measured); bye and guide
-  slices 0.00-0.14, walks 0.11-0.24 (what is left comes from the foot clean-up of the
-  walks; join smoothing alone leaves <= 0.14). Before this bench's fixes (even split of
-  each jump, 6-30 frames, every contact pinned): 0.39, largest 1.46, bye 1.02-1.28 and
-  guide 1.46; join smoothing alone 1.16 / 0.83 / 1.25 for them. Spreading wider alone
-  (30-60 frames) brought them to 0.49 / 0.25 / 0.57; sharing each jump by width times the
-  pieces' activity (`joins._left_share`) to 0.00-0.19; longer IK fade-ins (8, 12 frames)
-  made the walks worse (0.57, 0.63), pinning only contacts where the foot slides >= 2 cm
-  better (<= 0.20) but left skating at 5.1 cm/s, so 1 cm (3.9 cm/s) is the default.
-  Target 0.15 met for the gestures and the run, not for 6 of 8 walks.
+  same pair and alpha, no joins/feet): frame-weighted 0.03, largest 0.07. With the
+  database's seed 1 and 2 (other blends, model and targets) the largest is higher, up to
+  0.24 (seed 1, a guide and a walk; see `app.style.transfer.feet`). Before this bench's
+  fixes (even split of each jump, 6-30 frames, every contact pinned with a 4-frame fade):
+  0.39, largest 1.46, bye 1.02-1.28 and guide 1.46; join smoothing alone 1.16 / 0.83 /
+  1.25 for them. Spreading wider alone (30-60 frames) brought them to 0.49 / 0.25 /
+  0.57; sharing each jump by width times the pieces' activity (`joins._left_share`) to
+  0.00-0.19. What was left came from the foot clean-up of the walks (Weight +0.10-0.15):
+  each pin faded out and in again within 4 frames, so the swinging foot hurried back to
+  its own path and out again, and pinning asked nearly straight legs to straighten, where
+  the knee snaps. Longer fades (8, 12 frames) made the walks worse (0.57, 0.63); pinning
+  only contacts where the foot slides >= 1 cm gave 0.18 (>= 2 cm 0.20, skating
+  5.1 cm/s); carrying the correction over the swing (`app.motion.ik`, ``carry_frames``)
+  0.15 with the same contacts and 0.14 pinning every contact of 3+ frames; softening the
+  leg's last 4 % of reach (``soft``) 0.07 on the current blend set (0.09 without). Foot
+  skating 7.2 -> 3.9-4.1 cm/s, against 3.7 with the 1 cm rule. Target 0.15 met at seed 0.
 * (c) whole walk/bow/bye takes of the three performers no fragment comes from (musical,
   giant, chimpira) towards the rating of the same content's take by each of the 12
   database styles (108 cases), on the whole-take database: output closer than the input
-  in 94 %, mean distance 0.29 against 1.42 (0.20 x); walk 1.12 -> 0.35 (83 % closer),
-  bow 1.37 -> 0.24 (100 %), bye 1.77 -> 0.27 (100 %); with noise 0.56. Acceptance
-  (>= 90 % closer, <= 0.6 x) met. The 6 cases not closer are walks already 0.27-0.57
-  from their target, left 0.39-0.71 away (the model's error). What got there (one change
+  in 93 %, mean distance 0.36 against 1.42 (0.26 x); walk 1.12 -> 0.48 (83 % closer),
+  bow 1.37 -> 0.39 (97 %), bye 1.77 -> 0.22 (97 %); with noise 0.62. Acceptance
+  (>= 90 % closer, <= 0.6 x) met at seed 0; seeds 1 and 2 (other blends and model, before
+  the soft reach) 94 % / 0.22 x and 87 % / 0.27 x, so the 90 % line is within the
+  bench's own spread. On the blend set drawn before the one blend planner: 94 %, 0.21 x.
+  The cases not closer are walks already near their target, left a little farther (the
+  model's error, 0.44 inside [0, 1]). What got there (one change
   at a time): K = 5 on the 120-frame database 76 %, 0.88 (0.62 x; walk 72 %, bow 97 %, bye
   58 %); whole takes, K = 5: 79 %, 0.81 (0.57 x; bye 42 %): every bye take is one snippet
   matched to bye_masculinity or bye_childish, and the output was the same for every input
@@ -72,14 +81,13 @@ Parts (``--parts rater,model,a,b,c,d,speed``; figures of one run, seed 0):
   120 frames), no change, as most takes are one snippet (2 only for musical's walk, whose
   tail matches a guide fragment).
 * (d) target (2, -1, -1.5): 10 of 12 snippets flagged unreachable, all 9 walk and run
-  snippets (walks 2.08, the run 5.44 from the reachable set), the guide 0.59; the 2 byes
-  are reachable (0.29) with all 12 bye takes as candidates; rated distance input 3.31,
-  output 2.70 (3.34 with K = 5).
-* speed: `transfer_style` on the 60 s input, best of 3 after a warm-up, 1.55 s
-  (segmentation 0.30, search 0.83, synthesis 0.09, clean-up 0.19) with the shared machine
-  at 18 GFLOP/s (K = 5 took 1.10 s, search 0.48, at 14 GFLOP/s; 12 candidates are 132
-  pairs against 20, and snippets of one content share one grid); join speed ratio 1.10,
-  foot skating 6.28 -> 3.44 cm/s.
+  snippets (walks 2.02, the run 4.81 from the reachable set), the guide 0.59; the 2 byes
+  are reachable (0.37) with all 12 bye takes as candidates; rated distance input 3.31,
+  output 2.61.
+* speed: `transfer_style` on the 60 s input, best of 3 after a warm-up, 0.64 s
+  (segmentation 0.20, search 0.22, synthesis 0.05, clean-up 0.08) with the shared machine
+  at 28 GFLOP/s; earlier 1.55 s at 18 GFLOP/s (12 candidates are 132 pairs against 20 for
+  K = 5, and snippets of one content share one grid).
 
 What was short and why (measured): (c) fell short because K = 5 content-neighbours of
 the matched fragment left the target style's own take out of most candidate sets, and
