@@ -23,8 +23,8 @@ average 7-12, matmul 12-28 GFLOP/s):
   prefiltered 3.4-24 s against 99-513 s for every fragment (16-59x); the same result in
   0 of 6 cases: 59-94 % of the input frames on the same fragment, total cost 0.3-2.3 %
   above the optimum. Target (< 5 s, same result) not met.
-* 2,000 fragments: prefiltered 2.0-8.2 s against 12-59 s; the same result in 3 of 4 cases
-  (the other +0.45 % cost). With 32 fragments per window the fourth matched too (7.4 s);
+* 2,000 fragments: prefiltered 2.0-8.2 s against 12-59 s; the same result in 2 of 3 cases
+  (the third +0.45 % cost). With 32 fragments per window the third matched too (7.4 s);
   adding, per snippet of the prefiltered result, its 64 nearest fragments by summary and
   segmenting again changed nothing.
 
