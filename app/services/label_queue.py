@@ -279,7 +279,8 @@ _CHOOSE_FRESH = _build_choose_fresh()
 
 
 def choose_fresh(
-    session: Session, user_id: int, labels_per_item: int, held_since: Any
+    session: Session, user_id: int, labels_per_item: int, held_since: Any, *,
+    set_plan_mode: bool = True,
 ) -> str | None:
     """The key of the expert's next fresh item (one statement; see the module notes).
 
@@ -287,10 +288,10 @@ def choose_fresh(
     the transaction): its plan is the same index walk for every expert, and planning it
     afresh on each call cost 2-10 ms against 0.3-0.5 ms to run it. psycopg prepares a
     statement on its fifth use on a connection, so from then on it is planned once per
-    connection.
+    connection. ``set_plan_mode=False``: the caller has set it in this transaction.
     """
     connection = session.connection()
-    if connection.dialect.name == "postgresql":
+    if set_plan_mode and connection.dialect.name == "postgresql":
         connection.exec_driver_sql("SET LOCAL plan_cache_mode = force_generic_plan")
     return connection.scalar(
         _CHOOSE_FRESH,

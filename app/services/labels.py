@@ -43,6 +43,7 @@ from typing import Any
 from sqlalchemy import (
     DateTime,
     Integer,
+    Select,
     String,
     Subquery,
     and_,
@@ -53,6 +54,7 @@ from sqlalchemy import (
     literal,
     or_,
     select,
+    true,
     union_all,
     update,
 )
@@ -73,6 +75,7 @@ from app.models.labels import (
     item_key,
     parse_item_key,
 )
+from app.models.project import PROJECT_ROW_ID, ProjectSettings
 from app.models.users import User
 from app.services.label_queue import choose_fresh, progress_rows
 from app.services.project import get_project_settings, motion_url
@@ -196,12 +199,40 @@ _OPEN_ASSIGNMENT = (
     .limit(1)
 )
 
+def _build_state(dialect: str) -> Select:
+    """The project's settings, the expert's open assignment and their first-rating and
+    repeat counts in one row (one round trip); on PostgreSQL it also switches the rest of the
+    transaction to generic plans, for the choice (:func:`app.services.label_queue.choose_fresh`)."""
+    open_one = _OPEN_ASSIGNMENT.subquery("open_one")
+    n_own, n_repeated = (c.scalar_subquery() for c in _REPEAT_COUNTS_PARTS)
+    columns = [
+        ProjectSettings.labels_per_item, ProjectSettings.repeat_share,
+        ProjectSettings.show_estimates, open_one.c.id, open_one.c.item_key,
+        open_one.c.labelable, n_own.label("n_own"), n_repeated.label("n_repeated"),
+    ]
+    if dialect == "postgresql":
+        columns.append(func.set_config("plan_cache_mode", "force_generic_plan", True))
+    return (
+        select(*columns)
+        .select_from(ProjectSettings)
+        .outerjoin(open_one, true())
+        .where(ProjectSettings.id == PROJECT_ROW_ID)
+    )
+
+
+_REPEAT_COUNTS_PARTS = (
+    select(func.count()).select_from(_OWN_FIRST_KEYS.subquery()),
+    select(func.count(func.distinct(LabelAssignment.item_key)))
+    .where(LabelAssignment.annotator_id == _USER, LabelAssignment.is_repeat.is_(True)),
+)
 _REPEAT_COUNTS = select(
     select(func.count()).select_from(_OWN_FIRST_KEYS.subquery()).scalar_subquery(),
     select(func.count(func.distinct(LabelAssignment.item_key)))
     .where(LabelAssignment.annotator_id == _USER, LabelAssignment.is_repeat.is_(True))
     .scalar_subquery(),
 )
+_STATE = {dialect: _build_state(dialect) for dialect in ("sqlite", "postgresql")}
+
 _OWN_IN_ORDER = (
     select(Label.item_key, _LABELABLE)
     .outerjoin(Fragment, Fragment.id == Label.fragment_id)
@@ -260,14 +291,19 @@ def progress_for(
     )
 
 
-def _choose_repeat(session: Session, user_id: int, share: float) -> str | None:
+def _choose_repeat(
+    session: Session, user_id: int, share: float, counts: tuple[int, int] | None = None
+) -> str | None:
     """A hidden repeat, drawn with probability ``share`` from the expert's first ratings
     (oldest first, not the last ``RECENT_EXCLUDED_FROM_REPEATS``, not repeated before, still
-    labelable); the draw is seeded by the expert and their label and repeat counts."""
+    labelable); the draw is seeded by the expert and their label and repeat counts (read
+    here unless ``counts`` gives them)."""
     if share <= 0:
         return None
     params = {"user_id": user_id}
-    n_own, n_repeated = session.connection().execute(_REPEAT_COUNTS, params).one()
+    if counts is None:
+        counts = tuple(session.connection().execute(_REPEAT_COUNTS, params).one())
+    n_own, n_repeated = counts
     if not n_own:
         return None
     rng = random.Random(f"repeat|{user_id}|{n_own}|{n_repeated}")
@@ -305,23 +341,31 @@ def get_estimate(session: Session, item_type: str, item_id: int) -> dict[str, fl
 
 def next_item(session: Session, user: User, *, with_estimate: bool = False) -> NextItem | None:
     """The item the expert should label next (see the module rules); None when done."""
-    project = get_project_settings(session)
+    connection = session.connection()
+    state_query = _STATE[connection.dialect.name]
+    state = connection.execute(state_query, {"user_id": user.id}).first()
+    if state is None:  # the settings row is made on first use
+        get_project_settings(session)
+        state = session.connection().execute(state_query, {"user_id": user.id}).first()
     key = None
-    is_open = session.connection().execute(_OPEN_ASSIGNMENT, {"user_id": user.id}).first()
-    if is_open is not None:
-        if is_open.labelable:
-            key = is_open.item_key
+    if state.id is not None:
+        if state.labelable:
+            key = state.item_key
         else:  # its item was flagged since it was handed out
             session.connection().execute(
                 update(LabelAssignment)
-                .where(LabelAssignment.id == is_open.id)
+                .where(LabelAssignment.id == state.id)
                 .values(completed_at=utcnow())
             )
     if key is None:
-        key = _choose_repeat(session, user.id, project.repeat_share)
+        key = _choose_repeat(
+            session, user.id, state.repeat_share, (state.n_own, state.n_repeated)
+        )
         is_repeat = key is not None
         if key is None:
-            key = _choose_fresh(session, user.id, project.labels_per_item)
+            key = choose_fresh(
+                session, user.id, state.labels_per_item, _held_since(), set_plan_mode=False
+            )
         if key is None:
             session.commit()
             return None
@@ -334,7 +378,7 @@ def next_item(session: Session, user: User, *, with_estimate: bool = False) -> N
         )
     kind, number = parse_item_key(key)
     estimate = None
-    if with_estimate and project.show_estimates:
+    if with_estimate and state.show_estimates:
         estimate = get_estimate(session, kind, number)
     # read in the same transaction as the assignment (which does not change it): one
     # commit and one connection checkout per call
@@ -425,7 +469,6 @@ _OPEN_FOR_ITEM = (
     LabelAssignment.item_key == _ITEM_KEY,
     LabelAssignment.completed_at.is_(None),
 )
-_OPEN_FOR_ITEM_REPEATS = select(LabelAssignment.is_repeat).where(*_OPEN_FOR_ITEM)
 _CLOSE_OPEN_FOR_ITEM = (
     update(LabelAssignment)
     .where(*_OPEN_FOR_ITEM)
@@ -443,18 +486,29 @@ def _own_rating(is_repeat: bool) -> tuple[Any, ...]:
     )
 
 
-_OWN_ROW = {
-    is_repeat: select(Label)
-    .where(*_own_rating(is_repeat))
-    .execution_options(populate_existing=True)  # its version was just counted up in SQL
-    for is_repeat in (False, True)
-}
 _HAS_FIRST_RATING = select(Label.id).where(*_own_rating(False))
 # The first write of a submission: counts the own row's version up and so takes its write
-# lock (PostgreSQL: the row; SQLite: the writer lock) before the time of the write is read.
+# lock (PostgreSQL: the row; SQLite: the writer lock) before the time of the write is read,
+# and returns the row (none: a first submission).
 _BUMP_OWN = {
-    is_repeat: update(Label).where(*_own_rating(is_repeat)).values(version=Label.version + 1)
+    is_repeat: update(Label)
+    .where(*_own_rating(is_repeat))
+    .values(version=Label.version + 1)
+    .returning(Label)
     for is_repeat in (False, True)
+}
+_BUMP_OPTIONS = {"populate_existing": True, "synchronize_session": False}
+# Before a submission, in one round trip: does the item exist, has the expert an open
+# assignment of it (and is one a hidden repeat), have they rated it before?
+_SUBMIT_STATE = {
+    kind: select(
+        exists_query.scalar_subquery().label("item"),
+        select(func.count()).where(*_OPEN_FOR_ITEM).scalar_subquery().label("open"),
+        select(func.count()).where(*_OPEN_FOR_ITEM, LabelAssignment.is_repeat.is_(True))
+        .scalar_subquery().label("open_repeats"),
+        _HAS_FIRST_RATING.limit(1).scalar_subquery().label("first"),
+    )
+    for kind, exists_query in _ITEM_EXISTS.items()
 }
 
 
@@ -475,7 +529,8 @@ def submit_label(
     values = _check_values(values)
     if time_spent_s is not None and time_spent_s < 0:
         raise InvalidInput("time_spent_s must not be negative")
-    _check_item(session, item_type, item_id)
+    if item_type not in _ITEM_EXISTS:
+        raise InvalidInput(f"item_type must be 'fragment' or 'blend', got {item_type!r}")
     key = item_key(item_type, item_id)
     try:
         return _store_rating(session, user.id, item_type, item_id, key, values, time_spent_s)
@@ -494,16 +549,16 @@ def _store_rating(
     values: dict[str, float],
     time_spent_s: float | None,
 ) -> tuple[Label, bool]:
-    params: dict[str, Any] = {"user_id": user_id, "key": key}
-    open_repeats = session.connection().scalars(_OPEN_FOR_ITEM_REPEATS, params).all()
-    is_repeat = any(open_repeats) and (
-        session.connection().scalar(_HAS_FIRST_RATING, params) is not None
-    )
-    session.connection().execute(_BUMP_OWN[is_repeat], params)
+    params: dict[str, Any] = {"user_id": user_id, "key": key, "item_id": item_id}
+    state = session.connection().execute(_SUBMIT_STATE[item_type], params).one()
+    if state.item is None:
+        session.rollback()
+        raise NotFound(f"{item_type} {item_id} does not exist")
+    is_repeat = bool(state.open_repeats) and state.first is not None
+    label = session.scalars(_BUMP_OWN[is_repeat], params, execution_options=_BUMP_OPTIONS).first()
     # read the clock only now, holding the write lock: the later of two concurrent writes
     # is stored last *and* carries the later time and the higher version
     now = utcnow()
-    label = session.scalar(_OWN_ROW[is_repeat], params)
     created = label is None
     if label is None:
         label = Label(
@@ -517,7 +572,7 @@ def _store_rating(
     label.time_spent_s = time_spent_s
     label.updated_at = now
     session.flush()
-    if open_repeats:
+    if state.open:
         session.connection().execute(_CLOSE_OPEN_FOR_ITEM, {**params, "closed_at": now})
     kind = "repeat" if is_repeat else ("submit" if created else "revise")
     session.connection().execute(insert(LabelEvent).values(_event_values(label, kind, user_id)))

@@ -273,9 +273,7 @@ def _statements(session, fn):
     sent: list[str] = []
 
     def count(conn, cursor, statement, params, context, executemany):
-        # the project row may come from the session's identity map instead
-        if "FROM project_settings" not in statement:
-            sent.append(statement.split(None, 1)[0].upper())
+        sent.append(statement.split(None, 1)[0].upper())
 
     sa.event.listen(engine, "before_cursor_execute", count)
     try:
@@ -292,22 +290,20 @@ def test_request_paths_use_a_few_statements_whatever_the_item_count(session):
     for f in frags[:10]:
         svc.submit_label(session, other, "fragment", f.id, V)
     nxt, fresh = _statements(session, lambda: svc.next_item(session, user))
-    # open assignment, fresh choice (one WITH statement), insert, progress; on PostgreSQL
-    # the choice is preceded by SET LOCAL plan_cache_mode (a generic plan)
-    sets = fresh.count("SET")
-    assert sets == (session.get_bind().dialect.name == "postgresql")
-    assert fresh.count("INSERT") == 1 and len(fresh) - sets == 4
+    # settings, open assignment and counts (one row), fresh choice (one WITH statement),
+    # insert, progress
+    assert fresh == ["SELECT", "WITH", "INSERT", "SELECT"]
     assert nxt.item_id in {f.id for f in frags[:10]}  # items with a label come first
     assert (nxt.progress.labelled, nxt.progress.total) == (0, 40)
     again, reread = _statements(session, lambda: svc.next_item(session, user))
-    assert (again.item_id, len(reread)) == (nxt.item_id, 2)  # open one, progress
+    assert (again.item_id, reread) == (nxt.item_id, ["SELECT", "SELECT"])  # state, progress
     (label, created), submit = _statements(
         session, lambda: svc.submit_label(session, user, nxt.item_type, nxt.item_id, V)
     )
-    # item exists, open assignment; count the own row's version up (takes the write lock
-    # before the clock is read), own row; insert label, close the assignment, event
-    assert created and submit.count("SELECT") == 3 and len(submit) == 7
-    assert submit.count("INSERT") == 2 and submit.count("UPDATE") == 2
+    # the item, its open assignment and the own first rating (one row); count the own row's
+    # version up, returning it (takes the write lock before the clock is read); insert the
+    # label, close the assignment, the event
+    assert created and submit == ["SELECT", "UPDATE", "INSERT", "UPDATE", "INSERT"]
 
 
 def _open_assignments(session, user) -> list[tuple[str, bool]]:
