@@ -85,6 +85,7 @@ import numpy as np
 from numba import njit, prange
 
 from app.motion.errors import ShapeError
+from app.motion.template_filter import summaries
 
 __all__ = ["local_costs", "ssd", "ssd_path", "ssd_matrix", "ssd_neighbours", "threading_layer"]
 
@@ -926,20 +927,6 @@ def _knn_rows(X, sq, offsets, lengths, lo, hi, queries, order, k, normalise,
         stats[r, 2] = n_full
 
 
-def _summaries(arrays: list[np.ndarray], frames: int) -> np.ndarray:
-    """Each fragment linearly resampled to ``frames`` frames, flattened: (N, frames * D)."""
-    out = np.empty((len(arrays), frames * arrays[0].shape[1]))
-    u = np.linspace(0.0, 1.0, frames)
-    for n, A in enumerate(arrays):
-        T = A.shape[0]
-        t = u * (T - 1)
-        k0 = np.minimum(np.floor(t).astype(np.int64), max(T - 2, 0))
-        w = (t - k0)[:, None]
-        k1 = np.minimum(k0 + 1, T - 1)
-        out[n] = ((1.0 - w) * A[k0] + w * A[k1]).ravel()
-    return out
-
-
 def _segment_boxes(X: np.ndarray, offsets, lengths, segments: int):
     """Per fragment and time segment the lower and upper corner of its frames' bounding box."""
     N, D = lengths.shape[0], X.shape[1]
@@ -1018,7 +1005,7 @@ def ssd_neighbours(
     Xall -= Xall.mean(axis=0)
     sq = np.einsum("ij,ij->i", Xall, Xall)
     lo, hi = _segment_boxes(Xall, offsets, lengths, BOX_SEGMENTS)
-    summ = _summaries([Xall[offsets[n] : offsets[n + 1]] for n in range(N)], SUMMARY_FRAMES)
+    summ = summaries([Xall[offsets[n] : offsets[n + 1]] for n in range(N)], SUMMARY_FRAMES)
     s2 = np.einsum("ij,ij->i", summ, summ)
     R = queries.size
     idx = np.empty((R, k), dtype=np.int64)
