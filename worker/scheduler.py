@@ -33,6 +33,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from datetime import UTC, datetime, timedelta
 
+from croniter import CroniterBadDateError, CroniterError, croniter
 from sqlalchemy import func, select, text
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session, sessionmaker
@@ -54,37 +55,23 @@ RETRAIN_LOCK = "retrain"
 SCHEDULER_TICK_INTERVAL_S = 5.0
 PRUNE_INTERVAL_S = 60.0
 ADVISORY_KEY = 0x6D735254  # PostgreSQL advisory lock id of the retrain schedule ("msRT")
-CRON_LOOKBACK_MINUTES = 24 * 60
 
 
 # --------------------------------------------------------------------------- cron
-
-
-_CRON_FIELDS = (
-    ("minute", 0, 59),
-    ("hour", 0, 23),
-    ("day", 1, 31),
-    ("month", 1, 12),
-    ("weekday", 0, 6),
-)
 
 
 @dataclass(frozen=True)
 class CronSchedule:
     """A five-field cron expression (minute hour day month weekday; weekday 0 = Sunday, 7 too).
 
-    Supports ``*``, numbers, ranges ``a-b``, lists ``a,b`` and steps ``*/n`` / ``a-b/n``. As in
-    cron, when both day and weekday are restricted a time matches either.
+    Parsing and matching are croniter's: ``*``, numbers, ranges ``a-b``, lists ``a,b``, steps
+    ``*/n`` / ``a-b/n`` and names (``mon``, ``jan``); as in cron, when both day and weekday
+    are restricted a time matches either. Only the five-field form is accepted (croniter would
+    also read a seconds and a year field, and ``@daily``), and an expression that can never
+    match (``0 0 31 2 *``) is refused here rather than silently never retraining.
     """
 
     expression: str
-    minutes: frozenset[int]
-    hours: frozenset[int]
-    days: frozenset[int]
-    months: frozenset[int]
-    weekdays: frozenset[int]
-    day_any: bool
-    weekday_any: bool
 
     @classmethod
     def parse(cls, expression: str) -> CronSchedule:
@@ -94,70 +81,28 @@ class CronSchedule:
                 f"cron expression {expression!r} must have 5 fields "
                 f"(minute hour day month weekday), got {len(parts)}"
             )
-        sets = []
-        for field, (name, lo, hi) in zip(parts, _CRON_FIELDS, strict=True):
-            sets.append(_parse_field(field, name, lo, hi + (1 if name == "weekday" else 0)))
-        weekdays = frozenset(d % 7 for d in sets[4])
-        return cls(
-            expression=expression,
-            minutes=sets[0],
-            hours=sets[1],
-            days=sets[2],
-            months=sets[3],
-            weekdays=weekdays,
-            day_any=parts[2] == "*",
-            weekday_any=parts[4] == "*",
-        )
+        normalised = " ".join(parts)
+        try:
+            croniter(normalised, _CRON_PROBE).get_next(datetime)
+        except CroniterBadDateError as exc:
+            raise InvalidInput(f"cron expression {expression!r} never matches") from exc
+        except (CroniterError, ValueError, KeyError) as exc:
+            raise InvalidInput(f"cron expression {expression!r}: {exc}") from exc
+        return cls(expression=normalised)
 
     def matches(self, when: datetime) -> bool:
         """Whether the minute of ``when`` (UTC) matches."""
-        if when.minute not in self.minutes or when.hour not in self.hours:
-            return False
-        if when.month not in self.months:
-            return False
-        day_ok = when.day in self.days
-        weekday_ok = (when.isoweekday() % 7) in self.weekdays
-        if self.day_any or self.weekday_any:
-            return day_ok and weekday_ok
-        return day_ok or weekday_ok
+        minute = when.astimezone(UTC).replace(second=0, microsecond=0)
+        return bool(croniter.match(self.expression, minute))
 
-    def latest_at_or_before(
-        self, when: datetime, *, lookback_minutes: int = CRON_LOOKBACK_MINUTES
-    ) -> datetime | None:
-        """The latest matching minute <= ``when`` within the look-back window, or None."""
-        t = when.astimezone(UTC).replace(second=0, microsecond=0)
-        for _ in range(lookback_minutes + 1):
-            if self.matches(t):
-                return t
-            t -= timedelta(minutes=1)
-        return None
+    def latest_at_or_before(self, when: datetime) -> datetime:
+        """The latest matching minute <= ``when`` (UTC)."""
+        minute = when.astimezone(UTC).replace(second=0, microsecond=0)
+        # get_prev is strictly before its start: start one minute later to include ``minute``
+        return croniter(self.expression, minute + timedelta(minutes=1)).get_prev(datetime)
 
 
-def _parse_field(text: str, name: str, lo: int, hi: int) -> frozenset[int]:
-    values: set[int] = set()
-    for item in text.split(","):
-        base, _, step_text = item.partition("/")
-        step = 1
-        if step_text:
-            if not step_text.isdigit() or int(step_text) < 1:
-                raise InvalidInput(f"cron {name} field {text!r}: bad step {step_text!r}")
-            step = int(step_text)
-        if base == "*":
-            start, stop = lo, hi
-        elif "-" in base:
-            a, _, b = base.partition("-")
-            if not (a.isdigit() and b.isdigit()):
-                raise InvalidInput(f"cron {name} field {text!r}: bad range {base!r}")
-            start, stop = int(a), int(b)
-        elif base.isdigit():
-            start = int(base)
-            stop = start if not step_text else hi
-        else:
-            raise InvalidInput(f"cron {name} field {text!r}: cannot read {base!r}")
-        if start < lo or stop > hi or start > stop:
-            raise InvalidInput(f"cron {name} field {text!r}: values must lie in {lo}..{hi}")
-        values.update(range(start, stop + 1, step))
-    return frozenset(values)
+_CRON_PROBE = datetime(2000, 1, 1, tzinfo=UTC)
 
 
 # --------------------------------------------------------------------------- label state
@@ -269,8 +214,7 @@ class RetrainScheduler:
     def period(self, now: datetime) -> int | None:
         """The schedule period containing ``now``, or None when scheduling is disabled."""
         if self.cron is not None:
-            match = self.cron.latest_at_or_before(now)
-            return None if match is None else int(match.timestamp() // 60)
+            return int(self.cron.latest_at_or_before(now).timestamp() // 60)
         interval = self.settings.retrain_interval_s
         if interval <= 0:
             return None

@@ -55,22 +55,39 @@ def tick_concurrently(session_factory, settings, now: datetime | list[datetime])
 
 def test_cron_parser_and_matching():
     every10 = CronSchedule.parse("*/10 * * * *")
-    assert every10.minutes == frozenset(range(0, 60, 10))
+    day = [T0 + timedelta(minutes=m) for m in range(24 * 60)]
+    assert {t.minute for t in day if every10.matches(t)} == set(range(0, 60, 10))
     assert every10.matches(T0.replace(minute=20))
+    assert every10.matches(T0.replace(minute=20, second=59))  # the minute matches
     assert not every10.matches(T0.replace(minute=21))
     assert every10.latest_at_or_before(T0.replace(minute=29, second=59)) == T0.replace(minute=20)
+    assert every10.latest_at_or_before(T0.replace(minute=20)) == T0.replace(minute=20)
+    # the latest match is found however far back it lies
+    yearly = CronSchedule.parse("0 0 1 1 *")
+    assert yearly.latest_at_or_before(T0) == datetime(2026, 1, 1, tzinfo=UTC)
 
     nightly = CronSchedule.parse("30 2 * * 1-5")  # 02:30 on weekdays
     monday = datetime(2026, 12, 14, 2, 30, tzinfo=UTC)
     assert nightly.matches(monday)
     assert not nightly.matches(monday - timedelta(days=1))  # Sunday
     assert CronSchedule.parse("0 0 * * 7").matches(datetime(2026, 12, 13, tzinfo=UTC))  # Sunday
-    assert CronSchedule.parse("5,7 1-3/2 * * *").hours == frozenset({1, 3})
+    odd_hours = CronSchedule.parse("5,7 1-3/2 * * *")
+    assert {(t.hour, t.minute) for t in day if odd_hours.matches(t)} == {
+        (1, 5), (1, 7), (3, 5), (3, 7)
+    }
+    # day and weekday both restricted: either matches, as in cron
+    either = CronSchedule.parse("0 0 13 * 1")
+    assert either.matches(datetime(2026, 12, 13, tzinfo=UTC))  # the 13th, a Sunday
+    assert either.matches(datetime(2026, 12, 14, tzinfo=UTC))  # a Monday
+    assert not either.matches(datetime(2026, 12, 15, tzinfo=UTC))
     for bad, what in (
         ("* * * *", "5 fields"),
-        ("61 * * * *", "0..59"),
-        ("*/0 * * * *", "bad step"),
-        ("a * * * *", "cannot read"),
+        ("* * * * * *", "5 fields"),  # croniter's seconds field is not accepted
+        ("@daily", "5 fields"),
+        ("61 * * * *", "out of range"),
+        ("*/0 * * * *", "step"),
+        ("a * * * *", "not acceptable"),
+        ("0 0 31 2 *", "never matches"),
     ):
         with pytest.raises(InvalidInput, match=what):
             CronSchedule.parse(bad)
