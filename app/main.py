@@ -258,9 +258,13 @@ def _include_routers(app: FastAPI) -> None:
 
 def _mount_frontend(app: FastAPI, settings: Settings) -> None:
     frontend = Path(settings.frontend_dir)
-    three = frontend / "node_modules" / "three" / "build"
-    if three.is_dir():
-        app.mount("/vendor/three", StaticFiles(directory=three), name="three")
+    three = frontend / "node_modules" / "three"
+    if (three / "examples" / "jsm").is_dir():
+        # three.js's add-ons (OrbitControls); mounted first, as /vendor/three would match
+        addons = StaticFiles(directory=three / "examples" / "jsm")
+        app.mount("/vendor/three/addons", addons, name="three-addons")
+    if (three / "build").is_dir():
+        app.mount("/vendor/three", StaticFiles(directory=three / "build"), name="three")
     if (frontend / "index.html").is_file():
         app.mount("/", StaticFiles(directory=frontend, html=True), name="frontend")
     else:

@@ -13,8 +13,8 @@
 // MotionView = {fps, n_frames, n_joints, joints: [{name, parent}], positions: flat [x, y, z, ...]
 // (n_frames * n_joints * 3, world coordinates in file units, +Y up), contacts?, foot_joints?}
 
-import * as THREE from "/vendor/three/three.module.js";
-import { OrbitController } from "./orbit.js";
+import * as THREE from "three";
+import { OrbitControls } from "three/addons/controls/OrbitControls.js";
 import { h } from "./ui.js";
 
 export { Player } from "./player.js";
@@ -38,6 +38,9 @@ const CSS_HEX = (c) => `#${c.toString(16).padStart(6, "0")}`;
 const UP = new THREE.Vector3(0, 1, 0);
 const CAMERA_POLAR = Math.PI / 2.45; // about 17 degrees above the horizon
 const CAMERA_TURN = Math.PI / 12; // a little off the front: depth reads, both shoulders still show
+const MIN_POLAR = 0.05; // the orbit stops short of straight above
+const MAX_POLAR = Math.PI / 2 - 0.02; // and never goes below the ground
+const ZOOM_STEP = 1.12; // one +/- key press
 
 function side(name) {
   if (/left/i.test(name) || /(^|[_.])l($|[_.])/i.test(name) || /^l[A-Z]/.test(name)) return "left";
@@ -110,10 +113,17 @@ export class SkeletonView {
     this.scene = new THREE.Scene();
     this.scene.background = new THREE.Color(0xf3f4f7);
     this.camera = new THREE.PerspectiveCamera(40, 1, 1, 10000);
-    this.orbit = new OrbitController(this.camera, this.canvas, () => this.requestRender());
+    // three.js's OrbitControls: drag orbits, right or shift drag pans, the wheel zooms. Its
+    // arrow-key panning stays off (listenToKeyEvents is not called): the labelling page uses
+    // the arrows.
+    this.controls = new OrbitControls(this.camera, this.canvas);
+    this.controls.minPolarAngle = MIN_POLAR;
+    this.controls.maxPolarAngle = MAX_POLAR;
+    this.controls.addEventListener("change", () => this.requestRender());
+    this.canvas.addEventListener("dblclick", () => this.controls.reset());
     this.canvas.addEventListener("keydown", (e) => {
-      if (e.key === "+" || e.key === "=") this.orbit.zoom(1);
-      else if (e.key === "-") this.orbit.zoom(-1);
+      if (e.key === "+" || e.key === "=") this.zoom(1);
+      else if (e.key === "-") this.zoom(-1);
     });
     this.scene.add(new THREE.HemisphereLight(0xffffff, 0x8a8f99, 1.6));
     this.sun = new THREE.DirectionalLight(0xffffff, 1.8);
@@ -491,7 +501,43 @@ export class SkeletonView {
     // from slightly above and in front, turned a little off the mean facing direction
     const facing = this._meanFacing();
     const azimuth = facing ? Math.atan2(facing.x, facing.z) + CAMERA_TURN : Math.PI / 5;
-    this.orbit.frame(box.clone().expandByScalar(this.scale * 0.08), { azimuth, polar: CAMERA_POLAR });
+    this._frameCamera(box.clone().expandByScalar(this.scale * 0.08), azimuth, CAMERA_POLAR);
+  }
+
+  /**
+   * Frame a bounding box (THREE.Box3) and keep it as the home view that double-click returns
+   * to, seen from `azimuth` (radians about +Y; 0 looks from +Z) and `polar` (from straight
+   * above).
+   */
+  _frameCamera(box, azimuth, polar) {
+    const radius = Math.max(box.getSize(new THREE.Vector3()).length() / 2, 1);
+    const target = box.getCenter(new THREE.Vector3());
+    const fov = THREE.MathUtils.degToRad(this.camera.fov);
+    const distance = radius / Math.sin(Math.min(fov, fov * this.camera.aspect) / 2);
+    this.controls.minDistance = radius * 0.2;
+    this.controls.maxDistance = radius * 30;
+    this.camera.near = Math.max(radius / 100, 0.01);
+    this.camera.far = radius * 100;
+    this.camera.updateProjectionMatrix();
+    this.controls.target.copy(target);
+    this.camera.position
+      .setFromSphericalCoords(distance, polar, azimuth)
+      .add(target);
+    this.controls.update();
+    this.controls.saveState();
+    this.requestRender();
+  }
+
+  /** Keyboard zoom for accessibility: +1 zooms in, -1 out, within the controls' distances. */
+  zoom(direction) {
+    const offset = this.camera.position.clone().sub(this.controls.target);
+    const distance = THREE.MathUtils.clamp(
+      offset.length() * (direction > 0 ? 1 / ZOOM_STEP : ZOOM_STEP),
+      this.controls.minDistance,
+      this.controls.maxDistance,
+    );
+    this.camera.position.copy(this.controls.target).addScaledVector(offset.normalize(), distance);
+    this.controls.update();
   }
 
   _clearFigure() {
@@ -607,15 +653,14 @@ export class SkeletonView {
     this.renderer.setSize(w, hgt, false);
     this.camera.aspect = w / hgt;
     this.camera.updateProjectionMatrix();
-    if (this.orbit.home) this.orbit.update();
-    else this.requestRender();
+    this.requestRender();
   }
 
   dispose() {
     clearTimeout(this._warmTimer);
     if (this._raf) cancelAnimationFrame(this._raf);
     this._resize.disconnect();
-    this.orbit.dispose();
+    this.controls.dispose();
     this._clearFigure();
     this.renderer.dispose();
     this.renderer.forceContextLoss();

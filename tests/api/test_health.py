@@ -163,6 +163,9 @@ def test_frontend_and_three_are_served_without_shadowing_api(client, app):
     if (frontend / "node_modules" / "three" / "build" / "three.module.js").is_file():
         r = client.get("/vendor/three/three.module.js")
         assert r.status_code == 200
+        # the viewer's camera, three.js's OrbitControls, through the page's import map
+        r = client.get("/vendor/three/addons/controls/OrbitControls.js")
+        assert r.status_code == 200 and "class OrbitControls" in r.text
     assert client.get("/docs").status_code == 200
     assert client.get("/api/v1/auth/me").json()["code"] == "unauthorized"
 
