@@ -41,12 +41,7 @@ from app.motion.errors import MotionError
 from app.motion.ik import find_leg_chains
 from app.motion.kinematics import forward_kinematics
 from app.motion.pose import body_root
-from app.motion.quality import (
-    HEIGHT_TOLERANCE_FRACTION,
-    SPEED_LIMIT_FRACTION_PER_S,
-    figure_scale,
-    foot_contacts,
-)
+from app.motion.quality import detect_foot_contacts, figure_scale
 from app.motion.skeleton import Motion
 
 __all__ = [
@@ -147,12 +142,7 @@ def gait_events(motion: Motion, positions=None) -> GaitEvents:
         return GaitEvents({}, root_xz, figure_scale(motion, p), motion.fps)
     names = {"L": "left", "R": "right"}
     feet = {names.get(leg.side, f"leg{leg.side}"): leg.ankle for leg in legs}
-    scale = figure_scale(motion, p, tuple(feet.values()))
-    contacts = foot_contacts(
-        p, list(feet.values()), motion.fps,
-        height_tolerance=HEIGHT_TOLERANCE_FRACTION * scale,
-        speed_limit=SPEED_LIMIT_FRACTION_PER_S * scale,
-    )
+    _, contacts, scale = detect_foot_contacts(motion, p, tuple(feet.values()))
     fps = motion.fps
     gap = int(round(GAP_FILL_S * fps))
     shortest = max(1, int(round(MIN_CONTACT_S * fps)))

@@ -26,6 +26,7 @@ a blend whose metrics are far outside those of the motions it was blended from.
 from __future__ import annotations
 
 import re
+from typing import NamedTuple
 
 import numpy as np
 
@@ -44,6 +45,8 @@ __all__ = [
     "figure_scale",
     "joint_speeds",
     "foot_contacts",
+    "FootContacts",
+    "detect_foot_contacts",
     "foot_skating",
     "jitter",
     "jerk",
@@ -172,6 +175,43 @@ def foot_contacts(
     low = p[..., 1] - floor <= height_tolerance
     slow = _horizontal_speed(p, _fps(fps)) <= speed_limit
     return low & slow
+
+
+class FootContacts(NamedTuple):
+    """What :func:`detect_foot_contacts` found."""
+
+    feet: tuple[int, ...]  #: the K foot joints
+    flags: np.ndarray  #: (F, K) bool, a foot on the ground
+    scale: float  #: the figure scale the thresholds are fractions of (:func:`figure_scale`)
+
+
+def detect_foot_contacts(motion: Motion, positions=None, feet=None) -> FootContacts:
+    """Foot contacts with the core's default thresholds, the one detection the style
+    transfer's foot clean-up, the viewer's contact rings and the gait cycles all use.
+
+    Parameters
+    ----------
+    motion : Motion
+    positions : (F, J, 3) world positions of ``motion``, optional (forward kinematics when
+        not given; pass them when already computed)
+    feet : sequence of K joint indices, optional
+        Default :func:`foot_joints` (every joint named like a foot).
+
+    The thresholds are ``HEIGHT_TOLERANCE_FRACTION`` and ``SPEED_LIMIT_FRACTION_PER_S``
+    times the figure scale (:func:`figure_scale` over these feet), so they mean the same
+    in centimetres or metres.
+    """
+    p = forward_kinematics(motion) if positions is None else _positions(positions)
+    feet = foot_joints(motion.skeleton, p) if feet is None else tuple(int(i) for i in feet)
+    scale = figure_scale(motion, p, feet)
+    flags = foot_contacts(
+        p,
+        feet,
+        motion.fps,
+        height_tolerance=HEIGHT_TOLERANCE_FRACTION * scale,
+        speed_limit=SPEED_LIMIT_FRACTION_PER_S * scale,
+    )
+    return FootContacts(feet, flags, scale)
 
 
 def foot_skating(positions, feet, contacts, fps: float) -> np.ndarray:

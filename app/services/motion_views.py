@@ -68,16 +68,9 @@ def foot_joints(motion: Motion) -> dict[str, int] | None:
 
 
 def foot_contacts(motion: Motion, positions: np.ndarray, feet: dict[str, int]) -> dict[str, list]:
-    """Per-frame contact flags (0/1) of each ankle, with the core's default thresholds
-    (fractions of the figure's scale)."""
-    scale = quality.figure_scale(motion, positions, tuple(feet.values()))
-    flags = quality.foot_contacts(
-        positions,
-        list(feet.values()),
-        motion.fps,
-        height_tolerance=quality.HEIGHT_TOLERANCE_FRACTION * scale,
-        speed_limit=quality.SPEED_LIMIT_FRACTION_PER_S * scale,
-    )  # (F, 2)
+    """Per-frame contact flags (0/1) of each ankle: `app.motion.quality.detect_foot_contacts`,
+    the detection the transfer's foot clean-up uses, on the ankles."""
+    flags = quality.detect_foot_contacts(motion, positions, tuple(feet.values())).flags  # (F, 2)
     return {side: flags[:, k].astype(int).tolist() for k, side in enumerate(feet)}
 
 

@@ -193,6 +193,28 @@ def test_foot_fallback_by_shape_and_contacts_on_a_toy():
     assert c[:20].all() and not c[20:].any()
 
 
+def test_one_contact_detection_for_the_transfer_the_viewer_and_the_gait(takes):
+    from app.motion import gait
+    from app.services.motion_views import motion_view
+    from app.style.transfer.feet import detect_contacts
+
+    m = takes["walk_normal_001"]
+    found = quality.detect_foot_contacts(m)
+    assert found.feet == quality.foot_joints(m.skeleton, forward_kinematics(m))
+    assert found.scale == pytest.approx(quality.figure_scale(m))
+    report = quality.quality_report(m)  # the same default thresholds
+    assert report["contact_fraction"] == pytest.approx(found.flags.mean())
+    feet, flags = detect_contacts(m)  # the transfer's foot clean-up
+    assert feet == found.feet and np.array_equal(flags, found.flags)
+    view = motion_view(m)  # the viewer's contact rings: the same detection on the ankles
+    ankles = tuple(view["foot_joints"].values())
+    on_ankles = quality.detect_foot_contacts(m, feet=ankles).flags
+    assert on_ankles[:, 0].any() and not on_ankles[:, 0].all()
+    for k, side in enumerate(view["foot_joints"]):
+        assert view["contacts"][side] == on_ankles[:, k].astype(int).tolist()
+    assert gait.gait_events(m).scale == pytest.approx(quality.figure_scale(m, None, ankles))
+
+
 def test_compare_to_seeds_rules_and_validation():
     base = {"foot_skating": 3.0, "jitter": 500.0, "jerk": 10000.0, "max_joint_speed": 400.0,
             "speed_outlier_fraction": 0.0, "contact_fraction": 0.5, "scale": 80.0}

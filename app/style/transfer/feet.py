@@ -72,20 +72,11 @@ log = logging.getLogger(__name__)
 
 
 def detect_contacts(motion: Motion) -> tuple[tuple[int, ...], np.ndarray]:
-    """Foot joints and their contact flags (F, K) with `app.motion.quality`'s defaults."""
+    """Foot joints and their contact flags (F, K): `app.motion.quality.detect_foot_contacts`."""
     from app.motion import quality
 
-    p = forward_kinematics(motion)
-    feet = quality.foot_joints(motion.skeleton, p)
-    scale = quality.figure_scale(motion, p, feet)
-    contacts = quality.foot_contacts(
-        p,
-        feet,
-        motion.fps,
-        height_tolerance=quality.HEIGHT_TOLERANCE_FRACTION * scale,
-        speed_limit=quality.SPEED_LIMIT_FRACTION_PER_S * scale,
-    )
-    return feet, contacts
+    found = quality.detect_foot_contacts(motion)
+    return found.feet, found.flags
 
 
 def skating_speed(motion: Motion, feet, contacts) -> float:
