@@ -72,6 +72,7 @@ from app.models.labels import (
     Label,
     LabelAssignment,
     LabelEvent,
+    LabelProgress,
     item_key,
     parse_item_key,
 )
@@ -221,16 +222,12 @@ def _build_state(dialect: str) -> Select:
 
 
 _REPEAT_COUNTS_PARTS = (
-    select(func.count()).select_from(_OWN_FIRST_KEYS.subquery()),
+    # the expert's first ratings of labelable items, as the triggers keep them per cluster
+    select(func.coalesce(func.sum(LabelProgress.n), 0)).where(LabelProgress.annotator_id == _USER),
     select(func.count(func.distinct(LabelAssignment.item_key)))
     .where(LabelAssignment.annotator_id == _USER, LabelAssignment.is_repeat.is_(True)),
 )
-_REPEAT_COUNTS = select(
-    select(func.count()).select_from(_OWN_FIRST_KEYS.subquery()).scalar_subquery(),
-    select(func.count(func.distinct(LabelAssignment.item_key)))
-    .where(LabelAssignment.annotator_id == _USER, LabelAssignment.is_repeat.is_(True))
-    .scalar_subquery(),
-)
+_REPEAT_COUNTS = select(*(part.scalar_subquery() for part in _REPEAT_COUNTS_PARTS))
 _STATE = {dialect: _build_state(dialect) for dialect in ("sqlite", "postgresql")}
 
 _OWN_IN_ORDER = (
