@@ -3,6 +3,7 @@ wake-ups, pruning, and that no other module issues SQL on the jobs table."""
 
 from __future__ import annotations
 
+import ast
 import re
 import threading
 from datetime import timedelta
@@ -325,6 +326,44 @@ def test_services_do_not_import_the_worker():
         for n, line in enumerate(path.read_text(encoding="utf-8").splitlines(), 1)
         if re.match(r"\s*(from|import) worker\b", line)
     ]
+    assert offenders == []
+
+
+#: What the worker may import from ``app``: the services, the task payload models it validates,
+#: the engine it connects with, the settings, the errors and the clock (``models.base.utcnow``).
+WORKER_MAY_IMPORT = (
+    "app.services", "app.schemas.tasks", "app.db", "app.settings", "app.errors",
+    "app.models.base",
+)
+
+
+def test_the_worker_reaches_the_database_only_through_services():
+    """worker -> services: no table model, route or core module is imported by the worker
+    (type-only imports under TYPE_CHECKING aside), so every statement it causes is a
+    service's."""
+    offenders = []
+    for path in sorted((ROOT / "worker").rglob("*.py")):
+        tree = ast.parse(path.read_text(encoding="utf-8"), str(path))
+        type_only = {
+            id(n) for node in ast.walk(tree)
+            if isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test)
+            for n in ast.walk(node)
+        }
+        for node in ast.walk(tree):
+            if id(node) in type_only:
+                continue
+            if isinstance(node, ast.ImportFrom) and node.module:
+                names = [node.module]
+            elif isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            else:
+                continue
+            for name in names:
+                if name.split(".")[0] == "app" and not any(
+                    name == allowed or name.startswith(allowed + ".")
+                    for allowed in WORKER_MAY_IMPORT
+                ):
+                    offenders.append(f"{path.relative_to(ROOT).as_posix()}:{node.lineno} {name}")
     assert offenders == []
 
 

@@ -11,10 +11,11 @@ import sqlalchemy as sa
 from app.errors import InvalidInput
 from app.models.jobs import Job, SchedulerLock
 from app.models.labels import LabelEvent
+from app.services.retrain_schedule import labels_changed_since_model
 from tests.factories import BlendFactory, LabelFactory
 from tests.worker.conftest import wait_until
 from worker.loop import Worker, drain
-from worker.scheduler import CronSchedule, RetrainScheduler, labels_changed_since_model
+from worker.scheduler import CronSchedule, RetrainScheduler
 
 T0 = datetime(2026, 12, 13, 8, 0, 0, tzinfo=UTC)
 
