@@ -27,6 +27,20 @@ its row scope: ``all`` (role check only), ``owner`` (the client rules above, enf
 (the motion of a labelling item: :func:`can_read_item`). ``tests/api/test_access.py`` reads
 the table and checks every route of the app against it for each role, and the owner rules
 with rows of two clients, an expert and an admin.
+
+One rule for rows, used by every service:
+
+- **the caller** is the signed-in :class:`~app.models.users.User`, passed to the service as
+  ``user``; a service never takes a role flag (``is_admin``) and never assumes an admin.
+  Work that runs for nobody in particular (worker tasks, the CLI) calls the unchecked
+  functions (``get_take``, ``get_job``, ``load_item_motion``...), never a checked one with a
+  made-up caller.
+- **the owner check** is :func:`owns` (one row) / :func:`owned_by` (SQL): an admin owns
+  every row, anyone else the rows whose owner column (``created_by_id``, a label's
+  ``annotator_id``) is their id. The rules above are built on it.
+- **"not yours" is 404**: :func:`require` raises the same :class:`~app.errors.NotFound` as
+  for a missing row, so a caller cannot tell another user's row from none. 403 means only
+  "your role may not use this route" (the table).
 """
 
 from __future__ import annotations
@@ -37,6 +51,7 @@ from typing import Literal
 from sqlalchemy import ColumnElement, Integer, String, and_, bindparam, false, or_, select, true
 from sqlalchemy.orm import Session
 
+from app.errors import NotFound
 from app.models.fragments import Fragment
 from app.models.jobs import Job
 from app.models.labels import LabelAssignment, item_key
@@ -138,6 +153,24 @@ def rule(method: str, path: str) -> Rule:
     return ACCESS[f"{method.upper()} {path}"]
 
 
+def owns(user: User, owner_id: int | None) -> bool:
+    """The owner check: an admin owns every row, anyone else the rows whose owner column
+    holds their id (a row owned by nobody is an admin's only)."""
+    return user.role == "admin" or (owner_id is not None and owner_id == user.id)
+
+
+def owned_by(user: User, owner_column: ColumnElement[int | None]) -> ColumnElement[bool]:
+    """:func:`owns` as an SQL condition on ``owner_column`` (for lists)."""
+    return true() if user.role == "admin" else owner_column == user.id
+
+
+def require(allowed: bool, not_found: str) -> None:
+    """The answer to "not yours": :class:`NotFound` with the message a missing row gets
+    (``not_found``), so another user's row cannot be told from no row."""
+    if not allowed:
+        raise NotFound(not_found)
+
+
 def _corpus() -> ColumnElement[bool]:
     """Takes shared with every client: not a transfer result, not uploaded by a client."""
     uploaded_by_client = Take.created_by_id.in_(select(User.id).where(User.role == "client"))
@@ -150,7 +183,7 @@ def take_filter(user: User) -> ColumnElement[bool]:
     if user.role == "admin":
         return true()
     if user.role == "client":
-        return or_(Take.created_by_id == user.id, _corpus())
+        return or_(owned_by(user, Take.created_by_id), _corpus())
     return false()
 
 
@@ -159,7 +192,7 @@ def can_read_take(session: Session, user: User, take: Take) -> bool:
         return True
     if user.role != "client":
         return False
-    if take.created_by_id == user.id:
+    if owns(user, take.created_by_id):
         return True
     if take.source == "transfer":
         return False
@@ -169,10 +202,14 @@ def can_read_take(session: Session, user: User, take: Take) -> bool:
     return creator is None or creator.role != "client"
 
 
+def transfer_filter(user: User) -> ColumnElement[bool]:
+    """SQL condition on ``Transfer`` for the transfers ``user`` may read: their own (an
+    admin: every one; experts request none)."""
+    return owned_by(user, Transfer.created_by_id) if user.role in CLIENTS else false()
+
+
 def can_read_transfer(user: User, transfer: Transfer) -> bool:
-    return user.role == "admin" or (
-        user.role == "client" and transfer.created_by_id == user.id
-    )
+    return user.role in CLIENTS and owns(user, transfer.created_by_id)
 
 
 def fragment_filter(user: User) -> ColumnElement[bool]:
@@ -214,6 +251,15 @@ def handed_to(session: Session, user: User, item_type: str, item_id: int) -> boo
     return session.connection().scalar(_HANDED_TO, params) is not None
 
 
+def anchors_shown_to(session: Session, user: User) -> bool:
+    """Whether ``user`` sees the reference clips (anchors): an admin always, anyone else
+    while the project shows anchors."""
+    if user.role == "admin":
+        return True
+    settings = session.get(ProjectSettings, PROJECT_ROW_ID)
+    return settings is None or bool(settings.show_anchors)
+
+
 def shown_anchor(session: Session, item_type: str, item_id: int) -> bool:
     """Whether the item is a reference clip (anchor) and the project shows anchors."""
     settings = session.get(ProjectSettings, PROJECT_ROW_ID)
@@ -244,8 +290,8 @@ def can_read_item(session: Session, user: User, item_type: str, item_id: int) ->
 def job_filter(user: User) -> ColumnElement[bool]:
     """SQL condition on ``Job`` for the jobs ``user`` sees: an admin every job, anyone else
     the jobs they started."""
-    return true() if user.role == "admin" else Job.created_by_id == user.id
+    return owned_by(user, Job.created_by_id)
 
 
 def can_read_job(user: User, job: Job) -> bool:
-    return user.role == "admin" or job.created_by_id == user.id
+    return owns(user, job.created_by_id)

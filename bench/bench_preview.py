@@ -53,6 +53,7 @@ def _targets(n: int) -> list[dict[str, float]]:
 def run(seconds: float, n_targets: int, repeat: int) -> dict:
     from app.db import build_engine, build_session_factory
     from app.migrate import migrate
+    from app.models import User
     from app.services.demo import seed_demo
     from app.services.previews import preview_cache, preview_transfer
     from app.services.takes import add_take_from_motion
@@ -74,15 +75,19 @@ def run(seconds: float, n_targets: int, repeat: int) -> dict:
         with factory() as session:
             take = add_take_from_motion(session, long_demo_motion(seconds), name="bench input",
                                         source="upload")  # fmt: skip
+            requester = User(name="bench", role="admin")
+            session.add(requester)
             session.commit()
-            take_id, n_frames = take.id, take.n_frames
+            take_id, n_frames, requester_id = take.id, take.n_frames, requester.id
         rows, first, later = [], [], []
         for r in range(repeat):
             preview_cache().clear()
             for k, target in enumerate(_targets(n_targets)):
                 with factory() as session:
+                    requester = session.get(User, requester_id)
                     t = time.perf_counter()
-                    out = preview_transfer(session, take_id=take_id, target=target)
+                    out = preview_transfer(session, take_id=take_id, target=target,
+                                           user=requester)
                     wall = time.perf_counter() - t
                 timings = out["report"]["timings_s"]
                 (later if out["segmentation_cached"] else first).append(wall)

@@ -49,7 +49,7 @@ if str(REPO_ROOT) not in sys.path:  # run as a script from anywhere
 
 from app.db import build_engine, build_session_factory  # noqa: E402
 from app.migrate import migrate  # noqa: E402
-from app.models import Job, WorkerHeartbeat  # noqa: E402
+from app.models import Job, User, WorkerHeartbeat  # noqa: E402
 from app.services.jobs import claim_next  # noqa: E402
 from app.settings import Settings  # noqa: E402
 from worker.loop import Worker  # noqa: E402
@@ -483,13 +483,16 @@ def bench_transfer(url: str, settings: Settings, n_blends: int, repeats: int) ->
     n_frames = int(round(20.0 * motion.fps))
     with factory() as s:
         take = add_take_from_motion(s, motion.slice(0, n_frames), name="bench-20s", source="upload")
+        requester = User(name=f"bench-{uuid.uuid4().hex[:8]}", role="admin")
+        s.add(requester)
         s.commit()
-        take_id = take.id
+        take_id, requester_id = take.id, requester.id
     def one_transfer() -> tuple[float, float, float]:
         t0 = time.perf_counter()
         with factory() as s:
             _, job = create_transfer(
-                s, take_id=take_id, target={"flow": 1.5, "weight": -1.0, "time": 0.5}
+                s, take_id=take_id, target={"flow": 1.5, "weight": -1.0, "time": 0.5},
+                user=s.get(User, requester_id),
             )
         wait_for(
             lambda job_id=job.id: _status(factory, job_id) in ("succeeded", "failed"),

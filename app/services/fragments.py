@@ -74,14 +74,22 @@ def create_fragments(
     return fragments
 
 
-def get_fragment(session: Session, fragment_id: int, user: User | None = None) -> Fragment:
-    """The fragment; :class:`NotFound` also when ``user`` (if given) may not read it
-    (:func:`app.access.can_read_fragment`)."""
+def get_fragment(session: Session, fragment_id: int) -> Fragment:
+    """The fragment (no access check: tasks, admin-only routes) or :class:`NotFound`."""
     fragment = session.get(Fragment, fragment_id)
-    if fragment is None or (
-        user is not None and not access.can_read_fragment(session, user, fragment)
-    ):
+    if fragment is None:
         raise NotFound(f"fragment {fragment_id} does not exist")
+    return fragment
+
+
+def get_readable_fragment(session: Session, fragment_id: int, user: User) -> Fragment:
+    """The fragment if ``user`` may read it (:func:`app.access.can_read_fragment`), else
+    :class:`NotFound`, as if it did not exist."""
+    fragment = session.get(Fragment, fragment_id)
+    access.require(
+        fragment is not None and access.can_read_fragment(session, user, fragment),
+        f"fragment {fragment_id} does not exist",
+    )
     return fragment
 
 
@@ -93,13 +101,11 @@ def list_fragments(
     cluster: int | None = None,
     limit: int = 50,
     offset: int = 0,
-    user: User | None = None,
+    user: User,
 ) -> tuple[list[Fragment], int]:
-    """Fragments by id, filtered; only those ``user`` may read (:func:`app.access.fragment_filter`)
-    when given."""
-    query = select(Fragment)
-    if user is not None:
-        query = query.where(access.fragment_filter(user))
+    """Fragments by id, filtered; only those ``user`` may read
+    (:func:`app.access.fragment_filter`)."""
+    query = select(Fragment).where(access.fragment_filter(user))
     if take_id is not None:
         query = query.where(Fragment.take_id == take_id)
     if action is not None:

@@ -32,7 +32,7 @@ from dataclasses import dataclass
 from datetime import datetime, timedelta
 from typing import Any, NamedTuple, Protocol
 
-from sqlalchemy import delete, event, exists, func, select, text, update
+from sqlalchemy import ColumnElement, delete, event, exists, func, select, text, update
 from sqlalchemy.exc import IntegrityError, OperationalError, SQLAlchemyError
 from sqlalchemy.orm import Session, aliased, sessionmaker
 
@@ -61,6 +61,7 @@ __all__ = [
     "get_job",
     "get_job_for_user",
     "list_jobs",
+    "list_jobs_for_user",
     "on_jobs_committed",
     "prune_finished_jobs",
     "release_job",
@@ -358,9 +359,8 @@ def get_job(session: Session, job_id: int) -> Job:
 def get_job_for_user(session: Session, job_id: int, user: User) -> Job:
     """Job ``job_id`` if ``user`` may see it (:func:`app.access.can_read_job`: an admin every
     job, anyone else their own); else :class:`NotFound`, as if it did not exist."""
-    job = get_job(session, job_id)
-    if not access.can_read_job(user, job):
-        raise NotFound(f"job {job_id} not found")
+    job = session.get(Job, job_id)
+    access.require(job is not None and access.can_read_job(user, job), f"job {job_id} not found")
     return job
 
 
@@ -373,10 +373,10 @@ def list_jobs(
     parent_id: int | None = None,
     limit: int = 50,
     offset: int = 0,
-    user: User | None = None,
+    visible_to: ColumnElement[bool] | None = None,
 ) -> tuple[list[Job], int]:
-    """Jobs newest first, filtered (to those ``user`` may see, :func:`app.access.job_filter`,
-    when given), with the total count before paging."""
+    """Jobs newest first, filtered, with the total count before paging. No access check
+    (the worker, the CLI): a request lists through :func:`list_jobs_for_user`."""
     if status is not None and status not in JOB_STATUSES:
         raise InvalidInput(f"status must be one of {', '.join(JOB_STATUSES)}, got {status!r}")
     if limit < 1 or offset < 0:
@@ -390,13 +390,19 @@ def list_jobs(
         conditions.append(Job.created_by_id == created_by_id)
     if parent_id is not None:
         conditions.append(Job.parent_id == parent_id)
-    if user is not None:
-        conditions.append(access.job_filter(user))
+    if visible_to is not None:
+        conditions.append(visible_to)
     total = session.scalar(select(func.count()).select_from(Job).where(*conditions)) or 0
     items = session.scalars(
         select(Job).where(*conditions).order_by(Job.id.desc()).limit(limit).offset(offset)
     ).all()
     return list(items), int(total)
+
+
+def list_jobs_for_user(session: Session, user: User, **filters: Any) -> tuple[list[Job], int]:
+    """:func:`list_jobs` of the jobs ``user`` may see (:func:`app.access.job_filter`: an admin
+    every job, anyone else their own)."""
+    return list_jobs(session, visible_to=access.job_filter(user), **filters)
 
 
 def status_from_job(session: Session, row_status: str, job_id: int | None) -> str:

@@ -44,17 +44,19 @@ def load_item_motion(session: Session, item_type: str, item_id: int) -> Motion:
 
 
 def load_readable_item_motion(
-    session: Session, item_type: str, item_id: int, user: User | None = None
+    session: Session, item_type: str, item_id: int, user: User
 ) -> Motion:
-    """:func:`load_item_motion`, for ``user`` when given: :class:`NotFound` unless
+    """:func:`load_item_motion` for ``user``: :class:`NotFound` unless
     :func:`app.access.can_read_item` lets them read it (an expert: the queue handed it to
     them, or a shown anchor), as if the item did not exist."""
-    if user is not None and not access.can_read_item(session, user, item_type, item_id):
-        raise NotFound(f"{item_type} {item_id} does not exist")
+    access.require(
+        access.can_read_item(session, user, item_type, item_id),
+        f"{item_type} {item_id} does not exist",
+    )
     return load_item_motion(session, item_type, item_id)
 
 
-def item_bvh(session: Session, item_type: str, item_id: int, user: User | None = None) -> str:
+def item_bvh(session: Session, item_type: str, item_id: int, user: User) -> str:
     """BVH text of an item's motion (``bvh.dumps``)."""
     return bvh.dumps(load_readable_item_motion(session, item_type, item_id, user))
 
@@ -96,6 +98,6 @@ def motion_view(motion: Motion, *, decimals: int = POSITION_DECIMALS) -> dict[st
 
 
 def item_motion_view(
-    session: Session, item_type: str, item_id: int, user: User | None = None
+    session: Session, item_type: str, item_id: int, user: User
 ) -> dict[str, Any]:
     return motion_view(load_readable_item_motion(session, item_type, item_id, user))

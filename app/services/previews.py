@@ -108,7 +108,7 @@ def preview_transfer(
     take_id: int,
     target: dict[str, float],
     clip_to_reach: bool = False,
-    user: User | None = None,
+    user: User,
     max_seconds: float = DEFAULT_PREVIEW_MAX_SECONDS,
     cache: SegmentationCache | None = None,
 ) -> dict[str, Any]:

@@ -8,11 +8,13 @@ from sqlalchemy import select
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
+from app import access
 from app.errors import InvalidInput, NotFound
 from app.models.blends import Blend
 from app.models.fragments import Fragment
 from app.models.labels import item_key
 from app.models.project import PROJECT_ROW_ID, Anchor, ProjectSettings
+from app.models.users import User
 
 POLES_BY_FACTOR = {
     "flow": ("bound", "free"),
@@ -66,7 +68,11 @@ def check_item_exists(session: Session, item_type: str, item_id: int) -> None:
         raise NotFound(f"{item_type} {item_id} does not exist")
 
 
-def list_anchors(session: Session) -> list[Anchor]:
+def list_anchors(session: Session, user: User) -> list[Anchor]:
+    """The anchors ``user`` sees (:func:`app.access.anchors_shown_to`): all, or none while
+    the project hides them from non-admins."""
+    if not access.anchors_shown_to(session, user):
+        return []
     return list(session.scalars(select(Anchor).order_by(Anchor.factor, Anchor.pole)).all())
 
 

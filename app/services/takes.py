@@ -168,12 +168,14 @@ def get_take(session: Session, take_id: int) -> Take:
     return take
 
 
-def get_readable_take(session: Session, take_id: int, user: User | None) -> Take:
-    """The take, if ``user`` may read it (:mod:`app.access`); :class:`NotFound` otherwise,
-    also for another client's take (its existence is not revealed). ``None``: no check."""
+def get_readable_take(session: Session, take_id: int, user: User) -> Take:
+    """The take, if ``user`` may read it (:func:`app.access.can_read_take`); :class:`NotFound`
+    otherwise, also for another client's take (its existence is not revealed)."""
     take = session.get(Take, take_id)
-    if take is None or (user is not None and not access.can_read_take(session, user, take)):
-        raise NotFound(f"take {take_id} does not exist")
+    access.require(
+        take is not None and access.can_read_take(session, user, take),
+        f"take {take_id} does not exist",
+    )
     return take
 
 
@@ -186,14 +188,12 @@ def list_takes(
     q: str | None = None,
     limit: int = 50,
     offset: int = 0,
-    user: User | None = None,
+    user: User,
 ) -> tuple[list[Take], int]:
     """Takes filtered by skeleton, performer (exact), source and ``q`` (a substring of the
     name, performer or description, case-insensitive), newest id last; only those ``user``
-    may read (:func:`app.access.take_filter`) when given."""
-    query = select(Take)
-    if user is not None:
-        query = query.where(access.take_filter(user))
+    may read (:func:`app.access.take_filter`)."""
+    query = select(Take).where(access.take_filter(user))
     if skeleton_id is not None:
         query = query.where(Take.skeleton_id == skeleton_id)
     if performer is not None:
@@ -215,17 +215,27 @@ def list_takes(
 
 
 def load_take_motion(
+    session: Session, take_id: int, *, start: int | None = None, end: int | None = None
+) -> Motion:
+    """The take's parsed motion, decoded from the database; frames ``[start, end)`` of it
+    when either is given (``end`` is clipped to the take). No access check (tasks, the
+    pipeline): a request reads through :func:`load_readable_take_motion`."""
+    return _frames(get_take(session, take_id), start, end)
+
+
+def load_readable_take_motion(
     session: Session,
     take_id: int,
     *,
+    user: User,
     start: int | None = None,
     end: int | None = None,
-    user: User | None = None,
 ) -> Motion:
-    """The take's parsed motion, decoded from the database; frames ``[start, end)`` of it
-    when either is given (``end`` is clipped to the take). With ``user``, only a take they
-    may read (else :class:`NotFound`)."""
-    take = get_readable_take(session, take_id, user)
+    """:func:`load_take_motion` of a take ``user`` may read (else :class:`NotFound`)."""
+    return _frames(get_readable_take(session, take_id, user), start, end)
+
+
+def _frames(take: Take, start: int | None, end: int | None) -> Motion:
     motion = motion_from_npz(take.motion_npz)
     if start is None and end is None:
         return motion
@@ -236,10 +246,8 @@ def load_take_motion(
     return motion.slice(s, e)
 
 
-def get_take_bvh(
-    session: Session, take_id: int, *, user: User | None = None
-) -> tuple[str, bytes]:
-    """``(file name, original bytes)`` of a take (with ``user``: one they may read)."""
+def get_take_bvh(session: Session, take_id: int, *, user: User) -> tuple[str, bytes]:
+    """``(file name, original bytes)`` of a take ``user`` may read."""
     take = get_readable_take(session, take_id, user)
     return f"{_safe_filename(take.name) or f'take-{take.id}'}.bvh", take.original_bvh
 

@@ -90,16 +90,17 @@ def create_transfer(
     target: dict[str, float] | None = None,
     keyframes: list[dict[str, float]] | None = None,
     clip_to_reach: bool = False,
-    created_by_id: int | None = None,
     idempotency_key: str | None = None,
-    user: User | None = None,
+    user: User,
 ) -> tuple[Transfer, Job]:
-    """Insert a queued transfer and its job (one transaction, committed); returns both.
+    """Insert a queued transfer of a take ``user`` may read, and its job (one transaction,
+    committed); returns both. ``user`` owns the transfer, its job and its result.
 
     ``clip_to_reach`` travels in the job payload (a retry runs with it too). Raises
     :class:`NotFound` for an unknown take, :class:`Conflict` when no model is active or the
     take is on another skeleton or frame rate than the model's fragments.
     """
+    created_by_id = user.id
     idempotency_key = scoped_key(TRANSFER_TASK, created_by_id, idempotency_key)
     earlier = find_job_result_row(session, idempotency_key, Transfer)
     if earlier is not None:
@@ -251,38 +252,33 @@ def _read(session: Session, row: Transfer) -> dict[str, Any]:
     }
 
 
-def _own(session: Session, transfer_id: int, user_id: int | None, is_admin: bool) -> Transfer:
-    """The transfer if its requester may read it (:func:`app.access.can_read_transfer`)."""
+def _own(session: Session, transfer_id: int, user: User) -> Transfer:
+    """The transfer if ``user`` may read it (:func:`app.access.can_read_transfer`); another
+    user's transfer is :class:`NotFound`, like a missing one."""
     row = session.get(Transfer, transfer_id)
-    if row is None:
-        raise NotFound(f"transfer {transfer_id} not found")
-    if not is_admin:
-        user = session.get(User, user_id) if user_id is not None else None
-        if user is None or not access.can_read_transfer(user, row):
-            raise NotFound(f"transfer {transfer_id} not found")
+    access.require(
+        row is not None and access.can_read_transfer(user, row),
+        f"transfer {transfer_id} not found",
+    )
     return row
 
 
-def get_transfer(
-    session: Session, transfer_id: int, *, user_id: int | None = None, is_admin: bool = True
-) -> dict[str, Any]:
-    """``TransferRead`` data; clients see only their own transfers (others are 404)."""
-    return _read(session, _own(session, transfer_id, user_id, is_admin))
+def get_transfer(session: Session, transfer_id: int, *, user: User) -> dict[str, Any]:
+    """``TransferRead`` data of a transfer ``user`` may read (clients: their own)."""
+    return _read(session, _own(session, transfer_id, user))
 
 
 def list_transfers(
     session: Session,
     *,
-    user_id: int | None = None,
-    is_admin: bool = True,
+    user: User,
     take_id: int | None = None,
     status: str | None = None,
     limit: int = 50,
     offset: int = 0,
 ) -> dict[str, Any]:
-    conditions = []
-    if not is_admin:
-        conditions.append(Transfer.created_by_id == user_id)
+    """The transfers ``user`` may read (:func:`app.access.transfer_filter`), newest first."""
+    conditions = [access.transfer_filter(user)]
     if take_id is not None:
         conditions.append(Transfer.input_take_id == take_id)
     if status is not None:
@@ -295,11 +291,10 @@ def list_transfers(
     return {"items": [_read(session, r) for r in rows], "total": int(total or 0)}
 
 
-def transfer_bvh(
-    session: Session, transfer_id: int, *, user_id: int | None = None, is_admin: bool = True
-) -> tuple[str, bytes]:
-    """(filename, BVH bytes) of the result; :class:`Conflict` until the transfer is done."""
-    row = _own(session, transfer_id, user_id, is_admin)
+def transfer_bvh(session: Session, transfer_id: int, *, user: User) -> tuple[str, bytes]:
+    """(filename, BVH bytes) of the result of a transfer ``user`` may read; :class:`Conflict`
+    until the transfer is done."""
+    row = _own(session, transfer_id, user)
     if row.result_take_id is None:
         raise Conflict(f"transfer {transfer_id} has no result yet (status {row.status})")
     take = get_take(session, row.result_take_id)

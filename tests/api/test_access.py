@@ -10,8 +10,9 @@ from fastapi.routing import APIRoute
 
 from app.access import ACCESS
 from app.main import API_PREFIX, ROUTE_MODULES
-from app.models import Transfer
-from tests.factories import BlendFactory, FragmentFactory, TakeFactory
+from app.models import Job, Label, Transfer
+from tests.dbfixtures import make_user
+from tests.factories import BlendFactory, FragmentFactory, LabelFactory, TakeFactory
 
 MISSING_ID = "999999"
 # Routes that authenticate inside the endpoint, after the body is validated (the labelling
@@ -266,3 +267,74 @@ def test_jobs_are_their_creators_and_the_admins(client, admin, expert, client_us
     assert r.status_code == 404
     r = client.post(f"/api/v1/jobs/{jobs['mine']}/cancel", headers=client_user.headers)
     assert r.status_code == 200 and r.json()["status"] == "cancelled"
+
+
+# "not yours" is 404 (app.access.require): a non-admin asking for another user's job,
+# transfer or label gets exactly the answer of a row that does not exist, on each database
+_LABELS_PENDING = pytest.mark.xfail(
+    strict=True,
+    reason="app/services/labels.py (_owned) still answers another annotator's label with "
+    "403 Forbidden instead of app.access.require's 404",
+)
+
+
+def _row_of_another_user(kind, session, session_factory, admin, expert, client_user):
+    """(owner, stranger, row id, [(method, url template, body)]) of one kind of row."""
+    if kind == "label":
+        owner = make_user(session_factory, "expert-owner", "expert")
+        row = LabelFactory(annotator=None, annotator_id=owner.id, flow=-1.0)
+        values = {"flow": 1, "weight": 0, "time": 0}
+        return owner, expert, row.id, [("GET", "/api/v1/labels?annotator_id={owner}", None),
+                                       ("PUT", "/api/v1/labels/{id}", values),
+                                       ("DELETE", "/api/v1/labels/{id}", None)]
+    owner = make_user(session_factory, "client-owner", "client")
+    if kind == "job":
+        row = Job(kind="test.record", payload={}, created_by_id=owner.id)
+        requests = [("GET", "/api/v1/jobs/{id}", None),
+                    ("POST", "/api/v1/jobs/{id}/cancel", None)]
+    else:
+        take = TakeFactory(name="theirs", created_by_id=owner.id)
+        result = TakeFactory(name="their-result", source="transfer", created_by_id=owner.id)
+        row = Transfer(input_take_id=take.id, result_take_id=result.id, status="succeeded",
+                       created_by_id=owner.id, target={"flow": 0.0, "weight": 0.0, "time": 0.0})
+        requests = [("GET", "/api/v1/transfers/{id}", None),
+                    ("GET", "/api/v1/transfers/{id}/bvh", None)]
+    session.add(row)
+    session.commit()
+    return owner, client_user, row.id, requests
+
+
+@pytest.mark.parametrize("kind", ["job", "transfer", pytest.param("label", marks=_LABELS_PENDING)])
+def test_another_users_row_answers_as_a_missing_row(
+    kind, client, admin, expert, client_user, session, session_factory
+):
+    owner, stranger, row_id, requests = _row_of_another_user(
+        kind, session, session_factory, admin, expert, client_user
+    )
+    for method, template, body in requests:
+        if "{owner}" in template:  # a list filtered to another user's rows
+            url = template.format(owner=owner.id)
+            r = client.request(method, url, headers=stranger.headers)
+            assert (r.status_code, r.json()["code"]) == (404, "not_found"), (method, url)
+            continue
+        url, missing = template.format(id=row_id), template.format(id=MISSING_ID)
+        kwargs = {"json": body} if body is not None else {}
+        gone = client.request(method, missing, headers=stranger.headers, **kwargs)
+        r = client.request(method, url, headers=stranger.headers, **kwargs)
+        assert (gone.status_code, gone.json()["code"]) == (404, "not_found"), (method, missing)
+        assert r.status_code == 404, (method, url, r.text)
+        # the same body as for no row at all, but for the id: existence is not revealed
+        assert r.json() == {"code": "not_found",
+                            "detail": gone.json()["detail"].replace(MISSING_ID, str(row_id))}
+        if method == "GET":
+            assert client.get(url, headers=owner.headers).status_code == 200, url
+            assert client.get(url, headers=admin.headers).status_code == 200, url
+    # nothing was changed by the refused requests
+    session.expire_all()
+    if kind == "job":
+        assert session.get(Job, row_id).status == "queued"
+        assert client.get("/api/v1/jobs", headers=stranger.headers).json()["total"] == 0
+    elif kind == "transfer":
+        assert client.get("/api/v1/transfers", headers=stranger.headers).json()["total"] == 0
+    else:
+        assert session.get(Label, row_id).flow == -1.0

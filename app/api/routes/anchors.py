@@ -28,9 +28,7 @@ def _read(anchor) -> AnchorRead:
 @router.get("", response_model=AnchorList)
 def list_anchors(session: SessionDep, user: CurrentUser):
     """All anchors; non-admins get none while the project hides anchors."""
-    if user.role != "admin" and not project_service.get_project_settings(session).show_anchors:
-        return AnchorList(items=[])
-    return AnchorList(items=[_read(a) for a in project_service.list_anchors(session)])
+    return AnchorList(items=[_read(a) for a in project_service.list_anchors(session, user)])
 
 
 @router.put("", response_model=AnchorRead)

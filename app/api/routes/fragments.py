@@ -39,7 +39,7 @@ def list_fragments(
 
 @router.get("/{fragment_id}", response_model=FragmentRead)
 def get_fragment(fragment_id: IdPath, session: SessionDep, user: ClientUser):
-    fragment = fragments_service.get_fragment(session, fragment_id, user)
+    fragment = fragments_service.get_readable_fragment(session, fragment_id, user)
     return with_estimates(session, user, "fragment", [fragment], FragmentRead)[0]
 
 

@@ -23,13 +23,8 @@ def list_jobs(
     status: Annotated[JobStatus | None, Query()] = None,
     kind: Annotated[str | None, Query(max_length=64)] = None,
 ):
-    items, total = jobs_service.list_jobs(
-        session,
-        status=status,
-        kind=kind,
-        limit=page.limit,
-        offset=page.offset,
-        user=user,
+    items, total = jobs_service.list_jobs_for_user(
+        session, user, status=status, kind=kind, limit=page.limit, offset=page.offset
     )
     return {"items": items, "total": total}
 

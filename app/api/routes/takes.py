@@ -129,7 +129,9 @@ def get_take_motion(
 ):
     """World joint positions of the take, or of frames ``[start, end)`` of it."""
     return motion_view(
-        takes_service.load_take_motion(session, take_id, start=start, end=end, user=user)
+        takes_service.load_readable_take_motion(
+            session, take_id, user=user, start=start, end=end
+        )
     )
 
 

@@ -36,9 +36,9 @@ def create_transfer(
     names ``GET /transfers/{id}``), ``job`` the background job that computes it."""
     data = body.model_dump()
     row, job = transfers_service.create_transfer(
-        session, **data, created_by_id=user.id, idempotency_key=idempotency_key, user=user
+        session, **data, idempotency_key=idempotency_key, user=user
     )
-    read = transfers_service.get_transfer(session, row.id)
+    read = transfers_service.get_transfer(session, row.id, user=user)
     response.headers["Location"] = request.url_for("get_transfer", transfer_id=row.id).path
     return {"transfer": read, "job": JobRead.model_validate(job)}
 
@@ -63,16 +63,14 @@ def list_transfers(
     take_id: Annotated[DbId | None, Query()] = None,
 ):
     return transfers_service.list_transfers(
-        session, user_id=user.id, is_admin=user.role == "admin", take_id=take_id,
+        session, user=user, take_id=take_id,
         limit=page.limit, offset=page.offset,
     )
 
 
 @router.get("/{transfer_id}", response_model=TransferRead)
 def get_transfer(transfer_id: IdPath, session: SessionDep, user: ClientUser):
-    return transfers_service.get_transfer(
-        session, transfer_id, user_id=user.id, is_admin=user.role == "admin"
-    )
+    return transfers_service.get_transfer(session, transfer_id, user=user)
 
 
 @router.get(
@@ -81,9 +79,7 @@ def get_transfer(transfer_id: IdPath, session: SessionDep, user: ClientUser):
     responses={200: {"content": {"text/plain": {}}, "description": "the restyled take"}},
 )
 def get_transfer_bvh(transfer_id: IdPath, session: SessionDep, user: ClientUser) -> Response:
-    filename, data = transfers_service.transfer_bvh(
-        session, transfer_id, user_id=user.id, is_admin=user.role == "admin"
-    )
+    filename, data = transfers_service.transfer_bvh(session, transfer_id, user=user)
     return Response(
         content=data,
         media_type="text/plain",
