@@ -26,8 +26,9 @@ from app.folders import dataset as folder
 from app.style import dataset as dsmod
 from app.style.active import learning_curve
 from app.style.evaluation import evaluate_protocol, report_to_json, report_to_markdown
-from app.style.models import MODEL_KINDS, make_model
+from app.style.models import make_model
 from app.style.simulated import SimulatedAnnotator, label_items
+from app.style.vocabulary import MODEL_KINDS
 from bench.common import fmt_time, interleaved, median, print_table
 
 REPO = Path(__file__).resolve().parent.parent

@@ -69,10 +69,10 @@ from app.style.simulated_nonlinear import (
     motion_nonlinear_descriptors,
     nonlinear_effort,
 )
+from app.style.vocabulary import FACTORS
 from bench.bench_style import BANDAI, build_bandai_dataset
 
 CONTENTS = ("walk", "bow", "bye")
-FACTORS = ("flow", "weight", "time")
 #: Acceptance (issue 13): share of the headroom, significance level, factors needed.
 TARGET_SHARE = 0.40
 TARGET_P = 0.01

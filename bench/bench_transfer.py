@@ -113,10 +113,11 @@ import numpy as np
 
 from app.motion import bvh, pose
 from app.style import dataset as dsmod
-from app.style.inversion import ALPHA_RANGE, EXTRAPOLATION_PENALTY
+from app.style.inversion import EXTRAPOLATION_PENALTY
 from app.style.models import make_model
 from app.style.transfer.database import build_database
 from app.style.transfer.pipeline import transfer_style
+from app.style.vocabulary import ALPHA_RANGE
 from bench import bench_transfer_eval as ev
 from bench.common import fmt_time, matmul_gflops, print_table
 

@@ -21,11 +21,12 @@ from app.motion import pose as pose_mod
 from app.motion.interpolation import from_chart
 from app.motion.rotations import axis_angle_matrix, expmap_to_matrix, matrix_to_expmap
 from app.motion.skeleton import Motion
-from app.style.inversion import ALPHA_RANGE, invert_style
+from app.style.inversion import invert_style
 from app.style.simulated import SimulatedAnnotator
 from app.style.transfer.database import TransferDatabase
 from app.style.transfer.pieces import blend_piece
 from app.style.transfer.pipeline import transfer_style
+from app.style.vocabulary import ALPHA_RANGE
 
 CLEAN = SimulatedAnnotator(seed=0, noise_std=0.0)
 NOISY = SimulatedAnnotator(seed=0)  # the default rating noise, 0.3 per factor

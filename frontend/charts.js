@@ -2,6 +2,8 @@
 // line curves (Figure 1: predicted Flow / Weight / Time against α, with optional shaded
 // uncertainty bands).
 
+import { EFFORT_RANGE } from "./effort.js";
+
 const NS = "http://www.w3.org/2000/svg";
 const PALETTE = ["#3b7dd8", "#e07b39", "#2fbf71", "#9b59b6", "#c0392b", "#7f8c8d"];
 
@@ -99,7 +101,7 @@ export function barChart({ groups, series, value, error = () => null, title, yLa
  *          band?: {lower: number[], upper: number[]}}[], title: string,
  *          xLabel?: string, yRange?: [number, number]}} spec
  */
-export function lineChart({ x, series, title, xLabel = "", yRange = [-3, 3] }) {
+export function lineChart({ x, series, title, xLabel = "", yRange = EFFORT_RANGE }) {
   const W = 640, L = 48, R = 12, B = 44;
   const keys = legendLayout(series.map((s) => s.name), L, W - R);
   const T = 18 + keys.rows * LEGEND_ROW_PX, H = 264 + T;
@@ -153,7 +155,7 @@ export function lineChart({ x, series, title, xLabel = "", yRange = [-3, 3] }) {
  *          cells: {min: number, max: number, target: number, value?: number}[]}[],
  *          factors: string[], title: string, range?: [number, number]}} spec
  */
-export function rangeChart({ rows, factors, title, range = [-3, 3] }) {
+export function rangeChart({ rows, factors, title, range = EFFORT_RANGE }) {
   const W = 640, L = 40, R = 96, T = 28, ROW = 22, gap = 12;
   const H = T + rows.length * ROW + 20;
   const root = svg("svg", { viewBox: `0 0 ${W} ${H}`, role: "img", "aria-label": title, class: "chart range-chart" });

@@ -1,25 +1,35 @@
 // The three LMA Effort factors and the slider group used on the labelling and transfer pages.
+// The constants below are the front end's copy of app/style/vocabulary.py (one list for every
+// page; tests/test_vocabulary.py checks that the two agree).
 
 import { h } from "./ui.js";
 
-export const MIN = -3;
-export const MAX = 3;
+/** The Effort factors in the order of every Effort triple. */
+export const FACTOR_KEYS = ["flow", "weight", "time"];
+/** Closed interval of an Effort value. */
+export const EFFORT_RANGE = [-3, 3];
+/** Closed interval of a blend's α (outside [0, 1] extrapolates). */
+export const ALPHA_RANGE = [-0.25, 1.25];
+/** The regressor kinds the server trains. */
+export const MODEL_KINDS = ["linear", "ridge", "krr", "svr"];
+
+export const [MIN, MAX] = EFFORT_RANGE;
 
 export const FACTORS = [
   {
-    key: "flow", name: "Flow",
+    key: FACTOR_KEYS[0], name: "Flow",
     definition: "how the mover handles the movement's ongoing energy: holding it back or letting it go on",
     neg: { pole: "bound", name: "Bound", about: "controlled, contained, restrained" },
     pos: { pole: "free", name: "Free", about: "released, outpouring, fluid" },
   },
   {
-    key: "weight", name: "Weight",
+    key: FACTOR_KEYS[1], name: "Weight",
     definition: "the mover's intention in using body weight: a fine touch or a forceful impact",
     neg: { pole: "light", name: "Light", about: "delicate, buoyant, fine touch" },
     pos: { pole: "strong", name: "Strong", about: "forceful, powerful, firm" },
   },
   {
-    key: "time", name: "Time",
+    key: FACTOR_KEYS[2], name: "Time",
     definition: "the mover's inner attitude toward time, not the tempo: lingering or urgent",
     neg: { pole: "sustained", name: "Sustained", about: "lingering, leisurely, indulging in time" },
     pos: { pole: "sudden", name: "Sudden", about: "urgent, quick, staccato" },

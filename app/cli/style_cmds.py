@@ -18,9 +18,9 @@ import json
 import logging
 from pathlib import Path
 
-log = logging.getLogger(__name__)
+from app.style.vocabulary import ALPHA_RANGE, MODEL_KINDS
 
-MODEL_CHOICES = ("linear", "ridge", "krr", "svr")
+log = logging.getLogger(__name__)
 
 
 def _test_size(text: str) -> float | int:
@@ -58,8 +58,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("dataset", type=Path, metavar="DATASET")
     p.add_argument("--count", type=int, default=105)
-    p.add_argument("--alpha-min", type=float, default=-0.25)
-    p.add_argument("--alpha-max", type=float, default=1.25)
+    p.add_argument("--alpha-min", type=float, default=ALPHA_RANGE[0])
+    p.add_argument("--alpha-max", type=float, default=ALPHA_RANGE[1])
     p.add_argument("--seed", type=int, default=0)
     p.add_argument(
         "--clusters",
@@ -86,7 +86,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--components", type=_components, default=3,
                    help="PCA components of the content features")  # fmt: skip
     p.add_argument("--cv", type=int, default=10, help="tuning folds")
-    p.add_argument("--methods", nargs="+", choices=MODEL_CHOICES, default=list(MODEL_CHOICES))
+    p.add_argument("--methods", nargs="+", choices=MODEL_KINDS, default=list(MODEL_KINDS))
     p.add_argument("--json", type=Path, default=None, help="write the report as JSON")
     p.add_argument("--plots", type=Path, default=None,
                    help="write table1.png and figure1.png into this folder")  # fmt: skip
@@ -97,7 +97,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="train a style model on DATASET and save it as an artefact",
     )
     p.add_argument("dataset", type=Path, metavar="DATASET")
-    p.add_argument("--model", choices=MODEL_CHOICES, default="krr")
+    p.add_argument("--model", choices=MODEL_KINDS, default="krr")
     p.add_argument("-o", "--output", type=Path, required=True, metavar="MODEL.joblib")
     p.add_argument("--components", type=_components, default=3,
                    help="PCA components, or 'auto' to choose by cross-validation")  # fmt: skip

@@ -22,8 +22,7 @@ import sys
 from pathlib import Path
 
 from app.cli.errors import UsageError
-
-FACTORS = ("flow", "weight", "time")
+from app.style.vocabulary import FACTORS
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

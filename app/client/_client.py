@@ -23,6 +23,7 @@ from app.schemas.models import CurveRead, ModelList, ModelRead
 from app.schemas.takes import MotionView, TakeList, TakeRead
 from app.schemas.transfers import TransferCreated, TransferList, TransferRead
 from app.schemas.users import UserCreated, UserRead
+from app.style.vocabulary import ALPHA_RANGE, FACTORS
 
 __all__ = ["API_PREFIX", "DEFAULT_TIMEOUT_S", "TERMINAL_STATUSES", "Client", "Effort"]
 
@@ -37,9 +38,8 @@ M = TypeVar("M", bound=BaseModel)
 
 def _effort(value: Effort) -> dict[str, float]:
     if isinstance(value, Mapping):
-        return {k: float(value[k]) for k in ("flow", "weight", "time")}
-    flow, weight, time_ = value
-    return {"flow": float(flow), "weight": float(weight), "time": float(time_)}
+        return {k: float(value[k]) for k in FACTORS}
+    return {k: float(v) for k, v in zip(FACTORS, value, strict=True)}
 
 
 def _bvh_bytes(source: BvhSource) -> tuple[bytes, str | None]:
@@ -221,8 +221,9 @@ class Client:
         return self._get(ClusterList, "/clusters", limit=limit, offset=offset)
 
     def generate_blends(
-        self, count: int = 20, *, alpha_min: float = -0.25, alpha_max: float = 1.25,
-        seed: int = 0, pair: tuple[int, int] | None = None, idempotency_key: str | None = None,
+        self, count: int = 20, *, alpha_min: float = ALPHA_RANGE[0],
+        alpha_max: float = ALPHA_RANGE[1], seed: int = 0, pair: tuple[int, int] | None = None,
+        idempotency_key: str | None = None,
     ) -> JobRead:
         """Admins: queue ``count`` blends of matched pairs (or of one fragment ``pair``)."""
         body: dict[str, Any] = {"count": count, "alpha_min": alpha_min,

@@ -40,6 +40,7 @@ from app.style.dataset import (
     parse_blends_csv,
     parse_labels_csv,
 )
+from app.style.vocabulary import ALPHA_RANGE
 
 __all__ = [
     "FolderDataset",
@@ -184,8 +185,8 @@ def generate_blends(
     ds: FolderDataset,
     count: int,
     *,
-    alpha_min: float = -0.25,
-    alpha_max: float = 1.25,
+    alpha_min: float = ALPHA_RANGE[0],
+    alpha_max: float = ALPHA_RANGE[1],
     seed: int = 0,
     clusters=None,
     actions: Sequence | None = None,

@@ -2,13 +2,12 @@
 
 from app.models.auth import ApiToken, LoginCode, UserSession
 from app.models.base import Base
-from app.models.blends import ALPHA_MAX, ALPHA_MIN, Blend
+from app.models.blends import Blend
 from app.models.dataset_exports import DatasetExport
 from app.models.evaluations import Evaluation
 from app.models.fragments import ContentMatch, Fragment
 from app.models.jobs import Job, SchedulerLock, WorkerHeartbeat
 from app.models.labels import (
-    FACTORS,
     Label,
     LabelAssignment,
     LabelCount,
@@ -24,9 +23,6 @@ from app.models.transfers import Transfer
 from app.models.users import ROLES, User
 
 __all__ = [
-    "ALPHA_MAX",
-    "ALPHA_MIN",
-    "FACTORS",
     "ROLES",
     "Anchor",
     "ApiToken",

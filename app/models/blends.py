@@ -19,9 +19,7 @@ from sqlalchemy import (
 from sqlalchemy.orm import Mapped, mapped_column
 
 from app.models.base import Base, UTCDateTime, utcnow
-
-ALPHA_MIN = -0.25
-ALPHA_MAX = 1.25
+from app.style.vocabulary import ALPHA_RANGE
 
 
 class Blend(Base):
@@ -44,6 +42,8 @@ class Blend(Base):
 
     __table_args__ = (
         UniqueConstraint("fragment_i_id", "fragment_j_id", "alpha", "seed"),
-        CheckConstraint("alpha >= -0.25 AND alpha <= 1.25", name="alpha_range"),
+        CheckConstraint(
+            f"alpha >= {ALPHA_RANGE[0]} AND alpha <= {ALPHA_RANGE[1]}", name="alpha_range"
+        ),
         CheckConstraint("n_frames > 0", name="n_frames_positive"),
     )

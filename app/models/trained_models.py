@@ -10,8 +10,6 @@ from sqlalchemy.orm import Mapped, mapped_column
 
 from app.models.base import Base, UTCDateTime, utcnow
 
-MODEL_KINDS = ("linear", "ridge", "krr", "svr")
-
 
 class TrainedModel(Base):
     __tablename__ = "trained_models"

@@ -9,17 +9,19 @@ from pydantic import AliasChoices, BaseModel, ConfigDict, Field, model_validator
 
 from app.schemas.common import EffortValues
 from app.schemas.fragments import ESTIMATE_DESCRIPTION
-
-ALPHA_LOW = -0.25
-ALPHA_HIGH = 1.25
+from app.style.vocabulary import ALPHA_RANGE
 
 
 class BlendGenerateRequest(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
     count: int = Field(20, ge=1, le=10_000, description="how many blends to generate")
-    alpha_min: float = Field(ALPHA_LOW, ge=ALPHA_LOW, le=ALPHA_HIGH, allow_inf_nan=False)
-    alpha_max: float = Field(ALPHA_HIGH, ge=ALPHA_LOW, le=ALPHA_HIGH, allow_inf_nan=False)
+    alpha_min: float = Field(
+        ALPHA_RANGE[0], ge=ALPHA_RANGE[0], le=ALPHA_RANGE[1], allow_inf_nan=False
+    )
+    alpha_max: float = Field(
+        ALPHA_RANGE[1], ge=ALPHA_RANGE[0], le=ALPHA_RANGE[1], allow_inf_nan=False
+    )
     seed: int = Field(0, ge=0, le=2**31 - 1)
     fragment_i: int | None = Field(
         None, ge=1, le=2**31 - 1, description="with fragment_j: blend only this pair"

@@ -6,11 +6,13 @@ from typing import Annotated, Generic, Literal, TypeVar
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from app.style.vocabulary import EFFORT_RANGE
+
 T = TypeVar("T")
 
 MAX_ID = 2**31 - 1
 DbId = Annotated[int, Field(ge=1, le=MAX_ID)]
-Effort = Annotated[float, Field(ge=-3.0, le=3.0, allow_inf_nan=False)]
+Effort = Annotated[float, Field(ge=EFFORT_RANGE[0], le=EFFORT_RANGE[1], allow_inf_nan=False)]
 ItemType = Literal["fragment", "blend"]
 
 

@@ -7,7 +7,9 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-ModelKind = Literal["krr", "svr", "ridge", "linear"]
+from app.style.vocabulary import MODEL_KINDS
+
+ModelKind = Literal[MODEL_KINDS]  # type: ignore[valid-type]
 
 
 class TrainRequest(BaseModel):

@@ -7,6 +7,7 @@ from typing import Annotated, Literal
 from pydantic import BaseModel, ConfigDict, Field
 
 from app.schemas.common import DbId, ItemType, ORMModel
+from app.style.vocabulary import FACTORS
 
 
 class ProjectRead(ORMModel):
@@ -27,7 +28,7 @@ class ProjectUpdate(BaseModel):
     repeat_share: Annotated[float, Field(ge=0.0, le=1.0, allow_inf_nan=False)] | None = None
 
 
-Factor = Literal["flow", "weight", "time"]
+Factor = Literal[FACTORS]  # type: ignore[valid-type]
 Pole = Literal["bound", "free", "strong", "light", "sudden", "sustained"]
 
 

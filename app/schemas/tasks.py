@@ -14,8 +14,8 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from app.errors import InvalidInput
-from app.models.blends import ALPHA_MAX, ALPHA_MIN
 from app.schemas.models import ModelKind
+from app.style.vocabulary import ALPHA_RANGE
 
 __all__ = [
     "BlendChunkPayload",
@@ -83,8 +83,8 @@ class SsdRowsPayload(TaskPayload):
 class BlendGenerationPayload(TaskPayload):
     strategy: Literal["active", "random"] = "random"
     count: int = Field(ge=1)
-    alpha_min: float = Field(ALPHA_MIN, ge=ALPHA_MIN, le=ALPHA_MAX)
-    alpha_max: float = Field(ALPHA_MAX, ge=ALPHA_MIN, le=ALPHA_MAX)
+    alpha_min: float = Field(ALPHA_RANGE[0], ge=ALPHA_RANGE[0], le=ALPHA_RANGE[1])
+    alpha_max: float = Field(ALPHA_RANGE[1], ge=ALPHA_RANGE[0], le=ALPHA_RANGE[1])
     seed: int = 0
     estimate: bool = False
     pair: tuple[int, int] | None = None

@@ -7,19 +7,17 @@ from typing import Any
 
 from pydantic import AliasChoices, BaseModel, ConfigDict, Field, model_validator
 
+from app.schemas.common import Effort
 from app.schemas.jobs import JobRead
 from app.schemas.takes import MotionView
-
-EFFORT_LOW = -3.0
-EFFORT_HIGH = 3.0
 
 
 class EffortTarget(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
-    flow: float = Field(ge=EFFORT_LOW, le=EFFORT_HIGH, allow_inf_nan=False)
-    weight: float = Field(ge=EFFORT_LOW, le=EFFORT_HIGH, allow_inf_nan=False)
-    time: float = Field(ge=EFFORT_LOW, le=EFFORT_HIGH, allow_inf_nan=False)
+    flow: Effort
+    weight: Effort
+    time: Effort
 
 
 class EffortKeyframe(EffortTarget):

@@ -26,9 +26,10 @@ import numpy as np
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from app.models.labels import FACTORS, Label
+from app.models.labels import Label
 from app.models.users import User
 from app.services.training import combined_efforts
+from app.style.vocabulary import FACTORS
 
 MIN_ITEMS = 2
 #: The calibration's ``min_shared`` default (:func:`app.style.experts.fit_calibration`).

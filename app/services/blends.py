@@ -28,16 +28,16 @@ from sqlalchemy.orm import Session, aliased
 
 from app.errors import Conflict, InvalidInput, NotFound
 from app.models import Blend, ContentMatch, Fragment, Job, Take, TrainedModel
-from app.models.blends import ALPHA_MAX, ALPHA_MIN
 from app.motion import interpolation, quality
 from app.motion.skeleton import Motion
 from app.schemas.tasks import BlendChunkPayload, BlendGenerationPayload, parse_payload
 from app.services.estimates import estimate_motions, store_estimate_values
-from app.services.jobs import WAIT_FOR_CHILDREN, TaskContext, enqueue_job
-from app.services.matching import content_name, scoped_key
+from app.services.jobs import WAIT_FOR_CHILDREN, TaskContext, enqueue_job, scoped_key
+from app.services.matching import content_name
 from app.services.motion_views import load_item_motion
 from app.services.skeletons import motion_to_npz
 from app.style.blend_plan import plan_blends
+from app.style.vocabulary import ALPHA_RANGE
 
 __all__ = [
     "CHUNK_ITEMS",
@@ -66,8 +66,10 @@ METHOD = "space_time"
 
 def _check_alpha_range(alpha_min: float, alpha_max: float) -> None:
     for name, value in (("alpha_min", alpha_min), ("alpha_max", alpha_max)):
-        if not (np.isfinite(value) and ALPHA_MIN <= value <= ALPHA_MAX):
-            raise InvalidInput(f"{name} must be in [{ALPHA_MIN}, {ALPHA_MAX}], got {value}")
+        if not (np.isfinite(value) and ALPHA_RANGE[0] <= value <= ALPHA_RANGE[1]):
+            raise InvalidInput(
+                f"{name} must be in [{ALPHA_RANGE[0]}, {ALPHA_RANGE[1]}], got {value}"
+            )
     if alpha_min > alpha_max:
         raise InvalidInput(f"alpha_min ({alpha_min}) must not exceed alpha_max ({alpha_max})")
 
@@ -142,8 +144,8 @@ def enqueue_blend_generation(
     session: Session,
     *,
     count: int,
-    alpha_min: float = ALPHA_MIN,
-    alpha_max: float = ALPHA_MAX,
+    alpha_min: float = ALPHA_RANGE[0],
+    alpha_max: float = ALPHA_RANGE[1],
     seed: int = 0,
     fragment_i: int | None = None,
     fragment_j: int | None = None,

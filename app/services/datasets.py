@@ -39,7 +39,6 @@ from sqlalchemy.orm import Session
 from app.errors import Conflict, InvalidInput, NotFound, PayloadTooLarge
 from app.folders import dataset as folder
 from app.models import Blend, DatasetExport, Fragment, Job, Label, Take, User, item_key
-from app.models.blends import ALPHA_MAX, ALPHA_MIN
 from app.motion import bvh, quality
 from app.motion.errors import MotionError
 from app.schemas.dataset import DatasetImportResult
@@ -53,12 +52,14 @@ from app.services.jobs import (
     enqueue_job,
     get_job,
     read_upload,
+    scoped_key,
 )
-from app.services.matching import UNNAMED_ACTION, scoped_key
+from app.services.matching import UNNAMED_ACTION
 from app.services.motion_views import load_item_motion
 from app.services.skeletons import motion_to_npz
 from app.services.takes import add_take_from_motion
 from app.style import dataset as dataset_format
+from app.style.vocabulary import ALPHA_RANGE
 
 __all__ = [
     "ESTIMATE_ANNOTATOR",
@@ -320,10 +321,10 @@ def _import(
             message = str(exc).replace(f"{root}/", "").replace(str(root), "the zip")
             raise InvalidInput(f"dataset: {message}") from None
     for row in ds.blends:
-        if not ALPHA_MIN <= row.alpha <= ALPHA_MAX:
+        if not ALPHA_RANGE[0] <= row.alpha <= ALPHA_RANGE[1]:
             raise InvalidInput(
                 f"blends.csv: blend {row.blend_id!r} has alpha {row.alpha:g}, outside "
-                f"[{ALPHA_MIN}, {ALPHA_MAX}]"
+                f"[{ALPHA_RANGE[0]}, {ALPHA_RANGE[1]}]"
             )
         sig_i = ds.fragments[row.fragment_i].skeleton.signature()
         if sig_i != ds.fragments[row.fragment_j].skeleton.signature():

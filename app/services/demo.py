@@ -33,6 +33,7 @@ from app.services.matching import MATCHING_TASK
 from app.services.takes import add_take_from_motion
 from app.services.training import TRAIN_TASK
 from app.settings import Settings
+from app.style.vocabulary import ALPHA_RANGE
 
 __all__ = [
     "DEMO_BLENDS",
@@ -199,8 +200,8 @@ def prepare_demo(ctx: TaskContext, payload: DemoPayload) -> dict:
         (
             GENERATE_TASK,
             BlendGenerationPayload.build(
-                strategy="random", count=payload.blends, alpha_min=-0.25, alpha_max=1.25,
-                seed=payload.seed, estimate=True,
+                strategy="random", count=payload.blends, alpha_min=ALPHA_RANGE[0],
+                alpha_max=ALPHA_RANGE[1], seed=payload.seed, estimate=True,
             ),
         ),
         (TRAIN_TASK, TrainPayload.build(kind=DEMO_MODEL_KIND)),

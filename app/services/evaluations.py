@@ -36,14 +36,15 @@ from app.services.jobs import (
     TaskContext,
     enqueue_job,
     find_job_result_row,
+    scoped_key,
     status_from_job,
 )
-from app.services.matching import scoped_key
 from app.services.training import CV_FOLDS, TrainingSet, combined_efforts, training_set
 from app.style import evaluation as protocol
 from app.style.headroom import noise_floor
-from app.style.models import MODEL_KINDS, MODEL_LABELS
+from app.style.models import MODEL_LABELS
 from app.style.plots import table1_png
+from app.style.vocabulary import FACTORS, MODEL_KINDS
 
 __all__ = [
     "CHUNK_SPLITS",
@@ -63,7 +64,6 @@ logger = logging.getLogger(__name__)
 EVALUATION_TASK = "evaluations.run"
 SPLITS_TASK = "evaluations.run_splits"
 CHUNK_SPLITS = 50
-FACTORS = protocol.FACTORS
 
 
 def _settings(payload: EvaluationPayload, n: int) -> dict[str, Any]:

@@ -31,7 +31,7 @@ from app.models import ContentMatch, Fragment, Job, Take
 from app.motion import clustering, dtw, pose
 from app.motion.skeleton import Motion
 from app.schemas.tasks import MatchingPayload, SsdRowsPayload
-from app.services.jobs import WAIT_FOR_CHILDREN, TaskContext, enqueue_job
+from app.services.jobs import WAIT_FOR_CHILDREN, TaskContext, enqueue_job, scoped_key
 from app.services.takes import load_take_motion
 
 __all__ = [
@@ -46,7 +46,6 @@ __all__ = [
     "list_clusters",
     "run_matching",
     "run_ssd_rows",
-    "scoped_key",
 ]
 
 logger = logging.getLogger(__name__)
@@ -68,11 +67,6 @@ def content_name(action: str | None) -> str | None:
     if action is None or action == UNNAMED_ACTION or not clustering.is_named(action):
         return None
     return action.strip()
-
-
-def scoped_key(kind: str, user_id: int | None, key: str | None) -> str | None:
-    """An ``Idempotency-Key`` made unique per task and user (None stays None)."""
-    return None if key is None else f"{kind}:{user_id}:{key}"
 
 
 def _fragment_poses(session: Session, fragments: Sequence[Fragment]) -> list[np.ndarray]:

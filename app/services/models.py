@@ -8,7 +8,6 @@ from sqlalchemy.orm import Session
 
 from app.errors import Conflict, InvalidInput, NotFound
 from app.models import Fragment, Take, TrainedModel
-from app.models.blends import ALPHA_MAX, ALPHA_MIN
 from app.services.blends import check_blendable
 from app.services.estimates import estimate_items
 from app.services.label_queue import refresh_scores
@@ -17,6 +16,7 @@ from app.services.training import item_efforts
 from app.style.active import has_predictive_variance, uncertainty_band
 from app.style.artifacts import StyleModelArtifact, load_artifact
 from app.style.features import build_z
+from app.style.vocabulary import ALPHA_RANGE, FACTORS
 
 __all__ = [
     "MAX_CURVE_POINTS",
@@ -30,7 +30,6 @@ __all__ = [
 ]
 
 MAX_CURVE_POINTS = 1001
-FACTORS = ("flow", "weight", "time")
 #: Half-width of the Figure 1 uncertainty band, in posterior standard deviations.
 BAND_WIDTH_SD = 2.0
 
@@ -124,7 +123,7 @@ def fragment_effort(session: Session, fragment_ids: list[int]) -> np.ndarray:
 def model_curve(
     session: Session, model_id: int, fragment_i: int, fragment_j: int, points: int = 31
 ) -> dict:
-    """Predicted Effort of the blend of two fragments for alpha in [-0.25, 1.25] (Figure 1).
+    """Predicted Effort of the blend of two fragments for alpha in ``ALPHA_RANGE`` (Figure 1).
 
     With a kernel ridge model the answer also carries ``uncertainty``: per factor the
     posterior standard deviation of the predicted Effort (the model's own GP posterior,
@@ -151,7 +150,7 @@ def model_curve(
             f"model {model_id} was trained on skeleton {model_skeleton_id(artifact)}, "
             f"fragments {fragment_i} and {fragment_j} are on skeleton {sid}"
         )
-    alpha = np.linspace(ALPHA_MIN, ALPHA_MAX, points)
+    alpha = np.linspace(*ALPHA_RANGE, points)
     known = set(artifact.fragment_ids)
     pair = np.tile(np.array([[0, 1]], dtype=np.int64), (points, 1))
     if str(fragment_i) in known and str(fragment_j) in known:

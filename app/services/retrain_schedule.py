@@ -33,7 +33,7 @@ from app.models.jobs import Job, SchedulerLock
 from app.models.labels import Label, LabelEvent
 from app.models.trained_models import TrainedModel
 from app.services import jobs as jobs_service
-from app.services.matching import scoped_key
+from app.services.jobs import scoped_key
 from app.services.training import enqueue_training
 
 __all__ = [

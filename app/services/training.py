@@ -43,16 +43,16 @@ from sqlalchemy.orm import Session
 
 from app.errors import Conflict, InvalidInput
 from app.models import Blend, Fragment, Job, Label, Take, TrainedModel
-from app.models.trained_models import MODEL_KINDS
 from app.schemas.tasks import TrainPayload
-from app.services.jobs import TaskContext, enqueue_job
+from app.services.jobs import TaskContext, enqueue_job, scoped_key
 from app.services.label_queue import refresh_scores
 from app.services.labels import training_labels
-from app.services.matching import fragment_content, scoped_key
+from app.services.matching import fragment_content
 from app.style.artifacts import load_artifact, save_artifact, train_artifact
 from app.style.evaluation import compare_on_folds
 from app.style.experts import ExpertCalibration, combine_labels
 from app.style.features import build_z, fit_content_basis
+from app.style.vocabulary import MODEL_KINDS
 
 __all__ = [
     "MIN_TRAINING_ROWS",
@@ -69,7 +69,6 @@ __all__ = [
 logger = logging.getLogger(__name__)
 
 TRAIN_TASK = "models.train"
-FACTORS = ("flow", "weight", "time")
 #: Fewer labelled blends than this cannot support 10-fold-style CV meaningfully.
 MIN_TRAINING_ROWS = 6
 CV_FOLDS = 10

@@ -27,6 +27,7 @@ from scipy.linalg import solve_triangular
 
 from app.motion.errors import ShapeError
 from app.style.models import TunedKernelRidge, make_model, rbf_kernel, single_threaded_blas
+from app.style.vocabulary import ALPHA_RANGE
 
 __all__ = [
     "Proposal",
@@ -124,7 +125,7 @@ def propose_candidates(
     *,
     n: int = 5,
     n_alpha: int = 16,
-    alpha_range: tuple[float, float] = (-0.25, 1.25),
+    alpha_range: tuple[float, float] = ALPHA_RANGE,
 ) -> list[Proposal]:
     """The ``n`` (pair, alpha) blends whose labels would most reduce the model's uncertainty.
 

@@ -25,6 +25,7 @@ import numpy as np
 
 from app.motion.errors import MotionError, ShapeError
 from app.style.features import ContentBasis
+from app.style.vocabulary import ALPHA_RANGE, FACTORS
 
 __all__ = [
     "FORMAT",
@@ -43,7 +44,6 @@ log = logging.getLogger(__name__)
 
 FORMAT = "motionstyle.style-model"
 FORMAT_VERSION = 1
-FACTORS = ("flow", "weight", "time")
 
 
 class ArtifactError(MotionError):
@@ -150,7 +150,7 @@ class StyleModelArtifact:
         out = self.predict_z(Z)
         return out[0] if np.ndim(alpha) == 0 else out
 
-    def curve(self, fragment_i: str, fragment_j: str, points: int = 31, alpha_range=(-0.25, 1.25)):
+    def curve(self, fragment_i: str, fragment_j: str, points: int = 31, alpha_range=ALPHA_RANGE):
         """Figure 1 curve: ``{"alpha": [...], "flow": [...], "weight": [...], "time": [...]}``."""
         a = np.linspace(alpha_range[0], alpha_range[1], points)
         E = self.predict_pair(fragment_i, fragment_j, a)

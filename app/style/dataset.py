@@ -27,9 +27,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from app.motion.errors import MotionError
+from app.style.vocabulary import EFFORT_RANGE, FACTORS
 
 __all__ = [
-    "EFFORT_LIMIT",
     "BLENDS_HEADER",
     "LABELS_HEADER",
     "FRAGMENTS_CSV",
@@ -48,12 +48,10 @@ __all__ = [
     "content_clusters",
 ]
 
-EFFORT_LIMIT = 3.0
 BLENDS_HEADER = ("blend_id", "fragment_i", "fragment_j", "alpha")
 LABELS_HEADER = ("item_id", "flow", "weight", "time", "annotator")
 FRAGMENTS_CSV = "fragments.csv"
 FRAGMENTS_HEADER = ("fragment_id", "action", "take", "performer")
-FACTORS = ("flow", "weight", "time")
 
 
 class DatasetError(MotionError):
@@ -169,8 +167,10 @@ def parse_labels_csv(text: str, *, name: str = "labels.csv") -> list[LabelRow]:
         vals = []
         for f in FACTORS:
             x = _number(row[col[f]].strip(), f, where)
-            if not -EFFORT_LIMIT <= x <= EFFORT_LIMIT:
-                raise DatasetError(f"{where}: {f} = {x:g} is outside [-3, 3]")
+            if not EFFORT_RANGE[0] <= x <= EFFORT_RANGE[1]:
+                raise DatasetError(
+                    f"{where}: {f} = {x:g} is outside [{EFFORT_RANGE[0]:g}, {EFFORT_RANGE[1]:g}]"
+                )
             vals.append(x)
         ann = (
             row[col["annotator"]].strip()

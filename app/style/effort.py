@@ -37,6 +37,7 @@ import numpy as np
 from scipy.signal import savgol_filter
 
 from app.motion.errors import ShapeError
+from app.style.vocabulary import EFFORT_RANGE
 
 __all__ = [
     "DESCRIPTOR_NAMES",
@@ -56,7 +57,6 @@ DESCRIPTOR_NAMES = ("jerk", "kinetic_energy", "end_effector_acceleration")
 #: The label source every estimate carries.
 ESTIMATE_SOURCE = "machine"
 SMOOTHING_WINDOW_S = 0.25
-EFFORT_LIMIT = 3.0
 
 # Relative segment masses by joint-name fragment (after de Leva 1996, rounded); a joint
 # carries the mass of the segment it starts. First match wins; unmatched joints get
@@ -323,5 +323,5 @@ class EffortEstimator:
         X = np.log(_check_descriptors(D))
         if self.coef is None:
             u = _DEFAULT_SIGN * standardised_log_descriptors(X, log=False)
-            return EFFORT_LIMIT * np.tanh(u)
-        return np.clip(X @ self.coef.T + self.intercept, -EFFORT_LIMIT, EFFORT_LIMIT)
+            return EFFORT_RANGE[1] * np.tanh(u)
+        return np.clip(X @ self.coef.T + self.intercept, *EFFORT_RANGE)

@@ -25,16 +25,15 @@ from joblib import Parallel, delayed
 from app.motion.errors import ShapeError
 from app.style.headroom import ALPHA_SIGNIFICANCE, headroom_analysis, linear_share
 from app.style.models import (
-    MODEL_KINDS,
     MODEL_LABELS,
     TrainingDataError,
     hyperparameters,
     make_model,
     single_threaded_blas,
 )
+from app.style.vocabulary import FACTORS, MODEL_KINDS
 
 __all__ = [
-    "FACTORS",
     "DEFAULT_SPLITS",
     "DEFAULT_TEST_SIZE",
     "random_splits",
@@ -49,7 +48,6 @@ __all__ = [
 
 log = logging.getLogger(__name__)
 
-FACTORS = ("flow", "weight", "time")
 DEFAULT_SPLITS = 500
 DEFAULT_TEST_SIZE = 20
 

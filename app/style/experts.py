@@ -21,10 +21,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from app.motion.errors import ShapeError
+from app.style.vocabulary import EFFORT_RANGE
 
 __all__ = ["ExpertCalibration", "fit_calibration", "combine_labels"]
 
-EFFORT_LIMIT = 3.0
 SCALE_BOUNDS = (0.25, 4.0)
 
 
@@ -55,7 +55,7 @@ class ExpertCalibration:
             k = idx.get(a)
             if k is not None:
                 out[r] = (E[r] - self.offset[k]) / self.scale[k]
-        return np.clip(out, -EFFORT_LIMIT, EFFORT_LIMIT)
+        return np.clip(out, *EFFORT_RANGE)
 
     def to_dict(self) -> dict:
         return {

@@ -30,6 +30,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from app.motion.errors import ShapeError
+from app.style.vocabulary import FACTORS
 
 __all__ = [
     "ALPHA_SIGNIFICANCE",
@@ -40,7 +41,6 @@ __all__ = [
     "repeat_pairs",
 ]
 
-FACTORS = ("flow", "weight", "time")
 ALPHA_SIGNIFICANCE = 0.05
 #: Fewer test-retest pairs than this leave the noise floor unknown.
 MIN_REPEAT_PAIRS = 5

@@ -23,9 +23,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from app.motion.errors import ShapeError
+from app.style.vocabulary import ALPHA_RANGE
 
 __all__ = [
-    "ALPHA_RANGE",
     "EXTRAPOLATION_PENALTY",
     "Candidate",
     "InversionResult",
@@ -36,7 +36,6 @@ __all__ = [
     "style_curves",
 ]
 
-ALPHA_RANGE = (-0.25, 1.25)
 #: Extrapolation guard of eq. 12 (Effort units per alpha^2 beyond [0, 1]): the choice
 #: minimises ``|| e_bar - f(z) || + penalty * excess(alpha)^2``, excess the distance of
 #: alpha outside [0, 1]. The model is least reliable there: its mean distance from the

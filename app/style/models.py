@@ -64,9 +64,9 @@ from sklearn.utils.validation import check_is_fitted, validate_data
 from threadpoolctl import ThreadpoolController
 
 from app.motion.errors import MotionError
+from app.style.vocabulary import FACTORS, MODEL_KINDS
 
 __all__ = [
-    "MODEL_KINDS",
     "N_TAIL",
     "TrainingDataError",
     "LinearInterpolationBaseline",
@@ -81,12 +81,11 @@ __all__ = [
 
 log = logging.getLogger(__name__)
 
-MODEL_KINDS = ("linear", "ridge", "krr", "svr")
 #: Prior means of the tuned models: the training mean, or the linear interpolation.
 PRIORS = ("mean", "interpolation")
 #: Width of the fixed tail of z: e_i (3), e_j (3), alpha (1).
 N_TAIL = 7
-N_FACTORS = 3
+N_FACTORS = len(FACTORS)
 
 DEFAULT_RIDGE_ALPHAS = tuple(np.logspace(-3, 3, 13).tolist())
 #: RBF widths on standardised z; gamma * n_features is the scale-free quantity, so the grid

@@ -11,9 +11,9 @@ import io
 
 import numpy as np
 
-__all__ = ["table1_png", "effort_curves_png"]
+from app.style.vocabulary import FACTORS
 
-FACTORS = ("flow", "weight", "time")
+__all__ = ["table1_png", "effort_curves_png"]
 
 
 def _pyplot():

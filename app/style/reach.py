@@ -24,7 +24,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from app.motion.errors import ShapeError
-from app.style.inversion import ALPHA_RANGE, PairGrid, predict_grid
+from app.style.inversion import PairGrid, predict_grid
+from app.style.vocabulary import ALPHA_RANGE
 
 __all__ = ["DEFAULT_REACH_TOLERANCE", "Reach", "reach", "reach_of"]
 

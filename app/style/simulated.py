@@ -26,10 +26,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from app.style.effort import kinematic_descriptors, standardised_log_descriptors
+from app.style.vocabulary import EFFORT_RANGE
 
 __all__ = ["SimulatedAnnotator", "simulated_effort", "label_items"]
 
-EFFORT_LIMIT = 3.0
 
 
 def simulated_effort(descriptors) -> np.ndarray:
@@ -39,7 +39,7 @@ def simulated_effort(descriptors) -> np.ndarray:
     flow = np.tanh(-0.9 * xj + 0.5 * xa)
     weight = np.tanh(0.9 * xe - 0.3 * xj)
     time = np.tanh(1.0 * xa + 0.2 * xa**2 - 0.2)
-    return EFFORT_LIMIT * np.stack([flow, weight, time], axis=1)
+    return EFFORT_RANGE[1] * np.stack([flow, weight, time], axis=1)
 
 
 @dataclass(frozen=True)
@@ -75,7 +75,7 @@ class SimulatedAnnotator:
         """Rating (3,) of one item from its kinematic descriptors (3,)."""
         clean = simulated_effort(descriptors)[0]
         e = self.gain * clean + np.asarray(self.bias, dtype=np.float64) + self._noise(item_id)
-        return np.clip(e, -EFFORT_LIMIT, EFFORT_LIMIT)
+        return np.clip(e, *EFFORT_RANGE)
 
     def rate_positions(self, item_id: str, positions, fps: float, parents, masses=None):
         """Rating (3,) of one item from world joint positions (F, J, 3)."""

@@ -65,6 +65,7 @@ from app.style.effort import (
     default_masses,
     end_effectors,
 )
+from app.style.vocabulary import EFFORT_RANGE
 
 __all__ = [
     "NONLINEAR_DESCRIPTOR_NAMES",
@@ -74,7 +75,6 @@ __all__ = [
     "nonlinear_effort",
 ]
 
-EFFORT_LIMIT = 3.0
 NONLINEAR_DESCRIPTOR_NAMES = (
     "peak_energy",
     "burst_share",
@@ -164,7 +164,7 @@ def nonlinear_effort(descriptors) -> np.ndarray:
     u_weight = 0.6 * xp + 0.6 * xc
     u_time = 0.8 * xs - 0.5 * xm + 0.6 * xa * (xs - xa)
     u = np.stack([u_flow, u_weight, u_time], axis=1)
-    return EFFORT_LIMIT * np.tanh(SATURATION_GAIN * u)
+    return EFFORT_RANGE[1] * np.tanh(SATURATION_GAIN * u)
 
 
 @dataclass(frozen=True)
@@ -189,7 +189,7 @@ class NonlinearRater:
     def _rate(self, key: str, descriptors) -> np.ndarray:
         clean = nonlinear_effort(descriptors)[0]
         e = self.gain * clean + np.asarray(self.bias, dtype=np.float64) + self._noise(key)
-        return np.clip(e, -EFFORT_LIMIT, EFFORT_LIMIT)
+        return np.clip(e, *EFFORT_RANGE)
 
     def rate_descriptors(self, item_id: str, descriptors) -> np.ndarray:
         """Rating (3,) of one item from its :func:`nonlinear_descriptors` (7,)."""

@@ -2,9 +2,9 @@
 // test-retest ICC next to the bias and scale that training removes from their labels.
 
 import { get } from "../api.js";
+import { FACTOR_KEYS } from "../effort.js";
 import { fmt, guarded, h, replace } from "../ui.js";
 
-const FACTORS = ["flow", "weight", "time"];
 const cap = (s) => s.charAt(0).toUpperCase() + s.slice(1);
 
 function factorTable(report) {
@@ -12,7 +12,7 @@ function factorTable(report) {
     h("caption", {}, "Agreement between experts (first ratings)"),
     h("thead", {}, h("tr", {}, h("th", { scope: "col" }, "factor"), h("th", { scope: "col" }, "ICC(2,1)"),
       h("th", { scope: "col" }, "Krippendorff α"), h("th", { scope: "col" }, "items rated twice"))),
-    h("tbody", {}, FACTORS.map((f) => {
+    h("tbody", {}, FACTOR_KEYS.map((f) => {
       const s = report.factors[f] || {};
       return h("tr", {}, h("th", { scope: "row" }, cap(f)), h("td", {}, fmt(s.icc, 2)),
         h("td", {}, fmt(s.krippendorff_alpha, 2)), h("td", {}, String(s.n_items ?? 0)));
@@ -20,7 +20,7 @@ function factorTable(report) {
 }
 
 function expertTable(report) {
-  const perFactor = (obj, digits, signed) => FACTORS.map((f) => {
+  const perFactor = (obj, digits, signed) => FACTOR_KEYS.map((f) => {
     const v = obj ? obj[f] : null;
     const text = fmt(v, digits);
     return h("td", {}, signed && typeof v === "number" && v > 0 ? `+${text}` : text);
@@ -31,7 +31,7 @@ function expertTable(report) {
       h("tr", {}, h("th", { scope: "col", rowspan: 2 }, "expert"), h("th", { scope: "col", rowspan: 2 }, "labels"),
         h("th", { scope: "colgroup", colspan: 3 }, "test-retest ICC"), h("th", { scope: "colgroup", colspan: 3 }, "bias"),
         h("th", { scope: "colgroup", colspan: 3 }, "scale")),
-      h("tr", {}, [0, 1, 2].flatMap(() => FACTORS.map((f) => h("th", { scope: "col" }, cap(f)))))),
+      h("tr", {}, [0, 1, 2].flatMap(() => FACTOR_KEYS.map((f) => h("th", { scope: "col" }, cap(f)))))),
     h("tbody", {}, report.experts.map((e) => h("tr", {},
       h("th", { scope: "row" }, e.name || `#${e.annotator_id}`),
       h("td", {}, `${e.n_labels} (${e.n_repeats} repeats)`),

@@ -1,6 +1,7 @@
 // The corpus page's long-running actions: content matching (clusters) and blend generation.
 
 import { get, idempotencyKey, post } from "../api.js";
+import { ALPHA_RANGE } from "../effort.js";
 import { helpLine } from "../glossary.js";
 import { guarded, h, jobProgress, replace } from "../ui.js";
 
@@ -58,8 +59,8 @@ export function clustersSection(errors, onDone) {
 export function blendsForm(errors) {
   const field = (id, label, attrs) => [h("label", { for: id }, label), h("input", { id, type: "number", ...attrs })];
   const [cl, count] = field("blend-count", "Count ", { min: 1, step: 1, value: 20, required: true });
-  const [al, amin] = field("blend-amin", " α from ", { min: -0.25, max: 1.25, step: 0.05, value: -0.25, required: true });
-  const [bl, amax] = field("blend-amax", " to ", { min: -0.25, max: 1.25, step: 0.05, value: 1.25, required: true });
+  const [al, amin] = field("blend-amin", " α from ", { min: ALPHA_RANGE[0], max: ALPHA_RANGE[1], step: 0.05, value: ALPHA_RANGE[0], required: true });
+  const [bl, amax] = field("blend-amax", " to ", { min: ALPHA_RANGE[0], max: ALPHA_RANGE[1], step: 0.05, value: ALPHA_RANGE[1], required: true });
   const [sl, seed] = field("blend-seed", " Random seed ", { step: 1, value: 0 });
   const slot = h("div");
   const result = h("p", { class: "muted", role: "status" });

@@ -3,9 +3,9 @@
 
 import { API_ROOT, get, idempotencyKey, post } from "../api.js";
 import { barChart } from "../charts.js";
+import { FACTOR_KEYS } from "../effort.js";
 import { fmt, guarded, h, jobProgress, replace, shortTime } from "../ui.js";
 
-const FACTOR_ORDER = ["flow", "weight", "time"];
 const cap = (s) => s.charAt(0).toUpperCase() + s.slice(1);
 const methodName = (methods, m) => (typeof methods[m].label === "string" ? methods[m].label : m);
 
@@ -15,7 +15,7 @@ function factorsOf(methods) {
   for (const m of Object.values(methods)) {
     for (const [k, v] of Object.entries(m || {})) if (v && typeof v === "object" && "mse_mean" in v) keys.add(k);
   }
-  return [...FACTOR_ORDER.filter((k) => keys.has(k)), ...[...keys].filter((k) => !FACTOR_ORDER.includes(k))];
+  return [...FACTOR_KEYS.filter((k) => keys.has(k)), ...[...keys].filter((k) => !FACTOR_KEYS.includes(k))];
 }
 
 function reportView(ev) {
@@ -49,7 +49,7 @@ function headroomView(ev) {
   const head = ev.report && ev.report.headroom;
   if (!head || !head.factors) return null;
   const methods = ev.report.methods || {};
-  const factors = FACTOR_ORDER.filter((f) => head.factors[f]);
+  const factors = FACTOR_KEYS.filter((f) => head.factors[f]);
   const kinds = factors.length ? Object.keys(head.factors[factors[0]].methods || {}) : [];
   const cellOf = (m) => {
     const share = m.headroom_share;

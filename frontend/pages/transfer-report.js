@@ -1,10 +1,9 @@
 // The per-snippet report of a transfer: segments for the timeline and a table.
 
 import { rangeChart } from "../charts.js";
+import { FACTOR_KEYS } from "../effort.js";
 import { helpLine } from "../glossary.js";
 import { fmt, h } from "../ui.js";
-
-const FACTORS = ["flow", "weight", "time"];
 
 /** Shown with three decimals as 0.000: the snippet is, to that precision, its matched fragment. */
 const ZERO_SSD = 0.0005;
@@ -86,12 +85,12 @@ export function reachPanel(transfer) {
     : h("p", { class: "muted reach-warning" }, "The target is within reach of every snippet's blends.");
   const chart = rangeChart({
     title: "Reachable Effort per snippet (bar), target (tick) and chosen blend (dot)",
-    factors: FACTORS.map((f) => f[0].toUpperCase() + f.slice(1)),
+    factors: FACTOR_KEYS.map((f) => f[0].toUpperCase() + f.slice(1)),
     rows: report.snippets.map((s, i) => ({
       label: `#${i + 1}`,
       out: Boolean(s.unreachable),
       note: s.unreachable ? `out of reach (${fmt(s.target_distance, 2)})` : `${fmt(s.target_distance, 2)} away`,
-      cells: FACTORS.map((f) => ({
+      cells: FACTOR_KEYS.map((f) => ({
         min: s.reachable_min ? s.reachable_min[f] : -3,
         max: s.reachable_max ? s.reachable_max[f] : 3,
         target: goal(s)[f],

@@ -25,6 +25,7 @@ from app.style.evaluation import random_splits
 from app.style.experts import combine_labels
 from app.style.models import make_model
 from app.style.simulated import SimulatedAnnotator, simulated_effort
+from app.style.vocabulary import FACTORS
 from tests.factories import UserFactory
 from tests.ml_data import prepare_small
 
@@ -34,7 +35,6 @@ BIASED = [
     SimulatedAnnotator(seed=2, bias=(-0.8, 0.8, -0.8), gain=1 / 0.7),
     SimulatedAnnotator(seed=3),
 ]
-FACTORS = ("flow", "weight", "time")
 
 
 @pytest.fixture

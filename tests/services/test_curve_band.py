@@ -11,9 +11,9 @@ from app.services import models as models_service
 from app.services import training
 from app.style.active import predictive_variance
 from app.style.artifacts import load_artifact
+from app.style.vocabulary import FACTORS
 from tests.ml_data import assert_succeeded, prepare_small, run_jobs
 
-FACTORS = ("flow", "weight", "time")
 POINTS = 61  # alpha step 0.025
 
 

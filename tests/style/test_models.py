@@ -10,7 +10,6 @@ from sklearn.utils.estimator_checks import parametrize_with_checks
 from threadpoolctl import threadpool_limits
 
 from app.style.models import (
-    MODEL_KINDS,
     LinearInterpolationBaseline,
     TrainingDataError,
     TunedKernelRidge,
@@ -20,6 +19,7 @@ from app.style.models import (
     hyperparameters,
     make_model,
 )
+from app.style.vocabulary import MODEL_KINDS
 
 from .conftest import synthetic_blends, true_effort
 

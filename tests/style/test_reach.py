@@ -5,8 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from app.style.inversion import ALPHA_RANGE, predict_grid
+from app.style.inversion import predict_grid
 from app.style.reach import DEFAULT_REACH_TOLERANCE, reach, reach_of
+from app.style.vocabulary import ALPHA_RANGE
 
 
 class Linear:

@@ -15,10 +15,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from app.motion.skeleton import Motion
+from app.style.vocabulary import FACTORS
 
 __all__ = ["SnippetReport", "TransferReport", "TransferResult"]
-
-FACTORS = ("flow", "weight", "time")
 
 
 def _effort(values) -> dict | None:
