@@ -7,9 +7,9 @@ blending one stride with another can. This module finds the units.
 Method
 ------
 1. The legs are found by :func:`app.motion.ik.find_leg_chains`; the ankle of each leg is
-   its foot. Contacts are :func:`app.motion.quality.foot_contacts` with the core's default
-   thresholds (fractions of the figure scale), cleaned: gaps in a contact shorter than
-   ``GAP_FILL_S`` are filled, contacts shorter than ``MIN_CONTACT_S`` dropped.
+   its foot. Contacts are :func:`app.motion.quality.detect_foot_contacts` on the ankles (the
+   core's default thresholds, fractions of the figure scale), cleaned: gaps in a contact
+   shorter than ``GAP_FILL_S`` are filled, contacts shorter than ``MIN_CONTACT_S`` dropped.
 2. A **heel strike** is the first frame of a contact that follows a swing (a run of
    non-contact frames) of at least ``MIN_SWING_S``. A foot planted from the first frame
    has not struck.
