@@ -260,6 +260,15 @@ def anchors_shown_to(session: Session, user: User) -> bool:
     return settings is None or bool(settings.show_anchors)
 
 
+def estimates_shown_to(session: Session, user: User) -> bool:
+    """Whether ``user`` sees the machine Effort estimates of items: an admin always, anyone
+    else while the project shows them (off until an admin turns them on)."""
+    if user.role == "admin":
+        return True
+    settings = session.get(ProjectSettings, PROJECT_ROW_ID)
+    return settings is not None and bool(settings.show_estimates)
+
+
 def shown_anchor(session: Session, item_type: str, item_id: int) -> bool:
     """Whether the item is a reference clip (anchor) and the project shows anchors."""
     settings = session.get(ProjectSettings, PROJECT_ROW_ID)

@@ -61,3 +61,22 @@ def test_no_code_in_app_passes_a_role_flag():
         if re.search(r"\bis_admin\b", line)
     ]
     assert hits == []
+
+
+# app/services/labels.py (the labelling queue, being reworked) still compares roles itself in
+# _owned and list_labels; it moves to app.access.owns / require with that change
+ROLE_CHECKS_PENDING = {"services/labels.py"}
+
+
+def test_role_and_owner_decisions_live_in_app_access():
+    """Services and routes ask ``app.access`` (and routes' role dependencies in
+    ``app/api/deps.py``); none compares the caller's role itself."""
+    hits = [
+        f"{path.relative_to(APP)}:{n}: {line.strip()}"
+        for folder in ("services", "api/routes")
+        for path in sorted((APP / folder).rglob("*.py"))
+        if str(path.relative_to(APP)) not in ROLE_CHECKS_PENDING
+        for n, line in enumerate(path.read_text().splitlines(), 1)
+        if re.search(r"\buser\.role\b", line)
+    ]
+    assert hits == []

@@ -21,6 +21,7 @@ from pydantic import BaseModel
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
+from app import access
 from app.models import Blend, Fragment, Label, item_key
 from app.models.users import User
 from app.motion.errors import MotionError
@@ -30,7 +31,6 @@ from app.schemas.tasks import RecomputeEstimatesPayload
 from app.services.jobs import TaskContext
 from app.services.labels import upsert_estimate
 from app.services.motion_views import load_item_motion
-from app.services.project import get_project_settings
 from app.style.effort import EffortEstimator, motion_descriptors
 
 __all__ = [
@@ -216,8 +216,9 @@ def estimates_of(
 
 
 def estimates_shown_to(session: Session, user: User) -> bool:
-    """Admins always see machine estimates; others when the project shows them."""
-    return user.role == "admin" or bool(get_project_settings(session).show_estimates)
+    """Admins always see machine estimates; others when the project shows them
+    (:func:`app.access.estimates_shown_to`)."""
+    return access.estimates_shown_to(session, user)
 
 
 def with_estimates(
