@@ -63,6 +63,26 @@ def test_each_role_is_admitted_exactly_where_the_table_says(client, admin, exper
     assert wrong == []
 
 
+def test_a_row_scoped_route_answers_a_missing_row_with_404(client, admin, expert, client_user):
+    """Rows scoped to their owner (``owner``, ``self``, ``item``): an admitted role asking for
+    a row it cannot see gets 404, the answer of :func:`app.access.require`, never 403."""
+    users = {"admin": admin, "expert": expert, "client": client_user}
+    wrong, checked = [], set()
+    for method, path in _routes():
+        rule = ACCESS[f"{method} {path}"]
+        if method != "GET" or rule.scope == "all" or "{" not in path:
+            continue
+        checked.add(path.removeprefix(API_PREFIX))
+        url = re.sub(r"\{[^}]+\}", MISSING_ID, path)
+        for role in sorted(rule.roles or ()):
+            r = client.get(url, headers=users[role].headers)
+            if (r.status_code, r.json().get("code")) != (404, "not_found"):
+                wrong.append((path, role, r.status_code))
+    assert wrong == []
+    assert {"/jobs/{job_id}", "/transfers/{transfer_id}", "/takes/{take_id}",
+            "/fragments/{fragment_id}/motion"} <= checked
+
+
 @pytest.fixture
 def owned(session, admin, client_user, session_factory):
     """Takes and transfers of two clients and an admin."""
