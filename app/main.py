@@ -10,8 +10,6 @@ from __future__ import annotations
 
 import contextvars
 import gc
-import importlib
-import importlib.util
 import json
 import logging
 import time
@@ -30,6 +28,24 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 from app import __version__
 from app.api.errors import install_exception_handlers
 from app.api.headers import SecurityHeadersMiddleware
+from app.api.routes import (
+    anchors,
+    auth,
+    blends,
+    dataset,
+    evaluations,
+    fragments,
+    health,
+    jobs,
+    labels,
+    matching,
+    models,
+    project,
+    takes,
+    transfers,
+    users,
+    workers,
+)
 from app.db import build_session_factory, engine_from_settings
 from app.settings import Settings, get_settings
 
@@ -37,26 +53,13 @@ logger = logging.getLogger(__name__)
 access_logger = logging.getLogger("motionstyle.access")
 
 API_PREFIX = "/api/v1"
-# Route modules under app/api/routes, each exposing ``router``; optional ones are included
-# when present.
-ROUTE_MODULES = (
-    "auth",
-    "users",
-    "project",
-    "anchors",
-    "takes",
-    "fragments",
-    "labels",
-    "matching",
-    "blends",
-    "models",
-    "evaluations",
-    "transfers",
-    "dataset",
-    "jobs",
-    "workers",
-)
-CORE_ROUTE_MODULES = frozenset(ROUTE_MODULES[:7])  # must import; the others may be absent
+#: The route modules whose ``router`` is served under ``API_PREFIX``, in inclusion order.
+API_ROUTES = (
+    auth, users, project, anchors, takes, fragments, labels, matching, blends, models,
+    evaluations, transfers, dataset, jobs, workers,
+)  # fmt: skip
+#: Their names under ``app.api.routes``, for tests that walk every route.
+ROUTE_MODULES = tuple(m.__name__.rpartition(".")[2] for m in API_ROUTES)
 REQUEST_ID_HEADER = "x-request-id"
 # Sync endpoints run on this many threads. The work is mostly Python (GIL-bound), so a few
 # threads overlap the database waits; many threads only queue on the GIL, where a request
@@ -207,21 +210,15 @@ def _announce_first_admin(factory: sessionmaker[Session], settings: Settings) ->
 
 
 def _seed_demo(factory: sessionmaker[Session], settings: Settings) -> None:
-    if importlib.util.find_spec("app.services.demo") is None:
-        logger.info("demo corpus module not installed; skipping the demo seed")
-        return
-    try:
-        from app.services.demo import seed_demo_if_empty
+    from app.services.demo import seed_demo_if_empty
 
+    try:
         seed_demo_if_empty(factory, settings)
     except Exception:  # noqa: BLE001 - the service must start even when seeding fails
         logger.exception("seeding the demo corpus failed; the service starts without it")
 
 
 def _start_worker(factory: sessionmaker[Session], settings: Settings) -> Any | None:
-    if importlib.util.find_spec("worker.inprocess") is None:
-        logger.warning("worker.inprocess is not available; jobs wait for an external worker")
-        return None
     from worker.inprocess import start_in_process_worker
 
     return start_in_process_worker(factory, settings)
@@ -241,18 +238,7 @@ def _freeze_startup_heap() -> None:
 
 
 def _include_routers(app: FastAPI) -> None:
-    for name in ROUTE_MODULES:
-        module_name = f"app.api.routes.{name}"
-        if importlib.util.find_spec(module_name) is None:
-            continue
-        if name in CORE_ROUTE_MODULES:
-            module = importlib.import_module(module_name)
-        else:
-            try:
-                module = importlib.import_module(module_name)
-            except ImportError:
-                logger.exception("the %s endpoints are unavailable: import failed", name)
-                continue
+    for module in API_ROUTES:
         app.include_router(module.router, prefix=API_PREFIX)
 
 
@@ -337,8 +323,6 @@ def create_app(
     )
     app.add_middleware(SecurityHeadersMiddleware, frontend_dir=settings.frontend_dir)
     app.add_middleware(RequestContextMiddleware)
-    from app.api.routes import health
-
     app.include_router(health.router)
     _include_routers(app)
     _mount_frontend(app, settings)
