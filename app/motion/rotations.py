@@ -30,7 +30,6 @@ __all__ = [
     "euler_to_matrix",
     "matrix_to_euler",
     "euler_to_quat",
-    "quat_to_euler",
     "quat_multiply",
     "quat_conjugate",
     "quat_normalize",
@@ -275,11 +274,6 @@ def expmap_to_matrix(e) -> np.ndarray:
 def matrix_to_expmap(R) -> np.ndarray:
     """Matrices (..., 3, 3) to exponential maps (..., 3) with angle in [0, pi]."""
     return quat_to_expmap(matrix_to_quat(R))
-
-
-def quat_to_euler(q, order: str, *, degrees: bool = False) -> np.ndarray:
-    """Quaternions (..., 4) to Euler angles (..., 3), see :func:`matrix_to_euler`."""
-    return matrix_to_euler(quat_to_matrix(q), order, degrees=degrees)
 
 
 def euler_to_expmap(angles, order: str, *, degrees: bool = False) -> np.ndarray:

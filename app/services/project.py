@@ -100,10 +100,3 @@ def set_anchor(session: Session, factor: str, pole: str, item_type: str, item_id
 def motion_url(item_type: str, item_id: int) -> str:
     """Where the viewer fetches an item's motion."""
     return f"/api/v1/{item_type}s/{item_id}/motion"
-
-
-def get_anchor(session: Session, anchor_id: int) -> Anchor:
-    anchor = session.get(Anchor, anchor_id)
-    if anchor is None:
-        raise NotFound(f"anchor {anchor_id} does not exist")
-    return anchor

@@ -23,7 +23,6 @@ from sqlalchemy import select
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
-from app.errors import NotFound
 from app.models.skeletons import SkeletonRow
 from app.motion.skeleton import Joint, Motion, Skeleton
 
@@ -119,11 +118,4 @@ def get_or_create_skeleton(session: Session, skeleton: Skeleton) -> SkeletonRow:
         row = session.scalar(select(SkeletonRow).where(SkeletonRow.signature_hash == key))
         if row is None:  # pragma: no cover - the conflicting row vanished
             raise
-    return row
-
-
-def get_skeleton(session: Session, skeleton_id: int) -> SkeletonRow:
-    row = session.get(SkeletonRow, skeleton_id)
-    if row is None:
-        raise NotFound(f"skeleton {skeleton_id} does not exist")
     return row
