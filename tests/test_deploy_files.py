@@ -1,5 +1,6 @@
 """docker-compose.yml must be a valid deployment description (no Docker engine runs here)."""
 
+import json
 import shutil
 import subprocess
 
@@ -35,4 +36,12 @@ def test_compose_structure():
 
 @pytest.mark.skipif(not _has_compose_plugin(), reason="docker compose plugin not installed")
 def test_compose_config_valid():
-    subprocess.run(["docker", "compose", "-f", str(COMPOSE), "config", "-q"], check=True)
+    out = subprocess.run(
+        ["docker", "compose", "-f", str(COMPOSE), "config", "--format", "json"],
+        capture_output=True, text=True,
+    )
+    assert out.returncode == 0, out.stderr
+    resolved = json.loads(out.stdout)["services"]
+    assert set(resolved) == {"db", "api", "worker"}
+    for name in ("api", "worker"):
+        assert resolved[name]["environment"]["MOTIONSTYLE_DATABASE_URL"]

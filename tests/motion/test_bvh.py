@@ -615,7 +615,14 @@ def test_fuzz_garbage_raises_bvherror(text):
 @given(st.text(alphabet=" \t\r\n{}0123456789.-eE+abcdefghijklmnopqrstuvwxyzHIERARCHYROOTJOINT"
                         "OFFSETCHANNELSMOTIONFrames:Time", max_size=400))
 def test_fuzz_bvh_alphabet_soup_raises_bvherror(tail):
-    try:
-        bvh.parse("HIERARCHY\nROOT a\n{\n" + tail)
-    except BVHError:
-        pass
+    # Without a MOTION keyword no soup is a valid file (even a complete hierarchy is not,
+    # see the test below), so every one must be refused, and with a BVHError.
+    with pytest.raises(BVHError):
+        bvh.parse("HIERARCHY\nROOT a\n{\n" + tail.replace("MOTION", "MOTIO"))
+
+
+def test_a_complete_hierarchy_without_motion_raises_bvherror():
+    text = "HIERARCHY\nROOT a\n{\nOFFSET 0 0 0\nCHANNELS 1 Yrotation\n}\n"
+    with pytest.raises(BVHError, match="missing MOTION section"):
+        bvh.parse(text)
+    assert bvh.parse(text + "MOTION\nFrames: 1\nFrame Time: 0.1\n0\n").n_frames == 1
