@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from app.style.effort import kinematic_descriptors, standardised_log_descriptors
+from app.style.effort import standardised_log_descriptors
 from app.style.vocabulary import EFFORT_RANGE
 
 __all__ = ["SimulatedAnnotator", "simulated_effort", "label_items"]
@@ -76,11 +76,6 @@ class SimulatedAnnotator:
         clean = simulated_effort(descriptors)[0]
         e = self.gain * clean + np.asarray(self.bias, dtype=np.float64) + self._noise(item_id)
         return np.clip(e, *EFFORT_RANGE)
-
-    def rate_positions(self, item_id: str, positions, fps: float, parents, masses=None):
-        """Rating (3,) of one item from world joint positions (F, J, 3)."""
-        d = kinematic_descriptors(positions, fps, parents, masses=masses)
-        return self.rate_descriptors(item_id, d)
 
     def rate_motion(self, item_id: str, motion) -> np.ndarray:
         """Rating (3,) of an :class:`app.motion.skeleton.Motion`."""

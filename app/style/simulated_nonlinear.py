@@ -195,11 +195,6 @@ class NonlinearRater:
         """Rating (3,) of one item from its :func:`nonlinear_descriptors` (7,)."""
         return self._rate(item_id, descriptors)
 
-    def rate_positions(self, item_id: str, positions, fps: float, parents, masses=None):
-        """Rating (3,) of one item from world joint positions (F, J, 3)."""
-        d = nonlinear_descriptors(positions, fps, parents, masses=masses)
-        return self.rate_descriptors(item_id, d)
-
     def rate_motion(self, item_id: str, motion) -> np.ndarray:
         """Rating (3,) of an :class:`app.motion.skeleton.Motion`."""
         return self.rate_descriptors(item_id, motion_nonlinear_descriptors(motion))

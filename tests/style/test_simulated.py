@@ -1,6 +1,7 @@
 import numpy as np
 import pytest
 
+from app.style.effort import kinematic_descriptors
 from app.style.simulated import SimulatedAnnotator, simulated_effort
 
 
@@ -39,7 +40,7 @@ def test_rating_does_not_change_when_the_clip_is_moved_or_turned(bandai_dir):
         np.testing.assert_allclose(rater.rate_motion("f1", moved), base, atol=1e-6)
     p = forward_kinematics(clip)
     parents = clip.skeleton.parents
-    at_rest = rater.rate_positions("f1", p, clip.fps, parents)
+    at_rest = rater.rate_descriptors("f1", kinematic_descriptors(p, clip.fps, parents))
     moved_p = move_positions(p, 37.0, [2000.0, 0.0, -300.0], joints=slice(1, None))
-    np.testing.assert_allclose(rater.rate_positions("f1", moved_p, clip.fps, parents), at_rest,
-                               atol=1e-6)
+    moved = rater.rate_descriptors("f1", kinematic_descriptors(moved_p, clip.fps, parents))
+    np.testing.assert_allclose(moved, at_rest, atol=1e-6)

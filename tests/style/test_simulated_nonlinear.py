@@ -34,7 +34,6 @@ def test_ratings_are_deterministic_per_item_bounded_and_retests_are_new_draws():
     assert np.all(np.abs(NonlinearRater(noise_std=5.0).rate_descriptors("x", d)) <= 3)
     quiet = NonlinearRater(noise_std=0.0)
     np.testing.assert_allclose(quiet.rate_descriptors("x", d), nonlinear_effort(d)[0])
-    np.testing.assert_allclose(quiet.rate_positions("x", p, fps, par), nonlinear_effort(d)[0])
 
 
 def test_documented_effects():
@@ -54,12 +53,13 @@ def test_documented_effects():
 def test_moved_or_turned_positions_rate_the_same():
     p, fps, par = _wave()
     rater = NonlinearRater(seed=2)
-    base = rater.rate_positions("i", p, fps, par)
+    base = rater.rate_descriptors("i", nonlinear_descriptors(p, fps, par))
     from tests.style.rigid import move_positions
 
     for deg, shift in ((90.0, [20.0, 0.0, 0.0]), (37.0, [-3.0, 0.0, 20.0])):
         moved = move_positions(p, deg, shift)
-        np.testing.assert_allclose(rater.rate_positions("i", moved, fps, par), base, atol=1e-6)
+        again = rater.rate_descriptors("i", nonlinear_descriptors(moved, fps, par))
+        np.testing.assert_allclose(again, base, atol=1e-6)
 
 
 @pytest.mark.realdata
