@@ -66,6 +66,7 @@ __all__ = [
     "prune_finished_jobs",
     "release_job",
     "report_progress",
+    "scoped_key",
     "status_from_job",
     "sweep_expired_leases",
 ]
@@ -244,6 +245,16 @@ def on_jobs_committed(
         event.remove(session_factory, "after_rollback", _rolled_back)
 
     return remove
+
+
+def scoped_key(kind: str, user_id: int | None, key: str | None) -> str | None:
+    """The job idempotency key for a request's ``Idempotency-Key``: unique per task kind and
+    user, so two users (or two tasks) sending the same header value never share a job.
+
+    >>> scoped_key("transfers.run", 7, "abc"), scoped_key("transfers.run", 7, None)
+    ('transfers.run:7:abc', None)
+    """
+    return None if key is None else f"{kind}:{user_id}:{key}"
 
 
 def enqueue_job(
