@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import base64
 import hashlib
+import json
 import re
 
 import pytest
@@ -56,9 +57,19 @@ def test_page_policy_allows_exactly_what_the_front_end_uses(client):
     for body in inline:
         digest = base64.b64encode(hashlib.sha256(body.encode()).digest()).decode()
         assert f"'sha256-{digest}'" in csp["script-src"]
-    # every module and the vendored three.js come from this origin
+    # every module and the vendored three.js come from this origin: a bare specifier only
+    # through the page's import map, whose every address is a path on this origin
     for src in re.findall(r'src="([^"]+)"', r.text):
         assert src.startswith("/"), src
+    maps = re.findall(r'<script type="importmap">(.*?)</script>', r.text, re.S)
+    imports = json.loads(maps[0])["imports"] if maps else {}
+    assert all(target.startswith("/") for target in imports.values()), imports
+
+    def mapped(spec: str) -> bool:
+        return spec in imports or any(
+            k.endswith("/") and spec.startswith(k) for k in imports
+        )
+
     for js in (REPO_ROOT / "frontend").rglob("*.js"):
         if "node_modules" in js.parts:
             continue
@@ -66,7 +77,7 @@ def test_page_policy_allows_exactly_what_the_front_end_uses(client):
         specs = re.findall(r'^import\s[^;]*?from\s+"([^"]+)"', text, re.M)
         specs += re.findall(r'\bimport\(\s*"([^"]+)"', text)
         for spec in specs:
-            assert spec.startswith(("/", "./", "../")), (js.name, spec)
+            assert spec.startswith(("/", "./", "../")) or mapped(spec), (js.name, spec)
     assert csp["img-src"] == ["'self'", "data:"]  # the favicon is a data: URL
 
 
