@@ -92,7 +92,15 @@ def _seed(url: str, n_experts: int, n_items: int) -> list[str]:
     return tokens
 
 
-def _start_server(url: str, port: int, var_dir: Path) -> subprocess.Popen:
+def _start_server(
+    url: str, port: int, var_dir: Path, *, keep_alive_s: float | None = None,
+    switch_interval_s: float | None = None,
+) -> subprocess.Popen:
+    """``keep_alive_s``: uvicorn's idle keep-alive timeout (its default, 5 s, closes the
+    connection of a client pausing longer; the client's next request may then meet the
+    closed socket). ``switch_interval_s``: the server's ``sys.setswitchinterval`` (Python's
+    default 5 ms is how long a thread back from a database round trip may wait for the GIL
+    while another request's thread runs Python code)."""
     env = {
         **os.environ,
         "MOTIONSTYLE_DATABASE_URL": url,
@@ -102,10 +110,16 @@ def _start_server(url: str, port: int, var_dir: Path) -> subprocess.Popen:
         "MOTIONSTYLE_ENVIRONMENT": "test",
         "MOTIONSTYLE_SECRET_KEY": BENCH_SECRET_KEY,
     }
+    launcher = ["-m", "uvicorn"]
+    if switch_interval_s is not None:
+        launcher = ["-c", f"import sys; sys.setswitchinterval({switch_interval_s!r}); "
+                    "from uvicorn.main import main; main()"]
     cmd = [
-        sys.executable, "-m", "uvicorn", "app.main:create_app", "--factory",
+        sys.executable, *launcher, "app.main:create_app", "--factory",
         "--host", "127.0.0.1", "--port", str(port), "--log-level", "warning", "--no-access-log",
     ]
+    if keep_alive_s is not None:
+        cmd += ["--timeout-keep-alive", f"{keep_alive_s:g}"]
     proc = subprocess.Popen(cmd, cwd=REPO_ROOT, env=env)
     import httpx
 

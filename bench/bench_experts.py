@@ -1,0 +1,291 @@
+"""100 experts labelling at their own pace against PostgreSQL, through the real HTTP service.
+
+The project's latency target (issue 17): 100 simulated experts, each pausing for an
+exponentially distributed time of mean 3 s while they watch a clip, against PostgreSQL:
+p95 of *next item* and of *submit* under 25 ms.
+
+The script creates a temporary PostgreSQL database on ``--admin-url`` (dropped at the end),
+migrates it, adds an admin, ``--experts`` experts and ``--items`` fragments (every item
+scored, as after a model activation, unless ``--unscored``), starts ``uvicorn`` on
+127.0.0.1 on a free port (one process, no worker, no demo) and runs, in this process, one
+asyncio task per expert on its own keep-alive connection for ``--seconds``:
+
+    GET /labels/next (timed)  ->  pause ~ Exp(mean --think-s)  ->  POST /labels (timed)
+
+then straight to the next item, as the labelling page does after a submit. Each expert
+starts after its own exponential pause, so they do not act in step. It prints p50/p95/p99
+of both requests, the request rate, the server's CPU per request (``/proc``) and the load
+average before and after. A second, separate figure is the closed-loop throughput: the same
+service driven by ``--closed-clients`` experts without pauses for ``--closed-seconds``,
+reported as requests per second per core of server CPU (1000 / server CPU ms per request)
+and per machine core. It is not a target; on this machine the clients and PostgreSQL share
+the server's two cores.
+
+The peer, measured in the same run with the same experts and pacing (``--floor-seconds``):
+``GET /healthz`` (no database) and ``GET /api/v1/auth/me`` (the token and user lookups
+every labelling request also makes). What they cost is what any request costs on the
+machine as loaded at that moment; the labelling requests cannot be faster.
+
+Run: ``.venv/bin/python -m bench.bench_experts [--seconds 75] [--experts 100]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import gc
+import json
+import os
+import random
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+REPO_ROOT = Path(__file__).resolve().parent.parent
+if str(REPO_ROOT) not in sys.path:  # run as a script from anywhere
+    sys.path.insert(0, str(REPO_ROOT))
+
+from bench.bench_api import (  # noqa: E402
+    _free_port,
+    _percentiles,
+    _process_cpu_s,
+    _seed,
+    _start_server,
+)
+from bench.common import print_table  # noqa: E402
+
+DEFAULT_ADMIN_URL = "postgresql+psycopg://postgres@127.0.0.1:5432/test"
+OUT_DIR = REPO_ROOT / "bench" / "out"
+TARGET_P95_MS = 25.0
+
+
+def _score_items(url: str) -> int:
+    """Give every item a distinct information score, as a model activation would."""
+    import sqlalchemy as sa
+
+    from app.db import build_engine
+    from app.models.labels import LabelQueueItem
+
+    engine = build_engine(url)
+    try:
+        with engine.begin() as conn:
+            keys = list(conn.scalars(sa.select(LabelQueueItem.item_key)))
+            rng = random.Random(0)
+            conn.execute(
+                sa.update(LabelQueueItem)
+                .where(LabelQueueItem.item_key == sa.bindparam("key"))
+                .values(score=sa.bindparam("score")),
+                [{"key": k, "score": rng.random()} for k in keys],
+            )
+            conn.exec_driver_sql("ANALYZE")
+    finally:
+        engine.dispose()
+    return len(keys)
+
+
+async def _expert(base: str, token: str, stop_at: float, think_s: float, seed: int,
+                  out: dict[str, list[float]], errors: list[str]) -> None:
+    """One expert: next, watch, submit, until ``stop_at``; ``think_s`` 0 is a closed loop."""
+    import httpx
+
+    rng = random.Random(seed)
+    headers = {"Authorization": f"Bearer {token}"}
+    async with httpx.AsyncClient(base_url=base, headers=headers, timeout=60) as http:
+        await http.get("/readyz")  # untimed: opens the keep-alive connection
+        if think_s > 0:
+            await asyncio.sleep(rng.expovariate(1.0 / think_s))
+        while time.monotonic() < stop_at:
+            t0 = time.perf_counter()
+            try:
+                r = await http.get("/api/v1/labels/next")
+            except httpx.TransportError as exc:
+                errors.append(f"next {type(exc).__name__}")
+                continue
+            out["next"].append((time.perf_counter() - t0) * 1000)
+            if r.status_code != 200:
+                errors.append(f"next {r.status_code}")
+                if think_s > 0:
+                    await asyncio.sleep(rng.expovariate(1.0 / think_s))
+                continue
+            item = r.json()["item"]
+            if think_s > 0:  # watching the clip
+                await asyncio.sleep(rng.expovariate(1.0 / think_s))
+            if time.monotonic() >= stop_at:
+                break
+            body = {**item, "flow": rng.uniform(-3, 3), "weight": rng.uniform(-3, 3),
+                    "time": rng.uniform(-3, 3), "time_spent_s": 3.0}
+            t0 = time.perf_counter()
+            try:
+                r = await http.post("/api/v1/labels", json=body)
+            except httpx.TransportError as exc:
+                errors.append(f"submit {type(exc).__name__}")
+                continue
+            out["submit"].append((time.perf_counter() - t0) * 1000)
+            if r.status_code not in (200, 201):
+                errors.append(f"submit {r.status_code}")
+
+
+async def _floor_expert(base: str, token: str, stop_at: float, think_s: float, seed: int,
+                        out: dict[str, list[float]], errors: list[str]) -> None:
+    """The same pacing, two requests that do no labelling: ``/healthz`` (no database) and
+    ``/api/v1/auth/me`` (authenticated: the token and the user read)."""
+    import httpx
+
+    rng = random.Random(seed)
+    headers = {"Authorization": f"Bearer {token}"}
+    async with httpx.AsyncClient(base_url=base, headers=headers, timeout=60) as http:
+        await http.get("/readyz")
+        await asyncio.sleep(rng.expovariate(1.0 / think_s))
+        while time.monotonic() < stop_at:
+            for name, path in (("next", "/healthz"), ("submit", "/api/v1/auth/me")):
+                t0 = time.perf_counter()
+                try:
+                    r = await http.get(path)
+                except httpx.TransportError as exc:
+                    errors.append(f"{path} {type(exc).__name__}")
+                    continue
+                out[name].append((time.perf_counter() - t0) * 1000)
+                if r.status_code != 200:
+                    errors.append(f"{path} {r.status_code}")
+            await asyncio.sleep(rng.expovariate(1.0 / think_s))
+
+
+def _run(base: str, tokens: list[str], seconds: float, think_s: float,
+         server_pid: int, client=_expert) -> dict[str, Any]:
+    out: dict[str, list[float]] = {"next": [], "submit": []}
+    errors: list[str] = []
+    gc.collect()
+    gc.freeze()  # this process imported the app to seed; a full collection would pause it
+
+    async def run_all() -> None:
+        stop_at = time.monotonic() + seconds
+        await asyncio.gather(*(
+            client(base, tok, stop_at, think_s, i, out, errors) for i, tok in enumerate(tokens)
+        ))
+
+    load_before = os.getloadavg()
+    cpu0, client0 = _process_cpu_s(server_pid), time.process_time()
+    t0 = time.perf_counter()
+    asyncio.run(run_all())
+    wall = time.perf_counter() - t0
+    server_cpu = _process_cpu_s(server_pid) - cpu0
+    client_cpu = time.process_time() - client0
+    n = len(out["next"]) + len(out["submit"])
+    return {
+        "experts": len(tokens), "think_s": think_s, "seconds": wall,
+        "requests": n, "requests_per_s": n / wall, "labels": len(out["submit"]),
+        "server_cpu_ms_per_request": 1000.0 * server_cpu / max(n, 1),
+        "client_cpu_ms_per_request": 1000.0 * client_cpu / max(n, 1),
+        "errors": len(errors), "error_kinds": sorted(set(errors))[:5],
+        "next": _percentiles(out["next"]), "submit": _percentiles(out["submit"]),
+        "load_before": load_before, "load_after": os.getloadavg(),
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="bench.bench_experts",
+                                     description=__doc__.splitlines()[0])
+    parser.add_argument("--experts", type=int, default=100)
+    parser.add_argument("--think-s", type=float, default=3.0, help="mean pause per clip")
+    parser.add_argument("--seconds", type=float, default=75.0, help="paced run length")
+    parser.add_argument("--items", type=int, default=20_000, help="fragments to label")
+    parser.add_argument("--unscored", action="store_true",
+                        help="leave every information score at 0 (no active model)")
+    parser.add_argument("--floor-seconds", type=float, default=30.0,
+                        help="paced run on /healthz and /auth/me, the peer (0: skip)")
+    parser.add_argument("--switch-interval-s", type=float, default=None,
+                        help="the server's sys.setswitchinterval (default: Python's 5 ms)")
+    parser.add_argument("--closed-clients", type=int, default=10)
+    parser.add_argument("--closed-seconds", type=float, default=15.0)
+    parser.add_argument("--admin-url", default=DEFAULT_ADMIN_URL)
+    args = parser.parse_args(argv)
+
+    from tests.dbfixtures import create_postgres_database, drop_postgres_database
+
+    url = create_postgres_database(args.admin_url)
+    proc: subprocess.Popen | None = None
+    try:
+        tokens = _seed(url, max(args.experts, args.closed_clients), args.items)
+        if not args.unscored:
+            _score_items(url)
+        with tempfile.TemporaryDirectory(prefix="ms-bench-") as tmp:
+            port = _free_port()
+            # experts pause up to tens of seconds: keep their connections open meanwhile
+            proc = _start_server(url, port, Path(tmp), keep_alive_s=120,
+                                 switch_interval_s=args.switch_interval_s)
+            base = f"http://127.0.0.1:{port}"
+            # warm-up: open the server's pool connections and get each to prepare the
+            # labelling statements (psycopg prepares a statement on its fifth use on a
+            # connection; until then PostgreSQL plans it on every call)
+            _run(base, tokens[:20], 8.0, 0.0, proc.pid)
+            print(f"paced: {args.experts} experts, mean pause {args.think_s:g} s, "
+                  f"{args.seconds:g} s ...", flush=True)
+            paced = _run(base, tokens[:args.experts], args.seconds, args.think_s, proc.pid)
+            floor = None
+            if args.floor_seconds > 0:
+                print(f"floor: the same pacing on /healthz and /auth/me, {args.floor_seconds:g}"
+                      " s ...", flush=True)
+                floor = _run(base, tokens[:args.experts], args.floor_seconds, args.think_s,
+                             proc.pid, client=_floor_expert)
+            print(f"closed loop: {args.closed_clients} experts, {args.closed_seconds:g} s ...",
+                  flush=True)
+            closed = _run(base, tokens[-args.closed_clients:], args.closed_seconds, 0.0,
+                          proc.pid)
+    finally:
+        if proc is not None:
+            proc.terminate()
+            try:
+                proc.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+        drop_postgres_database(args.admin_url, url)
+
+    def ms(p: dict, k: str) -> str:
+        return f"{p.get(k, 0):.1f}"
+
+    rows = []
+    for name, r in (("paced", paced), ("closed loop", closed)):
+        for ep in ("next", "submit"):
+            p = r[ep]
+            rows.append([name, ep, f"{p.get('n', 0)}", ms(p, "p50"), ms(p, "p95"), ms(p, "p99")])
+    if floor is not None:  # the peer: what any request costs under the same load
+        for ep, label in (("next", "GET /healthz"), ("submit", "GET /auth/me")):
+            p = floor[ep]
+            rows.append(["paced floor", label, f"{p.get('n', 0)}", ms(p, "p50"), ms(p, "p95"),
+                         ms(p, "p99")])
+    print_table(["load", "request", "n", "p50 ms", "p95 ms", "p99 ms"], rows,
+                title=(f"labelling through HTTP, PostgreSQL, {args.items:,} items, "
+                       f"{'unscored' if args.unscored else 'scored'}"))
+    cores = os.cpu_count() or 1
+    per_core = 1000.0 / max(closed["server_cpu_ms_per_request"], 1e-9)
+    print_table(
+        ["run", "experts", "req/s", "labels/s", "server CPU ms/req", "client CPU ms/req",
+         "errors", "load avg before", "after"],
+        [[name, r["experts"], f"{r['requests_per_s']:.1f}", f"{r['labels'] / r['seconds']:.1f}",
+          f"{r['server_cpu_ms_per_request']:.2f}", f"{r['client_cpu_ms_per_request']:.2f}",
+          r["errors"], " ".join(f"{x:.1f}" for x in r["load_before"]),
+          " ".join(f"{x:.1f}" for x in r["load_after"])]
+         for name, r in (("paced", paced), ("paced floor", floor), ("closed loop", closed))
+         if r is not None],
+        title="rates and costs",
+    )
+    print(f"closed-loop throughput (not a target): {closed['requests_per_s']:.0f} req/s on "
+          f"{cores} shared cores = {closed['requests_per_s'] / cores:.0f} req/s per machine "
+          f"core; {per_core:.0f} req/s per core of server CPU")
+    worst = max(paced["next"].get("p95", 0), paced["submit"].get("p95", 0))
+    verdict = "meets" if worst < TARGET_P95_MS else "misses"
+    print(f"paced p95 (worse of next and submit) {worst:.1f} ms {verdict} the "
+          f"{TARGET_P95_MS:g} ms target")
+    OUT_DIR.mkdir(parents=True, exist_ok=True)
+    (OUT_DIR / "bench_experts.json").write_text(
+        json.dumps({"paced": paced, "floor": floor, "closed": closed, "items": args.items},
+                   indent=2)
+    )
+    return 0 if not (paced["errors"] or closed["errors"]) else 1
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())
