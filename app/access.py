@@ -164,6 +164,12 @@ def owned_by(user: User, owner_column: ColumnElement[int | None]) -> ColumnEleme
     return true() if user.role == "admin" else owner_column == user.id
 
 
+def sees_hidden_repeats(user: User) -> bool:
+    """Whether ``user`` may list the hidden test-retest repeats (an expert must not learn
+    which clips were shown twice): admins only."""
+    return user.role == "admin"
+
+
 def require(allowed: bool, not_found: str) -> None:
     """The answer to "not yours": :class:`NotFound` with the message a missing row gets
     (``not_found``), so another user's row cannot be told from no row."""

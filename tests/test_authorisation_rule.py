@@ -65,7 +65,7 @@ def test_no_code_in_app_passes_a_role_flag():
 
 # app/services/labels.py (the labelling queue, being reworked) still compares roles itself in
 # _owned and list_labels; it moves to app.access.owns / require with that change
-ROLE_CHECKS_PENDING = {"services/labels.py"}
+ROLE_CHECKS_PENDING: set[str] = set()
 
 
 def test_role_and_owner_decisions_live_in_app_access():

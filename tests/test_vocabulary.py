@@ -24,9 +24,7 @@ NAMES = {
 }  # fmt: skip
 #: Modules that still hold their own copy, and why. Remove an entry when its module imports
 #: the vocabulary; the test fails when an entry is no longer needed.
-PENDING = {
-    "app/models/labels.py": "FACTORS and EFFORT_MIN/EFFORT_MAX, with the labelling-queue rework",
-}
+PENDING: dict[str, str] = {}
 
 
 def _python_files() -> list[Path]:

@@ -46,11 +46,8 @@ from sqlalchemy.orm import Mapped, mapped_column
 
 from app.models.base import Base, TimestampMixin, UTCDateTime, utcnow
 
-FACTORS = ("flow", "weight", "time")
 LABEL_SOURCES = ("expert", "estimate")
 ITEM_TYPES = ("fragment", "blend")
-EFFORT_MIN = -3.0
-EFFORT_MAX = 3.0
 
 _EXACTLY_ONE_ITEM = (
     "(fragment_id IS NOT NULL AND blend_id IS NULL) "
@@ -247,9 +244,6 @@ class LabelAssignment(_ItemMixin, Base):
 
 __all__ = [
     "LabelCount",
-    "EFFORT_MAX",
-    "EFFORT_MIN",
-    "FACTORS",
     "ITEM_TYPES",
     "LABEL_SOURCES",
     "Label",

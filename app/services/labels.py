@@ -61,14 +61,12 @@ from sqlalchemy import (
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
-from app.errors import Conflict, Forbidden, InvalidInput, NotFound
+from app import access
+from app.errors import Conflict, InvalidInput, NotFound
 from app.models.base import utcnow
 from app.models.blends import Blend
 from app.models.fragments import Fragment
 from app.models.labels import (
-    EFFORT_MAX,
-    EFFORT_MIN,
-    FACTORS,
     Label,
     LabelAssignment,
     LabelEvent,
@@ -80,6 +78,7 @@ from app.models.project import PROJECT_ROW_ID, ProjectSettings
 from app.models.users import User
 from app.services.label_queue import choose_fresh, progress_rows
 from app.services.project import get_project_settings, motion_url
+from app.style.vocabulary import EFFORT_RANGE, FACTORS
 
 RECENT_EXCLUDED_FROM_REPEATS = 3  # never repeat one of the expert's last N items
 ASSIGNMENT_HOLD_S = 1800.0  # an unsubmitted item counts as "being labelled" this long
@@ -114,8 +113,9 @@ def _check_values(values: dict[str, float]) -> dict[str, float]:
         if factor not in values:
             raise InvalidInput(f"{factor} is required")
         v = float(values[factor])
-        if not EFFORT_MIN <= v <= EFFORT_MAX:
-            raise InvalidInput(f"{factor} must be in [{EFFORT_MIN:g}, {EFFORT_MAX:g}], got {v}")
+        lo, hi = EFFORT_RANGE
+        if not lo <= v <= hi:
+            raise InvalidInput(f"{factor} must be in [{lo:g}, {hi:g}], got {v}")
         out[factor] = v
     return out
 
@@ -577,19 +577,12 @@ def _store_rating(
     return label, created
 
 
-def get_label(session: Session, label_id: int) -> Label:
-    label = session.get(Label, label_id)
-    if label is None:
-        raise NotFound(f"label {label_id} does not exist")
-    return label
-
-
 def _owned(session: Session, user: User, label_id: int, *, lock: bool = False) -> Label:
     label = session.get(Label, label_id, with_for_update=lock)
-    if label is None:
-        raise NotFound(f"label {label_id} does not exist")
-    if user.role != "admin" and label.annotator_id != user.id:
-        raise Forbidden(f"label {label_id} belongs to another annotator")
+    access.require(
+        label is not None and access.owns(user, label.annotator_id),
+        f"label {label_id} does not exist",
+    )
     return label
 
 
@@ -687,13 +680,12 @@ def list_labels(
     limit: int = 50,
     offset: int = 0,
 ) -> tuple[list[Label], int]:
-    """Labels visible to ``user``: experts see only their own, admins everything."""
-    query = select(Label)
-    if user.role != "admin":
-        if annotator_id is not None and annotator_id != user.id:
-            raise Forbidden("experts can read only their own labels")
-        annotator_id = user.id
-        include_repeats = False
+    """Labels visible to ``user``: experts see only their own (without the hidden repeats),
+    admins everything. Another annotator's labels answer as an unknown annotator (404)."""
+    if annotator_id is not None:
+        access.require(access.owns(user, annotator_id), f"annotator {annotator_id} not found")
+    query = select(Label).where(access.owned_by(user, Label.annotator_id))
+    include_repeats = include_repeats and access.sees_hidden_repeats(user)
     if annotator_id is not None:
         query = query.where(Label.annotator_id == annotator_id)
     if item_id is not None and item_type is None:

@@ -291,11 +291,6 @@ def test_jobs_are_their_creators_and_the_admins(client, admin, expert, client_us
 
 # "not yours" is 404 (app.access.require): a non-admin asking for another user's job,
 # transfer or label gets exactly the answer of a row that does not exist, on each database
-_LABELS_PENDING = pytest.mark.xfail(
-    strict=True,
-    reason="app/services/labels.py (_owned) still answers another annotator's label with "
-    "403 Forbidden instead of app.access.require's 404",
-)
 
 
 def _row_of_another_user(kind, session, session_factory, admin, expert, client_user):
@@ -324,7 +319,7 @@ def _row_of_another_user(kind, session, session_factory, admin, expert, client_u
     return owner, client_user, row.id, requests
 
 
-@pytest.mark.parametrize("kind", ["job", "transfer", pytest.param("label", marks=_LABELS_PENDING)])
+@pytest.mark.parametrize("kind", ["job", "transfer", "label"])
 def test_another_users_row_answers_as_a_missing_row(
     kind, client, admin, expert, client_user, session, session_factory
 ):

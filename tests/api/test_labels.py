@@ -142,11 +142,11 @@ def test_experts_see_and_change_only_their_own(client, expert, expert2, admin, s
     r = client.get("/api/v1/labels", headers=expert.headers)
     assert [lb["id"] for lb in r.json()["items"]] == [mine["id"]] and r.json()["total"] == 1
     r = client.get(f"/api/v1/labels?annotator_id={expert2.id}", headers=expert.headers)
-    assert r.status_code == 403
+    assert r.status_code == 404 and r.json()["code"] == "not_found"
     r = client.put(f"/api/v1/labels/{theirs['id']}", json=VALUES, headers=expert.headers)
-    assert r.status_code == 403 and r.json()["code"] == "forbidden"
+    assert r.status_code == 404 and r.json()["code"] == "not_found"
     r = client.delete(f"/api/v1/labels/{theirs['id']}", headers=expert.headers)
-    assert r.status_code == 403
+    assert r.status_code == 404
     assert session.get(Label, theirs["id"]).flow == -1
     r = client.get(f"/api/v1/labels?item_type=fragment&item_id={frag.id}", headers=admin.headers)
     assert r.json()["total"] == 2

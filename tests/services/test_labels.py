@@ -7,7 +7,7 @@ import threading
 import pytest
 import sqlalchemy as sa
 
-from app.errors import Forbidden, InvalidInput, NotFound
+from app.errors import InvalidInput, NotFound
 from app.models import Blend, Label, LabelAssignment, LabelCount, LabelEvent, User
 from app.services import labels as svc
 from app.services.project import update_project_settings
@@ -100,11 +100,11 @@ def test_only_owner_or_admin_changes_a_label(session):
     admin = UserFactory(role="admin")
     frag = FragmentFactory()
     label, _ = svc.submit_label(session, owner, "fragment", frag.id, V)
-    with pytest.raises(Forbidden):
+    with pytest.raises(NotFound, match=f"label {label.id} does not exist"):
         svc.update_label(session, other, label.id, V)
     updated = svc.update_label(session, admin, label.id, {**V, "time": 0})
     assert updated.time == 0
-    with pytest.raises(Forbidden):
+    with pytest.raises(NotFound, match=f"annotator {owner.id} not found"):
         svc.list_labels(session, other, annotator_id=owner.id)
     items, total = svc.list_labels(session, other)
     assert (items, total) == ([], 0)
