@@ -320,10 +320,21 @@ def generate_blend_items(
     }
 
 
+def _score_new_items(session: Session) -> None:
+    """Give the new blends their place in the labelling order: the active model's
+    information scores (`app.services.label_queue.refresh_scores`) when a model is active."""
+    from app.services.label_queue import refresh_scores  # it imports the models service
+
+    if session.scalar(select(TrainedModel.id).where(TrainedModel.active.is_(True)).limit(1)):
+        refresh_scores(session)
+
+
 def generate_blends(ctx: TaskContext, payload: BlendGenerationPayload) -> dict:
-    """Task ``blends.generate``: the whole plan, split into child jobs when large."""
+    """Task ``blends.generate``: the whole plan, split into child jobs when large; the new
+    blends are scored for the labelling order once they all exist."""
     if ctx.resumed:
         parts = ctx.children_results()
+        _score_new_items(ctx.session)
         return {
             "created": sum(p["created"] for p in parts),
             "reused": sum(p["reused"] for p in parts),
@@ -345,6 +356,7 @@ def generate_blends(ctx: TaskContext, payload: BlendGenerationPayload) -> dict:
         ctx.spawn_children(CHUNK_TASK, chunks)
         return WAIT_FOR_CHILDREN
     out = generate_blend_items(ctx, payload.seed, plan)
+    _score_new_items(ctx.session)
     return {
         "created": out["created"],
         "reused": out["reused"],

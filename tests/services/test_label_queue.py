@@ -274,3 +274,21 @@ def test_a_training_job_that_activates_its_model_stores_the_scores(
     assert_succeeded(run_jobs(session_factory, settings, session))
     assert active_model(session).id != before
     _assert_scored_by_the_active_model(session)
+
+
+def test_blends_generated_under_an_active_model_are_scored(
+    with_model, session_factory, test_settings
+):
+    from app.services import blends as blend_service
+
+    session = with_model
+    known = set(session.scalars(sa.select(Blend.id)))
+    blend_service.enqueue_blend_generation(session, count=6, seed=11, strategy="random")
+    assert_succeeded(run_jobs(session_factory, test_settings, session))
+    session.expire_all()
+    new = set(session.scalars(sa.select(Blend.id).where(Blend.flagged.is_(False)))) - known
+    assert new
+    scores = dict(session.execute(
+        sa.select(LabelQueueItem.item_key, LabelQueueItem.score)).all())
+    assert all(scores[item_key("blend", b)] > 0 for b in new)
+    _assert_scored_by_the_active_model(session)
