@@ -15,6 +15,7 @@ from app.models.labels import (
     item_key,
     parse_item_key,
 )
+from app.models.library import LibraryFile
 from app.models.project import Anchor, ProjectSettings
 from app.models.skeletons import SkeletonRow
 from app.models.takes import Take
@@ -37,6 +38,7 @@ __all__ = [
     "LabelAssignment",
     "LabelCount",
     "LabelEvent",
+    "LibraryFile",
     "LoginCode",
     "ProjectSettings",
     "SchedulerLock",
