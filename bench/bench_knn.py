@@ -1,4 +1,4 @@
-"""Exact K nearest content neighbours without all pairs (``dtw.ssd_neighbours``).
+"""Exact K nearest content neighbours without all pairs (``dtw_neighbours.ssd_neighbours``).
 
 Fragments are generated from the Bandai takes: content features of a few dozen takes
 (``pose.content_features`` of ``pose.encode``), cut into windows of 60-180 frames,
@@ -66,12 +66,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("-k", type=int, default=10)
     parser.add_argument("--target", type=int, default=20000)
     args = parser.parse_args(argv)
-    from app.motion import dtw
+    from app.motion import dtw, dtw_neighbours
 
     rng = np.random.default_rng(2006)
     takes = bandai_features(40, rng)
     frags = make_fragments(takes, max(max(args.sizes), args.check), rng)
-    dtw.ssd_neighbours(frags[:50], 3)  # compile
+    dtw_neighbours.ssd_neighbours(frags[:50], 3)  # compile
     dtw.ssd_matrix(frags[:10])
 
     sub = frags[: args.check]
@@ -79,7 +79,7 @@ def main(argv: list[str] | None = None) -> int:
     M = dtw.ssd_matrix(sub)
     t_matrix = time.perf_counter() - t0
     t0 = time.perf_counter()
-    idx, dist = dtw.ssd_neighbours(sub, args.k)
+    idx, dist = dtw_neighbours.ssd_neighbours(sub, args.k)
     t_knn = time.perf_counter() - t0
     np.fill_diagonal(M, np.inf)
     ref = np.array([np.lexsort((np.arange(len(sub)), M[i]))[: args.k] for i in range(len(sub))])
@@ -96,7 +96,7 @@ def main(argv: list[str] | None = None) -> int:
     last = None
     for N in args.sizes:
         t0 = time.perf_counter()
-        _, _, stats = dtw.ssd_neighbours(frags[:N], args.k, return_stats=True)
+        _, _, stats = dtw_neighbours.ssd_neighbours(frags[:N], args.k, return_stats=True)
         t = time.perf_counter() - t0
         last = (N, t)
         per_row = stats.mean(axis=0)

@@ -1,9 +1,9 @@
-"""Exact K nearest neighbours by SSD (``dtw.ssd_neighbours``) against the full matrix."""
+"""Exact K nearest neighbours by SSD (``dtw_neighbours.ssd_neighbours``) against the full matrix."""
 
 import numpy as np
 import pytest
 
-from app.motion import dtw
+from app.motion import dtw, dtw_neighbours
 from app.motion.errors import ShapeError
 
 
@@ -35,7 +35,7 @@ def _exhaustive(seqs, k, normalise=True):
 @pytest.mark.parametrize("k", [1, 4])
 def test_same_neighbours_as_exhaustive(k, normalise):
     seqs = _fragments(11, 40)
-    idx, dist = dtw.ssd_neighbours(seqs, k, normalise=normalise)
+    idx, dist = dtw_neighbours.ssd_neighbours(seqs, k, normalise=normalise)
     ref_idx, ref_dist = _exhaustive(seqs, k, normalise)
     np.testing.assert_array_equal(idx, ref_idx)
     np.testing.assert_allclose(dist, ref_dist, rtol=1e-9)
@@ -43,18 +43,18 @@ def test_same_neighbours_as_exhaustive(k, normalise):
 
 def test_pruning_skips_most_pairs_and_is_deterministic():
     seqs = _fragments(12, 60)
-    idx, dist, stats = dtw.ssd_neighbours(seqs, 3, return_stats=True)
+    idx, dist, stats = dtw_neighbours.ssd_neighbours(seqs, 3, return_stats=True)
     assert stats[:, 1].mean() < 0.5 * (len(seqs) - 1)  # DPs started per row
-    idx2, dist2 = dtw.ssd_neighbours(seqs, 3)
+    idx2, dist2 = dtw_neighbours.ssd_neighbours(seqs, 3)
     np.testing.assert_array_equal(idx, idx2)
     np.testing.assert_array_equal(dist, dist2)
 
 
 def test_rows_are_independent_of_the_split():
     seqs = _fragments(13, 30)
-    idx, dist = dtw.ssd_neighbours(seqs, 5)
+    idx, dist = dtw_neighbours.ssd_neighbours(seqs, 5)
     calls = []
-    part_idx, part_dist = dtw.ssd_neighbours(
+    part_idx, part_dist = dtw_neighbours.ssd_neighbours(
         seqs, 5, rows=[29, 3, 17], progress=lambda d, t: calls.append((d, t))
     )
     np.testing.assert_array_equal(part_idx, idx[[29, 3, 17]])
@@ -65,7 +65,7 @@ def test_rows_are_independent_of_the_split():
 def test_ties_broken_by_index():
     X = np.arange(12.0).reshape(6, 2)
     seqs = [X, X.copy(), X.copy(), X + 5.0]
-    idx, dist = dtw.ssd_neighbours(seqs, 2)
+    idx, dist = dtw_neighbours.ssd_neighbours(seqs, 2)
     assert idx.tolist() == [[1, 2], [0, 2], [0, 1], [0, 1]]
     assert dist[0].tolist() == [0.0, 0.0]
 
@@ -73,8 +73,8 @@ def test_ties_broken_by_index():
 def test_bad_input():
     seqs = [np.ones((3, 2)), np.ones((4, 2))]
     with pytest.raises(ShapeError, match="k must be"):
-        dtw.ssd_neighbours(seqs, 2)
+        dtw_neighbours.ssd_neighbours(seqs, 2)
     with pytest.raises(ShapeError, match="rows must be"):
-        dtw.ssd_neighbours(seqs, 1, rows=[2])
+        dtw_neighbours.ssd_neighbours(seqs, 1, rows=[2])
     with pytest.raises(ShapeError, match="at least two"):
-        dtw.ssd_neighbours(seqs[:1], 1)
+        dtw_neighbours.ssd_neighbours(seqs[:1], 1)

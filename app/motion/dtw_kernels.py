@@ -1,0 +1,355 @@
+"""Numba kernels of the SSD (paper eq. 3-5): local costs, the accumulated-cost recurrence,
+the backtrack and the register-blocked product micro-kernel.
+
+These kernels assume clean arrays: C-contiguous, finite float64, matching widths. The
+public functions that validate their input and call them are in `app.motion.dtw`
+(``local_costs``, ``ssd``, ``ssd_path``, ``ssd_matrix``) and `app.motion.dtw_neighbours`
+(``ssd_neighbours``); the module notes of `app.motion.dtw` say what was measured and why the
+kernels look the way they do.
+
+The recurrence ``A(p, q) = d(p, q) + min(A(p-1, q), A(p-1, q-1), A(p, q-1))`` is latency
+bound along a row (each cell waits for its left neighbour). The kernels therefore advance
+four rows at once, skewed by one column each, so four independent chains are in flight;
+rows are 1-D contiguous views (2-D slicing inside the loops defeats vectorisation).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True, nogil=True)
+def _centre_pair(X, Y, Xc, Yc, sx, sy):  # pragma: no cover - compiled
+    """Write X and Y minus their common mean into Xc, Yc and the squared row norms into sx, sy."""
+    Ti, D = X.shape
+    Tj = Y.shape[0]
+    mean = np.zeros(D)
+    for p in range(Ti):
+        for d in range(D):
+            mean[d] += X[p, d]
+    for q in range(Tj):
+        for d in range(D):
+            mean[d] += Y[q, d]
+    mean /= Ti + Tj
+    for p in range(Ti):
+        s = 0.0
+        for d in range(D):
+            v = X[p, d] - mean[d]
+            Xc[p, d] = v
+            s += v * v
+        sx[p] = s
+    for q in range(Tj):
+        s = 0.0
+        for d in range(D):
+            v = Y[q, d] - mean[d]
+            Yc[q, d] = v
+            s += v * v
+        sy[q] = s
+
+
+
+@njit(cache=True, nogil=True)
+def _costs_row(g, s, sy, out):  # pragma: no cover - compiled
+    """out[q] = max(s + sy[q] - 2 g[q], 0); ``out`` may be ``g``."""
+    for q in range(g.shape[0]):
+        c = s + sy[q] - 2.0 * g[q]
+        out[q] = c if c > 0.0 else 0.0
+
+
+@njit(cache=True, nogil=True)
+def _costs_all(G, sx, sy):  # pragma: no cover - compiled
+    """``_costs_row`` on every row of G, in place."""
+    for p in range(G.shape[0]):
+        _costs_row(G[p], sx[p], sy, G[p])
+
+
+@njit(cache=True, nogil=True)
+def _first_row(g, s, sy):  # pragma: no cover - compiled
+    """Row 0 of A from its products ``g`` (in place): only steps in q are possible (eq. 4-5)."""
+    acc = 0.0
+    for q in range(g.shape[0]):
+        c = s + sy[q] - 2.0 * g[q]
+        acc += c if c > 0.0 else 0.0
+        g[q] = acc
+
+
+@njit(cache=True, nogil=True)
+def _one_row(prev, g, s, sy):  # pragma: no cover - compiled
+    """Turn the products in ``g`` (row norm ``s``) into A given the finished row ``prev``."""
+    c = s + sy[0] - 2.0 * g[0]
+    left = (c if c > 0.0 else 0.0) + prev[0]
+    g[0] = left
+    for q in range(1, g.shape[0]):
+        c = s + sy[q] - 2.0 * g[q]
+        c = c if c > 0.0 else 0.0
+        a = prev[q]
+        b = prev[q - 1]
+        m = a if a < b else b
+        m = m if m < left else left
+        left = m + c
+        g[q] = left
+
+
+@njit(cache=True, nogil=True)
+def _four_rows(r0, r1, r2, r3, r4, s1, s2, s3, s4, sy):  # pragma: no cover - compiled
+    """Like ``_one_row`` for rows r1..r4 (products, row norms s1..s4) below the finished r0.
+
+    Row ``k`` works on column ``step - k + 1``, so the four left-neighbour chains are
+    independent within one step; each row's left neighbour stays in a register and the
+    local cost is formed from the product in the same pass (measured 1.45x faster than a
+    separate cost pass). Written out by hand: a branch-free steady-state loop with every
+    neighbour in registers measured no faster.
+    """
+    Tj = r0.shape[0]
+    c = s1 + sy[0] - 2.0 * r1[0]
+    l1 = (c if c > 0.0 else 0.0) + r0[0]
+    r1[0] = l1
+    c = s2 + sy[0] - 2.0 * r2[0]
+    l2 = (c if c > 0.0 else 0.0) + l1
+    r2[0] = l2
+    c = s3 + sy[0] - 2.0 * r3[0]
+    l3 = (c if c > 0.0 else 0.0) + l2
+    r3[0] = l3
+    c = s4 + sy[0] - 2.0 * r4[0]
+    l4 = (c if c > 0.0 else 0.0) + l3
+    r4[0] = l4
+    for step in range(1, Tj + 3):
+        q = step
+        if q < Tj:
+            c = s1 + sy[q] - 2.0 * r1[q]
+            c = c if c > 0.0 else 0.0
+            a = r0[q]
+            b = r0[q - 1]
+            m = a if a < b else b
+            m = m if m < l1 else l1
+            l1 = m + c
+            r1[q] = l1
+        q = step - 1
+        if q >= 1 and q < Tj:
+            c = s2 + sy[q] - 2.0 * r2[q]
+            c = c if c > 0.0 else 0.0
+            a = r1[q]
+            b = r1[q - 1]
+            m = a if a < b else b
+            m = m if m < l2 else l2
+            l2 = m + c
+            r2[q] = l2
+        q = step - 2
+        if q >= 1 and q < Tj:
+            c = s3 + sy[q] - 2.0 * r3[q]
+            c = c if c > 0.0 else 0.0
+            a = r2[q]
+            b = r2[q - 1]
+            m = a if a < b else b
+            m = m if m < l3 else l3
+            l3 = m + c
+            r3[q] = l3
+        q = step - 3
+        if q >= 1 and q < Tj:
+            c = s4 + sy[q] - 2.0 * r4[q]
+            c = c if c > 0.0 else 0.0
+            a = r3[q]
+            b = r3[q - 1]
+            m = a if a < b else b
+            m = m if m < l4 else l4
+            l4 = m + c
+            r4[q] = l4
+
+
+@njit(cache=True, nogil=True)
+def _accumulate_rows(G, p0, sx, sy):  # pragma: no cover - compiled
+    """Rows p0.. of G (products on entry) into accumulated costs; row p0 - 1 is finished.
+
+    Row ``p`` of G uses the squared norm ``sx[p]``; with ``p0 == 0`` row 0 is the first
+    row of the table.
+    """
+    Ti = G.shape[0]
+    p = p0
+    if p == 0:
+        _first_row(G[0], sx[0], sy)
+        p = 1
+    while p + 4 <= Ti:
+        _four_rows(G[p - 1], G[p], G[p + 1], G[p + 2], G[p + 3],
+                   sx[p], sx[p + 1], sx[p + 2], sx[p + 3], sy)
+        p += 4
+    while p < Ti:
+        _one_row(G[p - 1], G[p], sx[p], sy)
+        p += 1
+
+
+@njit(cache=True, nogil=True)
+def _accumulate_gram(G, sx, sy):  # pragma: no cover - compiled
+    """Overwrite G (Ti, Tj) with the accumulated costs A of eq. 3-5; return A[-1, -1].
+
+    On entry ``G[p, q]`` is the product of centred frames, so the local cost is
+    ``d(p, q) = max(sx[p] + sy[q] - 2 G[p, q], 0)``; ``A(0, 0) = d(0, 0)`` and
+    ``A(p, q) = d(p, q) + min(A(p-1, q), A(p-1, q-1), A(p, q-1))`` over existing cells.
+    """
+    _accumulate_rows(G, 0, sx, sy)
+    return G[G.shape[0] - 1, G.shape[1] - 1]
+
+
+@njit(cache=True, nogil=True)
+def _backtrack(A):  # pragma: no cover - compiled
+    """Optimal path through accumulated costs A, from (0, 0) to (Ti-1, Tj-1).
+
+    On ties the diagonal step wins, then the step in p, then the step in q.
+    """
+    Ti, Tj = A.shape
+    out = np.empty((Ti + Tj - 1, 2), dtype=np.int64)
+    p = Ti - 1
+    q = Tj - 1
+    n = 0
+    out[n, 0] = p
+    out[n, 1] = q
+    while p > 0 or q > 0:
+        if p == 0:
+            q -= 1
+        elif q == 0:
+            p -= 1
+        else:
+            diag = A[p - 1, q - 1]
+            up = A[p - 1, q]
+            left = A[p, q - 1]
+            if diag <= up and diag <= left:
+                p -= 1
+                q -= 1
+            elif up <= left:
+                p -= 1
+            else:
+                q -= 1
+        n += 1
+        out[n, 0] = p
+        out[n, 1] = q
+    return out[: n + 1][::-1].copy()
+
+
+@njit(cache=True, nogil=True, fastmath={"reassoc", "contract"})
+def _gram_rows(X, xr, n, Y, yr, m, out):  # pragma: no cover - compiled
+    """out[k, q] = X[xr + k] . Y[yr + q] for k < n, q < m.
+
+    A 4 x 4 register-blocked micro-kernel (16 accumulators; the sums over the columns
+    vectorise), then single rows and columns for the remainders. Single threaded, with no
+    BLAS call, so it behaves the same on a loaded machine and inside a parallel region.
+    """
+    D = X.shape[1]
+    k = 0
+    while k + 4 <= n:
+        x0 = X[xr + k]
+        x1 = X[xr + k + 1]
+        x2 = X[xr + k + 2]
+        x3 = X[xr + k + 3]
+        q = 0
+        while q + 4 <= m:
+            y0 = Y[yr + q]
+            y1 = Y[yr + q + 1]
+            y2 = Y[yr + q + 2]
+            y3 = Y[yr + q + 3]
+            s00 = s01 = s02 = s03 = 0.0
+            s10 = s11 = s12 = s13 = 0.0
+            s20 = s21 = s22 = s23 = 0.0
+            s30 = s31 = s32 = s33 = 0.0
+            for d in range(D):
+                a0 = x0[d]
+                a1 = x1[d]
+                a2 = x2[d]
+                a3 = x3[d]
+                b0 = y0[d]
+                b1 = y1[d]
+                b2 = y2[d]
+                b3 = y3[d]
+                s00 += a0 * b0
+                s01 += a0 * b1
+                s02 += a0 * b2
+                s03 += a0 * b3
+                s10 += a1 * b0
+                s11 += a1 * b1
+                s12 += a1 * b2
+                s13 += a1 * b3
+                s20 += a2 * b0
+                s21 += a2 * b1
+                s22 += a2 * b2
+                s23 += a2 * b3
+                s30 += a3 * b0
+                s31 += a3 * b1
+                s32 += a3 * b2
+                s33 += a3 * b3
+            o = out[k]
+            o[q] = s00
+            o[q + 1] = s01
+            o[q + 2] = s02
+            o[q + 3] = s03
+            o = out[k + 1]
+            o[q] = s10
+            o[q + 1] = s11
+            o[q + 2] = s12
+            o[q + 3] = s13
+            o = out[k + 2]
+            o[q] = s20
+            o[q + 1] = s21
+            o[q + 2] = s22
+            o[q + 3] = s23
+            o = out[k + 3]
+            o[q] = s30
+            o[q + 1] = s31
+            o[q + 2] = s32
+            o[q + 3] = s33
+            q += 4
+        while q < m:
+            y0 = Y[yr + q]
+            s00 = s10 = s20 = s30 = 0.0
+            for d in range(D):
+                b0 = y0[d]
+                s00 += x0[d] * b0
+                s10 += x1[d] * b0
+                s20 += x2[d] * b0
+                s30 += x3[d] * b0
+            out[k, q] = s00
+            out[k + 1, q] = s10
+            out[k + 2, q] = s20
+            out[k + 3, q] = s30
+            q += 1
+        k += 4
+    while k < n:
+        x0 = X[xr + k]
+        o = out[k]
+        for q in range(m):
+            y0 = Y[yr + q]
+            s00 = 0.0
+            for d in range(D):
+                s00 += x0[d] * y0[d]
+            o[q] = s00
+        k += 1
+
+
+@njit(cache=True, nogil=True)
+def _pair_table(Xc, Yc, sx, sy):  # pragma: no cover - compiled
+    """Accumulated-cost table A (Ti, Tj) of two centred fragments; see ``_accumulate_gram``."""
+    Ti = Xc.shape[0]
+    Tj = Yc.shape[0]
+    G = np.empty((Ti, Tj))
+    _gram_rows(Xc, 0, Ti, Yc, 0, Tj, G)
+    _accumulate_gram(G, sx, sy)
+    return G
+
+
+@njit(cache=True, nogil=True)
+def _block_ssd(G, sq, offsets, lengths, r0, r1, c0, c1, out):  # pragma: no cover - compiled
+    """Raw SSD of fragments r0..r1-1 against c0..c1-1 (only j > i) into ``out[i, j]``.
+
+    ``G`` is the product of the frames of those row fragments with those of the column
+    fragments (one BLAS call by the caller); each pair's sub-block is turned into its
+    accumulated costs in place. ``sq`` holds the squared norms of all frames.
+    """
+    R = offsets[r0]
+    C = offsets[c0]
+    for i in range(r0, r1):
+        oi = offsets[i]
+        Ti = lengths[i]
+        for j in range(max(c0, i + 1), c1):
+            oj = offsets[j]
+            Tj = lengths[j]
+            sub = G[oi - R : oi - R + Ti, oj - C : oj - C + Tj]
+            _accumulate_rows(sub, 0, sq[oi : oi + Ti], sq[oj : oj + Tj])
+            out[i, j] = sub[Ti - 1, Tj - 1]
