@@ -48,11 +48,11 @@ def _scan_choice():
     peer). Same rules without information scores; O(items)."""
     from sqlalchemy import BigInteger, and_, bindparam, case, func, select
 
-    from app.models import LabelAssignment, LabelCount
-    from app.services import labels as svc
+    from app.models import Label, LabelAssignment, LabelCount
+    from app.services import handout
     from app.services.label_queue import _HELD_BY_OTHERS, _LABELS_PER_ITEM, _USER
 
-    items = svc._items_query(with_order=True).element.cte("items").prefix_with("MATERIALIZED")
+    items = handout._items_query(with_order=True).element.cte("items").prefix_with("MATERIALIZED")
     held = (
         select(LabelAssignment.item_key, func.count().label("n"))
         .where(*_HELD_BY_OTHERS).group_by(LabelAssignment.item_key).cte("held")
@@ -64,9 +64,9 @@ def _scan_choice():
     )
     taken = func.coalesce(LabelCount.n, 0) + func.coalesce(held.c.n, 0)
     needs = taken < _LABELS_PER_ITEM
-    own = select(svc.Label.item_key).where(
-        svc.Label.annotator_id == _USER, svc.Label.source == "expert",
-        svc.Label.is_repeat.is_(False),
+    own = select(Label.item_key).where(
+        Label.annotator_id == _USER, Label.source == "expert",
+        Label.is_repeat.is_(False),
     )
     ranked = (
         select(
@@ -141,8 +141,8 @@ def _measure(url: str, n_items: int, share: float, repeats: int, explain: bool) 
     from app.migrate import migrate
     from app.models import LabelAssignment
     from app.models.labels import LabelQueueItem
+    from app.services import handout
     from app.services import label_queue as queue
-    from app.services import labels as svc
 
     migrate(url)
     engine = build_engine(url)
@@ -156,21 +156,21 @@ def _measure(url: str, n_items: int, share: float, repeats: int, explain: bool) 
 
             def run_scan(user):
                 session.connection().scalar(scan, {
-                    "user_id": user.id, "since": svc._held_since(),
+                    "user_id": user.id, "since": handout._held_since(),
                     "labels_per_item": LABELS_PER_ITEM, "spread": queue.expert_start(user.id),
                 })
                 session.commit()
 
             def choose(user):
-                svc._choose_fresh(session, user.id, LABELS_PER_ITEM)
+                handout._choose_fresh(session, user.id, LABELS_PER_ITEM)
                 session.commit()
 
             def progress(user):
-                svc.progress_for(session, user.id)
+                handout.progress_for(session, user.id)
                 session.commit()
 
             def whole_next_item():
-                svc.next_item(session, fresh)
+                handout.next_item(session, fresh)
                 session.execute(sa.delete(LabelAssignment))  # the next call chooses again
                 session.commit()
 
@@ -214,14 +214,14 @@ def _analyze(engine) -> None:
 
 
 def _print_plan(session, user_id: int) -> None:
-    from app.services import labels as svc
+    from app.services import handout
     from app.services.label_queue import _CHOOSE_FRESH, expert_start
 
     compiled = _CHOOSE_FRESH.compile(
         dialect=session.get_bind().dialect, compile_kwargs={"render_postcompile": True}
     )
     params = dict(compiled.params)
-    params.update(user_id=user_id, since=svc._held_since(), labels_per_item=LABELS_PER_ITEM,
+    params.update(user_id=user_id, since=handout._held_since(), labels_per_item=LABELS_PER_ITEM,
                   start=expert_start(user_id))
     plan = session.connection().exec_driver_sql(
         "EXPLAIN (ANALYZE, COSTS OFF, TIMING OFF, SUMMARY ON) " + str(compiled), params

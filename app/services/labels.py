@@ -1,29 +1,17 @@
-"""Labelling: the next item for an expert, submitting and revising labels, progress.
+"""Labels: storing, revising, undoing and listing ratings, and the machine estimates.
+
+This module owns the rows of ``labels`` and ``label_events``: an expert's rating of an item
+(a fragment or a blend), the machine estimate of an item, and the history of every write.
+Which item an expert rates next is the hand-out's (:mod:`app.services.handout`, which
+walks the order of :mod:`app.services.label_queue`); this module only closes the
+assignment a submission answers, and gives it back when a rating is undone. The item
+helpers both use (:func:`item_columns`, :func:`check_item`) live here.
 
 Rules
 -----
-- Blind: the next item names only ``item_type`` and ``item_id``; no alpha, no source
-  fragments, and an estimate only when asked for *and* the project shows estimates.
-- Items are fragments and blends that are not flagged. An expert first gets items that
-  still need experts (fewer than ``labels_per_item`` labels, counting items other experts
-  hold, for up to ``ASSIGNMENT_HOLD_S``), the most advanced first so items complete; then
-  any item they have not labelled. Within one coverage rank, the item the active model is
-  most unsure of comes first (its stored posterior variance); remaining ties are broken by
-  a per-expert start on a hash ring so experts spread. Coverage always wins over
-  information, information over spread (:mod:`app.services.label_queue`).
-- With probability ``repeat_share`` (seeded per expert and label count, so reproducible)
-  the next item is a hidden repeat of an item the expert labelled earlier (not among their
-  last few). Its submission is stored as the repeat rating (``is_repeat``) for test-retest
-  and never replaces the first rating.
-- The item handed out stays the expert's open assignment until they submit it, so asking
-  again returns the same item. Skipping it (``skip_item``) closes the assignment as
-  skipped: the expert's skipped items go to the back of their queue (after every item they
-  have neither labelled nor skipped, the longest-skipped first) and stop counting as held.
-- The choice, the counts and the progress are computed in SQL by statements built once
-  with bound parameters; a request reads a few rows, not every item and label. How many
-  experts rated each item comes from ``label_counts``, which triggers on ``labels`` keep,
-  and the choice walks the indexes of ``label_queue`` (triggers keep it too), so its cost
-  does not grow with the number of items.
+- A submission of an item the expert was handed out as a hidden repeat (and rated before)
+  is stored as the repeat rating (``is_repeat``) for test-retest and never replaces the
+  first rating.
 - Undoing one's own rating (``delete_label``) hands the item back as the open assignment of
   the kind it was handed out as, so a re-rated repeat stays a repeat and Skip skips it.
 - Each expert writes only their own rows; a resubmission revises the row under a row lock,
@@ -31,33 +19,15 @@ Rules
   lost, and the row always holds the last acknowledged write: its ``version`` counts
   writes and its ``updated_at`` is read while the write lock is held. Every submission,
   revision and deletion is appended to ``label_events``.
+- At most one machine estimate per item (``source = 'estimate'``); the training set reads
+  the experts' first ratings, and the estimates only when asked to.
 """
 
 from __future__ import annotations
 
-import random
-from dataclasses import dataclass, field
-from datetime import datetime, timedelta
 from typing import Any
 
-from sqlalchemy import (
-    DateTime,
-    Integer,
-    Select,
-    String,
-    Subquery,
-    and_,
-    bindparam,
-    cast,
-    func,
-    insert,
-    literal,
-    or_,
-    select,
-    true,
-    union_all,
-    update,
-)
+from sqlalchemy import DateTime, Integer, String, bindparam, func, insert, select, update
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
@@ -66,45 +36,39 @@ from app.errors import Conflict, InvalidInput, NotFound
 from app.models.base import utcnow
 from app.models.blends import Blend
 from app.models.fragments import Fragment
-from app.models.labels import (
-    Label,
-    LabelAssignment,
-    LabelEvent,
-    LabelProgress,
-    item_key,
-    parse_item_key,
-)
-from app.models.project import PROJECT_ROW_ID, ProjectSettings
+from app.models.labels import Label, LabelAssignment, LabelEvent, item_key, parse_item_key
 from app.models.users import User
-from app.services.label_queue import choose_fresh, progress_rows
-from app.services.project import get_project_settings, motion_url
 from app.style.vocabulary import EFFORT_RANGE, FACTORS
 
-RECENT_EXCLUDED_FROM_REPEATS = 3  # never repeat one of the expert's last N items
-ASSIGNMENT_HOLD_S = 1800.0  # an unsubmitted item counts as "being labelled" this long
+_USER = bindparam("user_id", type_=Integer)
+
+# --- the items --------------------------------------------------------------------------
 
 
-@dataclass
-class ClusterProgress:
-    cluster: int
-    labelled: int
-    total: int
+def item_columns(item_type: str, item_id: int) -> dict[str, Any]:
+    """The item columns of a label or assignment row: its key and its fragment or blend."""
+    return {
+        "item_key": item_key(item_type, item_id),
+        "fragment_id": item_id if item_type == "fragment" else None,
+        "blend_id": item_id if item_type == "blend" else None,
+    }
 
 
-@dataclass
-class Progress:
-    labelled: int
-    total: int
-    clusters: list[ClusterProgress] = field(default_factory=list)
+_ITEM_ID = bindparam("item_id", type_=Integer)
+_ITEM_KEY = bindparam("key", type_=String)
+_ITEM_EXISTS = {
+    "fragment": select(Fragment.id).where(Fragment.id == _ITEM_ID),
+    "blend": select(Blend.id).where(Blend.id == _ITEM_ID),
+}
 
 
-@dataclass
-class NextItem:
-    item_type: str
-    item_id: int
-    motion_url: str
-    estimate: dict[str, float] | None
-    progress: Progress
+def check_item(session: Session, item_type: str, item_id: int) -> None:
+    """:class:`NotFound` unless the fragment or blend exists (reads only its id)."""
+    query = _ITEM_EXISTS.get(item_type)
+    if query is None:
+        raise InvalidInput(f"item_type must be 'fragment' or 'blend', got {item_type!r}")
+    if session.connection().scalar(query, {"item_id": item_id}) is None:
+        raise NotFound(f"{item_type} {item_id} does not exist")
 
 
 def _check_values(values: dict[str, float]) -> dict[str, float]:
@@ -118,323 +82,6 @@ def _check_values(values: dict[str, float]) -> dict[str, float]:
             raise InvalidInput(f"{factor} must be in [{lo:g}, {hi:g}], got {v}")
         out[factor] = v
     return out
-
-
-def _item_columns(item_type: str, item_id: int) -> dict[str, Any]:
-    return {
-        "item_key": item_key(item_type, item_id),
-        "fragment_id": item_id if item_type == "fragment" else None,
-        "blend_id": item_id if item_type == "blend" else None,
-    }
-
-
-# --- the item universe ------------------------------------------------------------------
-#
-# Everything below is chosen and counted in SQL: a request reads a handful of rows, not
-# every item and label (the item universe is rebuilt per query from the indexed tables).
-
-
-def _items_query(*, with_cluster: bool = False, with_order: bool = False) -> Subquery:
-    """Every fragment and unflagged blend as ``key`` (``"f:<id>"``/``"b:<id>"``); with the
-    content cluster (a blend's is its first fragment's) and/or the stable hand-out order
-    (fragments by id, then blends by id)."""
-
-    def columns(prefix: str, order: int, id_column: Any, cluster: Any) -> list[Any]:
-        out: list[Any] = [(literal(prefix) + cast(id_column, String)).label("key")]
-        if with_cluster:
-            out.append(cluster.label("cluster"))
-        if with_order:
-            out += [literal(order).label("kind_order"), id_column.label("number")]
-        return out
-
-    fragments = select(*columns("f:", 0, Fragment.id, Fragment.cluster))
-    blends = (
-        select(*columns("b:", 1, Blend.id, Fragment.cluster))
-        .join(Fragment, Fragment.id == Blend.fragment_i_id)
-        .where(Blend.flagged.is_(False))
-    )
-    return union_all(fragments, blends).subquery("items")
-
-
-def labelable_items(session: Session) -> dict[str, int | None]:
-    """``{item_key: content cluster or None}`` for every fragment and unflagged blend
-    (a blend's cluster is its first fragment's)."""
-    items = _items_query(with_cluster=True)
-    return {key: cluster for key, cluster in session.execute(select(items.c.key, items.c.cluster))}
-
-
-# The request-path statements are built once with bound parameters: building and
-# cache-keying a large statement per request costs more than running it.
-_USER = bindparam("user_id", type_=Integer)
-_SINCE = bindparam("since", type_=DateTime(timezone=True))
-
-_OWN_FIRST = (
-    Label.annotator_id == _USER,
-    Label.source == "expert",
-    Label.is_repeat.is_(False),
-)
-_OWN_FIRST_KEYS = select(Label.item_key).where(*_OWN_FIRST)
-
-# items other experts were handed as fresh items less than ASSIGNMENT_HOLD_S ago
-_HELD_BY_OTHERS = (
-    LabelAssignment.completed_at.is_(None),
-    LabelAssignment.annotator_id != _USER,
-    LabelAssignment.is_repeat.is_(False),
-    LabelAssignment.created_at >= _SINCE,
-)
-_HELD_COUNTS = (
-    select(LabelAssignment.item_key, func.count().label("n"))
-    .where(*_HELD_BY_OTHERS)
-    .group_by(LabelAssignment.item_key)
-)
-
-# labelable: for a row outer-joined to its fragment and blend, is the item still handed out?
-_LABELABLE = or_(Fragment.id.is_not(None), and_(Blend.id.is_not(None), Blend.flagged.is_(False)))
-
-_OPEN_ASSIGNMENT = (
-    select(LabelAssignment.id, LabelAssignment.item_key, _LABELABLE.label("labelable"))
-    .outerjoin(Fragment, Fragment.id == LabelAssignment.fragment_id)
-    .outerjoin(Blend, Blend.id == LabelAssignment.blend_id)
-    .where(LabelAssignment.annotator_id == _USER, LabelAssignment.completed_at.is_(None))
-    .order_by(LabelAssignment.id.desc())
-    .limit(1)
-)
-
-def _build_state(dialect: str) -> Select:
-    """The project's settings, the expert's open assignment and their first-rating and
-    repeat counts in one row (one round trip); on PostgreSQL it also switches the rest of the
-    transaction to generic plans, for the choice (:func:`app.services.label_queue.choose_fresh`)."""
-    open_one = _OPEN_ASSIGNMENT.subquery("open_one")
-    n_own, n_repeated = (c.scalar_subquery() for c in _REPEAT_COUNTS_PARTS)
-    columns = [
-        ProjectSettings.labels_per_item, ProjectSettings.repeat_share,
-        ProjectSettings.show_estimates, open_one.c.id, open_one.c.item_key,
-        open_one.c.labelable, n_own.label("n_own"), n_repeated.label("n_repeated"),
-    ]
-    if dialect == "postgresql":
-        columns.append(func.set_config("plan_cache_mode", "force_generic_plan", True))
-    return (
-        select(*columns)
-        .select_from(ProjectSettings)
-        .outerjoin(open_one, true())
-        .where(ProjectSettings.id == PROJECT_ROW_ID)
-    )
-
-
-_REPEAT_COUNTS_PARTS = (
-    # the expert's first ratings of labelable items, as the triggers keep them per cluster
-    select(func.coalesce(func.sum(LabelProgress.n), 0)).where(LabelProgress.annotator_id == _USER),
-    select(func.count(func.distinct(LabelAssignment.item_key)))
-    .where(LabelAssignment.annotator_id == _USER, LabelAssignment.is_repeat.is_(True)),
-)
-_REPEAT_COUNTS = select(*(part.scalar_subquery() for part in _REPEAT_COUNTS_PARTS))
-_STATE = {dialect: _build_state(dialect) for dialect in ("sqlite", "postgresql")}
-
-_OWN_IN_ORDER = (
-    select(Label.item_key, _LABELABLE)
-    .outerjoin(Fragment, Fragment.id == Label.fragment_id)
-    .outerjoin(Blend, Blend.id == Label.blend_id)
-    .where(*_OWN_FIRST)
-    .order_by(Label.id)
-)
-_REPEATED_KEYS = select(LabelAssignment.item_key).where(
-    LabelAssignment.annotator_id == _USER, LabelAssignment.is_repeat.is_(True)
-)
-
-def _held_since() -> datetime:
-    return utcnow() - timedelta(seconds=ASSIGNMENT_HOLD_S)
-
-
-def _held_by_others(session: Session, user_id: int) -> dict[str, int]:
-    """``{item_key: n}``: the items other experts hold (handed out as fresh items less than
-    ``ASSIGNMENT_HOLD_S`` ago and not submitted)."""
-    rows = session.connection().execute(_HELD_COUNTS, {"user_id": user_id, "since": _held_since()})
-    return {key: int(n) for key, n in rows}
-
-
-def progress_for(
-    session: Session,
-    user_id: int,
-    items: dict[str, int | None] | None = None,
-    own_keys: set[str] | None = None,
-) -> Progress:
-    """How many items the expert has labelled, overall and per content cluster.
-
-    Without ``items`` (the request path) this is one query: the per-cluster totals the
-    triggers keep and the expert's own first ratings; with ``items`` (and optionally the
-    expert's labelled keys) it is counted from them.
-    """
-    per: dict[int | None, list[int]] = {}
-    if items is None:
-        for cluster, n, done in progress_rows(session, user_id):
-            counts = per.setdefault(cluster, [0, 0])
-            counts[0] += n
-            counts[1] += done
-    else:
-        if own_keys is None:
-            own_keys = set(session.connection().scalars(_OWN_FIRST_KEYS, {"user_id": user_id}))
-        for key, cluster in items.items():
-            counts = per.setdefault(cluster, [0, 0])
-            counts[0] += 1
-            counts[1] += key in own_keys
-    clusters = [
-        ClusterProgress(int(c), per[c][1], per[c][0])
-        for c in sorted(c for c in per if c is not None)
-    ]
-    return Progress(
-        labelled=sum(done for _, done in per.values()),
-        total=sum(n for n, _ in per.values()),
-        clusters=clusters,
-    )
-
-
-def _choose_repeat(
-    session: Session, user_id: int, share: float, counts: tuple[int, int] | None = None
-) -> str | None:
-    """A hidden repeat, drawn with probability ``share`` from the expert's first ratings
-    (oldest first, not the last ``RECENT_EXCLUDED_FROM_REPEATS``, not repeated before, still
-    labelable); the draw is seeded by the expert and their label and repeat counts (read
-    here unless ``counts`` gives them)."""
-    if share <= 0:
-        return None
-    params = {"user_id": user_id}
-    if counts is None:
-        counts = tuple(session.connection().execute(_REPEAT_COUNTS, params).one())
-    n_own, n_repeated = counts
-    if not n_own:
-        return None
-    rng = random.Random(f"repeat|{user_id}|{n_own}|{n_repeated}")
-    if rng.random() >= share:
-        return None
-    own = session.connection().execute(_OWN_IN_ORDER, params).all()
-    repeated = set(session.connection().scalars(_REPEATED_KEYS, params))
-    candidates = [
-        key for key, labelable in own[:-RECENT_EXCLUDED_FROM_REPEATS]
-        if labelable and key not in repeated
-    ]
-    if not candidates:
-        return None
-    return rng.choice(candidates)
-
-
-def _choose_fresh(session: Session, user_id: int, labels_per_item: int) -> str | None:
-    """The best item the expert has not labelled (one statement; the order, coverage, then
-    information, then spread, is :mod:`app.services.label_queue`'s)."""
-    return choose_fresh(session, user_id, labels_per_item, _held_since())
-
-
-def get_estimate(session: Session, item_type: str, item_id: int) -> dict[str, float] | None:
-    """The stored machine estimate (``source = 'estimate'``) of an item, if any."""
-    row = session.execute(
-        select(Label.flow, Label.weight, Label.time)
-        .where(Label.item_key == item_key(item_type, item_id), Label.source == "estimate")
-        .order_by(Label.updated_at.desc(), Label.id.desc())
-        .limit(1)
-    ).first()
-    if row is None:
-        return None
-    return {"flow": row.flow, "weight": row.weight, "time": row.time}
-
-
-def next_item(session: Session, user: User, *, with_estimate: bool = False) -> NextItem | None:
-    """The item the expert should label next (see the module rules); None when done."""
-    connection = session.connection()
-    state_query = _STATE[connection.dialect.name]
-    state = connection.execute(state_query, {"user_id": user.id}).first()
-    if state is None:  # the settings row is made on first use
-        get_project_settings(session)
-        state = session.connection().execute(state_query, {"user_id": user.id}).first()
-    key = None
-    if state.id is not None:
-        if state.labelable:
-            key = state.item_key
-        else:  # its item was flagged since it was handed out
-            session.connection().execute(
-                update(LabelAssignment)
-                .where(LabelAssignment.id == state.id)
-                .values(completed_at=utcnow())
-            )
-    if key is None:
-        key = _choose_repeat(
-            session, user.id, state.repeat_share, (state.n_own, state.n_repeated)
-        )
-        is_repeat = key is not None
-        if key is None:
-            key = choose_fresh(
-                session, user.id, state.labels_per_item, _held_since(), set_plan_mode=False
-            )
-        if key is None:
-            session.commit()
-            return None
-        kind, number = parse_item_key(key)
-        session.connection().execute(
-            insert(LabelAssignment).values(
-                annotator_id=user.id, is_repeat=is_repeat, created_at=utcnow(),
-                **_item_columns(kind, number),
-            )
-        )
-    kind, number = parse_item_key(key)
-    estimate = None
-    if with_estimate and state.show_estimates:
-        estimate = get_estimate(session, kind, number)
-    # read in the same transaction as the assignment (which does not change it): one
-    # commit and one connection checkout per call
-    progress = progress_for(session, user.id)
-    session.commit()
-    return NextItem(
-        item_type=kind,
-        item_id=number,
-        motion_url=motion_url(kind, number),
-        estimate=estimate,
-        progress=progress,
-    )
-
-
-def skip_item(session: Session, user: User, item_type: str, item_id: int) -> None:
-    """Put the item handed to the expert back: their open assignment for it is closed as
-    skipped, so ``next_item`` hands out another item; skipped items come back to this
-    expert only after every item they have not skipped (the longest-skipped first).
-
-    Raises :class:`NotFound` for an unknown item and :class:`Conflict` when the item is not
-    currently assigned to the expert (nothing is written then).
-    """
-    _check_item(session, item_type, item_id)
-    key = item_key(item_type, item_id)
-    now = utcnow()
-    closed = session.connection().execute(
-        update(LabelAssignment)
-        .where(
-            LabelAssignment.annotator_id == user.id,
-            LabelAssignment.item_key == key,
-            LabelAssignment.completed_at.is_(None),
-        )
-        .values(completed_at=now, skipped_at=now)
-    ).rowcount
-    if not closed:
-        session.rollback()
-        raise Conflict(
-            f"{item_type} {item_id} is not assigned to user {user.name!r}: only the item "
-            "handed out by GET /labels/next can be skipped",
-            code="not_assigned",
-        )
-    session.commit()
-
-
-_ITEM_ID = bindparam("item_id", type_=Integer)
-_ITEM_KEY = bindparam("key", type_=String)
-_ITEM_EXISTS = {
-    "fragment": select(Fragment.id).where(Fragment.id == _ITEM_ID),
-    "blend": select(Blend.id).where(Blend.id == _ITEM_ID),
-}
-
-
-def _check_item(session: Session, item_type: str, item_id: int) -> None:
-    """:class:`NotFound` unless the fragment or blend exists (reads only its id)."""
-    query = _ITEM_EXISTS.get(item_type)
-    if query is None:
-        raise InvalidInput(f"item_type must be 'fragment' or 'blend', got {item_type!r}")
-    if session.connection().scalar(query, {"item_id": item_id}) is None:
-        raise NotFound(f"{item_type} {item_id} does not exist")
 
 
 # --- submitting -------------------------------------------------------------------------
@@ -562,7 +209,7 @@ def _store_rating(
             annotator_id=user_id,
             source="expert",
             is_repeat=is_repeat,
-            **_item_columns(item_type, item_id),
+            **item_columns(item_type, item_id),
         )
         session.add(label)
     label.flow, label.weight, label.time = values["flow"], values["weight"], values["time"]
@@ -645,7 +292,7 @@ def _hand_back(session: Session, label: Label) -> None:
         kind, number = parse_item_key(label.item_key)
         session.add(LabelAssignment(
             annotator_id=label.annotator_id, is_repeat=label.is_repeat, created_at=utcnow(),
-            **_item_columns(kind, number),
+            **item_columns(kind, number),
         ))
     else:
         assignment.completed_at = None
@@ -721,7 +368,7 @@ def upsert_estimate(
     query = select(Label).where(Label.item_key == key, Label.source == "estimate").limit(1)
     label = session.scalar(query)
     if label is None:
-        label = Label(annotator_id=None, source="estimate", **_item_columns(item_type, item_id))
+        label = Label(annotator_id=None, source="estimate", **item_columns(item_type, item_id))
         _set_estimate(label, values)
         try:
             with session.begin_nested():
@@ -738,6 +385,19 @@ def upsert_estimate(
 def _set_estimate(label: Label, values: dict[str, float]) -> None:
     label.flow, label.weight, label.time = values["flow"], values["weight"], values["time"]
     label.updated_at = utcnow()
+
+
+def get_estimate(session: Session, item_type: str, item_id: int) -> dict[str, float] | None:
+    """The stored machine estimate (``source = 'estimate'``) of an item, if any."""
+    row = session.execute(
+        select(Label.flow, Label.weight, Label.time)
+        .where(Label.item_key == item_key(item_type, item_id), Label.source == "estimate")
+        .order_by(Label.updated_at.desc(), Label.id.desc())
+        .limit(1)
+    ).first()
+    if row is None:
+        return None
+    return {"flow": row.flow, "weight": row.weight, "time": row.time}
 
 
 def training_labels(session: Session, *, include_estimates: bool = False) -> list[Label]:

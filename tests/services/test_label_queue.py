@@ -7,8 +7,15 @@ import numpy as np
 import pytest
 import sqlalchemy as sa
 
-from app.models import Blend, Fragment, Take, TrainedModel, User
-from app.models.labels import LabelProgress, LabelQueueCluster, LabelQueueItem, item_key
+from app.models import Blend, Fragment, Label, LabelAssignment, Take, TrainedModel, User
+from app.models.labels import (
+    LabelProgress,
+    LabelQueueCluster,
+    LabelQueueItem,
+    item_key,
+    parse_item_key,
+)
+from app.services import handout
 from app.services import label_queue as queue
 from app.services import labels as svc
 from app.services.models import activate_model, active_model, load_model_artifact
@@ -34,9 +41,9 @@ def _queue(session) -> dict[str, tuple]:
 def _expected(session) -> dict[str, tuple]:
     """The queue computed from scratch: every item, its cluster, labelable, first ratings."""
     counts = dict(session.execute(
-        sa.select(svc.Label.item_key, sa.func.count())
-        .where(svc.Label.source == "expert", svc.Label.is_repeat.is_(False))
-        .group_by(svc.Label.item_key)
+        sa.select(Label.item_key, sa.func.count())
+        .where(Label.source == "expert", Label.is_repeat.is_(False))
+        .group_by(Label.item_key)
     ).all())
     out = {}
     for f in session.scalars(sa.select(Fragment)):
@@ -74,8 +81,8 @@ def _progress(session) -> dict[tuple[int, int | None], int]:
 def _expected_progress(session) -> dict[tuple[int, int | None], int]:
     items = _expected(session)
     out: dict[tuple[int, int | None], int] = {}
-    for label in session.scalars(sa.select(svc.Label).where(
-        svc.Label.source == "expert", svc.Label.is_repeat.is_(False)
+    for label in session.scalars(sa.select(Label).where(
+        Label.source == "expert", Label.is_repeat.is_(False)
     )):
         cluster, labelable, _, _ = items[label.item_key]
         if labelable:
@@ -109,7 +116,7 @@ def test_the_queue_follows_every_write_to_items_and_labels(session):
     _check(session)
     assert _queue(session)[item_key("blend", blend.id)][2] == 2
     assert _progress(session) == {(a.id, 0): 1, (b.id, 0): 1, (a.id, None): 1}
-    own = session.scalar(sa.select(svc.Label).where(svc.Label.annotator_id == b.id))
+    own = session.scalar(sa.select(Label).where(Label.annotator_id == b.id))
     svc.delete_label(session, b, own.id)
     session.execute(sa.update(Blend).where(Blend.id == flagged.id).values(flagged=False))
     session.execute(sa.update(Blend).where(Blend.id == blend.id).values(flagged=True))
@@ -135,7 +142,7 @@ def _score(session, scores: dict[str, float]) -> None:
 
 
 def _served(session, user) -> str:
-    nxt = svc.next_item(session, user)
+    nxt = handout.next_item(session, user)
     return item_key(nxt.item_type, nxt.item_id)
 
 
@@ -148,7 +155,7 @@ def test_information_orders_items_of_one_coverage_rank(session):
     order = []
     for _ in range(4):
         order.append(_served(session, user))
-        kind, number = svc.parse_item_key(order[-1])
+        kind, number = parse_item_key(order[-1])
         svc.submit_label(session, user, kind, number, V)
     assert order == [keys[1], keys[3], keys[4], keys[0]]  # highest variance first
 
@@ -163,18 +170,18 @@ def test_coverage_wins_over_information(session):
     svc.submit_label(session, u1, "fragment", low.id, V)
     assert _served(session, u2) == keys[low.id]
     # with one rating wanted, an item another expert holds is not handed out again
-    session.execute(sa.delete(svc.LabelAssignment))
-    session.execute(sa.delete(svc.Label))
+    session.execute(sa.delete(LabelAssignment))
+    session.execute(sa.delete(Label))
     session.commit()
     update_project_settings(session, {"labels_per_item": 1})
     assert _served(session, u1) == keys[high.id]
     assert _served(session, u2) == keys[mid.id]
     # a skipped item comes after every other, its variance notwithstanding
-    svc.skip_item(session, u1, "fragment", high.id)
+    handout.skip_item(session, u1, "fragment", high.id)
     assert _served(session, u1) == keys[low.id]  # mid is u2's
-    svc.skip_item(session, u1, "fragment", low.id)
+    handout.skip_item(session, u1, "fragment", low.id)
     assert _served(session, u1) == keys[mid.id]  # held by u2, but not skipped
-    svc.skip_item(session, u1, "fragment", mid.id)
+    handout.skip_item(session, u1, "fragment", mid.id)
     assert _served(session, u1) == keys[high.id]  # the longest-skipped first
 
 
@@ -239,7 +246,7 @@ def test_with_a_model_the_most_uncertain_item_comes_first(with_model):
     for want in ranked[:3]:
         got = _served(session, user)
         assert got == want
-        kind, number = svc.parse_item_key(got)
+        kind, number = parse_item_key(got)
         svc.submit_label(session, user, kind, number, V)
 
 

@@ -9,6 +9,7 @@ import sqlalchemy as sa
 
 from app.errors import InvalidInput, NotFound
 from app.models import Blend, Label, LabelAssignment, LabelCount, LabelEvent, User
+from app.services import handout
 from app.services import labels as svc
 from app.services.project import update_project_settings
 from tests.factories import BlendFactory, FragmentFactory, UserFactory
@@ -35,7 +36,7 @@ def test_progress_per_cluster(session):
     FragmentFactory(cluster=None)
     BlendFactory(fragment_i=a, fragment_j=b)  # a blend counts in fragment i's cluster
     svc.submit_label(session, user, "fragment", a.id, V)
-    p = svc.progress_for(session, user.id, svc.labelable_items(session))
+    p = handout.progress_for(session, user.id, handout.labelable_items(session))
     assert (p.labelled, p.total) == (1, 4)  # 3 fragments and 1 blend
     clusters = {c.cluster: (c.labelled, c.total) for c in p.clusters}
     assert clusters == {0: (1, 2), 1: (0, 1)}
@@ -47,7 +48,7 @@ def test_fresh_items_prefer_those_needing_experts(session):
     update_project_settings(session, {"labels_per_item": 2, "repeat_share": 0.0})
     svc.submit_label(session, u1, "fragment", f1.id, V)
     svc.submit_label(session, u2, "fragment", f1.id, V)
-    nxt = svc.next_item(session, u3)
+    nxt = handout.next_item(session, u3)
     assert (nxt.item_type, nxt.item_id) == ("fragment", f2.id)  # f1 already has 2 experts
 
 
@@ -55,8 +56,8 @@ def test_items_held_by_others_count_as_in_progress(session):
     u1, u2 = UserFactory(), UserFactory()
     f1, f2 = FragmentFactory(), FragmentFactory()
     update_project_settings(session, {"labels_per_item": 1, "repeat_share": 0.0})
-    first = svc.next_item(session, u1)
-    second = svc.next_item(session, u2)
+    first = handout.next_item(session, u1)
+    second = handout.next_item(session, u2)
     assert {first.item_id, second.item_id} == {f1.id, f2.id}
 
 
@@ -66,7 +67,7 @@ def test_repeat_is_stored_separately_and_first_rating_kept(session):
     update_project_settings(session, {"labels_per_item": 1, "repeat_share": 1.0})
     for f in frags:
         svc.submit_label(session, user, "fragment", f.id, V)
-    nxt = svc.next_item(session, user)
+    nxt = handout.next_item(session, user)
     assert nxt is not None and nxt.item_id in {f.id for f in frags[:2]}
     assignment = session.scalar(sa.select(LabelAssignment).where(
         LabelAssignment.completed_at.is_(None)))
@@ -89,7 +90,7 @@ def test_repeat_share_zero_never_repeats(session):
         FragmentFactory()
     update_project_settings(session, {"repeat_share": 0.0})
     served = []
-    while (nxt := svc.next_item(session, user)) is not None:
+    while (nxt := handout.next_item(session, user)) is not None:
         served.append(nxt.item_id)
         svc.submit_label(session, user, nxt.item_type, nxt.item_id, V)
     assert len(served) == len(set(served)) == 4
@@ -244,12 +245,12 @@ def test_stale_assignments_stop_holding_items(session):
     u1, u2 = UserFactory(), UserFactory()
     FragmentFactory(), FragmentFactory()
     update_project_settings(session, {"labels_per_item": 1, "repeat_share": 0.0})
-    svc.next_item(session, u1)
-    assert len(svc._held_by_others(session, u2.id)) == 1
+    handout.next_item(session, u1)
+    assert len(handout._held_by_others(session, u2.id)) == 1
     row = session.scalar(sa.select(LabelAssignment))
-    row.created_at = utcnow() - timedelta(seconds=svc.ASSIGNMENT_HOLD_S + 60)
+    row.created_at = utcnow() - timedelta(seconds=handout.ASSIGNMENT_HOLD_S + 60)
     session.commit()
-    assert svc._held_by_others(session, u2.id) == {}
+    assert handout._held_by_others(session, u2.id) == {}
 
 
 def test_repeat_share_is_roughly_respected(session):
@@ -258,7 +259,7 @@ def test_repeat_share_is_roughly_respected(session):
         FragmentFactory()
     update_project_settings(session, {"labels_per_item": 1, "repeat_share": 0.2})
     served = repeats = 0
-    while (nxt := svc.next_item(session, user)) is not None:
+    while (nxt := handout.next_item(session, user)) is not None:
         label, _ = svc.submit_label(session, user, nxt.item_type, nxt.item_id, V)
         served += 1
         repeats += label.is_repeat
@@ -289,13 +290,13 @@ def test_request_paths_use_a_few_statements_whatever_the_item_count(session):
     update_project_settings(session, {"labels_per_item": 2, "repeat_share": 0.0})
     for f in frags[:10]:
         svc.submit_label(session, other, "fragment", f.id, V)
-    nxt, fresh = _statements(session, lambda: svc.next_item(session, user))
+    nxt, fresh = _statements(session, lambda: handout.next_item(session, user))
     # settings, open assignment and counts (one row), fresh choice (one WITH statement),
     # insert, progress
     assert fresh == ["SELECT", "WITH", "INSERT", "SELECT"]
     assert nxt.item_id in {f.id for f in frags[:10]}  # items with a label come first
     assert (nxt.progress.labelled, nxt.progress.total) == (0, 40)
-    again, reread = _statements(session, lambda: svc.next_item(session, user))
+    again, reread = _statements(session, lambda: handout.next_item(session, user))
     assert (again.item_id, reread) == (nxt.item_id, ["SELECT", "SELECT"])  # state, progress
     (label, created), submit = _statements(
         session, lambda: svc.submit_label(session, user, nxt.item_type, nxt.item_id, V)
@@ -319,14 +320,14 @@ def test_undoing_a_hidden_repeat_keeps_the_first_rating_and_stores_the_repeat_ag
     frags = [FragmentFactory() for _ in range(5)]
     update_project_settings(session, {"labels_per_item": 1, "repeat_share": 1.0})
     for _ in range(4):
-        nxt = svc.next_item(session, user)
+        nxt = handout.next_item(session, user)
         svc.submit_label(session, user, nxt.item_type, nxt.item_id, V)
-    repeat = svc.next_item(session, user)
+    repeat = handout.next_item(session, user)
     key = f"f:{repeat.item_id}"
     label, created = svc.submit_label(session, user, "fragment", repeat.item_id,
                                       {**V, "flow": -2})
     assert created and label.is_repeat
-    following = svc.next_item(session, user)
+    following = handout.next_item(session, user)
     assert following.item_id != repeat.item_id
 
     svc.delete_label(session, user, label.id)  # the expert presses U on the repeat
@@ -338,7 +339,7 @@ def test_undoing_a_hidden_repeat_keeps_the_first_rating_and_stores_the_repeat_ag
         Label.item_key == key).order_by(Label.is_repeat)).all()
     assert [tuple(r) for r in rows] == [(False, 0.5), (True, 1.5)]  # the first rating kept
     # the clip handed out before the undo is next again
-    assert svc.next_item(session, user).item_id == following.item_id
+    assert handout.next_item(session, user).item_id == following.item_id
     assert len(frags) == 5
 
 
@@ -346,12 +347,12 @@ def test_skip_after_undo_skips_the_undone_clip(session):
     user = UserFactory()
     a, b, c = FragmentFactory(), FragmentFactory(), FragmentFactory()
     update_project_settings(session, {"labels_per_item": 1, "repeat_share": 0.0})
-    first = svc.next_item(session, user)
+    first = handout.next_item(session, user)
     label, _ = svc.submit_label(session, user, first.item_type, first.item_id, V)
-    following = svc.next_item(session, user)
+    following = handout.next_item(session, user)
     svc.delete_label(session, user, label.id)
-    svc.skip_item(session, user, first.item_type, first.item_id)  # was a 409 before
-    assert svc.next_item(session, user).item_id == following.item_id
+    handout.skip_item(session, user, first.item_type, first.item_id)  # was a 409 before
+    assert handout.next_item(session, user).item_id == following.item_id
     assert session.scalar(sa.select(sa.func.count()).select_from(Label)) == 0
     assert {a.id, b.id, c.id} >= {first.item_id, following.item_id}
 

@@ -29,6 +29,7 @@ from app.schemas.labels import (
     SkipCreate,
 )
 from app.services import agreement as agreement_service
+from app.services import handout as handout_service
 from app.services import labels as labels_service
 
 router = APIRouter(
@@ -49,7 +50,7 @@ def next_item(
     """Experts and admins. The next item to label (hidden repeats included), 204 when
     none is left."""
     user = authenticate_here(session, token, EXPERT_ROLES)  # hot path: no extra hand-off
-    found = labels_service.next_item(session, user, with_estimate=with_estimate)
+    found = handout_service.next_item(session, user, with_estimate=with_estimate)
     if found is None:
         return Response(status_code=status.HTTP_204_NO_CONTENT)
     return {
@@ -66,7 +67,7 @@ def next_item(
     responses={409: {"description": "the item is not currently assigned to the caller"}},
 )
 def skip_item(body: SkipCreate, session: SessionDep, user: ExpertUser) -> Response:
-    labels_service.skip_item(session, user, body.item_type, body.item_id)
+    handout_service.skip_item(session, user, body.item_type, body.item_id)
     return Response(status_code=status.HTTP_204_NO_CONTENT)
 
 
