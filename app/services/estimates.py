@@ -41,6 +41,7 @@ __all__ = [
     "estimate_motions",
     "estimates_of",
     "estimates_shown_to",
+    "fitted_estimator",
     "items_without_estimate",
     "recompute_estimates",
     "store_estimate_values",
@@ -76,6 +77,12 @@ def _estimator(session: Session) -> EffortEstimator:
         return EffortEstimator()
     E = np.array([np.mean(by_item[k], axis=0) for k in keys])
     return EffortEstimator().fit(D[ok], E[ok])
+
+
+def fitted_estimator(session: Session) -> EffortEstimator:
+    """The estimator the stored estimates come from now (fitted on the expert labels when
+    there are enough), for a use case that estimates many batches of new items with one."""
+    return _estimator(session)
 
 
 def _descriptors(motions: Sequence[Motion], *, partial: bool) -> np.ndarray:

@@ -97,7 +97,7 @@ def create_take(
     max_frame_joints: int | None = bvh.DEFAULT_MAX_FRAME_JOINTS,
     fps_range: tuple[float, float] | None = None,
 ) -> Take:
-    """Parse an uploaded BVH file and store it (original bytes kept byte-for-byte).
+    """Parse an uploaded BVH file and store it (original bytes kept byte-for-byte); commits.
 
     Raises
     ------
@@ -108,11 +108,45 @@ def create_take(
         (``max_frames``, ``max_joints``, ``max_frame_joints``, a frame rate outside
         ``fps_range``; see :func:`app.motion.bvh.parse`). Nothing is written.
     """
+    motion = parse_take_bytes(
+        data,
+        max_bytes=max_bytes,
+        max_frames=max_frames,
+        max_joints=max_joints,
+        max_frame_joints=max_frame_joints,
+        fps_range=fps_range,
+    )
+    take = add_parsed_take(
+        session,
+        motion,
+        data,
+        filename=filename,
+        name=name,
+        performer=performer,
+        description=description,
+        source=source,
+        created_by_id=created_by_id,
+    )
+    session.commit()
+    return take
+
+
+def parse_take_bytes(
+    data: bytes,
+    *,
+    max_bytes: int | None = None,
+    max_frames: int | None = None,
+    max_joints: int | None = bvh.DEFAULT_MAX_JOINTS,
+    max_frame_joints: int | None = bvh.DEFAULT_MAX_FRAME_JOINTS,
+    fps_range: tuple[float, float] | None = None,
+) -> Motion:
+    """The motion of an uploaded file's bytes, under the upload limits (the checks of
+    :func:`create_take`, which raises what this raises)."""
     if max_bytes is not None and len(data) > max_bytes:
         raise PayloadTooLarge(f"the file has {len(data)} bytes; the limit is {max_bytes}")
     if not data.strip():
         raise InvalidInput("the file is empty", code="invalid_motion")
-    motion = bvh.parse(
+    return bvh.parse(
         decode_bvh_bytes(data),
         max_bytes=max_bytes,
         max_frames=max_frames,
@@ -120,7 +154,24 @@ def create_take(
         max_frame_joints=max_frame_joints,
         fps_range=fps_range,
     )
-    take = _new_take(
+
+
+def add_parsed_take(
+    session: Session,
+    motion: Motion,
+    data: bytes,
+    *,
+    filename: str | None = None,
+    name: str | None = None,
+    performer: str = "",
+    description: str = "",
+    source: str = "upload",
+    created_by_id: int | None = None,
+) -> Take:
+    """Store ``motion`` parsed from the file bytes ``data`` (:func:`parse_take_bytes`) as a
+    take, named as :func:`create_take` names it; adds and flushes, the caller commits (a
+    library import commits a batch of files at once)."""
+    return _new_take(
         session,
         motion,
         data,
@@ -130,8 +181,6 @@ def create_take(
         source=source,
         created_by_id=created_by_id,
     )
-    session.commit()
-    return take
 
 
 def add_take_from_motion(
