@@ -19,7 +19,8 @@ from app.errors import Conflict
 from app.services.models import active_model, load_model_artifact
 from app.style.active import propose_candidates
 from app.style.blend_plan import BlendPlan, plan_blends
-from app.style.models import TunedKernelRidge, make_model
+from app.style.kernel_ridge import TunedKernelRidge
+from app.style.models import make_model
 
 __all__ = ["ACTIVE_ALPHAS", "plan_active_blends"]
 

@@ -26,7 +26,9 @@ import numpy as np
 from scipy.linalg import solve_triangular
 
 from app.motion.errors import ShapeError
-from app.style.models import TunedKernelRidge, make_model, rbf_kernel, single_threaded_blas
+from app.style.kernel_ridge import TunedKernelRidge
+from app.style.model_design import rbf_kernel, single_threaded_blas
+from app.style.models import make_model
 from app.style.vocabulary import ALPHA_RANGE
 
 __all__ = [

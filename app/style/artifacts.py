@@ -243,7 +243,8 @@ def train_artifact(
     TrainingDataError
         Fewer labelled rows than folds.
     """
-    from app.style.models import TrainingDataError, hyperparameters, make_model
+    from app.style.model_design import TrainingDataError
+    from app.style.models import hyperparameters, make_model
 
     Z = np.asarray(Z, dtype=np.float64)
     E = np.asarray(E, dtype=np.float64)

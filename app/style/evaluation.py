@@ -24,13 +24,8 @@ from joblib import Parallel, delayed
 
 from app.motion.errors import ShapeError
 from app.style.headroom import ALPHA_SIGNIFICANCE, headroom_analysis, linear_share
-from app.style.models import (
-    MODEL_LABELS,
-    TrainingDataError,
-    hyperparameters,
-    make_model,
-    single_threaded_blas,
-)
+from app.style.model_design import TrainingDataError, single_threaded_blas
+from app.style.models import MODEL_LABELS, hyperparameters, make_model
 from app.style.vocabulary import FACTORS, MODEL_KINDS
 
 __all__ = [

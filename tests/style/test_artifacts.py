@@ -13,7 +13,7 @@ from app.style.artifacts import (
     train_artifact,
 )
 from app.style.features import fit_content_basis
-from app.style.models import TrainingDataError
+from app.style.model_design import TrainingDataError
 
 
 def _training(seed=0, n=40):

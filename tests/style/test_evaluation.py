@@ -11,7 +11,7 @@ from app.style.evaluation import (
     report_to_markdown,
     run_split,
 )
-from app.style.models import TrainingDataError
+from app.style.model_design import TrainingDataError
 
 
 def test_random_splits_are_disjoint_deterministic_and_sized():

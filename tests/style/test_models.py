@@ -9,16 +9,11 @@ from sklearn.preprocessing import StandardScaler
 from sklearn.utils.estimator_checks import parametrize_with_checks
 from threadpoolctl import threadpool_limits
 
-from app.style.models import (
-    LinearInterpolationBaseline,
-    TrainingDataError,
-    TunedKernelRidge,
-    TunedRidge,
-    TunedSVR,
-    endpoint_rows,
-    hyperparameters,
-    make_model,
-)
+from app.style.kernel_ridge import TunedKernelRidge
+from app.style.model_design import TrainingDataError, endpoint_rows
+from app.style.models import LinearInterpolationBaseline, hyperparameters, make_model
+from app.style.ridge import TunedRidge
+from app.style.svr import TunedSVR
 from app.style.vocabulary import MODEL_KINDS
 
 from .conftest import synthetic_blends, true_effort
