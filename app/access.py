@@ -140,6 +140,7 @@ ACCESS: dict[str, Rule] = {
     f"POST {P}/dataset/export": Rule(ADMIN),
     f"GET {P}/dataset/export/{{job_id}}": Rule(ADMIN),
     f"POST {P}/dataset/import": Rule(ADMIN),
+    f"POST {P}/library/imports": Rule(ADMIN),
     # jobs: an admin's are every job; a client's its own (experts start none)
     f"GET {P}/jobs": Rule(CLIENTS, "self"),
     f"GET {P}/jobs/{{job_id}}": Rule(CLIENTS, "self"),

@@ -38,6 +38,7 @@ from app.api.routes import (
     health,
     jobs,
     labels,
+    library,
     matching,
     models,
     project,
@@ -56,7 +57,7 @@ API_PREFIX = "/api/v1"
 #: The route modules whose ``router`` is served under ``API_PREFIX``, in inclusion order.
 API_ROUTES = (
     auth, users, project, anchors, takes, fragments, labels, matching, blends, models,
-    evaluations, transfers, dataset, jobs, workers,
+    evaluations, transfers, dataset, library, jobs, workers,
 )  # fmt: skip
 #: Their names under ``app.api.routes``, for tests that walk every route.
 ROUTE_MODULES = tuple(m.__name__.rpartition(".")[2] for m in API_ROUTES)

@@ -45,6 +45,10 @@ class Settings(BaseSettings):
     )
     min_fps: float = Field(1.0, gt=0, description="lowest frame rate of an uploaded take")
     max_fps: float = Field(1000.0, gt=0, description="highest frame rate of an uploaded take")
+    library_root: Path | None = Field(
+        None, description="the directory under which an admin may import a library of BVH "
+        "files (POST /library/imports); unset: no import through the API"
+    )
 
     # Live style preview (POST /transfers/preview)
     preview_max_seconds: float = Field(

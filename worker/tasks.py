@@ -40,6 +40,7 @@ BUILTIN_TASKS: dict[str, str] = {
     "transfers.run": "app.services.transfers:run_transfer",
     "datasets.export": "app.services.datasets:run_export",
     "datasets.import": "app.services.datasets:run_import",
+    "library.import": "app.services.library:run_library_import",
     "jobs.noop": "worker.tasks:noop",
 }
 

@@ -20,6 +20,7 @@ COMMAND_MODULES: list[str] = [
     "app.cli.motion_cmds",
     "app.cli.style_cmds",
     "app.cli.demo_cmd",
+    "app.cli.import_cmd",
 ]
 
 

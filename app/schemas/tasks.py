@@ -24,6 +24,7 @@ __all__ = [
     "EmptyPayload",
     "EvaluationPayload",
     "EvaluationSplitsPayload",
+    "LibraryImportPayload",
     "MatchingPayload",
     "NoopPayload",
     "RecomputeEstimatesPayload",
@@ -121,6 +122,13 @@ class TransferPayload(TaskPayload):
     clip_to_reach: bool = False
 
 
+class LibraryImportPayload(TaskPayload):
+    directory: str  # absolute, checked under the library root at enqueue and at run time
+    action_regex: str | None = None
+    actions_csv: str | None = None  # absolute path of a CSV file,action
+    batch_files: int = Field(50, ge=1, le=10_000)
+
+
 class DemoPayload(TaskPayload):
     n_clusters: int = Field(ge=1)
     blends: int = Field(ge=1)
@@ -141,6 +149,7 @@ TASK_PAYLOADS: dict[str, type[TaskPayload]] = {
     "transfers.run": TransferPayload,
     "datasets.export": EmptyPayload,
     "datasets.import": EmptyPayload,  # the zip waits in job_uploads
+    "library.import": LibraryImportPayload,
     "jobs.noop": NoopPayload,
 }
 
