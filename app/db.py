@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import threading
+import time
 from typing import Any
 
 from sqlalchemy import Engine, create_engine, event
+from sqlalchemy.exc import DisconnectionError
 from sqlalchemy.orm import Session, sessionmaker
 
 from app.settings import Settings
@@ -16,6 +18,8 @@ from app.settings import Settings
 POOL_SIZE = 10
 POOL_OVERFLOW = 30
 SQLITE_BUSY_TIMEOUT_S = 30.0
+# a pooled server connection unused this long is tested before a request gets it
+PING_AFTER_IDLE_S = 2.0
 # statements before which the sqlite3 module opens a write transaction
 _SQLITE_WRITES = ("INSERT", "UPDATE", "DELETE", "REPLACE")
 
@@ -93,9 +97,41 @@ def build_engine(url: str, *, echo: bool = False) -> Engine:
             cur.close()
 
         return engine
-    return create_engine(
-        url, echo=echo, pool_pre_ping=True, pool_size=POOL_SIZE, max_overflow=POOL_OVERFLOW
-    )
+    engine = create_engine(url, echo=echo, pool_size=POOL_SIZE, max_overflow=POOL_OVERFLOW)
+    ping_idle_connections(engine)
+    return engine
+
+
+def ping_idle_connections(engine: Engine, idle_s: float = PING_AFTER_IDLE_S) -> None:
+    """Test a pooled connection on checkout only when it sat unused for ``idle_s``.
+
+    SQLAlchemy's ``pool_pre_ping`` sends a ``SELECT 1`` on every checkout: one more round
+    trip on every request, although a connection checked in milliseconds ago is as alive
+    as one can know. A connection that sat idle (the server may have restarted, or a
+    firewall dropped it) is tested here the same way; if the test fails the pool throws
+    the connection away and checks out a fresh one (``DisconnectionError``), so the
+    request does not see it. A connection that dies while in busy use still fails its
+    statement once; SQLAlchemy then invalidates the whole pool.
+    """
+
+    @event.listens_for(engine.pool, "checkin")
+    def _checked_in(_dbapi_conn, record) -> None:
+        record.info["checked_in_at"] = time.monotonic()
+
+    @event.listens_for(engine.pool, "checkout")
+    def _checked_out(dbapi_conn, record, _proxy) -> None:
+        since = record.info.get("checked_in_at")
+        if since is None or time.monotonic() - since < idle_s:
+            return  # new (just connected) or recently used
+        try:
+            cur = dbapi_conn.cursor()
+            try:
+                cur.execute("SELECT 1")
+            finally:
+                cur.close()
+            dbapi_conn.rollback()  # the test opened a transaction; end it
+        except Exception as exc:
+            raise DisconnectionError(f"pooled connection idle {idle_s:g} s is gone") from exc
 
 
 def engine_from_settings(settings: Settings) -> Engine:

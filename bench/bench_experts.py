@@ -56,6 +56,7 @@ from bench.bench_api import (  # noqa: E402
     _start_server,
 )
 from bench.common import print_table  # noqa: E402
+from bench.raw_http import RawConnection, RawHTTPError  # noqa: E402
 
 DEFAULT_ADMIN_URL = "postgresql+psycopg://postgres@127.0.0.1:5432/test"
 OUT_DIR = REPO_ROOT / "bench" / "out"
@@ -86,75 +87,93 @@ def _score_items(url: str) -> int:
     return len(keys)
 
 
-async def _expert(base: str, token: str, stop_at: float, think_s: float, seed: int,
+class _HttpxConnection:
+    """The same interface as :class:`bench.raw_http.RawConnection`, through httpx (the
+    client the bench used before; ``--client httpx`` measures what it adds)."""
+
+    def __init__(self, host: str, port: int, headers: dict[str, str]) -> None:
+        import httpx
+
+        self._http = httpx.AsyncClient(base_url=f"http://{host}:{port}", headers=headers,
+                                       timeout=60)
+
+    async def __aenter__(self) -> _HttpxConnection:
+        return self
+
+    async def __aexit__(self, *_exc: object) -> None:
+        await self._http.aclose()
+
+    async def request(self, method: str, path: str, body: Any = None) -> tuple[int, Any]:
+        import httpx
+
+        try:
+            r = await self._http.request(method, path, json=body)
+        except httpx.TransportError as exc:
+            raise RawHTTPError(type(exc).__name__) from exc
+        return r.status_code, (r.json() if r.content else None)
+
+
+CLIENTS = {"raw": RawConnection, "httpx": _HttpxConnection}
+
+
+async def _timed(http, method: str, path: str, body: Any, samples: list[float],
+                 errors: list[str], name: str) -> Any:
+    """One timed request: its latency goes to ``samples``; the JSON body when it is a 2xx
+    answer, else None (the failure goes to ``errors``)."""
+    t0 = time.perf_counter()
+    try:
+        status, data = await http.request(method, path, body)
+    except RawHTTPError as exc:
+        errors.append(f"{name} {exc}")
+        return None
+    samples.append((time.perf_counter() - t0) * 1000)
+    if status not in (200, 201):
+        errors.append(f"{name} {status}")
+        return None
+    return data
+
+
+async def _expert(conn, stop_at: float, think_s: float, seed: int,
                   out: dict[str, list[float]], errors: list[str]) -> None:
     """One expert: next, watch, submit, until ``stop_at``; ``think_s`` 0 is a closed loop."""
-    import httpx
-
     rng = random.Random(seed)
-    headers = {"Authorization": f"Bearer {token}"}
-    async with httpx.AsyncClient(base_url=base, headers=headers, timeout=60) as http:
-        await http.get("/readyz")  # untimed: opens the keep-alive connection
+    async with conn as http:
+        await http.request("GET", "/readyz")  # untimed: opens the keep-alive connection
         if think_s > 0:
             await asyncio.sleep(rng.expovariate(1.0 / think_s))
         while time.monotonic() < stop_at:
-            t0 = time.perf_counter()
-            try:
-                r = await http.get("/api/v1/labels/next")
-            except httpx.TransportError as exc:
-                errors.append(f"next {type(exc).__name__}")
-                continue
-            out["next"].append((time.perf_counter() - t0) * 1000)
-            if r.status_code != 200:
-                errors.append(f"next {r.status_code}")
+            data = await _timed(http, "GET", "/api/v1/labels/next", None, out["next"], errors,
+                                "next")
+            if data is None:
                 if think_s > 0:
                     await asyncio.sleep(rng.expovariate(1.0 / think_s))
                 continue
-            item = r.json()["item"]
+            item = data["item"]
             if think_s > 0:  # watching the clip
                 await asyncio.sleep(rng.expovariate(1.0 / think_s))
             if time.monotonic() >= stop_at:
                 break
             body = {**item, "flow": rng.uniform(-3, 3), "weight": rng.uniform(-3, 3),
                     "time": rng.uniform(-3, 3), "time_spent_s": 3.0}
-            t0 = time.perf_counter()
-            try:
-                r = await http.post("/api/v1/labels", json=body)
-            except httpx.TransportError as exc:
-                errors.append(f"submit {type(exc).__name__}")
-                continue
-            out["submit"].append((time.perf_counter() - t0) * 1000)
-            if r.status_code not in (200, 201):
-                errors.append(f"submit {r.status_code}")
+            await _timed(http, "POST", "/api/v1/labels", body, out["submit"], errors, "submit")
 
 
-async def _floor_expert(base: str, token: str, stop_at: float, think_s: float, seed: int,
+async def _floor_expert(conn, stop_at: float, think_s: float, seed: int,
                         out: dict[str, list[float]], errors: list[str]) -> None:
     """The same pacing, two requests that do no labelling: ``/healthz`` (no database) and
     ``/api/v1/auth/me`` (authenticated: the token and the user read)."""
-    import httpx
-
     rng = random.Random(seed)
-    headers = {"Authorization": f"Bearer {token}"}
-    async with httpx.AsyncClient(base_url=base, headers=headers, timeout=60) as http:
-        await http.get("/readyz")
+    async with conn as http:
+        await http.request("GET", "/readyz")
         await asyncio.sleep(rng.expovariate(1.0 / think_s))
         while time.monotonic() < stop_at:
             for name, path in (("next", "/healthz"), ("submit", "/api/v1/auth/me")):
-                t0 = time.perf_counter()
-                try:
-                    r = await http.get(path)
-                except httpx.TransportError as exc:
-                    errors.append(f"{path} {type(exc).__name__}")
-                    continue
-                out[name].append((time.perf_counter() - t0) * 1000)
-                if r.status_code != 200:
-                    errors.append(f"{path} {r.status_code}")
+                await _timed(http, "GET", path, None, out[name], errors, path)
             await asyncio.sleep(rng.expovariate(1.0 / think_s))
 
 
-def _run(base: str, tokens: list[str], seconds: float, think_s: float,
-         server_pid: int, client=_expert) -> dict[str, Any]:
+def _run(port: int, tokens: list[str], seconds: float, think_s: float,
+         server_pid: int, client=_expert, connection: str = "raw") -> dict[str, Any]:
     out: dict[str, list[float]] = {"next": [], "submit": []}
     errors: list[str] = []
     gc.collect()
@@ -163,7 +182,9 @@ def _run(base: str, tokens: list[str], seconds: float, think_s: float,
     async def run_all() -> None:
         stop_at = time.monotonic() + seconds
         await asyncio.gather(*(
-            client(base, tok, stop_at, think_s, i, out, errors) for i, tok in enumerate(tokens)
+            client(CLIENTS[connection]("127.0.0.1", port, {"Authorization": f"Bearer {tok}"}),
+                   stop_at, think_s, i, out, errors)
+            for i, tok in enumerate(tokens)
         ))
 
     load_before = os.getloadavg()
@@ -175,7 +196,7 @@ def _run(base: str, tokens: list[str], seconds: float, think_s: float,
     client_cpu = time.process_time() - client0
     n = len(out["next"]) + len(out["submit"])
     return {
-        "experts": len(tokens), "think_s": think_s, "seconds": wall,
+        "experts": len(tokens), "think_s": think_s, "client": connection, "seconds": wall,
         "requests": n, "requests_per_s": n / wall, "labels": len(out["submit"]),
         "server_cpu_ms_per_request": 1000.0 * server_cpu / max(n, 1),
         "client_cpu_ms_per_request": 1000.0 * client_cpu / max(n, 1),
@@ -201,6 +222,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--closed-clients", type=int, default=10)
     parser.add_argument("--closed-seconds", type=float, default=15.0)
     parser.add_argument("--admin-url", default=DEFAULT_ADMIN_URL)
+    parser.add_argument("--client", choices=sorted(CLIENTS), default="raw",
+                        help="the experts' HTTP client (raw: bench.raw_http; httpx: a general "
+                        "client, 4-6 ms of CPU per request on this machine)")
     args = parser.parse_args(argv)
 
     from tests.dbfixtures import create_postgres_database, drop_postgres_database
@@ -216,24 +240,24 @@ def main(argv: list[str] | None = None) -> int:
             # experts pause up to tens of seconds: keep their connections open meanwhile
             proc = _start_server(url, port, Path(tmp), keep_alive_s=120,
                                  switch_interval_s=args.switch_interval_s)
-            base = f"http://127.0.0.1:{port}"
             # warm-up: open the server's pool connections and get each to prepare the
             # labelling statements (psycopg prepares a statement on its fifth use on a
             # connection; until then PostgreSQL plans it on every call)
-            _run(base, tokens[:20], 8.0, 0.0, proc.pid)
+            _run(port, tokens[:20], 8.0, 0.0, proc.pid, connection=args.client)
             print(f"paced: {args.experts} experts, mean pause {args.think_s:g} s, "
                   f"{args.seconds:g} s ...", flush=True)
-            paced = _run(base, tokens[:args.experts], args.seconds, args.think_s, proc.pid)
+            paced = _run(port, tokens[:args.experts], args.seconds, args.think_s, proc.pid,
+                         connection=args.client)
             floor = None
             if args.floor_seconds > 0:
                 print(f"floor: the same pacing on /healthz and /auth/me, {args.floor_seconds:g}"
                       " s ...", flush=True)
-                floor = _run(base, tokens[:args.experts], args.floor_seconds, args.think_s,
-                             proc.pid, client=_floor_expert)
+                floor = _run(port, tokens[:args.experts], args.floor_seconds, args.think_s,
+                             proc.pid, client=_floor_expert, connection=args.client)
             print(f"closed loop: {args.closed_clients} experts, {args.closed_seconds:g} s ...",
                   flush=True)
-            closed = _run(base, tokens[-args.closed_clients:], args.closed_seconds, 0.0,
-                          proc.pid)
+            closed = _run(port, tokens[-args.closed_clients:], args.closed_seconds, 0.0,
+                          proc.pid, connection=args.client)
     finally:
         if proc is not None:
             proc.terminate()

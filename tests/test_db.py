@@ -94,3 +94,92 @@ def test_returning_a_connection_to_the_pool_resets_it_cleanly(tmp_path, caplog):
         _write_and_roll_back(engine)  # the lock is free again
     finally:
         engine.dispose()
+
+
+# --- PostgreSQL: which pooled connections are tested on checkout -------------------------
+
+
+def _pid(conn) -> int:
+    return conn.execute(sa.text("SELECT pg_backend_pid()")).scalar_one()
+
+
+def _terminate(admin_url: str, pid: int) -> None:
+    """End backend ``pid`` and wait until the server has let it go."""
+    admin = sa.create_engine(admin_url)
+    try:
+        with admin.connect() as conn:
+            conn.execute(sa.text("SELECT pg_terminate_backend(:p)"), {"p": pid})
+            for _ in range(500):
+                gone = conn.execute(
+                    sa.text("SELECT count(*) = 0 FROM pg_stat_activity WHERE pid = :p"),
+                    {"p": pid},
+                ).scalar_one()
+                if gone:
+                    return
+                time.sleep(0.01)
+        raise AssertionError(f"backend {pid} still there")
+    finally:
+        admin.dispose()
+
+
+def _pool_of_one(url: str, idle_s: float):
+    from app.db import ping_idle_connections
+
+    engine = sa.create_engine(url, pool_size=1, max_overflow=0)
+    ping_idle_connections(engine, idle_s=idle_s)
+    return engine
+
+
+def test_an_idle_pooled_connection_that_died_is_replaced_unseen(postgres_admin_url):
+    engine = _pool_of_one(postgres_admin_url, idle_s=0.0)  # every reuse counts as idle
+    try:
+        with engine.connect() as conn:
+            first = _pid(conn)
+        _terminate(postgres_admin_url, first)
+        with engine.connect() as conn:  # the test fails, the pool reconnects
+            assert _pid(conn) != first
+    finally:
+        engine.dispose()
+
+
+def test_a_recently_used_connection_is_not_tested_again(postgres_admin_url):
+    """The saving: no round trip before a connection checked in moments ago. Shown by its
+    cost: a connection killed while briefly back in the pool fails its next statement."""
+    from sqlalchemy.exc import OperationalError
+
+    engine = _pool_of_one(postgres_admin_url, idle_s=3600.0)
+    try:
+        with engine.connect() as conn:
+            first = _pid(conn)
+        with engine.connect() as conn:
+            assert _pid(conn) == first  # the same connection, no test in between
+        _terminate(postgres_admin_url, first)
+        with engine.connect() as conn:
+            try:
+                _pid(conn)
+            except OperationalError:
+                pass
+            else:
+                raise AssertionError("a recently used connection was tested on checkout")
+        with engine.connect() as conn:  # after the failure the pool starts afresh
+            assert _pid(conn) != first
+    finally:
+        engine.dispose()
+
+
+def test_the_service_engine_replaces_a_connection_idle_past_its_threshold(
+    postgres_admin_url, monkeypatch
+):
+    import app.db as db
+
+    engine = build_engine(postgres_admin_url)
+    try:
+        with engine.connect() as conn:
+            first = _pid(conn)
+        _terminate(postgres_admin_url, first)
+        later = time.monotonic() + db.PING_AFTER_IDLE_S + 1.0
+        monkeypatch.setattr(db.time, "monotonic", lambda: later)
+        with engine.connect() as conn:
+            assert _pid(conn) != first
+    finally:
+        engine.dispose()

@@ -141,7 +141,13 @@ def authenticate_token(
     """The user owning the API ``token``; :class:`Unauthorized` when it is unknown, expired
     or revoked. A token still in the migrated ``sha256`` scheme is re-hashed on its first use."""
     now = _now(now)
-    row = session.scalar(select(ApiToken).where(ApiToken.token_hash == keyed_hash(secret, token)))
+    # the token and its user in one statement: every authenticated request makes it
+    found = session.execute(
+        select(ApiToken, User)
+        .join(User, User.id == ApiToken.user_id)
+        .where(ApiToken.token_hash == keyed_hash(secret, token))
+    ).first()
+    row, user = found if found is not None else (None, None)
     if row is None:
         row = session.scalar(
             select(ApiToken).where(
@@ -156,7 +162,8 @@ def authenticate_token(
         row.expires_at is not None and row.expires_at <= now
     ):
         raise Unauthorized(INVALID_TOKEN_DETAIL, code="invalid_token")
-    user = session.get(User, row.user_id)
+    if user is None:  # a migrated token, found by its legacy hash
+        user = session.get(User, row.user_id)
     if user is None:  # pragma: no cover - the foreign key cascades
         raise Unauthorized(INVALID_TOKEN_DETAIL, code="invalid_token")
     return user
@@ -243,9 +250,12 @@ def authenticate_session(
     """The user of the browser session ``session_id``; :class:`Unauthorized` when it is
     unknown, expired or logged out."""
     now = _now(now)
-    row = session.scalar(
-        select(UserSession).where(UserSession.session_hash == keyed_hash(secret, session_id))
-    )
+    found = session.execute(
+        select(UserSession, User)
+        .join(User, User.id == UserSession.user_id)
+        .where(UserSession.session_hash == keyed_hash(secret, session_id))
+    ).first()
+    row, user = found if found is not None else (None, None)
     if row is None or row.expires_at <= now:
         raise Unauthorized(
             "the session has ended (logged out or expired); log in again", code="invalid_session"
@@ -253,9 +263,6 @@ def authenticate_session(
     if (now - row.last_seen).total_seconds() > LAST_SEEN_RESOLUTION_S:
         row.last_seen = now
         session.flush()
-    user = session.get(User, row.user_id)
-    if user is None:  # pragma: no cover - the foreign key cascades
-        raise Unauthorized("the session has ended; log in again", code="invalid_session")
     return user
 
 
