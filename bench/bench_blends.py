@@ -46,8 +46,9 @@ from pathlib import Path
 import numpy as np
 
 from app.motion import bvh, pose, quality
+from app.motion.charts import joint_charts, to_chart
 from app.motion.dtw import ssd_path
-from app.motion.interpolation import blend_motions, joint_charts, to_chart
+from app.motion.interpolation import blend_motions
 from app.motion.kinematics import forward_kinematics
 from bench.common import print_table
 

@@ -23,11 +23,13 @@ from pathlib import Path
 import numpy as np
 
 from app.motion import bvh, gait, pose, quality
+from app.motion.charts import joint_charts, to_chart
 from app.motion.dtw import ssd_path
 from app.motion.ik import find_leg_chains
-from app.motion.interpolation import blend_motions, joint_charts, space_time_warp, to_chart
+from app.motion.interpolation import blend_motions
 from app.motion.kinematics import forward_kinematics
 from app.motion.skeleton import Motion
+from app.motion.time_warp import space_time_warp
 from bench.bench_blends import BANDAI, WALK_PAIRS
 from bench.common import print_table
 

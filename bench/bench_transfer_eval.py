@@ -18,7 +18,7 @@ import numpy as np
 
 from app.motion import bvh
 from app.motion import pose as pose_mod
-from app.motion.interpolation import from_chart
+from app.motion.charts import from_chart
 from app.motion.rotations import axis_angle_matrix, expmap_to_matrix, matrix_to_expmap
 from app.motion.skeleton import Motion
 from app.style.inversion import invert_style

@@ -48,8 +48,8 @@ from __future__ import annotations
 import numpy as np
 
 from app.motion import pose
+from app.motion.charts import joint_charts, to_chart
 from app.motion.errors import ShapeError
-from app.motion.interpolation import joint_charts, to_chart
 
 __all__ = [
     "cluster_by_ssd",

@@ -19,7 +19,7 @@ The rules, in order:
 3. **Short blends are never planned.** A draw whose blend would have fewer than
    ``min_frames`` frames is replaced by the next draw, and so is a draw that repeats an
    earlier one. ``T_alpha = max(2, round((1 - alpha) T_i + alpha T_j))``
-   (:func:`app.motion.interpolation.blend_length`) is known from the two lengths, so the
+   (:func:`app.motion.time_warp.blend_length`) is known from the two lengths, so the
    rule needs no blend to be computed and the plan stays a function of its inputs: a re-run
    finds the same plan and a large plan can be split among jobs. A blend of a few frames
    (extrapolating far from a long fragment towards a short one) shows nothing a rater can
@@ -41,7 +41,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from app.motion.errors import ShapeError
-from app.motion.interpolation import blend_length
+from app.motion.time_warp import blend_length
 
 __all__ = [
     "ALPHA_DECIMALS",

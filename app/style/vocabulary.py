@@ -25,7 +25,7 @@ EFFORT_RANGE: tuple[float, float] = (-3.0, 3.0)
 
 #: Closed interval of a blend's interpolation weight alpha (the paper's [-0.25, 1.25]: values
 #: outside [0, 1] extrapolate). The motion core accepts a wider interval
-#: (``app.motion.interpolation.ALPHA_LIMITS``); this one is what blends are made with.
+#: (``app.motion.time_warp.ALPHA_LIMITS``); this one is what blends are made with.
 ALPHA_RANGE: tuple[float, float] = (-0.25, 1.25)
 
 #: Style regressors, as named in requests, trained-model rows and reports: the linear

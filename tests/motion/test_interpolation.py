@@ -8,24 +8,15 @@ import doctest
 import numpy as np
 import pytest
 
-from app.motion import bvh, dtw, interpolation, pose
+from app.motion import bvh, dtw, pose, resampling, time_warp
+from app.motion.charts import from_chart, joint_charts, to_chart
 from app.motion.errors import MotionError, ShapeError, SkeletonMismatch
-from app.motion.interpolation import (
-    blend_motions,
-    flat_pose_vector,
-    from_chart,
-    joint_charts,
-    path_timings,
-    resample,
-    sample_frames,
-    space_time_interpolate,
-    space_time_warp,
-    to_chart,
-    warp_curve,
-)
+from app.motion.interpolation import blend_motions, space_time_interpolate
 from app.motion.kinematics import forward_kinematics
 from app.motion.quality import frame_jerk, jerk
+from app.motion.resampling import flat_pose_vector, resample, sample_frames
 from app.motion.rotations import expmap_to_matrix
+from app.motion.time_warp import path_timings, space_time_warp, warp_curve
 
 ALPHAS = np.round(np.arange(-0.25, 1.2501, 0.125), 3)
 
@@ -189,7 +180,7 @@ def test_a_long_held_run_is_not_swept_through_in_a_few_frames(alpha):
     assert np.all(np.diff(s_i) > 0) and np.all(np.diff(s_j) > 0)
     # X_j's rate stays within MAX_WARP_SLOPE times X_i's (with the timing's length factor),
     # not the 5-20 frames per output frame of a run swept through in a few frames ...
-    assert np.diff(s_j).max() < interpolation.MAX_WARP_SLOPE and np.diff(s_i).max() < 1.0
+    assert np.diff(s_j).max() < time_warp.MAX_WARP_SLOPE and np.diff(s_i).max() < 1.0
     # ... and changes gradually: no corner switches a rate within one frame
     assert np.abs(np.diff(s_j, n=2)).max() < 1.5 and np.abs(np.diff(s_i, n=2)).max() < 0.2
 
@@ -205,8 +196,8 @@ def test_warp_curve_fits_the_path_and_is_strictly_increasing():
     assert (p[0], q[0]) == (0.0, 0.0) and p[-1] == Ti - 1 and q[-1] == pytest.approx(Tj - 1)
     dp, dq = np.diff(p), np.diff(q)
     assert dp.min() > 0 and dq.min() > 0
-    assert (dq / dp).max() <= interpolation.MAX_WARP_SLOPE + 1e-9
-    assert (dp / dq).max() <= interpolation.MAX_WARP_SLOPE + 1e-9
+    assert (dq / dp).max() <= time_warp.MAX_WARP_SLOPE + 1e-9
+    assert (dp / dq).max() <= time_warp.MAX_WARP_SLOPE + 1e-9
     # the swapped pair gives the mirror image
     p2, q2 = warp_curve(w[:, ::-1])
     np.testing.assert_allclose(p2, q, atol=1e-9)
@@ -354,8 +345,9 @@ def test_blend_of_200_frames_is_fast():
     assert min(times) < 0.05  # target 5 ms; generous bound for a shared machine
 
 
-def test_doctests():
-    result = doctest.testmod(interpolation)
+@pytest.mark.parametrize("module", [resampling, time_warp])
+def test_doctests(module):
+    result = doctest.testmod(module)
     assert result.attempted > 0 and result.failed == 0
 
 

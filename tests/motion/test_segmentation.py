@@ -252,7 +252,7 @@ BANDAI_STYLES = (
 def bandai_features(bandai_dir):
     """Pose arrays and charted content features (the features the transfer matches)."""
     from app.motion import bvh, pose
-    from app.motion.interpolation import joint_charts, to_chart
+    from app.motion.charts import joint_charts, to_chart
 
     poses = {}
     for style in BANDAI_STYLES:

@@ -4,7 +4,8 @@ import numpy as np
 import pytest
 
 from app.motion.errors import ShapeError
-from app.motion.interpolation import blend_length, space_time_interpolate
+from app.motion.interpolation import space_time_interpolate
+from app.motion.time_warp import blend_length
 from app.style.blend_plan import MIN_BLEND_FRAMES, pairs_within_groups, plan_blends
 
 PAIRS = [(1, 2), (3, 4), (5, 6)]

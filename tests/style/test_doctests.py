@@ -41,7 +41,9 @@ def test_doctests(name):
 
 
 def test_the_modules_known_to_have_examples_are_run():
-    known = {"features", "model_design", "evaluation", "experts", "blend_plan", "headroom", "vocabulary"}
+    known = {
+        "features", "model_design", "evaluation", "experts", "blend_plan", "headroom", "vocabulary",
+    }  # fmt: skip
     assert {f"app.style.{n}" for n in known} <= set(MODULES)
 
 

@@ -83,7 +83,7 @@ class TransferDatabase:
         are taken from the fragment's own content first.
     charts : (J, 3, 3) float64
         Reference rotation of every joint over the whole database
-        (`app.motion.interpolation.joint_charts`). Matching, blending and join smoothing
+        (`app.motion.charts.joint_charts`). Matching, blending and join smoothing
         all work on rotations relative to it, so a joint near 180 degrees (Bandai's upper
         legs) never sits on two exponential-map branches in two fragments.
     """
@@ -222,7 +222,7 @@ def build_database(
     ids = list(range(N)) if ids is None else list(ids)
     if len(ids) != N:
         raise ShapeError(f"ids must have {N} entries, got {len(ids)}")
-    from app.motion.interpolation import joint_charts, to_chart
+    from app.motion.charts import joint_charts, to_chart
 
     raw = [pose_mod.encode(m) for m in motions]
     charts = joint_charts(raw)

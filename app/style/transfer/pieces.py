@@ -5,7 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from app.motion.interpolation import resample, space_time_interpolate
+from app.motion.interpolation import space_time_interpolate
+from app.motion.resampling import resample
 from app.style.transfer.database import TransferDatabase
 
 __all__ = ["blend_piece", "rate_columns"]

@@ -22,9 +22,9 @@ from collections.abc import Callable
 import numpy as np
 
 from app.motion import pose as pose_mod
+from app.motion.charts import from_chart, to_chart
 from app.motion.dtw import ssd
 from app.motion.errors import MotionError, ShapeError, SkeletonMismatch
-from app.motion.interpolation import from_chart, to_chart
 from app.motion.segmentation import DEFAULT_MIN_RATIO, segment
 from app.motion.skeleton import Motion
 from app.motion.template_filter import window_candidates
