@@ -69,7 +69,7 @@ BENCH_TASKS = {"bench.fanout": f"{_MODULE}:fanout", "bench.sleep": f"{_MODULE}:s
 
 def fanout(ctx, payload: dict) -> dict:
     """Sleep stand-in parent: ``n`` children of ``sleep_s`` seconds each."""
-    from app.services.jobs import WAIT_FOR_CHILDREN
+    from app.services.job_types import WAIT_FOR_CHILDREN
 
     if not ctx.resumed:
         ctx.spawn_children(

@@ -2,8 +2,9 @@
 
 Every statement on the ``jobs`` table (enqueue, claim, heartbeat, progress, completion,
 failure, release, cancellation, parent settlement, lease sweep, pruning) lives in
-:mod:`app.services.jobs`, behind one lease-ownership guard; this package decides when to call
-them and runs the tasks.
+:mod:`app.services.jobs`, behind one lease-ownership guard; the values passed around them
+(the claimed job, its lease, the task's context protocol, the job logger) are in
+:mod:`app.services.job_types`. This package decides when to call them and runs the tasks.
 
 Modules
 -------
@@ -12,7 +13,7 @@ loop
     :func:`worker.loop.drain` for deterministic runs.
 context
     :class:`worker.context.JobContext`, what a task receives (progress, cancellation,
-    children); services see it as the protocol :class:`app.services.jobs.TaskContext`.
+    children); services see it as the protocol :class:`app.services.job_types.TaskContext`.
 heartbeat
     the thread that extends the current job's lease and the worker's row.
 wakeup

@@ -5,7 +5,7 @@ Writing a task
 A task is a plain function ``fn(ctx, payload) -> dict`` registered by name in
 :mod:`worker.tasks`; ``payload`` is the task's model from :data:`app.schemas.tasks.TASK_PAYLOADS`,
 already validated (a plain dict for a task without one). Services type ``ctx`` with the
-protocol :class:`app.services.jobs.TaskContext`. The task does its database work through
+protocol :class:`app.services.job_types.TaskContext`. The task does its database work through
 ``ctx.session`` (a fresh session for this job) and should **not** commit: the worker commits
 the task's writes together with the job's completion in one transaction, so a job whose lease
 was lost, or that was cancelled while running, leaves nothing behind. (A task that must commit
@@ -15,9 +15,10 @@ be anyway because a crashed attempt is run again.) The returned dict is stored a
 
 - ``ctx.progress(fraction, message)`` records progress (0..1) in a separate short transaction,
   so the API sees it while the job runs; calls are throttled, call it as often as you like.
-- ``ctx.check_cancelled()`` raises :class:`app.services.jobs.JobCancelled` when someone asked to
-  cancel the job (or :class:`app.services.jobs.JobReleased` when the worker is shutting down or
-  lost the lease). Call it between units of work; the worker then rolls back the task's writes.
+- ``ctx.check_cancelled()`` raises :class:`app.services.job_types.JobCancelled` when someone
+  asked to cancel the job (or :class:`app.services.job_types.JobReleased` when the worker is
+  shutting down or lost the lease). Call it between units of work; the worker then rolls back
+  the task's writes.
 
 Parent / children (chunked scale-out work)
 ------------------------------------------
@@ -34,7 +35,7 @@ worker may claim in parallel::
 
 1. ``ctx.spawn_children(kind, payloads)`` adds one child job per payload (same priority and
    creator as the parent) in the parent's transaction, and returns their ids.
-2. Returning :data:`app.services.jobs.WAIT_FOR_CHILDREN` commits the children and puts the
+2. Returning :data:`app.services.job_types.WAIT_FOR_CHILDREN` commits the children and puts the
    parent in status ``waiting`` (no lease, no worker).
 3. When the last child succeeds, the parent goes back to ``queued`` and its function is called
    again, now with ``ctx.resumed`` true; ``ctx.children_results()`` returns the children's
@@ -63,6 +64,7 @@ from sqlalchemy.orm import Session, sessionmaker
 from app.errors import InvalidInput
 from app.schemas.tasks import TaskPayload
 from app.services import jobs
+from app.services.job_types import ClaimedJob, JobCancelled, JobReleased, LeaseCheck
 from app.settings import Settings
 
 PROGRESS_MIN_INTERVAL_S = 0.5
@@ -70,7 +72,7 @@ CANCEL_POLL_INTERVAL_S = 0.5
 
 
 class JobContext:
-    """The worker's :class:`app.services.jobs.TaskContext`.
+    """The worker's :class:`app.services.job_types.TaskContext`.
 
     Attributes
     ----------
@@ -93,7 +95,7 @@ class JobContext:
         *,
         session: Session,
         settings: Settings,
-        job: jobs.ClaimedJob,
+        job: ClaimedJob,
         session_factory: sessionmaker[Session],
         stop_event: threading.Event | None = None,
         clock: Any = time.monotonic,
@@ -132,7 +134,7 @@ class JobContext:
     def lost(self) -> bool:
         return self._lost
 
-    def _take(self, check: jobs.LeaseCheck) -> None:
+    def _take(self, check: LeaseCheck) -> None:
         if check.lost:
             self._lost = True
         if check.cancel_requested:
@@ -182,7 +184,7 @@ class JobContext:
     def check_cancelled(self) -> None:
         """Raise ``JobCancelled`` / ``JobReleased`` if the job must stop now."""
         if self._stop_event is not None and self._stop_event.is_set():
-            raise jobs.JobReleased(f"job {self.job_id}: worker {self.worker_id} is shutting down")
+            raise JobReleased(f"job {self.job_id}: worker {self.worker_id} is shutting down")
         now = self._clock()
         if (
             not self._cancel_requested
@@ -195,9 +197,9 @@ class JobContext:
             self._last_cancel_check_at = now
             self._take(jobs.check_lease(self._factory, self.lease))
         if self._lost:
-            raise jobs.JobReleased(f"job {self.job_id}: worker {self.worker_id} lost its lease")
+            raise JobReleased(f"job {self.job_id}: worker {self.worker_id} lost its lease")
         if self._cancel_requested:
-            raise jobs.JobCancelled(f"job {self.job_id} was cancelled")
+            raise JobCancelled(f"job {self.job_id} was cancelled")
 
     # -- parent / children -------------------------------------------------------------------
 

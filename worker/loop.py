@@ -34,6 +34,7 @@ from sqlalchemy.orm import Session, sessionmaker
 from app.models.base import utcnow
 from app.schemas.tasks import parse_payload
 from app.services import jobs
+from app.services.job_types import ClaimedJob, JobCancelled, JobReleased, job_logger
 from app.services.workers import register_worker, write_worker_state
 from app.settings import Settings
 from worker.context import JobContext
@@ -205,9 +206,9 @@ class Worker:
 
     # -- one job ------------------------------------------------------------------------------
 
-    def run_job(self, job: jobs.ClaimedJob) -> str:
+    def run_job(self, job: ClaimedJob) -> str:
         """Run a claimed job to its next state; returns that state (or ``"lost"``)."""
-        log = jobs.job_logger(job.id, job.kind)
+        log = job_logger(job.id, job.kind)
         log.info("attempt %d/%d started by %s", job.attempts, job.max_attempts, job.worker_id)
         started = time.perf_counter()
         session = self.session_factory()
@@ -228,15 +229,15 @@ class Worker:
                 fn = self.tasks.resolve(job.kind)
                 result = fn(ctx, self._payload(job))
                 if ctx.lost:
-                    raise jobs.JobReleased(f"job {job.id}: lease lost while running")
+                    raise JobReleased(f"job {job.id}: lease lost while running")
                 outcome = jobs.complete_job(
                     session, job, result, spawned=len(ctx.spawned),
                     message=ctx.last_progress[1], before_commit=self._freed,
                 )
-            except jobs.JobCancelled:
+            except JobCancelled:
                 session.rollback()
                 outcome = jobs.finish_cancelled(session, job)
-            except jobs.JobReleased as exc:
+            except JobReleased as exc:
                 session.rollback()
                 outcome = self._release(session, job, str(exc), lost=ctx.lost)
             except Exception as exc:  # noqa: BLE001 - every task failure is recorded on the job
@@ -253,7 +254,7 @@ class Worker:
         return outcome
 
     @staticmethod
-    def _payload(job: jobs.ClaimedJob) -> Any:
+    def _payload(job: ClaimedJob) -> Any:
         """The task's argument: its validated payload model (a dict for a task without one)."""
         return parse_payload(job.kind, job.payload)
 
@@ -263,8 +264,8 @@ class Worker:
             self._state = "idle"
             self.write_state(conn, now, None)
 
-    def _release(self, session: Session, job: jobs.ClaimedJob, reason: str, *, lost: bool) -> str:
-        log = jobs.job_logger(job.id, job.kind)
+    def _release(self, session: Session, job: ClaimedJob, reason: str, *, lost: bool) -> str:
+        log = job_logger(job.id, job.kind)
         if lost:
             log.warning("%s; nothing written", reason)
             return "lost"
@@ -272,8 +273,8 @@ class Worker:
         log.info("released on shutdown")
         return outcome
 
-    def _fail(self, session: Session, job: jobs.ClaimedJob, exc: BaseException) -> str:
-        log = jobs.job_logger(job.id, job.kind)
+    def _fail(self, session: Session, job: ClaimedJob, exc: BaseException) -> str:
+        log = job_logger(job.id, job.kind)
         retry_at = self.policy.next_attempt_at(
             job.attempts, utcnow(), exc, max_attempts=job.max_attempts
         )

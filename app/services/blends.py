@@ -32,7 +32,8 @@ from app.motion import interpolation, quality
 from app.motion.skeleton import Motion
 from app.schemas.tasks import BlendChunkPayload, BlendGenerationPayload, parse_payload
 from app.services.estimates import estimate_motions, store_estimate_values
-from app.services.jobs import WAIT_FOR_CHILDREN, TaskContext, enqueue_job, scoped_key
+from app.services.job_types import WAIT_FOR_CHILDREN, TaskContext
+from app.services.jobs import enqueue_job, scoped_key
 from app.services.matching import content_name
 from app.services.motion_views import load_item_motion
 from app.services.skeletons import motion_to_npz

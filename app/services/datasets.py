@@ -45,8 +45,8 @@ from app.schemas.dataset import DatasetImportResult
 from app.schemas.tasks import EmptyPayload
 from app.services.blends import json_ready
 from app.services.estimates import store_motion_estimates
+from app.services.job_types import TaskContext
 from app.services.jobs import (
-    TaskContext,
     attach_upload,
     discard_upload,
     enqueue_job,

@@ -28,7 +28,8 @@ from app.models import Blend, Fragment, Take, TrainedModel, Transfer
 from app.schemas.tasks import BlendGenerationPayload, DemoPayload, MatchingPayload, TrainPayload
 from app.services.blends import GENERATE_TASK
 from app.services.estimates import estimate_motions, store_estimate_values
-from app.services.jobs import WAIT_FOR_CHILDREN, TaskContext, count_jobs, enqueue_job
+from app.services.job_types import WAIT_FOR_CHILDREN, TaskContext
+from app.services.jobs import count_jobs, enqueue_job
 from app.services.matching import MATCHING_TASK
 from app.services.takes import add_take_from_motion
 from app.services.training import TRAIN_TASK

@@ -28,7 +28,7 @@ from app.motion.errors import MotionError
 from app.motion.skeleton import Motion
 from app.schemas.common import EffortValues
 from app.schemas.tasks import RecomputeEstimatesPayload
-from app.services.jobs import TaskContext
+from app.services.job_types import TaskContext
 from app.services.labels import upsert_estimate
 from app.services.motion_views import load_item_motion
 from app.style.effort import EffortEstimator, motion_descriptors

@@ -31,14 +31,8 @@ from sqlalchemy.orm import Session
 from app.errors import Conflict, InvalidInput, NotFound
 from app.models import Evaluation, Job, Label
 from app.schemas.tasks import EvaluationPayload, EvaluationSplitsPayload
-from app.services.jobs import (
-    WAIT_FOR_CHILDREN,
-    TaskContext,
-    enqueue_job,
-    find_job_result_row,
-    scoped_key,
-    status_from_job,
-)
+from app.services.job_types import WAIT_FOR_CHILDREN, TaskContext
+from app.services.jobs import enqueue_job, find_job_result_row, scoped_key, status_from_job
 from app.services.training import CV_FOLDS, TrainingSet, combined_efforts, training_set
 from app.style import evaluation as protocol
 from app.style.headroom import noise_floor

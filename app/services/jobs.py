@@ -7,10 +7,11 @@ here. No other module issues SQL on ``jobs``.
 The guard
 ---------
 A claim sets ``status = 'running'``, the claiming ``worker_id`` and ``attempts + 1``. That
-triple is the job's :class:`Lease`; every later write of the running job (heartbeat,
-progress, completion, failure, release, cancellation while running) is an ``UPDATE ... WHERE``
-:func:`_owned` ``(lease)``, so a worker that lost its lease (swept, re-claimed by another)
-matches no row and writes nothing. Row locks are taken parent first, then child.
+triple is the job's :class:`~app.services.job_types.Lease`; every later write of the running
+job (heartbeat, progress, completion, failure, release, cancellation while running) is an
+``UPDATE ... WHERE`` :func:`_owned` ``(lease)``, so a worker that lost its lease (swept,
+re-claimed by another) matches no row and writes nothing. Row locks are taken parent first,
+then child.
 
 Wake-ups
 --------
@@ -19,18 +20,18 @@ PostgreSQL inside the enqueuing transaction, so idle workers listening on the ch
 when it commits (and not at all when it rolls back). On every database it also marks the
 session, so :func:`on_jobs_committed` can wake a worker thread in the same process.
 
-Tasks see :class:`TaskContext` (a protocol; the worker's implementation is
-:class:`worker.context.JobContext`) and receive their payload validated against
-:data:`app.schemas.tasks.TASK_PAYLOADS`.
+Tasks see :class:`app.services.job_types.TaskContext` (a protocol; the worker's
+implementation is :class:`worker.context.JobContext`) and receive their payload validated
+against :data:`app.schemas.tasks.TASK_PAYLOADS`. The values passed around these statements
+(the claimed job, its :class:`~app.services.job_types.Lease`, the answer of a guarded write,
+the job logger) are in :mod:`app.services.job_types`, which issues no SQL.
 """
 
 from __future__ import annotations
 
-import logging
-from collections.abc import Callable, Iterable, Mapping, Sequence
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping, Sequence
 from datetime import datetime, timedelta
-from typing import Any, NamedTuple, Protocol
+from typing import Any
 
 from sqlalchemy import ColumnElement, delete, event, exists, func, select, text, update
 from sqlalchemy.exc import IntegrityError, OperationalError, SQLAlchemyError
@@ -42,17 +43,18 @@ from app.models.base import Base, utcnow
 from app.models.jobs import ACTIVE_STATUSES, FINISHED_STATUSES, JOB_STATUSES, Job, JobUpload
 from app.models.users import User
 from app.schemas.tasks import TaskPayload, parse_payload, payload_json
+from app.services.job_types import (
+    WAIT_FOR_CHILDREN,
+    ClaimedJob,
+    Lease,
+    LeaseCheck,
+    job_logger,
+    logger,
+)
 from app.settings import Settings
 
 __all__ = [
-    "ClaimedJob",
-    "JobCancelled",
-    "JobReleased",
-    "Lease",
-    "LeaseCheck",
     "NOTIFY_CHANNEL",
-    "TaskContext",
-    "WAIT_FOR_CHILDREN",
     "cancel_job",
     "claim_next",
     "complete_job",
@@ -71,8 +73,6 @@ __all__ = [
     "sweep_expired_leases",
 ]
 
-logger = logging.getLogger("worker")
-
 DEFAULT_MAX_ATTEMPTS = 3
 MAX_ERROR_CHARS = 10_000
 MAX_KIND_CHARS = 64
@@ -89,92 +89,7 @@ PRIORITY_BACKGROUND = -10
 JOBS = Job.__table__
 
 
-class _WaitForChildren:
-    """Sentinel type of :data:`WAIT_FOR_CHILDREN`."""
-
-    _instance: _WaitForChildren | None = None
-
-    def __new__(cls) -> _WaitForChildren:
-        if cls._instance is None:
-            cls._instance = super().__new__(cls)
-        return cls._instance
-
-    def __repr__(self) -> str:
-        return "WAIT_FOR_CHILDREN"
-
-
-#: Return this from a task after ``ctx.spawn_children(...)`` to wait for the children.
-WAIT_FOR_CHILDREN = _WaitForChildren()
-
-
-class JobCancelled(Exception):
-    """Raised by ``ctx.check_cancelled()`` when cancellation was requested."""
-
-
-class JobReleased(Exception):
-    """Raised by ``ctx.check_cancelled()`` when this worker must give the job up.
-
-    Either the worker is shutting down (the job is put back in the queue) or its lease was
-    taken over by another worker (nothing is written).
-    """
-
-
-class TaskContext(Protocol):
-    """What a task function receives besides its payload (see :mod:`worker.context`).
-
-    ``session`` is a fresh session for the job; do not commit it: the worker commits the
-    task's writes together with the job's completion, guarded by the lease.
-    """
-
-    session: Session
-    settings: Settings
-    job_id: int
-    attempt: int
-    worker_id: str
-    created_by_id: int | None
-
-    @property
-    def resumed(self) -> bool: ...
-
-    def progress(self, fraction: float, message: str = "", *, force: bool = False) -> bool: ...
-
-    def check_cancelled(self) -> None: ...
-
-    def spawn_children(
-        self,
-        kind: str,
-        payloads: Iterable[TaskPayload | Mapping[str, Any]],
-        *,
-        priority: int | None = None,
-        max_attempts: int | None = None,
-        another_round: bool = False,
-    ) -> list[int]: ...
-
-    def children_results(self) -> list[dict[str, Any]]: ...
-
-
-def job_logger(job_id: int | None, task: str | None) -> logging.LoggerAdapter:
-    """A logger whose lines start ``[job <id> <task>]`` and carry both in ``extra``."""
-    return _JobLogger(logger, {"job_id": job_id, "task": task})
-
-
-class _JobLogger(logging.LoggerAdapter):
-    def process(self, msg: Any, kwargs: Any) -> tuple[Any, Any]:
-        extra = dict(self.extra or {})
-        kwargs["extra"] = {**extra, **kwargs.get("extra", {})}
-        return f"[job {extra.get('job_id')} {extra.get('task')}] {msg}", kwargs
-
-
 # --------------------------------------------------------------------------- the guard
-
-
-@dataclass(frozen=True)
-class Lease:
-    """The ownership token of a running job: which worker claimed which attempt."""
-
-    job_id: int
-    worker_id: str
-    attempt: int
 
 
 def _owned(lease: Lease) -> list[Any]:
@@ -185,33 +100,6 @@ def _owned(lease: Lease) -> list[Any]:
         JOBS.c.worker_id == lease.worker_id,
         JOBS.c.attempts == lease.attempt,
     ]
-
-
-@dataclass(frozen=True)
-class ClaimedJob:
-    """The fields of a claimed job row the worker needs."""
-
-    id: int
-    kind: str
-    payload: dict[str, Any]
-    attempts: int
-    max_attempts: int
-    priority: int
-    parent_id: int | None
-    created_by_id: int | None
-    worker_id: str
-
-    @property
-    def lease(self) -> Lease:
-        return Lease(self.id, self.worker_id, self.attempts)
-
-
-class LeaseCheck(NamedTuple):
-    """Answer of a guarded side write: was it written, and what the row says."""
-
-    written: bool
-    lost: bool
-    cancel_requested: bool
 
 
 # --------------------------------------------------------------------------- enqueue

@@ -31,7 +31,8 @@ from app.models import ContentMatch, Fragment, Job, Take
 from app.motion import clustering, dtw, pose
 from app.motion.skeleton import Motion
 from app.schemas.tasks import MatchingPayload, SsdRowsPayload
-from app.services.jobs import WAIT_FOR_CHILDREN, TaskContext, enqueue_job, scoped_key
+from app.services.job_types import WAIT_FOR_CHILDREN, TaskContext
+from app.services.jobs import enqueue_job, scoped_key
 from app.services.takes import load_take_motion
 
 __all__ = [

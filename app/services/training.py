@@ -44,7 +44,8 @@ from sqlalchemy.orm import Session
 from app.errors import Conflict, InvalidInput
 from app.models import Blend, Fragment, Job, Label, Take, TrainedModel
 from app.schemas.tasks import TrainPayload
-from app.services.jobs import TaskContext, enqueue_job, scoped_key
+from app.services.job_types import TaskContext
+from app.services.jobs import enqueue_job, scoped_key
 from app.services.label_queue import refresh_scores
 from app.services.labels import training_labels
 from app.services.matching import fragment_content

@@ -25,13 +25,8 @@ from app.errors import Conflict, NotFound
 from app.models import ContentMatch, Fragment, Job, Take, TrainedModel, Transfer, User
 from app.schemas.tasks import TransferPayload
 from app.services.blends import json_ready
-from app.services.jobs import (
-    TaskContext,
-    enqueue_job,
-    find_job_result_row,
-    scoped_key,
-    status_from_job,
-)
+from app.services.job_types import TaskContext
+from app.services.jobs import enqueue_job, find_job_result_row, scoped_key, status_from_job
 from app.services.matching import content_name
 from app.services.models import (
     active_model,

@@ -11,7 +11,8 @@ from app.models import Blend, Fragment, Job, Label, TrainedModel
 from app.schemas.tasks import TrainPayload
 from app.services import models as models_service
 from app.services import training
-from app.services.jobs import ClaimedJob, enqueue_job
+from app.services.job_types import ClaimedJob
+from app.services.jobs import enqueue_job
 from app.style.artifacts import load_artifact
 from tests.factories import FragmentFactory, LabelFactory, UserFactory
 from tests.ml_data import assert_succeeded, count, prepare_small, run_jobs, seed_small

@@ -14,7 +14,7 @@ import time
 import sqlalchemy as sa
 
 from app.schemas.tasks import TrainPayload
-from app.services.jobs import WAIT_FOR_CHILDREN, TaskContext
+from app.services.job_types import WAIT_FOR_CHILDREN, TaskContext
 
 META = sa.MetaData()
 TASK_RUNS = sa.Table(

@@ -1,5 +1,6 @@
 """The job module's own rules: typed payloads at enqueue, derived statuses, sequential rounds,
-wake-ups, pruning, and that no other module issues SQL on the jobs table."""
+wake-ups, pruning, that no other module issues SQL on the jobs table, and that the values
+around it (app/services/job_types.py) carry none."""
 
 from __future__ import annotations
 
@@ -316,6 +317,26 @@ def test_no_module_but_the_job_module_issues_sql_on_the_jobs_table():
                 if pattern.search(line):
                     offenders.append(f"{rel}:{n}: {line.strip()}")
     assert offenders == []
+
+
+def test_the_job_types_module_holds_no_sql():
+    """app/services/job_types.py is what tasks and the worker pass around the job module's
+    statements: from SQLAlchemy it takes the Session type only, it names no table model, and
+    it runs nothing on a session."""
+    path = ROOT / "app" / "services" / "job_types.py"
+    text = path.read_text(encoding="utf-8")
+    imported = []
+    for node in ast.walk(ast.parse(text, str(path))):
+        if isinstance(node, ast.ImportFrom) and node.module:
+            imported += [f"{node.module}.{a.name}" for a in node.names]
+        elif isinstance(node, ast.Import):
+            imported += [a.name for a in node.names]
+    touching_db = [
+        name for name in imported
+        if name.split(".")[0] == "sqlalchemy" or name.startswith("app.models")
+    ]
+    assert touching_db == ["sqlalchemy.orm.Session"]
+    assert re.findall(r"\.(execute|scalars?|add|delete|flush|commit)\(", text) == []
 
 
 def test_services_do_not_import_the_worker():
