@@ -46,14 +46,8 @@ from app.schemas.tasks import EmptyPayload
 from app.services.blends import json_ready
 from app.services.estimates import store_motion_estimates
 from app.services.job_types import TaskContext
-from app.services.jobs import (
-    attach_upload,
-    discard_upload,
-    enqueue_job,
-    get_job,
-    read_upload,
-    scoped_key,
-)
+from app.services.job_uploads import attach_upload, discard_upload, read_upload
+from app.services.jobs import enqueue_job, get_job, scoped_key
 from app.services.matching import UNNAMED_ACTION
 from app.services.motion_views import load_item_motion
 from app.services.skeletons import motion_to_npz

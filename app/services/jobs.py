@@ -40,7 +40,7 @@ from sqlalchemy.orm import Session, aliased, sessionmaker
 from app import access
 from app.errors import Conflict, InvalidInput, NotFound
 from app.models.base import Base, utcnow
-from app.models.jobs import ACTIVE_STATUSES, FINISHED_STATUSES, JOB_STATUSES, Job, JobUpload
+from app.models.jobs import ACTIVE_STATUSES, FINISHED_STATUSES, JOB_STATUSES, Job
 from app.models.users import User
 from app.schemas.tasks import TaskPayload, parse_payload, payload_json
 from app.services.job_types import (
@@ -364,22 +364,6 @@ def children_results(session: Session, job_id: int) -> list[dict[str, Any]]:
     if unfinished:
         raise Conflict(f"job {job_id}: children {unfinished[:10]} have not succeeded yet")
     return [dict(r.result or {}) for r in rows]
-
-
-def attach_upload(session: Session, job_id: int, data: bytes) -> None:
-    """Keep ``data`` for job ``job_id`` to read when it runs (flushes; the caller commits)."""
-    session.add(JobUpload(job_id=job_id, data=data))
-    session.flush()
-
-
-def read_upload(session: Session, job_id: int) -> bytes | None:
-    """The bytes attached to job ``job_id`` (None when there are none, or no longer)."""
-    return session.scalar(select(JobUpload.data).where(JobUpload.job_id == job_id))
-
-
-def discard_upload(session: Session, job_id: int) -> None:
-    """Drop job ``job_id``'s upload once used (in the task's transaction)."""
-    session.execute(delete(JobUpload).where(JobUpload.job_id == job_id))
 
 
 # --------------------------------------------------------------------------- cancel
