@@ -52,7 +52,7 @@ from app.services.takes import add_parsed_take, parse_take_bytes
 from app.settings import Settings
 
 if TYPE_CHECKING:  # the protocol tasks are typed with
-    from app.services.jobs import TaskContext
+    from app.services.job_types import TaskContext
 
 __all__ = [
     "BATCH_FILES",
