@@ -183,7 +183,8 @@ def format_report_table(report: dict) -> str:
 
 def run(args: argparse.Namespace) -> int:
     from app.motion import bvh
-    from app.style.transfer.pipeline import DEFAULT_K_NEIGHBOURS, restyle
+    from app.style.transfer.pipeline import restyle
+    from app.style.transfer.synthesis import DEFAULT_K_NEIGHBOURS
 
     factors = (args.flow, args.weight, args.time)
     if args.keyframes is not None:

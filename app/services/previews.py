@@ -2,11 +2,11 @@
 
 The segmentation of a take against the transfer database (eq. 8-11) depends only on the take
 and the active model's fragments, so :func:`preview_transfer` computes it once
-(:func:`app.style.transfer.pipeline.segment_input`) and keeps it in a small LRU cache in the
+(:func:`app.style.transfer.segmenting.segment_input`) and keeps it in a small LRU cache in the
 process (:class:`SegmentationCache`, keyed by take id and the model's id and version); each
 new target redoes only the choice of blends (eq. 12, on the model's prediction grids of each
 candidate set, also kept) and the synthesis
-(:func:`app.style.transfer.pipeline.synthesize`), the same two calls the queued transfer
+(:func:`app.style.transfer.synthesis.synthesize`), the same two calls the queued transfer
 makes through ``restyle``. Nothing is stored: the queued transfer (``POST /transfers``)
 remains the way to a saved, downloadable result, and the only way for takes longer than
 :attr:`app.settings.Settings.preview_max_seconds` (``MOTIONSTYLE_PREVIEW_MAX_SECONDS``,
@@ -32,7 +32,8 @@ from app.services.takes import get_readable_take, load_take_motion
 from app.services.transfers import check_take_fits_model, model_fragment_table
 from app.settings import DEFAULT_PREVIEW_MAX_SECONDS
 from app.style.transfer.database import database_from_table
-from app.style.transfer.pipeline import Segmented, segment_input, synthesize
+from app.style.transfer.segmenting import Segmented, segment_input
+from app.style.transfer.synthesis import synthesize
 
 __all__ = [
     "PREVIEW_CACHE_SIZE",

@@ -10,7 +10,7 @@ import pytest
 
 from app.motion.errors import MotionError, ShapeError
 from app.motion.segmentation import Segmentation, segment
-from app.style.transfer.pipeline import DEFAULT_MAX_RATIO as TRANSFER_MAX_RATIO
+from app.style.transfer.segmenting import DEFAULT_MAX_RATIO as TRANSFER_MAX_RATIO
 
 
 def dtw_cost(A: np.ndarray, B: np.ndarray) -> float:

@@ -87,7 +87,7 @@ def test_the_transfer_segments_large_databases_through_the_prefilter(bandai_dir,
     """`segment_input` uses the prefilter from PREFILTER_MIN_FRAGMENTS fragments on, and
     on a real take gives the same snippets as against every fragment."""
     from app.motion import bvh
-    from app.style.transfer import pipeline
+    from app.style.transfer import segmenting
     from app.style.transfer.database import build_database
 
     takes = [
@@ -99,14 +99,14 @@ def test_the_transfer_segments_large_databases_through_the_prefilter(bandai_dir,
     db = build_database(motions, np.zeros((n, 3)), np.zeros((n, 3)), ids=list(range(n)))
     Y = bvh.parse((bandai_dir / "dataset-1_bow_proud_001.bvh").read_text())
     seen = []
-    real = pipeline.window_candidates
+    real = segmenting.window_candidates
     monkeypatch.setattr(
-        pipeline, "window_candidates", lambda *a, **k: seen.append(1) or real(*a, **k)
+        segmenting, "window_candidates", lambda *a, **k: seen.append(1) or real(*a, **k)
     )
-    full = pipeline.segment_input(Y, db, prefilter=False).seg
+    full = segmenting.segment_input(Y, db, prefilter=False).seg
     assert not seen
-    monkeypatch.setattr(pipeline, "PREFILTER_MIN_FRAGMENTS", n)
-    pre = pipeline.segment_input(Y, db).seg
+    monkeypatch.setattr(segmenting, "PREFILTER_MIN_FRAGMENTS", n)
+    pre = segmenting.segment_input(Y, db).seg
     assert seen and len(pre.candidates) < n
     assert [(s.input_start, s.input_end, s.fragment) for s in pre.snippets] == [
         (s.input_start, s.input_end, s.fragment) for s in full.snippets

@@ -507,7 +507,8 @@ def test_parse_keyframes():
 def test_segment_once_then_synthesize_is_transfer_style(setup, result):
     """The preview's two calls are the job's pipeline: same output, any target after one
     segmentation, and a kept eq. 12 grid changes nothing."""
-    from app.style.transfer.pipeline import segment_input, synthesize
+    from app.style.transfer.segmenting import segment_input
+    from app.style.transfer.synthesis import synthesize
 
     segmented = segment_input(setup["Y"], setup["db"])
     grids: dict = {}

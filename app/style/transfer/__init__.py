@@ -40,7 +40,10 @@ Modules (import from them; this package re-exports nothing)
   `FragmentTable` / `database_from_table`, the one policy turning loaded fragments into
   a database (labelled only, action names as content labels).
 - `app.style.transfer.pipeline`: `transfer_style` (steps 1-6) and `restyle`, the call
-  the service's job and the offline CLI share; defaults (`DEFAULT_K_NEIGHBOURS`, ...).
+  the service's job and the offline CLI share.
+- `app.style.transfer.segmenting`: `segment_input` (step 1) and its result `Segmented`.
+- `app.style.transfer.synthesis`: `synthesize` (steps 2-6 for one target), its options
+  and defaults (`DEFAULT_K_NEIGHBOURS`, ...).
 - `app.style.transfer.pieces`: one blended piece of a pair (step 4).
 - `app.style.transfer.joins`: join smoothing, falloff, join width, join speed ratio.
 - `app.style.transfer.feet`: contacts, contact mapping, foot clean-up, skating speed.

@@ -14,6 +14,7 @@ __all__ = [
     "DEFAULT_CARRY_FRAMES",
     "DEFAULT_MIN_CONTACT_FRAMES",
     "DEFAULT_MIN_SLIDE",
+    "clean_up_feet",
     "detect_contacts",
     "foot_cleanup",
     "map_contacts",
@@ -187,3 +188,30 @@ def foot_cleanup(
     )
     after = skating_speed(fixed, feet, contacts)
     return fixed, before, after
+
+def clean_up_feet(out: Motion, Y: Motion, snippets, starts, contacts: str, clean_feet: bool):
+    """Step 6 of the transfer: pin the feet during contacts; skating before and after.
+
+    Contacts are detected on ``out`` (``contacts="output"``) or on ``Y`` and mapped onto
+    the output snippet by snippet (``"input"``). Without ``clean_feet`` the motion is
+    returned unchanged and both speeds are its skating on those contacts.
+    """
+    if contacts == "input":
+        feet_in, flags_in = detect_contacts(Y)
+        given = (
+            feet_in,
+            map_contacts(
+                flags_in,
+                [(s.input_start, s.input_end) for s in snippets],
+                list(zip(starts[:-1].tolist(), starts[1:].tolist(), strict=True)),
+            ),
+        )
+    else:
+        given = None
+    if clean_feet:
+        return foot_cleanup(out, given)
+    if given is not None:
+        skate = skating_speed(out, *given)
+    else:
+        skate = skating_speed(out, *detect_contacts(out))
+    return out, skate, skate

@@ -15,10 +15,18 @@ from __future__ import annotations
 
 import numpy as np
 
+from app.motion import pose as pose_mod
+from app.motion.charts import from_chart
 from app.motion.kinematics import forward_kinematics
 from app.motion.skeleton import Motion
 
-__all__ = ["DEFAULT_MAX_SHARE", "join_speed_ratio", "joint_speeds", "smooth_joins"]
+__all__ = [
+    "DEFAULT_MAX_SHARE",
+    "join_pieces",
+    "join_speed_ratio",
+    "joint_speeds",
+    "smooth_joins",
+]
 
 #: Most of a piece one side of a join may spread over.
 DEFAULT_MAX_SHARE = 0.5
@@ -150,3 +158,31 @@ def join_speed_ratio(speeds: np.ndarray, joins: list[int], widths: list) -> floa
     if inside.size == 0 or inside.max() <= 0:
         return float("inf") if at.max() > 0 else 0.0
     return float(at.max() / inside.max())
+
+def join_pieces(
+    pieces: list[np.ndarray],
+    Y: Motion,
+    charts: np.ndarray,
+    join_frames: int,
+    max_join_frames: int,
+    join_share: float,
+):
+    """Step 5 of the transfer: the pieces concatenated with smooth joins and decoded once.
+
+    ``pieces`` are pose arrays with their joint columns in the joint ``charts`` (J, 3, 3)
+    of the database (`app.motion.charts`).
+
+    Returns the output motion (on ``Y``'s skeleton, starting where ``Y`` starts), the
+    output frame where each piece starts (N + 1, the last the output length), the join
+    frames and the join widths of `smooth_joins`.
+    """
+    lengths = [len(p) for p in pieces]
+    starts = np.concatenate([[0], np.cumsum(lengths)])
+    P = np.concatenate(pieces, axis=0)  # joint columns relative to the charts: small
+    joins = [int(x) for x in starts[1:-1]]
+    P, widths = smooth_joins(
+        P, starts, join_frames, max_join_frames, Y.n_joints, max_share=join_share
+    )
+    # the first frame's root velocity is unused by decode; keep the start where Y starts
+    out = pose_mod.decode(from_chart(P, charts), Y)
+    return out, starts, joins, widths
