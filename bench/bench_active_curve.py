@@ -64,7 +64,7 @@ import numpy as np
 
 from app.motion import bvh
 from app.motion.interpolation import blend_motions
-from app.style.active import learning_curve
+from app.style.active import CRITERIA, DEFAULT_CRITERION, learning_curve
 from app.style.dataset import content_sequences
 from app.style.effort import motion_descriptors
 from app.style.features import build_z, fit_content_basis
@@ -182,6 +182,7 @@ def run(args) -> dict:
                 c = learning_curve(
                     Z[pool], E[pool], Z[test], E[test], strategy=strategy,
                     n_initial=budgets[0], step=args.step, n_max=budgets[-1], seed=s,
+                    criterion=args.criterion,
                 )  # fmt: skip
                 at = [c["n_labels"].index(b) for b in budgets]
                 sink.append([c["mse"][k] for k in at])
@@ -273,6 +274,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--budgets", type=int, nargs="+", default=list(BUDGETS))
     parser.add_argument("--step", type=int, default=5, help="labels added per refit")
     parser.add_argument("--noise", type=float, default=0.3)
+    parser.add_argument("--criterion", choices=CRITERIA, default=DEFAULT_CRITERION,
+                        help="information criterion of active choice")
     parser.add_argument("--blend-seed", type=int, default=0)
     parser.add_argument("--quick", action="store_true",
                         help="2 seeds, 120 blends, budgets 10 20 30 (a smoke run)")  # fmt: skip

@@ -5,9 +5,12 @@ The uncertainty is the active model's own when it is kernel ridge (its GP poster
 training rows (:func:`app.services.training.training_set`) to rank the candidates. The
 candidates are the content-matched pairs whose two fragments the model knows (their PCA
 coefficients and Effort are in its artefact), each at ``ACTIVE_ALPHAS`` alphas evenly over
-the requested range; :func:`app.style.active.propose_candidates` picks them greedily,
-conditioning the posterior on each pick, and :func:`app.style.blend_plan.plan_blends` (the
-planner of the random strategy and of the dataset folder) turns the picks into the plan.
+the requested range; :func:`app.style.active.propose_candidates` picks them greedily by the
+same information criterion the labelling queue's scores use
+(``app.services.label_queue.SCORE_CRITERION``: the expected reduction of the mean posterior
+variance over the candidate grid), conditioning the posterior on each pick, and
+:func:`app.style.blend_plan.plan_blends` (the planner of the random strategy and of the
+dataset folder) turns the picks into the plan.
 """
 
 from __future__ import annotations
@@ -16,6 +19,7 @@ import numpy as np
 from sqlalchemy.orm import Session
 
 from app.errors import Conflict
+from app.services import label_queue
 from app.services.models import active_model, load_model_artifact
 from app.style.active import propose_candidates
 from app.style.blend_plan import BlendPlan, plan_blends
@@ -46,7 +50,7 @@ def plan_active_blends(
     *,
     lengths=None,
 ) -> tuple[BlendPlan, int]:
-    """``(plan, model id)``: up to ``count`` blends by posterior variance.
+    """``(plan, model id)``: up to ``count`` blends by the information criterion.
 
     The greedy picks are the ranked draws of :func:`app.style.blend_plan.plan_blends`, so
     the random strategy's rules hold here too: alpha rounded to 1e-3, a pick whose blend
@@ -75,6 +79,7 @@ def plan_active_blends(
         picks = propose_candidates(
             model, artifact.fragment_coefficients, np.nan_to_num(E), rows,
             n=min(n, grid), n_alpha=ACTIVE_ALPHAS, alpha_range=(alpha_min, alpha_max),
+            criterion=label_queue.SCORE_CRITERION,
         )
         return (np.array([at[p.i, p.j] for p in picks], dtype=np.int64),
                 np.array([p.alpha for p in picks], dtype=np.float64))

@@ -8,12 +8,17 @@ An expert's next fresh item is the first, in this order, of the items they have 
    other experts below ``labels_per_item``), the most advanced first so items complete;
    then the other items, the least labelled first; items this expert skipped come last,
    the longest-skipped first.
-2. **Information**, within one coverage rank: the highest ``score`` first, the active model's
-   own predictive variance of the item (the kernel ridge GP posterior of
-   :mod:`app.style.active`, summed over the three factors, in Effort^2) as stored by
-   :func:`refresh_scores` when a model is trained or activated. Only blends whose two seeds
-   the model knows carry a score: a fragment is an input of the model, not one of its
-   predictions. Unscored items (score 0) come after the scored ones of their coverage rank.
+2. **Information**, within one coverage rank: the highest ``score`` first, as stored by
+   :func:`refresh_scores` when a model is trained or activated: the core's
+   :func:`app.style.active.information_scores` of the item under the active model's own
+   GP posterior (kernel ridge, :mod:`app.style.active`): the expected reduction of the
+   mean posterior variance over the scored blends from labelling the item, summed over the
+   three factors, in Effort^2. The first ``SCORE_GREEDY`` items are a greedy batch, each
+   scored given that the items ahead of it are labelled too, so the experts' next labels
+   until the next training spread out instead of crowding where the model is most unsure.
+   Only blends whose two seeds the model knows carry a score: a fragment is an input of
+   the model, not one of its predictions. Unscored items (score 0) come after the scored
+   ones of their coverage rank.
    Without an active model every score is 0 and the order is coverage then spread, as it
    was before scores existed.
 3. **Spread**, among items still tied: each expert walks a fixed hash ring of the items
@@ -83,7 +88,9 @@ from app.models.labels import (
 
 __all__ = [
     "RING",
-    "SCORE_CHUNK_CELLS",
+    "SCORE_CRITERION",
+    "SCORE_GREEDY",
+    "SCORE_MAX_ROWS",
     "choose_fresh",
     "expert_start",
     "information_scores",
@@ -326,17 +333,23 @@ def progress_rows(session: Session, user_id: int) -> list[tuple[int | None, int,
 
 # --- information scores -----------------------------------------------------------------
 
-#: Rows of z scored per call of the posterior (bounds the (training rows x chunk) kernel).
-SCORE_CHUNK_CELLS = 20_000_000
+#: The information criterion of the scores (:data:`app.style.active.CRITERIA`).
+SCORE_CRITERION = "variance_reduction"
+#: The greedy batch of the information order (items scored given the ones before them).
+SCORE_GREEDY = 50
+#: Most blends ranked by the information criterion; beyond it the rest of largest posterior
+#: variance are ranked and the others score 0 (bounds the work of a refresh).
+SCORE_MAX_ROWS = 5_000
 
 
 def information_scores(session: Session) -> tuple[dict[str, float], int | None]:
-    """``({blend item key: summed posterior variance}, active model id)`` for every
-    labelable blend whose two seeds the active model knows; ``({}, None)`` without one."""
+    """``({blend item key: information score}, active model id)`` for every labelable blend
+    whose two seeds the active model knows (:func:`app.style.active.information_scores`;
+    see the module notes); ``({}, None)`` without an active model."""
     from app.errors import Conflict
     from app.services.active import _krr_of as uncertainty_model  # the blend planner's
     from app.services.models import active_model, load_model_artifact
-    from app.style.active import predictive_variance
+    from app.style.active import information_scores as score_rows
     from app.style.features import build_z
 
     try:
@@ -362,12 +375,11 @@ def information_scores(session: Session) -> tuple[dict[str, float], int | None]:
     pairs = np.array([[r[1], r[2]] for r in rows], dtype=np.int64)
     alpha = np.array([r[3] for r in rows], dtype=np.float64)
     Z = build_z(np.asarray(artifact.fragment_coefficients), np.nan_to_num(E), pairs, alpha)
-    chunk = max(1000, SCORE_CHUNK_CELLS // max(1, len(model.X_fit_)))
-    variance = np.concatenate([
-        predictive_variance(model, Z[s:s + chunk]).sum(axis=1) for s in range(0, len(Z), chunk)
-    ])
+    scores = score_rows(
+        model, Z, greedy=SCORE_GREEDY, criterion=SCORE_CRITERION, max_rows=SCORE_MAX_ROWS
+    )
     keys = [item_key("blend", r[0]) for r in rows]
-    return dict(zip(keys, (float(v) for v in variance), strict=True)), int(row.id)
+    return dict(zip(keys, (float(v) for v in scores), strict=True)), int(row.id)
 
 
 _SET_SCORE = (  # one item's score (the benches' bulk writes)

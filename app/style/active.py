@@ -12,10 +12,37 @@ where ``k_z`` are kernel values between z and the training rows, and the amplitu
 chosen width and penalty. The variance of the latent Effort (not of a new label, which
 adds the noise ``s2_f * lam_f``) is what labelling a blend would reduce.
 
-:func:`propose_candidates` scores every (pair, alpha) candidate by its summed variance and
-picks a batch greedily, conditioning on each pick before the next (the variance does not
-depend on the labels, so this is exact for the GP). :func:`learning_curve` measures test
-MSE against the number of labels for active and random choice on a labelled pool.
+Information criteria
+--------------------
+How much labelling a candidate ``x`` is worth, per factor, summed over the three factors
+(Effort^2 units), under the same GP posterior:
+
+- ``"variance_reduction"`` (the default; Cohn's ALC, integrated variance): the expected
+  reduction of the posterior variance averaged over a reference set ``P`` of inputs (the
+  candidate pool itself, or an even subsample of it), from adding a noisy label at x:
+
+      gain_f(x) = mean_p cov_f(p, x)^2 / (s2_f * lam_f + var_f(x))
+
+  It is closed form and does not depend on the labels. The pool stands for where the
+  model will be used, so points in dense parts of it count more, and a candidate at the
+  edge of the input space (an extreme alpha), where the variance is largest but few other
+  points are, counts less than under ``"variance"``.
+- ``"density_variance"`` (information density): var_f(x) times the mean prior kernel
+  similarity of x to the reference set, mean_p k_f(p, x) in [0, 1]: the variance, damped
+  where few candidates are.
+- ``"variance"``: the posterior variance var(x) itself (the largest first). It picks the
+  ends of the alpha range and the edges of the input space.
+
+:func:`information_order` picks greedily, conditioning the posterior on each pick before
+the next (exact for the GP, since neither criterion depends on the labels), so a batch is
+spread out rather than ``n`` copies of the best point. :func:`information_scores` turns
+that order into one number per candidate, the score the labelling queue stores;
+:func:`propose_candidates` plans new blends with it and :func:`learning_curve` measures
+test MSE against the number of labels for active and random choice on a labelled pool.
+
+Measured on Bandai (``bench/bench_active_curve.py``, 20 seeds, both raters), the labels
+active choice needs to reach random choice's test MSE at 100 labels: ``"variance"`` 83
+(simulated rater) / 72 (non-linear rater); ``"variance_reduction"``: see that bench.
 """
 
 from __future__ import annotations
@@ -32,18 +59,36 @@ from app.style.models import make_model
 from app.style.vocabulary import ALPHA_RANGE
 
 __all__ = [
+    "CRITERIA",
+    "DEFAULT_CRITERION",
     "Proposal",
     "has_predictive_variance",
+    "information_order",
+    "information_scores",
     "predictive_variance",
     "uncertainty_band",
     "propose_candidates",
     "learning_curve",
 ]
 
+#: The information criteria (see the module notes).
+CRITERIA = ("variance_reduction", "density_variance", "variance")
+DEFAULT_CRITERION = "variance_reduction"
+#: At most this many reference rows for ``"variance_reduction"`` (an even subsample).
+MAX_REFERENCE = 1000
+#: ... and at most this many (reference x candidate) cells per factor (bounds the memory).
+MAX_REFERENCE_CELLS = 5_000_000
+
 
 @dataclass(frozen=True)
 class Proposal:
-    """A blend worth labelling: fragments ``i``, ``j`` (indices), ``alpha``, its variance."""
+    """A blend worth labelling: fragments ``i``, ``j`` (indices), ``alpha``, its score.
+
+    ``variance`` is the summed score of the criterion at the time of the pick (Effort^2;
+    for ``"variance"`` the posterior variance, for ``"variance_reduction"`` the expected
+    reduction of the mean posterior variance over the candidates), ``per_factor`` its
+    three parts.
+    """
 
     i: int
     j: int
@@ -118,6 +163,153 @@ def uncertainty_band(model: TunedKernelRidge, Z, *, width_sd: float = 2.0) -> di
     return {"mean": mean, "sd": sd, "lower": mean - width_sd * sd, "upper": mean + width_sd * sd}
 
 
+# --- the greedy order -------------------------------------------------------------------
+
+
+def _reference_rows(n: int, max_rows: int | None) -> np.ndarray:
+    """An even subsample of ``range(n)``: at most ``max_rows`` rows and
+    ``MAX_REFERENCE_CELLS / n`` (at least 32)."""
+    cap = max(32, MAX_REFERENCE_CELLS // max(n, 1))
+    cap = min(cap, MAX_REFERENCE if max_rows is None else max_rows)
+    if n <= cap:
+        return np.arange(n)
+    return np.unique(np.linspace(0, n - 1, cap).round().astype(np.int64))
+
+
+class _Factor:
+    """One factor's posterior over the candidates, conditioned on the picks so far."""
+
+    def __init__(
+        self, post: _Posterior, Zs: np.ndarray, o: int, ref: np.ndarray | None, density: bool
+    ):
+        self.g, self.lam, _, self.s2 = post.factors[o]
+        self.Zs = Zs
+        self.V, self.var = post.prior_cross(Zs, o)
+        self.res: list[np.ndarray] = []
+        self.ref, self.density, self.cross = ref, None, None
+        if ref is not None and density:  # mean prior similarity to the reference rows
+            self.density = rbf_kernel(Zs[ref], Zs, self.g).mean(0)
+        elif ref is not None:  # (R, n) posterior covariance of the reference rows with all
+            self.cross = rbf_kernel(Zs[ref], Zs, self.g) - self.V[:, ref].T @ self.V
+
+    def score(self) -> np.ndarray:
+        """The criterion at every candidate (Effort^2)."""
+        if self.density is not None:
+            return self.s2 * self.var * self.density
+        if self.cross is None:
+            return self.s2 * self.var
+        return self.s2 * (self.cross * self.cross).mean(0) / (self.lam + self.var)
+
+    def condition(self, b: int) -> None:
+        """Condition on a noisy label at candidate ``b``."""
+        cov = rbf_kernel(self.Zs, self.Zs[b : b + 1], self.g)[:, 0] - self.V.T @ self.V[:, b]
+        for r in self.res:
+            cov = cov - r * r[b]
+        r = cov / np.sqrt(max(cov[b], 0.0) + self.lam)
+        self.res.append(r)
+        self.var = np.maximum(self.var - r * r, 0.0)
+        if self.cross is not None:
+            self.cross -= np.outer(r[self.ref], r)
+
+
+@single_threaded_blas
+def information_order(
+    model: TunedKernelRidge,
+    Z,
+    k: int,
+    *,
+    criterion: str = DEFAULT_CRITERION,
+    max_reference: int | None = None,
+) -> tuple[list[int], np.ndarray, np.ndarray]:
+    """Greedy order of the ``k`` most informative rows of ``Z`` (see the module notes).
+
+    Parameters
+    ----------
+    model : fitted TunedKernelRidge
+    Z : (n, d) z vectors of the candidates
+    k : int
+        How many picks (at most n).
+    criterion : one of :data:`CRITERIA`
+    max_reference : int, optional
+        Reference rows of ``"variance_reduction"`` and ``"density_variance"`` (an even
+        subsample of the candidates;
+        default ``MAX_REFERENCE``, fewer when the candidates are many).
+
+    Returns
+    -------
+    picks : list of k row indices, in pick order
+    gains : (k, 3) the criterion of each pick per factor at the time it was picked
+        (conditioned on the earlier picks), Effort^2
+    after : (n, 3) the criterion at every row conditioned on all ``k`` picks (0 at them)
+    """
+    if criterion not in CRITERIA:
+        raise ValueError(f"criterion must be one of {', '.join(CRITERIA)}, got {criterion!r}")
+    post = _Posterior(model)
+    Zs = model.scale(np.atleast_2d(np.asarray(Z, dtype=np.float64)))
+    ref = None if criterion == "variance" else _reference_rows(len(Zs), max_reference)
+    density = criterion == "density_variance"
+    factors = [_Factor(post, Zs, o, ref, density) for o in range(len(post.factors))]
+    taken: list[int] = []
+    gains = np.zeros((min(k, len(Zs)), len(factors)))
+    for t in range(len(gains)):
+        per = np.stack([f.score() for f in factors], axis=1)
+        total = per.sum(1)
+        total[taken] = -np.inf
+        b = int(np.argmax(total))
+        taken.append(b)
+        gains[t] = per[b]
+        for f in factors:
+            f.condition(b)
+    after = np.stack([f.score() for f in factors], axis=1)
+    after[taken] = 0.0
+    return taken, gains, after
+
+
+def information_scores(
+    model: TunedKernelRidge,
+    Z,
+    *,
+    greedy: int = 50,
+    criterion: str = DEFAULT_CRITERION,
+    max_reference: int | None = None,
+    max_rows: int | None = None,
+) -> np.ndarray:
+    """One information score (n,) per row of ``Z``: what labelling it is worth, Effort^2.
+
+    The first ``greedy`` rows of :func:`information_order` score their gain at the time of
+    their pick, i.e. given that the rows picked before them are labelled too; every other
+    row scores its gain given all ``greedy`` picks. So ordering by the score, the largest
+    first, hands out the greedy batch first (a spread-out batch, not near-copies of one
+    point), then the rest by their remaining value. For ``"variance_reduction"`` the score
+    is the expected reduction of the mean posterior variance over the candidates (summed
+    over the three factors), for ``"variance"`` the posterior variance.
+
+    ``max_rows`` bounds the work on large pools: beyond it only the ``max_rows`` rows of
+    largest posterior variance (computed in chunks) are ranked, and the others score 0.
+    """
+    Zs = np.atleast_2d(np.asarray(Z, dtype=np.float64))
+    out = np.zeros(len(Zs))
+    if not len(Zs):
+        return out
+    rows = np.arange(len(Zs))
+    if max_rows is not None and len(Zs) > max_rows:
+        chunk = max(1, max_rows)
+        var = np.concatenate([
+            predictive_variance(model, Zs[s : s + chunk]).sum(1)
+            for s in range(0, len(Zs), chunk)
+        ])
+        rows = np.sort(np.argsort(-var, kind="stable")[:max_rows])
+    taken, gains, after = information_order(
+        model, Zs[rows], min(greedy, len(rows)), criterion=criterion,
+        max_reference=max_reference,
+    )
+    out[rows] = after.sum(1)
+    # a later greedy gain may exceed an earlier one by rounding (or, for variance reduction,
+    # rarely in fact): keep the stored order the greedy order
+    out[rows[taken]] = np.minimum.accumulate(gains.sum(1))
+    return out
+
+
 @single_threaded_blas
 def propose_candidates(
     model: TunedKernelRidge,
@@ -128,8 +320,9 @@ def propose_candidates(
     n: int = 5,
     n_alpha: int = 16,
     alpha_range: tuple[float, float] = ALPHA_RANGE,
+    criterion: str = DEFAULT_CRITERION,
 ) -> list[Proposal]:
-    """The ``n`` (pair, alpha) blends whose labels would most reduce the model's uncertainty.
+    """The ``n`` (pair, alpha) blends whose labels would tell the model most.
 
     Parameters
     ----------
@@ -141,10 +334,12 @@ def propose_candidates(
         Batch size.
     n_alpha : int
         Alpha samples per pair in ``alpha_range``.
+    criterion : see :data:`CRITERIA`; the reference set of ``"variance_reduction"`` is
+        the candidate grid itself.
 
     Returns
     -------
-    list of Proposal, in pick order (highest remaining variance first).
+    list of Proposal, in greedy pick order (:func:`information_order`).
 
     Notes
     -----
@@ -162,7 +357,7 @@ def propose_candidates(
     cand_pairs = np.repeat(pr, n_alpha, axis=0)
     cand_alpha = np.tile(alphas, len(pr))
     Z = build_z(C, E, cand_pairs, cand_alpha)
-    taken, per_factor = _greedy(model, Z, n)
+    taken, per_factor, _ = information_order(model, Z, n, criterion=criterion)
     return [
         Proposal(int(cand_pairs[b, 0]), int(cand_pairs[b, 1]), float(cand_alpha[b]),
                  float(v.sum()), v)
@@ -182,12 +377,14 @@ def learning_curve(
     n_max: int | None = None,
     seed: int = 0,
     cv: int = 10,
+    criterion: str = DEFAULT_CRITERION,
 ) -> dict:
     """Test MSE of kernel ridge against the number of labels drawn from a labelled pool.
 
-    ``strategy="active"`` adds, at each step, the ``step`` pool rows with the largest
-    summed posterior variance (greedy, conditioned on each pick); ``"random"`` adds random
-    rows. Both start from the same ``n_initial`` random rows.
+    ``strategy="active"`` adds, at each step, the ``step`` unlabelled pool rows picked by
+    :func:`information_order` under ``criterion`` (greedy, conditioned on each pick; the
+    reference set of ``"variance_reduction"`` is the unlabelled pool); ``"random"`` adds
+    random rows. Both start from the same ``n_initial`` random rows.
 
     Returns
     -------
@@ -219,36 +416,6 @@ def learning_curve(
         if strategy == "random":
             chosen += list(rng.choice(rest, k, replace=False))
         else:
-            chosen += [int(rest[t]) for t in _greedy(model, Zp[rest], k)[0]]
+            picks = information_order(model, Zp[rest], k, criterion=criterion)[0]
+            chosen += [int(rest[t]) for t in picks]
     return out
-
-
-def _greedy(model: TunedKernelRidge, Z: np.ndarray, k: int) -> tuple[list, list]:
-    """Greedy max-variance batch of ``k`` rows of Z (exact GP conditioning on each pick).
-
-    Returns the picked row indices and, for each, its per-factor variance (3,) at the time
-    it was picked (Effort^2 units).
-    """
-    post = _Posterior(model)
-    Zs = model.scale(Z)
-    state = []
-    for o, (g, lam, _, s2) in enumerate(post.factors):
-        V, v = post.prior_cross(Zs, o)
-        state.append({"g": g, "lam": lam, "s2": s2, "V": V, "var": v, "res": []})
-    taken: list[int] = []
-    picked_var: list[np.ndarray] = []
-    for _ in range(min(k, len(Z))):
-        score = sum(f["s2"] * f["var"] for f in state)
-        score[taken] = -np.inf
-        b = int(np.argmax(score))
-        taken.append(b)
-        picked_var.append(np.array([f["s2"] * f["var"][b] for f in state]))
-        for f in state:
-            # covariance with the pick under the posterior conditioned on earlier picks
-            cov = rbf_kernel(Zs, Zs[b : b + 1], f["g"])[:, 0] - f["V"].T @ f["V"][:, b]
-            for r in f["res"]:
-                cov = cov - r * r[b]
-            r = cov / np.sqrt(cov[b] + f["lam"])
-            f["res"].append(r)
-            f["var"] = np.maximum(f["var"] - r * r, 0.0)
-    return taken, picked_var

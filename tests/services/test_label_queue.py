@@ -21,7 +21,7 @@ from app.services import labels as svc
 from app.services.models import activate_model, active_model, load_model_artifact
 from app.services.project import update_project_settings
 from app.services.training import enqueue_training
-from app.style.active import predictive_variance
+from app.style.active import information_order, information_scores
 from app.style.features import build_z
 from tests.factories import BlendFactory, FragmentFactory, TakeFactory, UserFactory
 from tests.ml_data import assert_succeeded, prepare_small, run_jobs
@@ -214,22 +214,41 @@ def with_model(session, session_factory, test_settings):
 
 
 def _variances(session) -> dict[str, float]:
-    """Each labelable blend's summed posterior variance under the active kernel ridge model,
-    computed here from the artefact."""
+    """Each labelable blend's information score under the active kernel ridge model (the
+    core's variance-reduction score over the scored blends), computed here from the
+    artefact."""
     artifact = load_model_artifact(active_model(session))
     index = {int(f): k for k, f in enumerate(artifact.fragment_ids)}
-    blends = session.scalars(sa.select(Blend).where(Blend.flagged.is_(False))).all()
+    blends = session.scalars(
+        sa.select(Blend).where(Blend.flagged.is_(False)).order_by(Blend.id)).all()
     known = [b for b in blends if b.fragment_i_id in index and b.fragment_j_id in index]
     Z = build_z(
         artifact.fragment_coefficients, artifact.fragment_efforts,
         np.array([[index[b.fragment_i_id], index[b.fragment_j_id]] for b in known]),
         np.array([b.alpha for b in known]),
     )
-    v = predictive_variance(artifact.model, Z).sum(axis=1)
+    v = information_scores(artifact.model, Z, greedy=queue.SCORE_GREEDY)
     return {item_key("blend", b.id): float(x) for b, x in zip(known, v, strict=True)}
 
 
-def test_with_a_model_the_most_uncertain_item_comes_first(with_model):
+def _greedy_batch(session) -> list[str]:
+    """The blends of the core's greedy information order under the active model, in order."""
+    scores = _variances(session)
+    keys = sorted(scores)
+    artifact = load_model_artifact(active_model(session))
+    index = {int(f): k for k, f in enumerate(artifact.fragment_ids)}
+    ids = sorted(int(k[2:]) for k in keys)
+    blends = {b.id: b for b in session.scalars(sa.select(Blend).where(Blend.id.in_(ids)))}
+    Z = build_z(
+        artifact.fragment_coefficients, artifact.fragment_efforts,
+        np.array([[index[blends[b].fragment_i_id], index[blends[b].fragment_j_id]] for b in ids]),
+        np.array([blends[b].alpha for b in ids]),
+    )
+    picks = information_order(artifact.model, Z, 3)[0]
+    return [item_key("blend", ids[p]) for p in picks]
+
+
+def test_with_a_model_the_most_informative_item_comes_first(with_model):
     session = with_model
     user = UserFactory()
     update_project_settings(session, {"labels_per_item": 1, "repeat_share": 0.0})
@@ -243,6 +262,7 @@ def test_with_a_model_the_most_uncertain_item_comes_first(with_model):
     ).all())
     assert stored == pytest.approx(expected, rel=1e-9)
     ranked = sorted(expected, key=expected.get, reverse=True)
+    assert ranked[:3] == _greedy_batch(session)  # the greedy batch, in pick order
     for want in ranked[:3]:
         got = _served(session, user)
         assert got == want
