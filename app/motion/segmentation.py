@@ -38,7 +38,7 @@ from dataclasses import dataclass, field
 import numba as nb
 import numpy as np
 
-from app.motion.errors import ShapeError
+from app.motion.errors import MotionError, ShapeError
 
 log = logging.getLogger(__name__)
 
@@ -187,8 +187,40 @@ def segment(
     MotionError
         If no segmentation satisfies the length bounds.
     """
-    from app.motion.errors import MotionError
+    Yc, cand, frags = _check_arrays(Y, fragments, candidates)
+    _check_options(transition_penalty, min_ratio, max_ratio, block_rows, precision, blas_threads)
+    T = Yc.shape[0]
+    lens = np.array([X.shape[0] for X in frags], dtype=np.int64)
+    min_len, max_len = _length_bounds(lens, T, min_ratio, max_ratio)
+    end_cost, end_frag, end_start, S = _sweep(
+        Yc, frags, lens, min_len, max_len, float(transition_penalty), block_rows,
+        blas_threads, precision,
+    )  # fmt: skip
+    if not math.isfinite(end_cost[T - 1]):
+        raise MotionError(
+            f"no segmentation of {T} input frames satisfies the snippet length bounds "
+            f"(min_ratio={min_ratio}, max_ratio={max_ratio}, fragment lengths "
+            f"{int(lens.min())}..{int(lens.max())})"
+        )
+    snippets = _backtrack(end_cost, end_frag, end_start, cand, transition_penalty)
+    total = float(end_cost[T - 1])
+    log.debug("segmented %d frames against %d fragments (%d frames): %d snippets, cost %.4g",
+              T, len(frags), S, len(snippets), total)
+    return Segmentation(
+        snippets=snippets,
+        total_cost=total,
+        n_input_frames=T,
+        transition_penalty=float(transition_penalty),
+        candidates=tuple(int(c) for c in cand),
+    )
 
+
+def _check_arrays(Y, fragments, candidates) -> tuple[np.ndarray, np.ndarray, list[np.ndarray]]:
+    """The input, the candidate indices (sorted, unique) and their fragments, checked.
+
+    Every array is a finite float64 (n, D) array of one width; ``Y`` and every candidate
+    fragment have at least one frame.
+    """
     Yc = _as_2d("Y", Y)
     T, D = Yc.shape
     if T == 0:
@@ -219,6 +251,12 @@ def segment(
                 f"fragments[{int(j)}] has width {X.shape[1]}, Y has width {D}"
             )
         frags.append(X)
+    return Yc, cand, frags
+
+
+def _check_options(transition_penalty, min_ratio, max_ratio, block_rows, precision,
+                   blas_threads) -> None:
+    """Refuse options out of range (ShapeError), in the order `segment` lists them."""
     if transition_penalty < 0 or not math.isfinite(transition_penalty):
         raise ShapeError(f"transition_penalty must be finite and >= 0, got {transition_penalty}")
     for name, value in (("min_ratio", min_ratio), ("max_ratio", max_ratio)):
@@ -233,18 +271,31 @@ def segment(
     if blas_threads is not None and blas_threads < 1:
         raise ShapeError(f"blas_threads must be None or >= 1, got {blas_threads}")
 
-    lens = np.array([X.shape[0] for X in frags], dtype=np.int64)
-    offsets = np.zeros(len(frags), dtype=np.int64)
-    offsets[1:] = np.cumsum(lens)[:-1]
+
+def _length_bounds(lens: np.ndarray, T: int, min_ratio, max_ratio):
+    """Fewest and most input frames of a snippet matched to each fragment, (F,) int64 each."""
     if min_ratio is None:
-        min_len = np.ones(len(frags), dtype=np.int64)
+        min_len = np.ones(len(lens), dtype=np.int64)
     else:
         min_len = np.maximum(1, np.ceil(min_ratio * lens - 1e-9)).astype(np.int64)
     if max_ratio is None:
-        max_len = np.full(len(frags), T, dtype=np.int64)
+        max_len = np.full(len(lens), T, dtype=np.int64)
     else:
         max_len = np.maximum(1, np.floor(max_ratio * lens + 1e-9)).astype(np.int64)
+    return min_len, max_len
 
+
+def _sweep(Yc, frags, lens, min_len, max_len, penalty: float, block_rows, blas_threads,
+           precision):
+    """The one-pass DP over every input frame, a block of local costs at a time.
+
+    Returns the per-frame best fragment-end records ``end_cost`` (T,), ``end_frag`` (T,)
+    (index into ``frags``), ``end_start`` (T,) (input frame where that occurrence
+    started), and ``S``, the stacked fragment frames.
+    """
+    T = Yc.shape[0]
+    offsets = np.zeros(len(frags), dtype=np.int64)
+    offsets[1:] = np.cumsum(lens)[:-1]
     Xs = np.concatenate(frags, axis=0)
     # costs are translation invariant; centring keeps the expanded square's cancellation small
     mu = Xs.mean(axis=0)
@@ -273,16 +324,19 @@ def segment(
             yy = yy_all[p0:p1]
             _dp_block(
                 Cb, yy, xx, p0, acc, start, end_cost, end_frag, end_start,
-                offsets, lens, min_len, max_len, float(transition_penalty),
+                offsets, lens, min_len, max_len, penalty,
             )
-    if not math.isfinite(end_cost[T - 1]):
-        raise MotionError(
-            f"no segmentation of {T} input frames satisfies the snippet length bounds "
-            f"(min_ratio={min_ratio}, max_ratio={max_ratio}, fragment lengths "
-            f"{int(lens.min())}..{int(lens.max())})"
-        )
+    return end_cost, end_frag, end_start, S
+
+
+def _backtrack(end_cost, end_frag, end_start, cand, transition_penalty) -> list[Snippet]:
+    """The snippets of the best segmentation, in input order, from the fragment-end records.
+
+    A snippet's cost is its share of the total: its end record's cost minus the cost at
+    the frame before it (plus the transition penalty), never below zero.
+    """
     snippets: list[Snippet] = []
-    p = T - 1
+    p = end_cost.shape[0] - 1
     while p >= 0:
         k = int(end_frag[p])
         st = int(end_start[p])
@@ -291,16 +345,7 @@ def segment(
         snippets.append(Snippet(st, p + 1, int(cand[k]), cost))
         p = st - 1
     snippets.reverse()
-    total = float(end_cost[T - 1])
-    log.debug("segmented %d frames against %d fragments (%d frames): %d snippets, cost %.4g",
-              T, len(frags), S, len(snippets), total)
-    return Segmentation(
-        snippets=snippets,
-        total_cost=total,
-        n_input_frames=T,
-        transition_penalty=float(transition_penalty),
-        candidates=tuple(int(c) for c in cand),
-    )
+    return snippets
 
 
 def _blas_limit(threads: int | None):
