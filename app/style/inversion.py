@@ -214,73 +214,26 @@ def invert_style(
         n_pred = grid.effort.shape[0] * grid.effort.shape[1]
     else:
         n_pred = 0
-    kk, ll, alphas = grid.k, grid.l, grid.alphas
-    P, n_alpha = grid.effort.shape[:2]
-    lo, hi = float(alphas[0]), float(alphas[-1])
-    pred = grid.effort.reshape(P * n_alpha, 3)
     if extrapolation_penalty < 0 or not np.isfinite(extrapolation_penalty):
         raise ShapeError(f"extrapolation_penalty must be >= 0, got {extrapolation_penalty}")
-    dist = np.linalg.norm(pred - tgt, axis=1).reshape(P, n_alpha)
-    cost = dist + extrapolation_cost(alphas, extrapolation_penalty)[None, :]
-    best_m = cost.argmin(1)  # (P,)
-    best_d = cost[np.arange(P), best_m]
-    order = np.argsort(best_d, kind="stable")
+    scan = _scan_grid(grid, tgt, extrapolation_penalty)
     n_keep = max(1, n_refine, n_runner_ups + 1)
-    top = order[: min(P, n_keep)]
+    top = scan.order[: min(len(scan.order), n_keep)]
     refine = top[: max(1, min(n_refine, len(top)))]
 
     # golden-section search on [alpha_{m-1}, alpha_{m+1}] of every refined pair, in step
+    alphas = grid.alphas
+    lo, hi = float(alphas[0]), float(alphas[-1])
     step = alphas[1] - alphas[0]
-    a = np.clip(alphas[best_m[refine]] - step, lo, hi)
-    b = np.clip(alphas[best_m[refine]] + step, lo, hi)
-    rk, rl = kk[refine], ll[refine]
+    a = np.clip(alphas[scan.best_m[refine]] - step, lo, hi)
+    b = np.clip(alphas[scan.best_m[refine]] + step, lo, hi)
+    x_ref, d_ref, p_ref, n_refined = _golden_section(
+        model, C, E, grid.k[refine], grid.l[refine], tgt, a, b,
+        extrapolation_penalty, tol, max_iter,
+    )  # fmt: skip
+    n_pred += n_refined
 
-    def objective(x):
-        p = np.asarray(model.predict(_z_rows(C, E, rk, rl, x)), dtype=np.float64)
-        return np.linalg.norm(p - tgt, axis=1) + extrapolation_cost(x, extrapolation_penalty), p
-
-    x1 = b - _INV_PHI * (b - a)
-    x2 = a + _INV_PHI * (b - a)
-    f1, _ = objective(x1)
-    f2, _ = objective(x2)
-    n_pred += 2 * len(refine)
-    for _ in range(max_iter):
-        if np.all(b - a <= tol):
-            break
-        left = f1 < f2  # the minimum lies in [a, x2]: drop (x2, b]; else drop [a, x1)
-        b = np.where(left, x2, b)
-        a = np.where(left, a, x1)
-        new_x1 = np.where(left, b - _INV_PHI * (b - a), x2)
-        new_x2 = np.where(left, x1, a + _INV_PHI * (b - a))
-        f_eval, _ = objective(np.where(left, new_x1, new_x2))
-        n_pred += len(refine)
-        f1, f2 = np.where(left, f_eval, f2), np.where(left, f1, f_eval)
-        x1, x2 = new_x1, new_x2
-    x_ref = 0.5 * (a + b)
-    d_ref, p_ref = objective(x_ref)
-    n_pred += len(refine)
-
-    scored: list[tuple[float, Candidate]] = []  # (guarded objective, candidate)
-    for r, pidx in enumerate(refine):
-        m = best_m[pidx]
-        if cost[pidx, m] < d_ref[r]:  # the grid sample beat the refinement (flat objective)
-            scored.append((float(cost[pidx, m]), Candidate(
-                int(kk[pidx]), int(ll[pidx]), float(alphas[m]),
-                pred[pidx * n_alpha + m].copy(), float(dist[pidx, m]),
-            )))  # fmt: skip
-        else:
-            raw = float(np.linalg.norm(p_ref[r] - tgt))
-            scored.append((float(d_ref[r]), Candidate(
-                int(kk[pidx]), int(ll[pidx]), float(x_ref[r]), p_ref[r].copy(), raw
-            )))  # fmt: skip
-    for pidx in top[len(refine) :]:
-        m = best_m[pidx]
-        scored.append((float(cost[pidx, m]), Candidate(
-            int(kk[pidx]), int(ll[pidx]), float(alphas[m]),
-            pred[pidx * n_alpha + m].copy(), float(dist[pidx, m]),
-        )))  # fmt: skip
-    scored.sort(key=lambda sc: sc[0])
-    cands = [c for _, c in scored]
+    cands = _ranked(grid, scan, tgt, top, refine, x_ref, d_ref, p_ref)
     best = cands[0]
     return InversionResult(
         alpha=best.alpha,
@@ -292,6 +245,92 @@ def invert_style(
         runner_ups=cands[1 : 1 + n_runner_ups],
         n_predictions=n_pred,
     )
+
+
+@dataclass(frozen=True)
+class _Scan:
+    """The grid stage of eq. 12: every sample's distance and guarded cost, each pair's best."""
+
+    pred: np.ndarray  # (P * M, 3) predicted Effort of every sample
+    dist: np.ndarray  # (P, M) distance to the target
+    cost: np.ndarray  # (P, M) distance plus the extrapolation cost
+    best_m: np.ndarray  # (P,) each pair's cheapest sample
+    order: np.ndarray  # (P,) pairs by that cost, cheapest first (stable)
+
+
+def _scan_grid(grid: PairGrid, tgt: np.ndarray, extrapolation_penalty: float) -> _Scan:
+    """Score every (pair, alpha) sample of ``grid`` against the target."""
+    P, n_alpha = grid.effort.shape[:2]
+    pred = grid.effort.reshape(P * n_alpha, 3)
+    dist = np.linalg.norm(pred - tgt, axis=1).reshape(P, n_alpha)
+    cost = dist + extrapolation_cost(grid.alphas, extrapolation_penalty)[None, :]
+    best_m = cost.argmin(1)  # (P,)
+    best_d = cost[np.arange(P), best_m]
+    order = np.argsort(best_d, kind="stable")
+    return _Scan(pred, dist, cost, best_m, order)
+
+
+def _golden_section(model, C, E, rk, rl, tgt, a, b, extrapolation_penalty, tol, max_iter):
+    """Golden-section search of the guarded distance over alpha in [a, b], pairs in step.
+
+    Returns the refined alphas, their guarded distances and predictions (one row per pair
+    ``(rk, rl)``), and how many predictions the model made.
+    """
+
+    def objective(x):
+        p = np.asarray(model.predict(_z_rows(C, E, rk, rl, x)), dtype=np.float64)
+        return np.linalg.norm(p - tgt, axis=1) + extrapolation_cost(x, extrapolation_penalty), p
+
+    n = len(rk)
+    x1 = b - _INV_PHI * (b - a)
+    x2 = a + _INV_PHI * (b - a)
+    f1, _ = objective(x1)
+    f2, _ = objective(x2)
+    n_pred = 2 * n
+    for _ in range(max_iter):
+        if np.all(b - a <= tol):
+            break
+        left = f1 < f2  # the minimum lies in [a, x2]: drop (x2, b]; else drop [a, x1)
+        b = np.where(left, x2, b)
+        a = np.where(left, a, x1)
+        new_x1 = np.where(left, b - _INV_PHI * (b - a), x2)
+        new_x2 = np.where(left, x1, a + _INV_PHI * (b - a))
+        f_eval, _ = objective(np.where(left, new_x1, new_x2))
+        n_pred += n
+        f1, f2 = np.where(left, f_eval, f2), np.where(left, f1, f_eval)
+        x1, x2 = new_x1, new_x2
+    x_ref = 0.5 * (a + b)
+    d_ref, p_ref = objective(x_ref)
+    return x_ref, d_ref, p_ref, n_pred + n
+
+
+def _ranked(grid: PairGrid, scan: _Scan, tgt, top, refine, x_ref, d_ref, p_ref) -> list[Candidate]:
+    """The kept pairs' candidates, by guarded objective (refined or grid sample, the better)."""
+    kk, ll, alphas = grid.k, grid.l, grid.alphas
+    n_alpha = grid.effort.shape[1]
+    cost, dist, pred = scan.cost, scan.dist, scan.pred
+
+    def sample(pidx) -> tuple[float, Candidate]:
+        m = scan.best_m[pidx]
+        return (float(cost[pidx, m]), Candidate(
+            int(kk[pidx]), int(ll[pidx]), float(alphas[m]),
+            pred[pidx * n_alpha + m].copy(), float(dist[pidx, m]),
+        ))  # fmt: skip
+
+    scored: list[tuple[float, Candidate]] = []  # (guarded objective, candidate)
+    for r, pidx in enumerate(refine):
+        m = scan.best_m[pidx]
+        if cost[pidx, m] < d_ref[r]:  # the grid sample beat the refinement (flat objective)
+            scored.append(sample(pidx))
+        else:
+            raw = float(np.linalg.norm(p_ref[r] - tgt))
+            scored.append((float(d_ref[r]), Candidate(
+                int(kk[pidx]), int(ll[pidx]), float(x_ref[r]), p_ref[r].copy(), raw
+            )))  # fmt: skip
+    for pidx in top[len(refine) :]:
+        scored.append(sample(pidx))
+    scored.sort(key=lambda sc: sc[0])
+    return [c for _, c in scored]
 
 
 def style_curves(model, C, E, pairs, *, n_alpha: int = 31, alpha_range=ALPHA_RANGE) -> dict:
