@@ -193,27 +193,9 @@ def evaluate_protocol(
         raise TrainingDataError(
             f"each training split has {n_train} examples, fewer than the {cv} CV folds"
         )
-    params = {}
-    for kind in methods:
-        p = dict((model_params or {}).get(kind, {}))
-        if kind != "linear":
-            p.setdefault("cv", cv)
-            p.setdefault("random_state", seed)
-        params[kind] = p
+    params = _method_params(methods, model_params, cv, seed)
     t0 = time.perf_counter()
-    jobs = [(r, tr, te) for r, (tr, te) in enumerate(splits)]
-    n_workers = 1 if n_jobs in (0, 1) else n_jobs
-    if n_workers == 1:
-        results, cpu = _run_batch(Z, E, jobs, methods, params)
-    else:
-        n_batches = max(1, min(len(jobs), 4 * (n_workers if n_workers > 0 else 2)))
-        batches = [jobs[b::n_batches] for b in range(n_batches)]
-        parts = Parallel(n_jobs=n_workers)(
-            delayed(_run_batch)(Z, E, b, methods, params) for b in batches
-        )
-        results = [r for part, _ in parts for r in part]
-        cpu = sum(c for _, c in parts)
-    results.sort(key=lambda t: t[0])
+    results, cpu = _run_splits(Z, E, splits, methods, params, n_jobs)
     elapsed = time.perf_counter() - t0
     report: dict = {
         "settings": {
@@ -236,14 +218,7 @@ def evaluate_protocol(
     }
     for kind in methods:
         M = np.array([res[kind]["mse"] for _, res in results])  # (n_splits, 3)
-        entry = {
-            f: {"mse_mean": float(M[:, i].mean()), "mse_std": float(M[:, i].std())}
-            for i, f in enumerate(FACTORS)
-        }
-        entry["mean"] = {"mse_mean": float(M.mean()), "mse_std": float(M.mean(1).std())}
-        entry["label"] = MODEL_LABELS[kind]
-        entry["hyperparameters"] = _tally([res[kind]["hyperparameters"] for _, res in results])
-        report["methods"][kind] = entry
+        report["methods"][kind] = _method_entry(kind, M, results)
         report["per_split"][kind] = M.tolist()
     if "linear" in methods:
         report["headroom"] = headroom_report(
@@ -251,6 +226,53 @@ def evaluate_protocol(
         )
     log.info("evaluated %d splits x %d methods in %.1f s", n_splits, len(methods), elapsed)
     return report
+
+
+def _method_params(methods, model_params: dict | None, cv: int, seed: int) -> dict:
+    """Constructor arguments per method: the overrides, with the protocol's folds and seed."""
+    params = {}
+    for kind in methods:
+        p = dict((model_params or {}).get(kind, {}))
+        if kind != "linear":
+            p.setdefault("cv", cv)
+            p.setdefault("random_state", seed)
+        params[kind] = p
+    return params
+
+
+def _run_splits(Z, E, splits, methods, params: dict, n_jobs: int) -> tuple[list, float]:
+    """Every split's results in split order, and the CPU seconds of the fits.
+
+    With more than one worker the splits are dealt round-robin into batches (about four
+    per worker), one joblib task each.
+    """
+    jobs = [(r, tr, te) for r, (tr, te) in enumerate(splits)]
+    n_workers = 1 if n_jobs in (0, 1) else n_jobs
+    if n_workers == 1:
+        results, cpu = _run_batch(Z, E, jobs, methods, params)
+    else:
+        n_batches = max(1, min(len(jobs), 4 * (n_workers if n_workers > 0 else 2)))
+        batches = [jobs[b::n_batches] for b in range(n_batches)]
+        parts = Parallel(n_jobs=n_workers)(
+            delayed(_run_batch)(Z, E, b, methods, params) for b in batches
+        )
+        results = [r for part, _ in parts for r in part]
+        cpu = sum(c for _, c in parts)
+    results.sort(key=lambda t: t[0])
+    return results, cpu
+
+
+def _method_entry(kind: str, M: np.ndarray, results: list) -> dict:
+    """One method's row of the report: test MSE mean and spread per factor and overall
+    (``M`` is (n_splits, 3)), its Table 1 label and the tally of chosen hyperparameters."""
+    entry = {
+        f: {"mse_mean": float(M[:, i].mean()), "mse_std": float(M[:, i].std())}
+        for i, f in enumerate(FACTORS)
+    }
+    entry["mean"] = {"mse_mean": float(M.mean()), "mse_std": float(M.mean(1).std())}
+    entry["label"] = MODEL_LABELS[kind]
+    entry["hyperparameters"] = _tally([res[kind]["hyperparameters"] for _, res in results])
+    return entry
 
 
 def linear_share_of(Z, E) -> np.ndarray:
