@@ -199,6 +199,35 @@ def build_database(
         If the label arrays do not have one row per fragment.
     """
     motions = list(motions)
+    sig = _check_fragments(motions)
+    N = len(motions)
+    E, C, ids = _check_labels(N, effort, coefficients, ids)
+    from app.motion.charts import joint_charts, to_chart
+
+    raw = [pose_mod.encode(m) for m in motions]
+    charts = joint_charts(raw)
+    poses = [to_chart(P, charts) for P in raw]
+    feats, metric, contents = _matching_features(
+        [pose_mod.content_features(P) for P in poses], content_labels, ssd_matrix_
+    )
+    S = _given_or_computed(ssd_matrix_, "ssd matrix", N, lambda: ssd_matrix(feats))
+    from app.motion.clustering import matching_features
+
+    NS = _given_or_computed(
+        neighbour_ssd, "neighbour_ssd", N, lambda: ssd_matrix(matching_features(raw))
+    )
+    med = tuple(int(i) for i in medoids) if medoids is not None else ()
+    if any(not 0 <= i < N for i in med):
+        raise ShapeError(f"medoids must index fragments 0..{N - 1}")
+    return TransferDatabase(
+        list(motions), E, C, ids, S, poses, feats, charts, NS, sig, med,
+        metric=metric, contents=contents,
+    )
+
+
+def _check_fragments(motions: list) -> str:
+    """Refuse fewer than two fragments, or fragments on different skeletons or frame rates;
+    return the skeleton signature."""
     if len(motions) < 2:
         raise ShapeError(f"a transfer database needs at least 2 fragments, got {len(motions)}")
     sig = motions[0].skeleton.signature()
@@ -212,7 +241,11 @@ def build_database(
             raise SkeletonMismatch(
                 f"fragment {i} has frame time {m.frame_time}, fragment 0 has {ft}"
             )
-    N = len(motions)
+    return sig
+
+
+def _check_labels(N: int, effort, coefficients, ids):
+    """Effort (N, 3) and coefficients (N, k) as finite float64, and N ids (default 0..N-1)."""
     E = np.asarray(effort, dtype=np.float64)
     C = np.asarray(coefficients, dtype=np.float64)
     if E.shape != (N, 3) or not np.isfinite(E).all():
@@ -222,12 +255,17 @@ def build_database(
     ids = list(range(N)) if ids is None else list(ids)
     if len(ids) != N:
         raise ShapeError(f"ids must have {N} entries, got {len(ids)}")
-    from app.motion.charts import joint_charts, to_chart
+    return E, C, ids
 
-    raw = [pose_mod.encode(m) for m in motions]
-    charts = joint_charts(raw)
-    poses = [to_chart(P, charts) for P in raw]
-    feats = [pose_mod.content_features(P) for P in poses]
+
+def _matching_features(feats: list, content_labels, ssd_matrix_):
+    """The features fragments are matched by, the learned metric (or None), the contents.
+
+    With content labels that can teach a metric (`can_learn`) the features are mapped
+    through the metric learned from them; a precomputed SSD matrix is then refused, as it
+    is not on those features.
+    """
+    N = len(feats)
     metric = None
     contents: tuple[str, ...] = ()
     if content_labels is not None:
@@ -241,27 +279,17 @@ def build_database(
                                  "matrix is not on the learned metric's features")
             metric = learn_content_metric(feats, labels)
             feats = [np.ascontiguousarray(X @ metric) for X in feats]
-    if ssd_matrix_ is None:
-        S = np.asarray(ssd_matrix(feats), dtype=np.float64)
-    else:
-        S = np.asarray(ssd_matrix_, dtype=np.float64)
-        if S.shape != (N, N):
-            raise ShapeError(f"ssd matrix must have shape ({N}, {N}), got {S.shape}")
-    if neighbour_ssd is None:
-        from app.motion.clustering import matching_features
+    return feats, metric, contents
 
-        NS = np.asarray(ssd_matrix(matching_features(raw)), dtype=np.float64)
-    else:
-        NS = np.asarray(neighbour_ssd, dtype=np.float64)
-        if NS.shape != (N, N):
-            raise ShapeError(f"neighbour_ssd must have shape ({N}, {N}), got {NS.shape}")
-    med = tuple(int(i) for i in medoids) if medoids is not None else ()
-    if any(not 0 <= i < N for i in med):
-        raise ShapeError(f"medoids must index fragments 0..{N - 1}")
-    return TransferDatabase(
-        list(motions), E, C, ids, S, poses, feats, charts, NS, sig, med,
-        metric=metric, contents=contents,
-    )
+
+def _given_or_computed(given, name: str, N: int, compute) -> np.ndarray:
+    """A given (N, N) SSD matrix as float64 (its shape checked), else ``compute()``."""
+    if given is None:
+        return np.asarray(compute(), dtype=np.float64)
+    S = np.asarray(given, dtype=np.float64)
+    if S.shape != (N, N):
+        raise ShapeError(f"{name} must have shape ({N}, {N}), got {S.shape}")
+    return S
 
 
 @dataclass(frozen=True)
