@@ -262,25 +262,6 @@ def contact_phases(contact: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(starts.tolist(), ends.tolist(), strict=True))
 
 
-def _ease(n: int) -> np.ndarray:
-    """``n`` values of a smoothstep rising from 0 to 1, both ends excluded."""
-    t = np.arange(1, n + 1) / (n + 1)
-    return t * t * (3.0 - 2.0 * t)
-
-
-def _spread(free: np.ndarray) -> np.ndarray:
-    """Progress (0, 1) of a change spread over a run of frames: it advances only on
-    ``free`` frames (a smoothstep over their count) and holds on the others; with no free
-    frame it advances on all of them."""
-    free = np.asarray(free, dtype=bool)
-    if not free.any():
-        free = np.ones_like(free)
-    u = _ease(int(free.sum()))
-    out = np.zeros(len(free))
-    out[free] = u
-    return np.maximum.accumulate(out)
-
-
 def _pin_targets(
     p: np.ndarray,
     contact: np.ndarray,
@@ -427,6 +408,32 @@ def remove_foot_skating(
     ShapeError
         If the contact arrays do not have one flag per frame.
     """
+    legs = _checked_legs(motion, legs, blend_frames, carry_frames)
+    skel = motion.skeleton
+    F = motion.n_frames
+    per_leg = _contacts_per_leg(skel, legs, contacts, F)
+    held = [None] * len(legs) if hold is None else _contacts_per_leg(skel, legs, hold, F)
+    rotations = motion.rotations.copy()
+    R_w, p_w = global_transforms(motion)
+    changed = False
+    for leg, contact, keep in zip(legs, per_leg, held, strict=True):
+        if not contact.any():
+            continue
+        target, weight = _pin_targets(
+            p_w[:, leg.ankle], contact, blend_frames, carry=carry_frames, hold=keep
+        )
+        frames = np.flatnonzero(weight > 0)
+        if frames.size == 0:
+            continue
+        _pin_leg(rotations, leg, skel.parents, R_w, p_w, frames, target[frames], soft_reach)
+        changed = True
+    if not changed:
+        log.debug("no contact frames: motion returned unchanged")
+    return dataclasses.replace(motion, rotations=rotations)
+
+
+def _checked_legs(motion, legs, blend_frames: int, carry_frames: int) -> list[LegChain]:
+    """The legs to pin (default `find_leg_chains`), each a parent chain; options checked."""
     if not isinstance(motion, Motion):
         raise ShapeError(f"expected a Motion, got {type(motion).__name__}")
     if blend_frames < 0:
@@ -443,51 +450,45 @@ def remove_foot_skating(
     for leg in legs:
         if skel.parents[leg.ankle] != leg.knee or skel.parents[leg.knee] != leg.hip:
             raise SkeletonMismatch(f"leg {leg} is not a parent chain of the skeleton")
-    F = motion.n_frames
-    per_leg = _contacts_per_leg(skel, legs, contacts, F)
-    held = [None] * len(legs) if hold is None else _contacts_per_leg(skel, legs, hold, F)
-    rotations = motion.rotations.copy()
-    R_w, p_w = global_transforms(motion)
-    parents = skel.parents
-    changed = False
-    for leg, contact, keep in zip(legs, per_leg, held, strict=True):
-        if not contact.any():
-            continue
-        target, weight = _pin_targets(
-            p_w[:, leg.ankle], contact, blend_frames, carry=carry_frames, hold=keep
-        )
-        frames = np.flatnonzero(weight > 0)
-        if frames.size == 0:
-            continue
-        h, k, a = leg.hip, leg.knee, leg.ankle
-        Rh, Rk, Ra = R_w[frames, h], R_w[frames, k], R_w[frames, a]
-        # knee bend axis in the hip's frame, averaged over bent frames, for straight legs
-        u = p_w[:, h] - p_w[:, k]
-        v = p_w[:, a] - p_w[:, k]
-        cr, s = _normalise(np.cross(u, v))
-        bent = s > 1e-3 * np.linalg.norm(u, axis=-1) * np.linalg.norm(v, axis=-1)
-        if bent.any():
-            local_axis = np.einsum("fba,fb->fa", R_w[bent, h], cr[bent]).mean(axis=0)
-        else:
-            local_axis = np.array([1.0, 0.0, 0.0])
-        bend_axis = np.einsum("fab,b->fa", Rh, local_axis)
-        R_knee, R_hip = solve_two_bone(
-            p_w[frames, h], p_w[frames, k], p_w[frames, a], target[frames],
-            bend_axis=bend_axis, soft=soft_reach,
-        )
-        Rh_new = R_hip @ Rh
-        Rk_new = R_hip @ R_knee @ Rk
-        par = parents[h]
-        R_par = R_w[frames, par] if par >= 0 else np.broadcast_to(np.eye(3), Rh.shape)
-        loc_h = np.swapaxes(R_par, -1, -2) @ Rh_new
-        loc_k = np.swapaxes(Rh_new, -1, -2) @ Rk_new
-        loc_a = np.swapaxes(Rk_new, -1, -2) @ Ra  # ankle keeps its world orientation
-        for j, loc in ((h, loc_h), (k, loc_k), (a, loc_a)):
-            e = rotations[:, j].copy()
-            e[frames] = matrix_to_expmap(loc)
-            rotations[:, j] = expmap_continuous(e)
-        changed = True
-    if not changed:
-        log.debug("no contact frames: motion returned unchanged")
-    return dataclasses.replace(motion, rotations=rotations)
+    return legs
 
+
+def _knee_bend_axis(R_w: np.ndarray, p_w: np.ndarray, leg: LegChain) -> np.ndarray:
+    """The knee's bend axis in the hip's frame, averaged over the bent frames, (3,).
+
+    Used where the leg is straight; x when it is never bent.
+    """
+    h, k, a = leg.hip, leg.knee, leg.ankle
+    u = p_w[:, h] - p_w[:, k]
+    v = p_w[:, a] - p_w[:, k]
+    cr, s = _normalise(np.cross(u, v))
+    bent = s > 1e-3 * np.linalg.norm(u, axis=-1) * np.linalg.norm(v, axis=-1)
+    if bent.any():
+        return np.einsum("fba,fb->fa", R_w[bent, h], cr[bent]).mean(axis=0)
+    return np.array([1.0, 0.0, 0.0])
+
+
+def _pin_leg(rotations, leg: LegChain, parents, R_w, p_w, frames, target, soft_reach: float):
+    """Two-bone IK of one leg on ``frames``, its ankle to ``target`` (len(frames), 3).
+
+    Writes the new local hip, knee and ankle rotations into ``rotations`` (F, J, 3), kept
+    continuous over time; the ankle keeps its world orientation.
+    """
+    h, k, a = leg.hip, leg.knee, leg.ankle
+    Rh, Rk, Ra = R_w[frames, h], R_w[frames, k], R_w[frames, a]
+    bend_axis = np.einsum("fab,b->fa", Rh, _knee_bend_axis(R_w, p_w, leg))
+    R_knee, R_hip = solve_two_bone(
+        p_w[frames, h], p_w[frames, k], p_w[frames, a], target,
+        bend_axis=bend_axis, soft=soft_reach,
+    )
+    Rh_new = R_hip @ Rh
+    Rk_new = R_hip @ R_knee @ Rk
+    par = parents[h]
+    R_par = R_w[frames, par] if par >= 0 else np.broadcast_to(np.eye(3), Rh.shape)
+    loc_h = np.swapaxes(R_par, -1, -2) @ Rh_new
+    loc_k = np.swapaxes(Rh_new, -1, -2) @ Rk_new
+    loc_a = np.swapaxes(Rk_new, -1, -2) @ Ra  # ankle keeps its world orientation
+    for j, loc in ((h, loc_h), (k, loc_k), (a, loc_a)):
+        e = rotations[:, j].copy()
+        e[frames] = matrix_to_expmap(loc)
+        rotations[:, j] = expmap_continuous(e)
