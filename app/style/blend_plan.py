@@ -178,17 +178,7 @@ def plan_blends(
     >>> plan_blends([[1, 2]], 2, 1.25, 1.25, lengths=[[100, 4]]).n_short
     40
     """
-    count = int(count)
-    if count < 1:
-        raise ShapeError(f"count must be >= 1, got {count}")
-    if not (np.isfinite(alpha_min) and np.isfinite(alpha_max) and alpha_min <= alpha_max):
-        raise ShapeError(f"alpha range must be finite and ordered, got [{alpha_min}, {alpha_max}]")
-    P = _as_pairs(pairs)
-    L = None
-    if lengths is not None:
-        L = np.asarray(lengths, dtype=np.int64).reshape(-1, 2)
-        if L.shape != P.shape:
-            raise ShapeError(f"lengths must have the shape of pairs {P.shape}, got {L.shape}")
+    count, P, L = _checked(count, alpha_min, alpha_max, pairs, lengths)
     if len(P) == 0:
         return BlendPlan(np.zeros((0, 2), dtype=np.int64), np.zeros(0))
     rng = np.random.default_rng(seed) if propose is None else None
@@ -233,6 +223,23 @@ def plan_blends(
         n_short,
         n_repeated,
     )
+
+
+def _checked(count, alpha_min, alpha_max, pairs, lengths):
+    """``count`` as an int >= 1, the pairs (P, 2) and their lengths (P, 2) or None, after
+    checking the alpha range."""
+    count = int(count)
+    if count < 1:
+        raise ShapeError(f"count must be >= 1, got {count}")
+    if not (np.isfinite(alpha_min) and np.isfinite(alpha_max) and alpha_min <= alpha_max):
+        raise ShapeError(f"alpha range must be finite and ordered, got [{alpha_min}, {alpha_max}]")
+    P = _as_pairs(pairs)
+    L = None
+    if lengths is not None:
+        L = np.asarray(lengths, dtype=np.int64).reshape(-1, 2)
+        if L.shape != P.shape:
+            raise ShapeError(f"lengths must have the shape of pairs {P.shape}, got {L.shape}")
+    return count, P, L
 
 
 def _proposals(value, n_pairs: int) -> tuple[np.ndarray, np.ndarray]:
