@@ -188,9 +188,8 @@ def synthesize(
 ) -> TransferResult:
     """Steps 2-6 of `transfer_style` for one target on a `segment_input` result.
 
-    Per snippet the content-neighbours and the eq. 12 search, the pieces, the joins, the
-    feet and the report. The report's timings include the segmentation's (measured once,
-    in ``segmented``).
+    Per snippet the content-neighbours, the eq. 12 search and the piece; then the joins,
+    the feet and the report, whose timings include the segmentation's (in ``segmented``).
 
     Parameters
     ----------
@@ -198,13 +197,9 @@ def synthesize(
         From `segment_input`.
     model : fitted style model
         ``predict(Z) -> (n, 3)`` on z vectors built from ``database.coefficients``.
-    target : (3,) or (F_in, 3) array_like, optional
-        One target Effort (flow, weight, time) for the whole input, or a trajectory with
-        one per input frame; each snippet then aims at the mean of its frames' targets.
-    keyframes : sequence of (time_s, (flow, weight, time)), optional
-        Targets over the input's time line (seconds from its first frame), linearly
-        interpolated; each snippet uses the value at its middle. Exactly one of
-        ``target`` and ``keyframes`` must be given.
+    target, keyframes
+        The goal, exactly one of them, as `app.style.transfer.pipeline.transfer_style`
+        documents them.
     k_neighbours, timing, join_frames, max_join_frames, join_share, match_threshold, \
 clean_feet, contacts, n_alpha, extrapolation_penalty, clip_to_reach, reach_tolerance, \
 progress, grid_cache
