@@ -49,7 +49,10 @@ class Job(TimestampMixin, Base):
     idempotency_key: Mapped[str | None] = mapped_column(String(128), unique=True)
     created_by_id: Mapped[int | None] = mapped_column(Integer)
 
-    __table_args__ = (Index("ix_jobs_claim", "status", "priority", "scheduled_at"),)
+    __table_args__ = (
+        Index("ix_jobs_claim", "status", "priority", "scheduled_at"),
+        Index("ix_jobs_created_by", "created_by_id", "id"),  # one user's jobs page
+    )
 
 
 class WorkerHeartbeat(Base):

@@ -32,7 +32,10 @@ class JobRead(BaseModel):
 
 class JobList(BaseModel):
     items: list[JobRead]
-    total: int
+    total: int = Field(description="matching jobs, counted up to 10,000 (see total_exact)")
+    total_exact: bool = Field(
+        True, description="false when more than 10,000 jobs match: total is then 10,000"
+    )
 
 
 class WorkerRead(BaseModel):

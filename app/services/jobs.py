@@ -31,7 +31,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
 from datetime import datetime, timedelta
-from typing import Any
+from typing import Any, NamedTuple
 
 from sqlalchemy import ColumnElement, delete, event, exists, func, select, text, update
 from sqlalchemy.exc import IntegrityError, OperationalError, SQLAlchemyError
@@ -62,6 +62,8 @@ __all__ = [
     "fail_job",
     "get_job",
     "get_job_for_user",
+    "JOB_COUNT_LIMIT",
+    "JobPage",
     "list_jobs",
     "list_jobs_for_user",
     "on_jobs_committed",
@@ -263,6 +265,19 @@ def get_job_for_user(session: Session, job_id: int, user: User) -> Job:
     return job
 
 
+# a job list counts this many matching jobs at most
+JOB_COUNT_LIMIT = 10_000
+
+
+class JobPage(NamedTuple):
+    """One page of jobs; ``total`` is exact when ``total_exact``, else "more than
+    :data:`JOB_COUNT_LIMIT`" and equal to it."""
+
+    items: list[Job]
+    total: int
+    total_exact: bool
+
+
 def list_jobs(
     session: Session,
     *,
@@ -273,9 +288,14 @@ def list_jobs(
     limit: int = 50,
     offset: int = 0,
     visible_to: ColumnElement[bool] | None = None,
-) -> tuple[list[Job], int]:
-    """Jobs newest first, filtered, with the total count before paging. No access check
-    (the worker, the CLI): a request lists through :func:`list_jobs_for_user`."""
+) -> JobPage:
+    """Jobs newest first, filtered, with the count before paging. No access check (the
+    worker, the CLI): a request lists through :func:`list_jobs_for_user`.
+
+    The count stops at :data:`JOB_COUNT_LIMIT` (``total_exact`` False beyond it): the jobs
+    page asks every two seconds, and counting a million finished jobs took 65 ms
+    (``bench/bench_job_soak.py``), where the page itself is an index walk of 50 rows.
+    """
     if status is not None and status not in JOB_STATUSES:
         raise InvalidInput(f"status must be one of {', '.join(JOB_STATUSES)}, got {status!r}")
     if limit < 1 or offset < 0:
@@ -291,14 +311,15 @@ def list_jobs(
         conditions.append(Job.parent_id == parent_id)
     if visible_to is not None:
         conditions.append(visible_to)
-    total = session.scalar(select(func.count()).select_from(Job).where(*conditions)) or 0
+    counted = select(Job.id).where(*conditions).limit(JOB_COUNT_LIMIT + 1).subquery()
+    total = int(session.scalar(select(func.count()).select_from(counted)) or 0)
     items = session.scalars(
         select(Job).where(*conditions).order_by(Job.id.desc()).limit(limit).offset(offset)
     ).all()
-    return list(items), int(total)
+    return JobPage(list(items), min(total, JOB_COUNT_LIMIT), total <= JOB_COUNT_LIMIT)
 
 
-def list_jobs_for_user(session: Session, user: User, **filters: Any) -> tuple[list[Job], int]:
+def list_jobs_for_user(session: Session, user: User, **filters: Any) -> JobPage:
     """:func:`list_jobs` of the jobs ``user`` may see (:func:`app.access.job_filter`: an admin
     every job, anyone else their own)."""
     return list_jobs(session, visible_to=access.job_filter(user), **filters)

@@ -33,7 +33,7 @@ export async function mount(root) {
         : "No jobs yet: matching, blends, training, evaluations and transfers started from the other pages appear here.");
     }
     return h("table", {},
-      h("caption", {}, `Jobs (${list.total})`),
+      h("caption", {}, `Jobs (${list.total.toLocaleString("en")}${list.total_exact === false ? "+" : ""})`),
       h("thead", {}, h("tr", {}, ["id", "kind", "status", "progress", "attempts", "message / error", "created", ""]
         .map((c) => h("th", { scope: "col" }, c)))),
       h("tbody", {}, list.items.map((j) => h("tr", { dataset: { status: j.status } },

@@ -52,6 +52,7 @@ def test_users_see_only_their_own_jobs(client, admin, expert, client_user, enque
     res = client.get(f"{API}/jobs", headers=client_user.headers)
     assert res.status_code == 200
     assert [j["id"] for j in res.json()["items"]] == [mine] and res.json()["total"] == 1
+    assert res.json()["total_exact"] is True
 
     res = client.get(f"{API}/jobs?status=queued&kind=test.record", headers=admin.headers)
     assert [j["id"] for j in res.json()["items"]] == [theirs, mine]

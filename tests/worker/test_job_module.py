@@ -113,7 +113,7 @@ def test_sequential_rounds_of_children(session_factory, wsettings, registry, enq
     job = load_job(parent)
     assert (job.status, job.result, job.attempts) == ("succeeded", {"ys": [4, 9, 16]}, 1)
     with session_factory() as s:
-        children, _ = jobs.list_jobs(s, parent_id=parent)
+        children = jobs.list_jobs(s, parent_id=parent).items
     assert sorted(c.payload["x"] for c in children) == [2, 3, 4]
 
 
@@ -397,7 +397,7 @@ def test_demo_preparation_runs_its_stages_as_child_jobs_in_order(
     drain(session_factory, wsettings)
     with session_factory() as s:
         parent = s.get(Job, seeded["job_id"])
-        children, _ = jobs.list_jobs(s, parent_id=parent.id)
+        children = jobs.list_jobs(s, parent_id=parent.id).items
     assert (parent.status, parent.attempts) == ("succeeded", 1)
     assert [c.kind for c in sorted(children, key=lambda c: c.id)] == [
         "matching.run", "blends.generate", "models.train",

@@ -177,7 +177,7 @@ def test_enqueue_idempotency_key_returns_the_same_job(session_factory, marks):
         again = enqueue_job(s, "test.record", {"n": 2}, idempotency_key="abc")
         s.commit()
         assert first.id == again.id
-        items, total = list_jobs(s)
+        items, total, _ = list_jobs(s)
         assert total == 1 and items[0].payload == {"n": 1}
         with pytest.raises(NotFound, match="job 999999 not found"):
             get_job(s, 999999)
@@ -188,12 +188,30 @@ def test_list_jobs_filters_and_pages(session_factory, marks):
         ids = [enqueue_job(s, "test.record", {}, created_by_id=i % 2).id for i in range(5)]
         enqueue_job(s, "test.fail", {})
         s.commit()
-        items, total = list_jobs(s, kind="test.record", created_by_id=0, limit=2)
+        items, total, _ = list_jobs(s, kind="test.record", created_by_id=0, limit=2)
         assert total == 3
         assert [j.id for j in items] == [ids[4], ids[2]]
-        items, total = list_jobs(s, kind="test.record", created_by_id=0, limit=2, offset=2)
+        items, total, _ = list_jobs(s, kind="test.record", created_by_id=0, limit=2, offset=2)
         assert [j.id for j in items] == [ids[0]]
         assert list_jobs(s, status="failed")[1] == 0
+
+
+def test_the_job_count_stops_at_its_limit_and_says_so(session_factory, marks, monkeypatch):
+    from app.services import jobs
+
+    monkeypatch.setattr(jobs, "JOB_COUNT_LIMIT", 3)
+    with session_factory() as s:
+        ids = [enqueue_job(s, "test.record", {}, created_by_id=7).id for _ in range(4)]
+        s.commit()
+        page = list_jobs(s, created_by_id=7, limit=2)
+        assert (page.total, page.total_exact) == (3, False)
+        assert [j.id for j in page.items] == [ids[3], ids[2]]  # the page itself is whole
+        page = list_jobs(s, created_by_id=7, limit=10, offset=1)
+        assert [j.id for j in page.items] == ids[2::-1]
+        s.delete(s.get(jobs.Job, ids[0]))
+        s.commit()
+        page = list_jobs(s, created_by_id=7)
+        assert (page.total, page.total_exact) == (3, True)
 
 
 def test_cancel_queued_job(session_factory, wsettings, registry, enqueue, load_job, marks):
@@ -242,7 +260,7 @@ def test_parent_waits_for_children_and_gets_their_results_in_order(
     job = load_job(parent)
     assert job.status == "waiting" and job.worker_id is None
     with session_factory() as s:
-        children, total = list_jobs(s, parent_id=parent)
+        children, total, _ = list_jobs(s, parent_id=parent)
         assert total == 3
         assert {c.priority for c in children} == {4}
         assert sorted(c.payload["x"] for c in children) == [1, 2, 3]
@@ -266,7 +284,7 @@ def test_failed_child_fails_the_parent_and_cancels_its_siblings(
     assert job.error_type == "ChildFailed"
     assert "failed: RuntimeError: cannot square 2" in job.error
     with session_factory() as s:
-        children, _ = list_jobs(s, parent_id=parent)
+        children = list_jobs(s, parent_id=parent).items
         by_x = {c.payload["x"]: c.status for c in children}
     assert by_x[1] == "succeeded" and by_x[2] == "failed"
     assert {by_x[3], by_x[4]} <= {"cancelled"}
@@ -279,7 +297,7 @@ def test_cancelling_a_waiting_parent_cancels_children(
     drain(session_factory, wsettings, tasks=registry, max_jobs=1)
     with session_factory() as s:
         assert cancel_job(s, parent).status == "cancelled"
-        children, _ = list_jobs(s, parent_id=parent)
+        children = list_jobs(s, parent_id=parent).items
     assert {c.status for c in children} == {"cancelled"}
     assert drain(session_factory, wsettings, tasks=registry) == 0
 

@@ -23,10 +23,10 @@ def list_jobs(
     status: Annotated[JobStatus | None, Query()] = None,
     kind: Annotated[str | None, Query(max_length=64)] = None,
 ):
-    items, total = jobs_service.list_jobs_for_user(
+    found = jobs_service.list_jobs_for_user(
         session, user, status=status, kind=kind, limit=page.limit, offset=page.offset
     )
-    return {"items": items, "total": total}
+    return {"items": found.items, "total": found.total, "total_exact": found.total_exact}
 
 
 @router.get("/{job_id}", response_model=JobRead)
