@@ -1,5 +1,6 @@
-// Corpus (admin): upload BVH takes, define fragments by dragging a range on a take's timeline,
-// see the content clusters, run matching and generate blends with a job progress bar.
+// Corpus (admin): upload BVH takes or import a library directory, define fragments by dragging
+// a range on a take's timeline, see the content clusters, run matching and generate blends with
+// a job progress bar.
 
 import { del, get, post, upload } from "../api.js";
 import { rangeSelector } from "../timeline.js";
@@ -7,6 +8,7 @@ import { errorArea, guarded, h, replace } from "../ui.js";
 import { Player, SkeletonView } from "../viewer.js";
 import { gaitSection } from "./corpus-gait.js";
 import { blendsForm, clustersSection } from "./corpus-jobs.js";
+import { librarySection } from "./corpus-library.js";
 import { pager } from "./paging.js";
 
 export const title = "Corpus";
@@ -161,6 +163,7 @@ export async function mount(root) {
   root.append(h("div", { class: "corpus-page" },
     h("h1", {}, "Corpus"), errors.el,
     h("section", { class: "card" }, h("h2", {}, "Upload takes"), uploadForm),
+    librarySection(errors, () => loadTakes()),
     h("section", { class: "card" }, h("h2", {}, "Takes"), takesPager.el, takesBox),
     h("section", { class: "card" }, takeTitle, stage, controls,
       h("p", { class: "muted" }, "Drag on the timeline above the slider to select the frames of a fragment."),

@@ -63,6 +63,7 @@ class UiServer:
     take_ids: list[int] = field(default_factory=list)
     fragment_ids: list[int] = field(default_factory=list)
     log_path: Path | None = None
+    library_root: Path | None = None  # MOTIONSTYLE_LIBRARY_ROOT of the server
 
     def api(self, role: str = "admin") -> httpx.Client:
         return httpx.Client(
@@ -176,6 +177,7 @@ def ui_server(chromium_path, tmp_path_factory) -> Iterator[UiServer]:
         "MOTIONSTYLE_WORKER_POLL_INTERVAL_S": "0.2",
         "MOTIONSTYLE_RETRAIN_INTERVAL_S": "0",
         "MOTIONSTYLE_FRONTEND_DIR": str(REPO_ROOT / "frontend"),
+        "MOTIONSTYLE_LIBRARY_ROOT": str(base / "libraries"),
     }
     log = base / "server.log"
     with log.open("wb") as out:
@@ -187,7 +189,8 @@ def ui_server(chromium_path, tmp_path_factory) -> Iterator[UiServer]:
     url = f"http://127.0.0.1:{port}"
     try:
         _wait_ready(url, proc, log)
-        server = UiServer(url=url, db_url=db_url, accounts=accounts, log_path=log)
+        server = UiServer(url=url, db_url=db_url, accounts=accounts, log_path=log,
+                          library_root=base / "libraries")
         _seed_corpus(server)
         yield server
     finally:
