@@ -21,6 +21,22 @@ rows deleted per second, and the claim timed again after it.
 
 Run: ``.venv/bin/python -m bench.bench_job_soak [--finished 1000000] [--rounds 4]``.
 It stops by itself; the insert and the prune take a few minutes on this machine.
+
+Measured 2026-12-18 on the shared 2-core machine (load average 5-8 from other work), 4 rounds
+x 30 of each op, medians / p95 in ms, empty -> 1,000,000 finished jobs:
+
+    op                     before the count limit and ix_jobs_created_by   after (0013)
+    claim                  4.5 / 12.1  ->  7.9 / 13.8                      11.8 / 28.4 -> 8.7 / 23.4
+    jobs page (admin)      3.2 / 7.9   ->  65.4 / 77.7  (20.6x)            8.0 / 17.7 -> 10.0 / 19.6
+    jobs page (one user)   2.3 / 6.5   ->  197.5 / 227.9 (87.7x)           6.3 / 20.1 -> 10.8 / 21.1
+    sweep                  1.1 / 6.2   ->  1.4 / 5.8                       3.7 / 12.5 -> 4.9 / 14.3
+    claim after pruning                    4.3 / 12.4                                     4.0 / 8.5
+    prune                  1,000,125 jobs in 113 s (8,817/s)               in 169 s (5,928/s)
+
+The claim's plan is an index scan of ``ix_jobs_claim`` on ``status = 'queued'`` (0.3 ms to
+execute with a million finished rows); its median moves with the machine's load, not with
+the finished jobs. The two runs were minutes apart under different load: compare within a
+column (empty against soaked, interleaved), not across.
 """
 
 from __future__ import annotations
