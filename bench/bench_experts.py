@@ -12,7 +12,9 @@ asyncio task per expert on its own keep-alive connection for ``--seconds``:
 
     GET /labels/next (timed)  ->  pause ~ Exp(mean --think-s)  ->  POST /labels (timed)
 
-then straight to the next item, as the labelling page does after a submit. Each expert
+then straight to the next item, as the labelling page does after a submit. The experts use
+:mod:`bench.raw_http` (about 0.4 ms of client CPU per request; ``--client httpx`` took 4-6 ms
+on the same cores as the server). Each expert
 starts after its own exponential pause, so they do not act in step. It prints p50/p95/p99
 of both requests, the request rate, the server's CPU per request (``/proc``) and the load
 average before and after. A second, separate figure is the closed-loop throughput: the same
