@@ -14,8 +14,9 @@ For every rater and every seed ``s`` (``--seeds``): the rater's noise is seeded 
 blends are shuffled by ``s`` into a held-out test set (``--test``) and a candidate pool
 (``--pool``). Both strategies start from the same ``budgets[0]`` random pool rows and add
 ``--step`` rows at a time (:func:`app.style.active.learning_curve`): *active* takes the
-rows with the largest summed posterior variance of the current kernel ridge model (greedy,
-conditioned on each pick), *random* takes random rows. Kernel ridge with 10-fold tuning is
+rows the information criterion ``--criterion`` of the current kernel ridge model ranks first
+(greedy, conditioned on each pick; :data:`app.style.active.CRITERIA`), *random* takes
+random rows. Kernel ridge with 10-fold tuning is
 refitted at every step and scored on the test set against its (noisy) ratings.
 
 The table gives, per rater and budget, the mean test MSE (mean of the three factors) over
@@ -28,9 +29,10 @@ asks for <= 60 against random's 100). ``--out DIR`` writes the curves as JSON an
 
 Run: ``.venv/bin/python -m bench.bench_active_curve [--seeds 20] [--quick] [--out DIR]``.
 
-Measured (2026-12-18, shared 2-core machine under load, defaults: 20 seeds, 400 blends,
-pool 240, test 150, noise 0.3, start 10, step 5; 5 min 36 s in all). Test MSE, mean of the
-three factors and of the 20 seeds; d = active - random; p = Wilcoxon over the seeds:
+Measured (2026-12-18, shared 2-core machine under load, 20 seeds, 400 blends, pool 240,
+test 150, noise 0.3, start 10, step 5; 5 min 36 s in all), criterion ``variance`` (the
+largest posterior variance). Test MSE, mean of the three factors and of the 20 seeds;
+d = active - random; p = Wilcoxon over the seeds:
 
     labels   simulated: active  random  d       p        nonlinear: active  random  d       p
     10                  0.556   0.556   0       -                   1.939   1.939   0       -
@@ -50,6 +52,23 @@ meet issue 13's acceptance: active choice needs about 83 (simulated) and 72 (non
 labels to reach random choice's MSE at 100, not <= 60. Under the non-linear rater both
 curves stay far above the noise floor (0.97 against 0.08 at 100 labels; Flow alone 1.76),
 as in the Table 1 bench. The floors are below 0.3^2 = 0.09 because ratings are clipped to [-3, 3].
+
+The other criteria, same day, same settings and seeds (labels active choice needs to reach
+random choice's MSE at 100 labels, simulated / non-linear rater; MSE at 100 labels active
+vs random):
+
+    criterion             simulated          nonlinear
+    variance              83 (0.194/0.196)   72 (0.967/0.986)
+    variance_reduction    83 (0.191/0.196)   93 (0.973/0.986)
+    density_variance      91 (0.194/0.196)   82 (0.959/0.986)
+
+None reaches <= 60 here, and the differences between criteria are within the noise of
+the figure: the two curves are nearly flat from 60 labels on (random 0.217 -> 0.196 and
+1.034 -> 0.986), so where the active curve crosses random's 100-label level moves by tens of
+labels with a 0.005 change of the mean. Part of the error no choice of blends removes: z
+carries the seeds' own noisy ratings (one rating each here), so even the noise-free target
+is predicted from noisy inputs. ``bench_active_service`` measures the same comparison
+through the service, where three experts rate each seed.
 """
 
 from __future__ import annotations

@@ -53,9 +53,49 @@ seeds; then how many labels active choice needs to reach random choice's mean MS
 largest budget (linear interpolation on the mean curve; issue 13 asks for <= 60 against
 random's 100). ``--out DIR`` writes curves.json and learning_curves.png (every step).
 
-Run: ``.venv/bin/python -m bench.bench_active_service [--seeds 10] [--quick] [--out DIR]``.
+Run: ``.venv/bin/python -m bench.bench_active_service [--seeds 10] [--quick] [--out DIR]``
+(``--criterion`` scores the queue by another of :data:`app.style.active.CRITERIA`).
 
-Measured: see the end of this docstring once run (below).
+Measured (2026-12-18, shared 2-core machine, busy: load average 4-6 from other jobs and a
+second run of this bench alongside; defaults: 10 seeds, 240 blends generated per seed
+(232-237 unflagged), 150 test blends, noise 0.3, no bias, first model at 10 labels, then
+every 5; 29.5 min in all, 62-323 s per seed, 69 s for one seed alone). The queue's
+criterion is the service's, ``variance_reduction``. Test MSE, mean of the three factors and
+of the 10 seeds; d = active - random; p = Wilcoxon over the seeds:
+
+    labels   simulated: active  random  d       p        nonlinear: active  random  d       p
+    10                  0.440   0.440   0       -                   1.935   1.935   0       -
+    20                  0.216   0.252  -0.037   0.02                1.125   1.472  -0.347   0.04
+    30                  0.186   0.260  -0.074   0.002               1.072   1.292  -0.220   0.004
+    40                  0.179   0.222  -0.043   0.002               1.041   1.138  -0.097   0.08
+    60                  0.172   0.190  -0.018   0.004               0.948   1.129  -0.181   0.03
+    80                  0.170   0.189  -0.019   0.23                0.921   1.020  -0.099   0.03
+    100                 0.164   0.180  -0.016   0.19                0.917   0.933  -0.015   0.16
+    noise floor         0.087                                       0.082
+
+Labels active choice needs to reach random choice's mean MSE at 100 labels: **39**
+(simulated) and **72** (non-linear). Issue 13's target (<= 60 with both raters) is **not
+met**, and the 39 is not robust: one seed (6) has a random-choice model that ends at 0.300
+(the other nine 0.156-0.205); leaving that seed out active choice needs 91 labels (leaving
+out any other seed 34-39), and on the median curves 99. Under the non-linear rater 72
+(leaving one seed out 59-73, median curves 75).
+
+What it does show: through the service, active choice is clearly ahead from 20 to 60
+labels (Wilcoxon p < 0.05 at 20, 30, 40 and 60 labels under the simulated rater, at 20, 30,
+60 and 80 under the non-linear one); with 30 labels it is where random choice is with 60
+(0.186 against 0.190; non-linear: 40 labels, 1.041 against 1.129). From about 60 labels
+on both curves flatten and converge, so the labels needed to match random's *100-label*
+figure swing by tens of labels with a few thousandths of MSE. Under the non-linear rater
+both stay far above the floor (Flow alone 1.84 / 1.78 at 100 labels): the model's error
+there is not one that a choice of blends removes.
+
+The largest posterior variance as the queue's criterion (``--criterion variance``, same
+seeds and run conditions): 40 (simulated; 84 without seed 6, median curves 84) and 76
+(non-linear; leaving one seed out 69-79, median curves 63); test MSE at 100 labels active
+0.165 / 0.971 against random 0.180 / 0.933. Variance reduction is kept as the service's
+criterion for its lower non-linear curve from 60 labels on (0.948 / 0.921 / 0.917 at
+60 / 80 / 100 against 0.952 / 0.922 / 0.971), not for a significant difference.
+``bench_active_curve`` compares all three criteria on the core alone.
 """
 
 from __future__ import annotations
@@ -330,7 +370,7 @@ def run(args) -> dict:
         res = {name: {"active": [], "random": [], "floor": [], "active_per_factor": [],
                       "random_per_factor": [], "models": [], "scored": []}
                for name in RATERS}  # fmt: skip
-        for s in range(args.seeds):
+        for s in range(args.first_seed, args.first_seed + args.seeds):
             t1 = time.perf_counter()
             base = template.copy(tmp / f"seed{s}.db")
             blend_ids = generate_pool(base, args.pool, seed=s)
@@ -388,6 +428,10 @@ def run(args) -> dict:
     }
 
 
+def _labels(v: float | None) -> str:
+    return "never" if v is None else f"{v:.0f}"
+
+
 def report(results: dict, seeds: int, shown: list[int]) -> dict:
     """Print the tables; returns ``{rater: labels active choice needs (or None)}``."""
     needed = {}
@@ -415,12 +459,19 @@ def report(results: dict, seeds: int, shown: list[int]) -> dict:
         need = labels_to_reach(n, A.mean(0), target)
         needed[name] = need
         per_seed = [labels_to_reach(n, a, t) for a, t in zip(A, R[:, -1], strict=True)]
+        median = labels_to_reach(n, np.median(A, 0), float(np.median(R[:, -1])))
+        loo = [
+            labels_to_reach(n, np.delete(A, k, 0).mean(0), np.delete(R[:, -1], k).mean())
+            for k in range(len(A))
+        ] if len(A) > 2 else []
         print(
             f"  random choice reaches {target:.3f} with {n[-1]} labels; active choice reaches "
             + ("it within the budgets: never" if need is None else f"it with {need:.0f} labels")
             + f" (target <= 60: {'met' if need is not None and need <= 60 else 'not met'})"
             + "\n  per seed, labels active choice needs for that seed's random MSE: "
             + ", ".join("-" if v is None else f"{v:.0f}" for v in per_seed)
+            + "\n  on the median curves: " + _labels(median)
+            + ("; leaving one seed out: " + ", ".join(_labels(v) for v in loo) if loo else "")
             + "\n  per factor at the largest budget (flow / weight / time): active "
             + " / ".join(f"{v:.3f}" for v in r["active_per_factor"][:, -1].mean(0))
             + ", random "
@@ -436,6 +487,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--data", type=Path, default=BANDAI)
     parser.add_argument("--seeds", type=int, default=10)
+    parser.add_argument("--first-seed", type=int, default=0, help="seeds first-seed, ...")
     parser.add_argument("--pool", type=int, default=240, help="blends generated per seed")
     parser.add_argument("--test", type=int, default=150, help="held-out test blends per seed")
     parser.add_argument("--start", type=int, default=10, help="labels before the first model")

@@ -1,4 +1,6 @@
-"""The active-vs-random learning-curve bench: its helpers, and a --quick run on Bandai."""
+"""The active-vs-random learning-curve benches: the helpers, a --quick run of the core bench,
+and the service bench's loop (labels stored, models trained and scores stored through the
+service) and its --quick run on Bandai."""
 
 from __future__ import annotations
 

@@ -40,9 +40,14 @@ that order into one number per candidate, the score the labelling queue stores;
 :func:`propose_candidates` plans new blends with it and :func:`learning_curve` measures
 test MSE against the number of labels for active and random choice on a labelled pool.
 
-Measured on Bandai (``bench/bench_active_curve.py``, 20 seeds, both raters), the labels
-active choice needs to reach random choice's test MSE at 100 labels: ``"variance"`` 83
-(simulated rater) / 72 (non-linear rater); ``"variance_reduction"``: see that bench.
+Measured on Bandai, the labels active choice needs to reach random choice's mean test MSE
+at 100 labels (simulated / non-linear rater): on the core alone (``bench_active_curve``, 20
+seeds) ``"variance"`` 83 / 72, ``"variance_reduction"`` 83 / 93, ``"density_variance"``
+91 / 82; through the service (``bench_active_service``, 10 seeds, three experts)
+``"variance_reduction"`` 39 / 72 and ``"variance"`` 40 / 76, the 39 and 40 resting on one
+seed whose random-choice model ended far off (91 and 84 without it). Every criterion is
+well ahead of random choice up to about 60 labels, and the curves converge after it; the
+differences between criteria are within the noise of these figures.
 """
 
 from __future__ import annotations
