@@ -16,16 +16,14 @@ from sklearn.utils.validation import check_is_fitted, validate_data
 from app.style.model_design import (
     N_FACTORS,
     TrainingDataError,
-    as_2d_targets,
     augment,
-    check_cv_inputs,
-    check_prior,
     cv_folds,
     endpoint_rows_with_sources,
     gamma_grid,
     positive_grid,
     prior_mean,
     rbf_kernel,
+    residual_targets,
     restore_shape,
     single_threaded_blas,
     standardise,
@@ -138,10 +136,7 @@ class TunedKernelRidge(RegressorMixin, BaseEstimator):
 
     @single_threaded_blas
     def fit(self, X, y):
-        X, y = check_cv_inputs(self, X, y)
-        Y = as_2d_targets(y)
-        check_prior(self.prior, X, Y)
-        Y = Y - prior_mean(X, self.prior, Y.shape[1])
+        X, y, Y = residual_targets(self, X, y)
         gammas = gamma_grid(self.gammas, X.shape[1])
         alphas = positive_grid(self.alphas, "alphas")
         folds = cv_folds(X.shape[0], self.cv, self.random_state)

@@ -206,6 +206,15 @@ def check_cv_inputs(est, X, y):
     return X, y
 
 
+def residual_targets(est, X, y) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """What every regressor's ``fit`` starts from: the checked ``X`` and ``y``, and the
+    targets as 2-D rows minus the estimator's prior mean (the residual it learns)."""
+    X, y = check_cv_inputs(est, X, y)
+    Y = as_2d_targets(y)
+    check_prior(est.prior, X, Y)
+    return X, y, Y - prior_mean(X, est.prior, Y.shape[1])
+
+
 def gamma_grid(gammas, n_features: int) -> np.ndarray:
     g = np.asarray(gammas, dtype=np.float64)
     if g.ndim != 1 or g.size == 0 or np.any(g <= 0):

@@ -12,13 +12,11 @@ from sklearn.base import BaseEstimator, RegressorMixin
 from sklearn.utils.validation import check_is_fitted, validate_data
 
 from app.style.model_design import (
-    as_2d_targets,
     augment,
-    check_cv_inputs,
-    check_prior,
     cv_folds,
     positive_grid,
     prior_mean,
+    residual_targets,
     restore_shape,
     single_threaded_blas,
     standardise,
@@ -83,10 +81,7 @@ class TunedRidge(RegressorMixin, BaseEstimator):
 
     @single_threaded_blas
     def fit(self, X, y):
-        X, y = check_cv_inputs(self, X, y)
-        Y = as_2d_targets(y)
-        check_prior(self.prior, X, Y)
-        Y = Y - prior_mean(X, self.prior, Y.shape[1])
+        X, y, Y = residual_targets(self, X, y)
         alphas = positive_grid(self.alphas, "alphas")
         folds = cv_folds(X.shape[0], self.cv, self.random_state)
         mse = _ridge_cv_mse(X, Y, folds, alphas, self.endpoints, self.prior)

@@ -15,15 +15,13 @@ from sklearn.utils.validation import check_is_fitted, validate_data
 
 from app.style.kernel_ridge import DEFAULT_GAMMAS, DEFAULT_KRR_ALPHAS, krr_cv_mse
 from app.style.model_design import (
-    as_2d_targets,
     augment,
-    check_cv_inputs,
-    check_prior,
     cv_folds,
     gamma_grid,
     positive_grid,
     prior_mean,
     rbf_kernel,
+    residual_targets,
     restore_shape,
     single_threaded_blas,
     standardise,
@@ -88,10 +86,7 @@ class TunedSVR(RegressorMixin, BaseEstimator):
 
     @single_threaded_blas
     def fit(self, X, y):
-        X, y = check_cv_inputs(self, X, y)
-        Y = as_2d_targets(y)
-        check_prior(self.prior, X, Y)
-        Y = Y - prior_mean(X, self.prior, Y.shape[1])
+        X, y, Y = residual_targets(self, X, y)
         n_out = Y.shape[1]
         gammas = gamma_grid(self.gammas, X.shape[1])
         Cs = positive_grid(self.Cs, "Cs")
