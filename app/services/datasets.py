@@ -304,6 +304,37 @@ def _import(
     """Read, check and store a dataset zip (flushes, does not commit)."""
     step = progress or (lambda fraction, message: None)
     step(0.02, "reading the zip")
+    ds, blend_motions, meta = _read_zip(data, max_bytes)
+    _check_blends(ds, blend_motions)
+    # compute before writing (quality of every blend), then insert everything
+    step(0.3, f"checking {len(ds.blends)} blends of {len(ds.fragments)} fragments")
+    blend_quality = _blend_quality(ds, blend_motions)
+    step(0.6, f"storing {len(ds.fragments)} fragments, {len(ds.blends)} blends, "
+         f"{len(ds.labels)} labels")
+    frag_ids = _store_fragments(session, ds, meta, created_by_id)
+    blend_ids = _store_blends(session, ds, blend_motions, blend_quality, frag_ids)
+    _store_labels(session, ds, frag_ids, blend_ids, created_by_id)
+    # every item without an imported estimate gets one (fitted on the expert labels so far)
+    imported = {lab.item_id for lab in ds.labels if lab.annotator == ESTIMATE_ANNOTATOR}
+    missing = [
+        (kind, ids[name], motions[name])
+        for kind, ids, motions in (
+            ("fragment", frag_ids, ds.fragments), ("blend", blend_ids, blend_motions)
+        )
+        for name in ids if name not in imported
+    ]
+    store_motion_estimates(
+        session, [(kind, number) for kind, number, _ in missing], [m for _, _, m in missing]
+    )
+    session.flush()
+    counts = {"fragments": len(frag_ids), "blends": len(blend_ids), "labels": len(ds.labels)}
+    logger.info("dataset imported: %s", counts)
+    return counts
+
+
+def _read_zip(data: bytes, max_bytes: int):
+    """The zip's dataset folder, its blends' motions and the fragments' metadata; a
+    malformed file is :class:`InvalidInput` naming it (paths relative to the zip)."""
     with tempfile.TemporaryDirectory(prefix="motionstyle-import-") as tmp:
         root = Path(tmp)
         _extract(data, root, max_bytes * MAX_EXPANSION)
@@ -314,6 +345,11 @@ def _import(
         except (MotionError, UnicodeDecodeError, csv.Error) as exc:
             message = str(exc).replace(f"{root}/", "").replace(str(root), "the zip")
             raise InvalidInput(f"dataset: {message}") from None
+    return ds, blend_motions, meta
+
+
+def _check_blends(ds, blend_motions) -> None:
+    """Every blend's alpha in range, its fragments on one skeleton, its motion on it too."""
     for row in ds.blends:
         if not ALPHA_RANGE[0] <= row.alpha <= ALPHA_RANGE[1]:
             raise InvalidInput(
@@ -329,18 +365,23 @@ def _import(
             raise InvalidInput(
                 f"blends/{row.blend_id}.bvh is not on the skeleton of its fragments"
             )
-    # compute before writing (quality of every blend), then insert everything
-    step(0.3, f"checking {len(ds.blends)} blends of {len(ds.fragments)} fragments")
+
+
+def _blend_quality(ds, blend_motions) -> dict[str, tuple[dict, bool, list]]:
+    """Each blend's quality report, and whether (and why) it is flagged against its seeds."""
     seed_quality = {fid: quality.quality_report(m) for fid, m in ds.fragments.items()}
-    blend_quality = {}
+    out = {}
     for row in ds.blends:
         report = quality.quality_report(blend_motions[row.blend_id])
         flagged, reasons = quality.compare_to_seeds(
             report, [seed_quality[row.fragment_i], seed_quality[row.fragment_j]]
         )
-        blend_quality[row.blend_id] = (report, flagged, reasons)
-    step(0.6, f"storing {len(ds.fragments)} fragments, {len(ds.blends)} blends, "
-         f"{len(ds.labels)} labels")
+        out[row.blend_id] = (report, flagged, reasons)
+    return out
+
+
+def _store_fragments(session: Session, ds, meta, created_by_id: int | None) -> dict[str, int]:
+    """Each fragment as a take of its own and a whole-take fragment; file id -> fragment id."""
     frag_ids: dict[str, int] = {}
     for fid, motion in ds.fragments.items():
         info = meta.get(fid, {})
@@ -360,6 +401,12 @@ def _import(
         session.add(frag)
         session.flush()
         frag_ids[fid] = frag.id
+    return frag_ids
+
+
+def _store_blends(session: Session, ds, blend_motions, blend_quality, frag_ids) -> dict[str, int]:
+    """Each blend with its stored motion and quality (``method = "imported"``); file id ->
+    blend id."""
     blend_ids: dict[str, int] = {}
     for seed, row in enumerate(ds.blends):
         motion = blend_motions[row.blend_id]
@@ -378,6 +425,12 @@ def _import(
         session.add(blend)
         session.flush()
         blend_ids[row.blend_id] = blend.id
+    return blend_ids
+
+
+def _store_labels(session: Session, ds, frag_ids, blend_ids, created_by_id: int | None) -> None:
+    """Every label with its values and annotator (unknown annotators become experts; the
+    reserved ``@estimate`` annotator marks machine estimates)."""
     users = _annotators(
         session, {r.annotator for r in ds.labels if r.annotator not in ("", ESTIMATE_ANNOTATOR)}
     )
@@ -397,19 +450,3 @@ def _import(
             flow=lab.flow, weight=lab.weight, time=lab.time,
         ))
     session.flush()
-    # every item without an imported estimate gets one (fitted on the expert labels so far)
-    imported = {lab.item_id for lab in ds.labels if lab.annotator == ESTIMATE_ANNOTATOR}
-    missing = [
-        (kind, ids[name], motions[name])
-        for kind, ids, motions in (
-            ("fragment", frag_ids, ds.fragments), ("blend", blend_ids, blend_motions)
-        )
-        for name in ids if name not in imported
-    ]
-    store_motion_estimates(
-        session, [(kind, number) for kind, number, _ in missing], [m for _, _, m in missing]
-    )
-    session.flush()
-    counts = {"fragments": len(frag_ids), "blends": len(blend_ids), "labels": len(ds.labels)}
-    logger.info("dataset imported: %s", counts)
-    return counts
