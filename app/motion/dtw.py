@@ -89,14 +89,7 @@ import numba
 import numpy as np
 from numba import njit, prange
 
-from app.motion.dtw_kernels import (
-    _backtrack,
-    _block_ssd,
-    _centre_pair,
-    _costs_all,
-    _gram_rows,
-    _pair_table,
-)
+from app.motion.dtw_kernels import _block_ssd, _pair_costs, _pair_path, _pair_ssd
 from app.motion.errors import ShapeError
 
 __all__ = ["local_costs", "ssd", "ssd_path", "ssd_matrix", "threading_layer"]
@@ -192,7 +185,7 @@ def _check_finite(A: np.ndarray, name: str) -> None:
 
 
 def _as_pair(X, Y) -> tuple[np.ndarray, np.ndarray]:
-    """Both fragments as clean arrays; finiteness is checked later by ``_centred``."""
+    """Both fragments as clean arrays; finiteness is checked later by ``_checked``."""
     X = _as_sequence(X, "X", check_finite=False)
     Y = _as_sequence(Y, "Y", check_finite=False)
     if X.shape[1] != Y.shape[1]:
@@ -239,22 +232,17 @@ def _norm_factor(Ti: int, Tj: int, normalise: bool) -> float:
 # --------------------------------------------------------------------------- local costs
 
 
-def _centred(X: np.ndarray, Y: np.ndarray):
-    """Both fragments minus their common mean, and their squared row norms.
+def _checked(result: tuple, X: np.ndarray, Y: np.ndarray) -> tuple:
+    """``result`` of a one-pair kernel, whose last item is the sum of the centred row norms.
 
-    Raises ShapeError for non-finite input: a NaN or infinity anywhere makes the norms
+    Raises ShapeError for non-finite input: a NaN or infinity anywhere makes that sum
     non-finite, and only then are the inputs searched for the culprit.
     """
-    Xc = np.empty_like(X)
-    Yc = np.empty_like(Y)
-    sx = np.empty(X.shape[0])
-    sy = np.empty(Y.shape[0])
-    _centre_pair(X, Y, Xc, Yc, sx, sy)
-    if not np.isfinite(sx.sum() + sy.sum()):
+    if not np.isfinite(result[-1]):
         _check_finite(X, "X")
         _check_finite(Y, "Y")
         raise ShapeError("X and Y hold values too large to square (|x| > 1e150)")
-    return Xc, Yc, sx, sy
+    return result
 
 
 def local_costs(X, Y) -> np.ndarray:
@@ -284,11 +272,7 @@ def local_costs(X, Y) -> np.ndarray:
     [[1.0], [1.0]]
     """
     X, Y = _as_pair(X, Y)
-    Xc, Yc, sx, sy = _centred(X, Y)
-    G = np.empty((X.shape[0], Y.shape[0]))
-    _gram_rows(Xc, 0, X.shape[0], Yc, 0, Y.shape[0], G)
-    _costs_all(G, sx, sy)
-    return G
+    return _checked(_pair_costs(X, Y), X, Y)[0]
 
 
 def _block_pairs(rows: tuple[int, int], cols: tuple[int, int]) -> int:
@@ -340,8 +324,7 @@ def ssd(X, Y, *, normalise: bool = True) -> float:
     1.0
     """
     X, Y = _as_pair(X, Y)
-    A = _pair_table(*_centred(X, Y))
-    cost = float(A[-1, -1])
+    cost = float(_checked(_pair_ssd(X, Y), X, Y)[0])
     return cost * _norm_factor(X.shape[0], Y.shape[0], normalise)
 
 
@@ -378,10 +361,8 @@ def ssd_path(X, Y, *, normalise: bool = True) -> tuple[float, np.ndarray]:
     (1.0, [[0, 0], [1, 0], [2, 1]])
     """
     X, Y = _as_pair(X, Y)
-    A = _pair_table(*_centred(X, Y))
-    cost = float(A[-1, -1])
-    path = _backtrack(A)
-    return cost * _norm_factor(X.shape[0], Y.shape[0], normalise), path
+    cost, path, _ = _checked(_pair_path(X, Y), X, Y)
+    return float(cost) * _norm_factor(X.shape[0], Y.shape[0], normalise), path
 
 
 def ssd_matrix(

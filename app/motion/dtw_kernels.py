@@ -353,3 +353,160 @@ def _block_ssd(G, sq, offsets, lengths, r0, r1, c0, c1, out):  # pragma: no cove
             sub = G[oi - R : oi - R + Ti, oj - C : oj - C + Tj]
             _accumulate_rows(sub, 0, sq[oi : oi + Ti], sq[oj : oj + Tj])
             out[i, j] = sub[Ti - 1, Tj - 1]
+
+
+@njit(cache=True, nogil=True, fastmath={"contract"})
+def _gram_cols(X, Yt, out):  # pragma: no cover - compiled
+    """out[p, q] = sum_d X[p, d] Yt[d, q] for every p, q (``Yt`` is the transposed second factor).
+
+    Three rows of ``out`` at a time, four columns of ``X`` per sweep along a row: the inner
+    loop runs along contiguous rows of ``Yt`` and ``out`` and vectorises, and every product
+    is summed in ascending ``d`` with one fused multiply-add per term, the order of a BLAS
+    dot product (measured bit-identical to OpenBLAS). Measured 1.3-1.5x the rate of
+    ``_gram_rows``; two or four rows at a time, or eight columns per sweep, were slower.
+    """
+    Ti, D = X.shape
+    Tj = Yt.shape[1]
+    p = 0
+    while p + 3 <= Ti:
+        o0 = out[p]
+        o1 = out[p + 1]
+        o2 = out[p + 2]
+        x0 = X[p]
+        x1 = X[p + 1]
+        x2 = X[p + 2]
+        for q in range(Tj):
+            o0[q] = 0.0
+            o1[q] = 0.0
+            o2[q] = 0.0
+        d = 0
+        while d + 4 <= D:
+            a0 = x0[d]
+            a1 = x0[d + 1]
+            a2 = x0[d + 2]
+            a3 = x0[d + 3]
+            b0 = x1[d]
+            b1 = x1[d + 1]
+            b2 = x1[d + 2]
+            b3 = x1[d + 3]
+            c0 = x2[d]
+            c1 = x2[d + 1]
+            c2 = x2[d + 2]
+            c3 = x2[d + 3]
+            y0 = Yt[d]
+            y1 = Yt[d + 1]
+            y2 = Yt[d + 2]
+            y3 = Yt[d + 3]
+            for q in range(Tj):
+                v0 = y0[q]
+                v1 = y1[q]
+                v2 = y2[q]
+                v3 = y3[q]
+                o0[q] = o0[q] + a0 * v0 + a1 * v1 + a2 * v2 + a3 * v3
+                o1[q] = o1[q] + b0 * v0 + b1 * v1 + b2 * v2 + b3 * v3
+                o2[q] = o2[q] + c0 * v0 + c1 * v1 + c2 * v2 + c3 * v3
+            d += 4
+        while d < D:
+            a0 = x0[d]
+            b0 = x1[d]
+            c0 = x2[d]
+            y0 = Yt[d]
+            for q in range(Tj):
+                v0 = y0[q]
+                o0[q] = o0[q] + a0 * v0
+                o1[q] = o1[q] + b0 * v0
+                o2[q] = o2[q] + c0 * v0
+            d += 1
+        p += 3
+    while p < Ti:
+        o0 = out[p]
+        x0 = X[p]
+        for q in range(Tj):
+            o0[q] = 0.0
+        for d in range(D):
+            a0 = x0[d]
+            y0 = Yt[d]
+            for q in range(Tj):
+                o0[q] = o0[q] + a0 * y0[q]
+        p += 1
+
+
+@njit(cache=True, nogil=True)
+def _centre_pair_t(X, Y):  # pragma: no cover - compiled
+    """X and Y minus their common mean, the second one transposed, and their row norms.
+
+    Returns ``Xc`` (Ti, D), ``Yt`` (D, Tj), ``sx``, ``sy`` and ``sum(sx) + sum(sy)`` (not
+    finite iff an input value is not finite or too large to square). The values are those
+    of ``_centre_pair``.
+    """
+    Ti, D = X.shape
+    Tj = Y.shape[0]
+    mean = np.zeros(D)
+    for p in range(Ti):
+        for d in range(D):
+            mean[d] += X[p, d]
+    for q in range(Tj):
+        for d in range(D):
+            mean[d] += Y[q, d]
+    mean /= Ti + Tj
+    Xc = np.empty((Ti, D))
+    Yt = np.empty((D, Tj))
+    sx = np.empty(Ti)
+    sy = np.empty(Tj)
+    total = 0.0
+    for p in range(Ti):
+        s = 0.0
+        for d in range(D):
+            v = X[p, d] - mean[d]
+            Xc[p, d] = v
+            s += v * v
+        sx[p] = s
+        total += s
+    for q in range(Tj):
+        s = 0.0
+        for d in range(D):
+            v = Y[q, d] - mean[d]
+            Yt[d, q] = v
+            s += v * v
+        sy[q] = s
+        total += s
+    return Xc, Yt, sx, sy, total
+
+
+@njit(cache=True, nogil=True)
+def _pair_accumulated(X, Y):  # pragma: no cover - compiled
+    """Accumulated-cost table A (Ti, Tj) of two raw fragments in one call, and the norm check.
+
+    Centres both on their common mean, forms the products with ``_gram_cols`` and runs the
+    four-row recurrence over them. Returns ``(A, total)`` with ``total`` as in
+    ``_centre_pair_t`` (the caller raises if it is not finite).
+    """
+    Xc, Yt, sx, sy, total = _centre_pair_t(X, Y)
+    A = np.empty((X.shape[0], Y.shape[0]))
+    _gram_cols(Xc, Yt, A)
+    _accumulate_rows(A, 0, sx, sy)
+    return A, total
+
+
+@njit(cache=True, nogil=True)
+def _pair_ssd(X, Y):  # pragma: no cover - compiled
+    """Raw SSD of two fragments and the norm check: ``(A[-1, -1], total)``."""
+    A, total = _pair_accumulated(X, Y)
+    return A[A.shape[0] - 1, A.shape[1] - 1], total
+
+
+@njit(cache=True, nogil=True)
+def _pair_path(X, Y):  # pragma: no cover - compiled
+    """Raw SSD, the optimal path (``_backtrack``) and the norm check, in one call."""
+    A, total = _pair_accumulated(X, Y)
+    return A[A.shape[0] - 1, A.shape[1] - 1], _backtrack(A), total
+
+
+@njit(cache=True, nogil=True)
+def _pair_costs(X, Y):  # pragma: no cover - compiled
+    """Local costs ``max(sx[p] + sy[q] - 2 Xc[p] . Yc[q], 0)`` of two fragments, the norm check."""
+    Xc, Yt, sx, sy, total = _centre_pair_t(X, Y)
+    C = np.empty((X.shape[0], Y.shape[0]))
+    _gram_cols(Xc, Yt, C)
+    _costs_all(C, sx, sy)
+    return C, total
