@@ -23,9 +23,10 @@ Each expert rates with their own seeded rater (``simulated``:
 :class:`app.style.simulated.SimulatedAnnotator`, ``nonlinear``:
 :class:`app.style.simulated_nonlinear.NonlinearRater`; noise std ``--noise``, optionally
 a per-expert bias of +-``--bias``). Then the loop: the experts take turns; one asks the
-hand-out function ``next_item``, rates the clip it names and submits the rating with
-``submit_label``. After the first ``--start`` labels and then every ``--step`` labels a
-model is trained with ``enqueue_training(kind="krr")`` and the worker path (the
+hand-out function :func:`app.services.handout.next_item`, rates the clip it names and
+submits the rating with ``submit_label``. After the first ``--start`` labels and then
+every ``--step`` labels a model is trained with ``enqueue_training(kind="krr")`` and the
+worker path (the
 ``models.train`` task: calibrated labels via ``combine_labels``, 10-fold tuning, the
 artefact) with ``activate_only_if_not_worse`` off, so every new model becomes active and
 the task stores its information scores in ``label_queue`` (``refresh_scores``, the
@@ -119,20 +120,6 @@ CONTENTS = ("walk", "bow", "bye")
 MAX_FRAMES = 120
 N_EXPERTS = 3
 SECRET = "bench-active-service-secret-0123456789abcdefghijklmnopqrstuvwxyz"
-
-
-def _handout():
-    """``next_item`` from the module that hands items out (it may move between modules)."""
-    import importlib
-    import pkgutil
-
-    import app.services as services
-
-    for name in ["labels"] + sorted(m.name for m in pkgutil.iter_modules(services.__path__)):
-        module = importlib.import_module(f"app.services.{name}")
-        if callable(getattr(module, "next_item", None)):
-            return module.next_item
-    raise ImportError("no service module defines next_item")
 
 
 @dataclass
@@ -320,9 +307,9 @@ def labelling_loop(db: Database, experts: list[int], raters: list, desc: dict, *
 
     from app.models import User
     from app.models.labels import LabelQueueItem
+    from app.services.handout import next_item
     from app.services.labels import submit_label
 
-    next_item = _handout()
     out = {"n_labels": [], "mse_per_factor": [], "models": 0, "scored": []}
     n = 0
     with db.factory() as session:
