@@ -50,16 +50,16 @@ drifted about 3x during the run, so compare rows of one block, not across blocks
     PostgreSQL: import + actions, own process        10,000  323.5 s       31                  5 MB
     PostgreSQL: resumed (all imported), own process  10,000    3.3 s    3,018                  2 MB
 
-(995 / 9,950 files imported, 5 / 50 truncated ones listed as failed, in every run.) The
-import is as fast as the one-by-one path on SQLite (1.01x; 1.07x in an earlier run) and
-1.13x faster on PostgreSQL (1.40x earlier), where a commit per file costs a round trip: the
-work is the parse (about 60 % of an import's time in a profile) and the take's motion
-archive, which both paths share. Actions add a fragment and its Effort estimate per file
-(+50 %). Memory stays within 2 MB from 1,000 to 10,000 files (one batch of 50 motions is
-held at a time); the 10,000-file rate is lower than the 1,000-file one because the machine
-was busier then, not because of the size (an earlier run: 47 files/s at 10,000, 20 at
-1,000). A second run of the same library skips every file after reading and hashing it:
-3.0 s instead of 254 s.
+(995 / 9,950 files imported, 5 / 50 truncated ones listed as failed, in every run.) The import
+is as fast as the one-by-one path on SQLite (1.01x; 1.07x in an earlier run) and 1.13x faster
+on PostgreSQL (1.40x earlier), where a commit per file costs a round trip: the work is mostly
+the parse (about 60 % of a takes-only import's time in a profile, 40 % with actions) and the
+take's motion archive, which both paths share. Actions add a fragment and its Effort estimate
+per file (+50 %). Memory stays within 2 MB from 1,000 to 10,000 files (one batch of 50 motions
+is held at a time); the 10,000-file rate is lower than the 1,000-file one because the machine
+was busier then, not because of the size (an earlier run: 47 files/s at 10,000, 20 at 1,000). A
+second run of the same library skips every file after reading and hashing it: 3.0 s instead of
+254 s.
 """
 
 from __future__ import annotations
