@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import doctest
+import math
 
 import numpy as np
 import pytest
@@ -220,3 +221,118 @@ def test_overflowing_values_are_reported():
         dtw.ssd([[1e200, 0.0]], [[0.0, 0.0]])
     with pytest.raises(ShapeError, match=r"Y has a non-finite value at frame 1, column 0"):
         dtw.ssd_path(np.zeros((2, 2)), [[0.0, 0.0], [-np.inf, 0.0]])
+
+
+# --------------------------------------------------------------------------- one-pair kernels
+# ``ssd``, ``ssd_path`` and ``local_costs`` run in one numba call each (``_pair_ssd``,
+# ``_pair_path``, ``_pair_costs``) with the products of ``_gram_cols``; the earlier kernels
+# (``_centre_pair``, ``_gram_rows``, ``_pair_table``, ``_backtrack``) are the reference.
+# Tolerance: the two products sum the same D terms in different orders, so they differ by a
+# few units in the last place of |x| |y| (measured <= 4e-16 |x| |y|, asserted 1e-13); the
+# accumulated costs then agree to 1e-12 relative and the paths exactly.
+
+
+def old_kernels_ssd_path(X, Y):
+    from app.motion import dtw_kernels as k
+
+    X, Y = np.ascontiguousarray(X, dtype=float), np.ascontiguousarray(Y, dtype=float)
+    Xc, Yc = np.empty_like(X), np.empty_like(Y)
+    sx, sy = np.empty(len(X)), np.empty(len(Y))
+    k._centre_pair(X, Y, Xc, Yc, sx, sy)
+    A = k._pair_table(Xc, Yc, sx, sy)
+    return float(A[-1, -1]), k._backtrack(A)
+
+
+@pytest.mark.parametrize(
+    "Ti, Tj, D",
+    [(1, 1, 1), (1, 7, 3), (7, 1, 3), (2, 2, 4), (3, 5, 5), (4, 9, 66), (5, 3, 7), (8, 13, 66),
+     (31, 17, 2), (120, 121, 66), (1, 300, 66), (300, 2, 66)],
+)
+def test_gram_cols_matches_the_direct_products(Ti, Tj, D):
+    from app.motion.dtw_kernels import _gram_cols, _gram_rows
+
+    rng = np.random.default_rng(Ti * 1000 + Tj * 10 + D)
+    X, Y = rng.normal(size=(Ti, D)), rng.normal(size=(Tj, D))
+    G = np.full((Ti, Tj), np.nan)
+    _gram_cols(X, np.ascontiguousarray(Y.T), G)
+    ref = np.empty((Ti, Tj))
+    _gram_rows(X, 0, Ti, Y, 0, Tj, ref)
+    scale = np.linalg.norm(X, axis=1)[:, None] * np.linalg.norm(Y, axis=1)[None, :]
+    assert np.all(np.abs(G - ref) <= 1e-13 * scale)
+    exact = np.array([[math.fsum(x * y) for y in Y] for x in X])  # correctly rounded sums
+    assert np.all(np.abs(G - exact) <= 1e-13 * scale)
+
+
+def assert_same_as_old_kernels(X, Y):
+    ref_cost, ref_path = old_kernels_ssd_path(X, Y)
+    cost, path = dtw.ssd_path(X, Y, normalise=False)
+    assert cost == pytest.approx(ref_cost, rel=1e-12, abs=1e-12)
+    assert dtw.ssd(X, Y, normalise=False) == cost
+    np.testing.assert_array_equal(path, ref_path)
+    assert_valid_path(path, len(X), len(Y))
+    C = dtw.local_costs(X, Y)
+    assert C[path[:, 0], path[:, 1]].sum() == pytest.approx(cost, rel=1e-12, abs=1e-12)
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_one_pair_kernels_equal_the_earlier_ones_on_random_walks(seed):
+    rng = np.random.default_rng(200 + seed)
+    Ti, Tj = rng.integers(1, 260, size=2)
+    D = int(rng.choice([1, 3, 66, 67]))
+    X = np.cumsum(rng.normal(size=(Ti, D)), axis=0)
+    Y = np.cumsum(rng.normal(size=(Tj, D)), axis=0) + rng.normal()
+    assert_same_as_old_kernels(X, Y)
+
+
+@pytest.mark.parametrize("Ti, Tj", [(1, 1), (1, 500), (500, 1), (2, 400), (399, 3), (4, 250)])
+def test_one_pair_kernels_on_very_unequal_lengths(Ti, Tj):
+    rng = np.random.default_rng(Ti + 7 * Tj)
+    X, Y = rng.normal(size=(Ti, 66)), rng.normal(size=(Tj, 66))
+    assert_same_as_old_kernels(X, Y)
+
+
+def test_one_pair_kernels_on_identical_and_integer_sequences():
+    rng = np.random.default_rng(9)
+    X = 30.0 + rng.normal(size=(97, 66))
+    assert_same_as_old_kernels(X, X)
+    cost, path = dtw.ssd_path(X, X)
+    assert cost == pytest.approx(0.0, abs=1e-9)
+    np.testing.assert_array_equal(path, np.stack([np.arange(97)] * 2, axis=1))
+    # small integers: every product and cost is exact, so ties are exact ties
+    A = rng.integers(-3, 4, size=(40, 5)).astype(float)
+    B = rng.integers(-3, 4, size=(33, 5)).astype(float)
+    assert_same_as_old_kernels(A, B)
+    assert dtw.ssd(A, B, normalise=False) == brute_force(A, B)[0]
+
+
+def test_local_costs_cancellation_error_against_the_direct_sum():
+    """The product form loses accuracy only by cancellation, which the centring bounds.
+
+    Fragments far from the origin (offset 1e3, unit spread): the direct sums of squares
+    and the product form agree to 1e-9 of the mean cost (measured 2e-12).
+    """
+    rng = np.random.default_rng(10)
+    X = 1e3 + rng.normal(size=(50, 66))
+    Y = 1e3 + rng.normal(size=(61, 66))
+    direct = ((X[:, None, :] - Y[None, :, :]) ** 2).sum(axis=-1)
+    C = dtw.local_costs(X, Y)
+    assert np.all(C >= 0.0)
+    assert np.max(np.abs(C - direct)) <= 1e-9 * direct.mean()
+
+
+@pytest.mark.realdata
+def test_one_pair_kernels_on_bandai_takes(bandai_dir):
+    from app.motion import bvh, pose
+
+    names = ["walk_normal_001", "walk_angry_001", "bow_active_001", "dash_happy_001"]
+    texts = [(bandai_dir / f"dataset-1_{n}.bvh").read_text() for n in names]
+    feats = [pose.content_features(pose.encode(bvh.parse(t))) for t in texts]
+    for i in range(len(feats)):
+        for j in range(len(feats)):
+            assert_same_as_old_kernels(feats[i][::3], feats[j][::2])
+    M = dtw.ssd_matrix([f[::3] for f in feats], normalise=False)
+    for i in range(len(feats)):
+        for j in range(i + 1, len(feats)):
+            assert M[i, j] == pytest.approx(
+                dtw.ssd(feats[i][::3], feats[j][::3], normalise=False), rel=1e-12
+            )
