@@ -102,6 +102,14 @@ class Settings(BaseSettings):
     retrain_model_kind: str = "krr"
     activate_only_if_not_worse: bool = True
 
+    # Content matching
+    matching_graph_above: int = Field(
+        2000, ge=2,
+        description="above this many fragments on one skeleton, content matching stores each "
+        "fragment's exact K nearest neighbours instead of all pairs, and clusters and blend "
+        "pairs come from that neighbour graph",
+    )
+
     # Demo corpus on first start of an empty database
     seed_demo: bool = True
 

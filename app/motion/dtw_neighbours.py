@@ -1,18 +1,34 @@
 """Exact K nearest neighbours by SSD (paper eq. 3) without all pairs: ``ssd_neighbours``.
 
-For each query the candidates are visited in the order of a cheap distance between
-length-normalised summaries (`app.motion.template_filter.summaries`; only an order:
-exactness never depends on it). A candidate is skipped when a lower bound of its SSD already
-exceeds the current K-th best, else its DP runs four rows at a time and is abandoned as soon
-as a row's minimum exceeds that value: every warping path crosses every row, the costs are
-non-negative, and a row's minimum never falls below the minimum of the row above it, so the
-final SSD is at least every row minimum. The SSD, its normalisation and the shared kernels
-are those of `app.motion.dtw` and `app.motion.dtw_kernels`.
+Every bound below is a lower bound of a candidate's raw SSD, so a candidate is skipped only
+when it cannot enter the K best; the order of the candidates changes the work, never the
+result.
+
+* The frames are rotated onto their principal axes (an orthogonal map, which leaves every
+  frame distance unchanged) and only the first `REDUCED_DIMS` coordinates are kept for the
+  bounds: a squared distance over some coordinates is at most the one over all of them.
+* Candidates are visited first in the order of a distance between length-normalised
+  summaries of the reduced frames (`app.motion.template_filter.summaries`), the `FIRST`
+  nearest of them, then the others in index order; so the K-th best is small early.
+* Every warping path holds the cells (0, 0) and (T_i - 1, T_j - 1) and one cell of every row
+  in between. A middle frame of one fragment is at least as far from its cell as from the
+  nearest time-segment bounding box of the other (`BOX_SEGMENTS` boxes), and at least as
+  far as its own segment's box is from that box; both directions are bounded. The cascade:
+  segment boxes against the other's whole box, segment boxes against segment boxes, frames
+  against segment boxes, then the DP on the reduced frames, then the exact DP.
+* Both DPs run row by row and are abandoned as soon as a row's minimum exceeds the K-th
+  best: the costs are non-negative, so the final SSD is at least every row minimum.
+
+The exact SSD, its normalisation and its recurrence kernels are those of `app.motion.dtw`
+and `app.motion.dtw_kernels`; `ssd_neighbours` equals the neighbours read off
+``ssd_matrix`` (tests) at O(N K) memory. `prepare_neighbours` builds the bound data once
+when the rows are asked for in several calls.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 
 import numpy as np
 from numba import njit, prange
@@ -22,14 +38,58 @@ from app.motion.dtw_kernels import _first_row, _four_rows, _gram_rows, _one_row
 from app.motion.errors import ShapeError
 from app.motion.template_filter import summaries
 
-__all__ = ["ssd_neighbours", "SUMMARY_FRAMES", "BOX_SEGMENTS", "QUERY_CHUNK"]
+__all__ = [
+    "BOX_SEGMENTS",
+    "FIRST",
+    "NeighbourData",
+    "QUERY_CHUNK",
+    "REDUCED_DIMS",
+    "STAT_COLUMNS",
+    "SUMMARY_FRAMES",
+    "prepare_neighbours",
+    "ssd_neighbours",
+]
 
 #: Frames of the length-normalised summary that orders the candidates.
 SUMMARY_FRAMES = 8
-#: Time segments of a fragment whose bounding boxes give the lower bound.
+#: Time segments of a fragment whose bounding boxes give the lower bounds.
 BOX_SEGMENTS = 4
+#: Principal coordinates kept for the bounds (all of them when the frames have fewer).
+REDUCED_DIMS = 16
+#: Candidates visited first, nearest by summary.
+FIRST = 48
 #: Queries whose candidate orders are formed together (one (Q, N) array).
 QUERY_CHUNK = 256
+#: Per-row counters returned with ``return_stats``.
+STAT_COLUMNS = (
+    "candidates", "skipped by box bounds", "skipped by frame bound", "reduced DPs",
+    "reduced DPs abandoned", "exact DPs", "exact DPs abandoned", "exact DP cells",
+)
+#: Bounds are compared with the threshold widened by this relative margin, so that rounding
+#: in the rotation never prunes a candidate whose SSD ties the K-th best.
+BOUND_SLACK = 1e-9
+
+
+@dataclass(frozen=True)
+class NeighbourData:
+    """Stacked frames and bound data of a fragment set (`prepare_neighbours`)."""
+
+    X: np.ndarray  # (sum T, D) centred frames
+    sq: np.ndarray  # (sum T,) their squared norms
+    Z: np.ndarray  # (sum T, d) principal coordinates kept for the bounds
+    offsets: np.ndarray  # (N + 1,)
+    lengths: np.ndarray  # (N,)
+    lo: np.ndarray  # (N, S, d) segment boxes
+    hi: np.ndarray
+    glo: np.ndarray  # (N, d) whole-fragment boxes
+    ghi: np.ndarray
+    count: np.ndarray  # (N, S) middle frames (rows 1 .. T - 2) in each segment
+    summary: np.ndarray  # (N, SUMMARY_FRAMES d)
+    summary_sq: np.ndarray  # (N,)
+
+    @property
+    def n(self) -> int:
+        return int(self.lengths.shape[0])
 
 
 @njit(cache=True, nogil=True)
@@ -42,28 +102,76 @@ def _sqdist(X, a, b):  # pragma: no cover - compiled
 
 
 @njit(cache=True, nogil=True)
-def _box_bound(X, oi, Ti, oj, Tj, lo, hi, j, thr):  # pragma: no cover - compiled
-    """Lower bound of the raw SSD of fragment rows X[oi:oi+Ti] against fragment ``j``.
+def _ends(X, oi, Ti, oj, Tj):  # pragma: no cover - compiled
+    """Costs of the path's first and last cells (one cell when both have one frame)."""
+    s = _sqdist(X, oi, oj)
+    if Ti > 1 or Tj > 1:
+        s += _sqdist(X, oi + Ti - 1, oj + Tj - 1)
+    return s
 
-    Every row of the table holds a path cell: rows 0 and Ti-1 hold (0, 0) and
-    (Ti-1, Tj-1) exactly, every other row p at least the squared distance of frame p to
-    the nearest of the bounding boxes ``lo[j, s], hi[j, s]`` of j's time segments. Stops
-    early once the sum exceeds ``thr``.
+
+@njit(cache=True, nogil=True)
+def _gap(alo, ahi, blo, bhi):  # pragma: no cover - compiled
+    """Squared distance between two boxes."""
+    s = 0.0
+    for d in range(alo.shape[0]):
+        u = blo[d] - ahi[d]
+        if u > 0.0:
+            s += u * u
+        else:
+            u = alo[d] - bhi[d]
+            if u > 0.0:
+                s += u * u
+    return s
+
+
+@njit(cache=True, nogil=True)
+def _box_bounds(lo, hi, glo, ghi, count, i, j, ends, thr, G):  # pragma: no cover - compiled
+    """Box lower bounds of the raw SSD of i and j; ``inf`` as soon as one exceeds ``thr``.
+
+    First each segment box against the other fragment's whole box, then segment against
+    segment (``G`` (S, S) scratch), both directions; else returns the largest bound.
     """
-    if Ti == 1:
-        s = _sqdist(X, oi, oj)
-        if Tj > 1:
-            s += _sqdist(X, oi, oj + Tj - 1)
-        return s
-    s = _sqdist(X, oi, oj) + _sqdist(X, oi + Ti - 1, oj + Tj - 1)
     S = lo.shape[1]
-    D = X.shape[1]
+    a = ends
+    b = ends
+    for s in range(S):
+        a += count[i, s] * _gap(lo[i, s], hi[i, s], glo[j], ghi[j])
+        b += count[j, s] * _gap(lo[j, s], hi[j, s], glo[i], ghi[i])
+    if a > thr or b > thr:
+        return np.inf
+    for s in range(S):
+        for g in range(S):
+            G[s, g] = _gap(lo[i, s], hi[i, s], lo[j, g], hi[j, g])
+    a = ends
+    b = ends
+    for s in range(S):
+        ma = G[s, 0]
+        mb = G[0, s]
+        for g in range(1, S):
+            if G[s, g] < ma:
+                ma = G[s, g]
+            if G[g, s] < mb:
+                mb = G[g, s]
+        a += count[i, s] * ma
+        b += count[j, s] * mb
+    if a > thr or b > thr:
+        return np.inf
+    return a if a > b else b
+
+
+@njit(cache=True, nogil=True)
+def _frame_bound(Z, oi, Ti, lo, hi, j, ends, thr):  # pragma: no cover - compiled
+    """``ends`` plus, for each middle frame of i, its squared distance to the nearest segment
+    box of j; stops once the sum exceeds ``thr``."""
+    s = ends
+    S = lo.shape[1]
     for p in range(1, Ti - 1):
         best = np.inf
         for g in range(S):
             b = 0.0
-            for d in range(D):
-                v = X[oi + p, d]
+            for d in range(Z.shape[1]):
+                v = Z[oi + p, d]
                 u = lo[j, g, d] - v
                 if u > 0.0:
                     b += u * u
@@ -80,6 +188,48 @@ def _box_bound(X, oi, Ti, oj, Tj, lo, hi, j, thr):  # pragma: no cover - compile
 
 
 @njit(cache=True, nogil=True)
+def _reduced_dp(Z, oi, Ti, oj, Tj, row, thr):  # pragma: no cover - compiled
+    """Raw SSD of the reduced frames (a lower bound of the exact one), or inf once a row
+    minimum exceeds ``thr``. Same recurrence as the exact DP; one rolling row."""
+    D = Z.shape[1]
+    acc = 0.0
+    for q in range(Tj):
+        c = 0.0
+        for d in range(D):
+            v = Z[oi, d] - Z[oj + q, d]
+            c += v * v
+        acc += c
+        row[q] = acc
+    if row[0] > thr:
+        return np.inf
+    for p in range(1, Ti):
+        c = 0.0
+        for d in range(D):
+            v = Z[oi + p, d] - Z[oj, d]
+            c += v * v
+        diag = row[0]
+        left = diag + c
+        row[0] = left
+        m = left
+        for q in range(1, Tj):
+            c = 0.0
+            for d in range(D):
+                v = Z[oi + p, d] - Z[oj + q, d]
+                c += v * v
+            up = row[q]
+            best = up if up < diag else diag
+            best = best if best < left else left
+            diag = up
+            left = best + c
+            row[q] = left
+            if left < m:
+                m = left
+        if m > thr:
+            return np.inf
+    return row[Tj - 1]
+
+
+@njit(cache=True, nogil=True)
 def _row_min(r):  # pragma: no cover - compiled
     m = r[0]
     for q in range(1, r.shape[0]):
@@ -89,15 +239,17 @@ def _row_min(r):  # pragma: no cover - compiled
 
 
 @njit(cache=True, nogil=True)
-def _pair_abandon(X, sq, oi, Ti, oj, Tj, B, thr):  # pragma: no cover - compiled
+def _pair_abandon(X, sq, oi, Ti, oj, Tj, B, thr, done):  # pragma: no cover - compiled
     """Raw SSD of X[oi:oi+Ti] against X[oj:oj+Tj], or inf once a row minimum exceeds thr.
 
     Five rolling rows in ``B`` (shape (5, >= Tj)); the products four rows at a time.
+    ``done[0]`` gets the rows computed.
     """
     sy = sq[oj : oj + Tj]
     r0 = B[0, :Tj]
     _gram_rows(X, oi, 1, X, oj, Tj, B)
     _first_row(r0, sq[oi], sy)
+    done[0] = 1
     if _row_min(r0) > thr:
         return np.inf
     p = 1
@@ -111,89 +263,156 @@ def _pair_abandon(X, sq, oi, Ti, oj, Tj, B, thr):  # pragma: no cover - compiled
             _one_row(r0, B[1, :Tj], sq[oi + p], sy)
         r0[:] = B[n, :Tj]
         p += n
+        done[0] = p
         if _row_min(r0) > thr:
             return np.inf
     return r0[Tj - 1]
 
 
-@njit(parallel=True, cache=True)
-def _knn_rows(X, sq, offsets, lengths, lo, hi, queries, order, k, normalise,
-              out_idx, out_val, stats):  # pragma: no cover - compiled
-    """K nearest neighbours of each query fragment, candidates in the given order.
+@njit(cache=True, nogil=True)
+def _insert(bv, bi, v, j):  # pragma: no cover - compiled
+    """Put (v, j) into the sorted K best when it precedes the last (ties by index)."""
+    k = bv.shape[0]
+    if not (v < bv[k - 1] or (v == bv[k - 1] and j < bi[k - 1])):
+        return
+    pos = k - 1
+    while pos > 0 and (bv[pos - 1] > v or (bv[pos - 1] == v and bi[pos - 1] > j)):
+        bv[pos] = bv[pos - 1]
+        bi[pos] = bi[pos - 1]
+        pos -= 1
+    bv[pos] = v
+    bi[pos] = j
 
-    ``out_idx[r], out_val[r]`` get the neighbours of ``queries[r]`` sorted by (SSD, index);
-    ``stats[r]`` counts the (bounded, started, finished) DPs.
-    """
+
+@njit(cache=True, nogil=True)
+def _visit(X, sq, Z, offsets, lengths, lo, hi, glo, ghi, count, i, j, normalise, bv, bi,
+           B, G, st):  # pragma: no cover - compiled
+    """Run the bound cascade and, if needed, the exact DP of candidate j for query i."""
+    oi, Ti = offsets[i], lengths[i]
+    oj, Tj = offsets[j], lengths[j]
+    f = 2.0 / (Ti + Tj) if normalise else 1.0
+    k = bv.shape[0]
+    kth = bv[k - 1]
+    st[0] += 1
+    # a candidate only enters with (value, index) below the K-th: raw <= kth / f,
+    # widened so rounding never prunes an entrant
+    thr = kth / f * (1.0 + 1e-12) if kth < np.inf else np.inf
+    if thr < np.inf:
+        bthr = thr * (1.0 + BOUND_SLACK)
+        ends = _ends(X, oi, Ti, oj, Tj)
+        if _box_bounds(lo, hi, glo, ghi, count, i, j, ends, bthr, G) > bthr:
+            st[1] += 1
+            return
+        if (_frame_bound(Z, oi, Ti, lo, hi, j, ends, bthr) > bthr
+                or _frame_bound(Z, oj, Tj, lo, hi, i, ends, bthr) > bthr):
+            st[2] += 1
+            return
+        st[3] += 1
+        if _reduced_dp(Z, oi, Ti, oj, Tj, B[0], bthr) > bthr:
+            st[4] += 1
+            return
+    st[5] += 1
+    done = np.zeros(1, dtype=np.int64)
+    raw = _pair_abandon(X, sq, oi, Ti, oj, Tj, B, thr, done)
+    st[7] += done[0] * Tj
+    if raw == np.inf:
+        st[6] += 1
+        return
+    _insert(bv, bi, raw * f, j)
+
+
+@njit(parallel=True, cache=True)
+def _knn_rows(X, sq, Z, offsets, lengths, lo, hi, glo, ghi, count, queries, first, k,
+              normalise, out_idx, out_val, stats):  # pragma: no cover - compiled
+    """K nearest neighbours of each query: candidates ``first[r]`` in order, then the rest
+    in index order. ``out_idx[r], out_val[r]`` sorted by (SSD, index); ``stats[r]`` the
+    counters of `STAT_COLUMNS`."""
+    N = lengths.shape[0]
     tmax = 0
-    for t in range(lengths.shape[0]):
+    for t in range(N):
         if lengths[t] > tmax:
             tmax = lengths[t]
+    S = lo.shape[1]
     for r in prange(queries.shape[0]):
         i = queries[r]
-        oi = offsets[i]
-        Ti = lengths[i]
         B = np.empty((5, tmax))
+        G = np.empty((S, S))
         bv = np.full(k, np.inf)
         bi = np.full(k, -1, dtype=np.int64)
-        n_lb = 0
-        n_dp = 0
-        n_full = 0
-        for c in range(order.shape[1]):
-            j = order[r, c]
-            if j == i:
+        seen = np.zeros(N, dtype=np.bool_)
+        seen[i] = True
+        st = np.zeros(stats.shape[1], dtype=np.int64)
+        for c in range(first.shape[1]):
+            j = first[r, c]
+            if seen[j]:
                 continue
-            oj = offsets[j]
-            Tj = lengths[j]
-            f = 2.0 / (Ti + Tj) if normalise else 1.0
-            kth = bv[k - 1]
-            # a candidate only enters with (value, index) below the K-th: raw <= kth / f,
-            # widened by a relative 1e-12 so rounding never prunes an entrant
-            thr = kth / f * (1.0 + 1e-12) if kth < np.inf else np.inf
-            if thr < np.inf:
-                n_lb += 1
-                if _box_bound(X, oi, Ti, oj, Tj, lo, hi, j, thr) > thr:
-                    continue
-                if _box_bound(X, oj, Tj, oi, Ti, lo, hi, i, thr) > thr:
-                    continue
-            n_dp += 1
-            raw = _pair_abandon(X, sq, oi, Ti, oj, Tj, B, thr)
-            if raw == np.inf:
-                continue
-            n_full += 1
-            v = raw * f
-            if v < kth or (v == kth and j < bi[k - 1]):
-                pos = k - 1
-                while pos > 0 and (bv[pos - 1] > v or (bv[pos - 1] == v and bi[pos - 1] > j)):
-                    bv[pos] = bv[pos - 1]
-                    bi[pos] = bi[pos - 1]
-                    pos -= 1
-                bv[pos] = v
-                bi[pos] = j
+            seen[j] = True
+            _visit(X, sq, Z, offsets, lengths, lo, hi, glo, ghi, count, i, j, normalise,
+                   bv, bi, B, G, st)
+        for j in range(N):
+            if not seen[j]:
+                _visit(X, sq, Z, offsets, lengths, lo, hi, glo, ghi, count, i, j, normalise,
+                       bv, bi, B, G, st)
         out_idx[r] = bi
         out_val[r] = bv
-        stats[r, 0] = n_lb
-        stats[r, 1] = n_dp
-        stats[r, 2] = n_full
+        stats[r] = st
 
 
-def _segment_boxes(X: np.ndarray, offsets, lengths, segments: int):
-    """Per fragment and time segment the lower and upper corner of its frames' bounding box."""
-    N, D = lengths.shape[0], X.shape[1]
-    lo = np.empty((N, segments, D))
-    hi = np.empty((N, segments, D))
+def _principal(X: np.ndarray, dims: int) -> np.ndarray:
+    """X's coordinates on its first ``dims`` principal axes (X is centred), the axes
+    estimated from every 8th frame (any orthonormal axes keep the bounds exact)."""
+    if dims >= X.shape[1]:
+        return np.ascontiguousarray(X)
+    S = X[::8]
+    _, V = np.linalg.eigh(S.T @ S)
+    return np.ascontiguousarray(X @ V[:, ::-1][:, :dims])
+
+
+def _boxes(Z: np.ndarray, offsets, lengths, segments: int):
+    """Per fragment: segment boxes, whole box and middle-frame count of each segment."""
+    N, d = lengths.shape[0], Z.shape[1]
+    lo, hi = np.empty((N, segments, d)), np.empty((N, segments, d))
+    count = np.zeros((N, segments))
     for n in range(N):
-        F = X[offsets[n] : offsets[n] + lengths[n]]
-        edges = np.linspace(0, lengths[n], segments + 1).round().astype(np.int64)
+        T = int(lengths[n])
+        F = Z[offsets[n] : offsets[n] + T]
+        edges = np.linspace(0, T, segments + 1).round().astype(np.int64)
         for g in range(segments):
-            a, b = edges[g], max(edges[g + 1], edges[g] + 1)
-            a = min(a, lengths[n] - 1)
-            lo[n, g] = F[a:b].min(axis=0)
-            hi[n, g] = F[a:b].max(axis=0)
-    return lo, hi
+            a = min(int(edges[g]), T - 1)
+            b = max(int(edges[g + 1]), a + 1)
+            lo[n, g], hi[n, g] = F[a:b].min(axis=0), F[a:b].max(axis=0)
+            count[n, g] = max(0, min(b, T - 1) - max(a, 1)) if b > a else 0
+    return lo, hi, lo.min(axis=1), hi.max(axis=1), count
+
+
+def prepare_neighbours(seqs: Sequence) -> NeighbourData:
+    """Stacked frames and bound data of ``seqs`` for `ssd_neighbours` (validated as there)."""
+    arrays = _as_sequences(seqs, at_least=2)
+    lengths, offsets, X, sq = _stacked(arrays)
+    Z = _principal(X, REDUCED_DIMS)
+    lo, hi, glo, ghi, count = _boxes(Z, offsets, lengths, BOX_SEGMENTS)
+    summ = summaries([Z[offsets[n] : offsets[n + 1]] for n in range(len(arrays))],
+                     SUMMARY_FRAMES)
+    return NeighbourData(X, sq, Z, offsets, lengths, lo, hi, glo, ghi, count, summ,
+                         np.einsum("ij,ij->i", summ, summ))
+
+
+def _first_candidates(data: NeighbourData, q: np.ndarray, m: int) -> np.ndarray:
+    """The ``m`` fragments nearest each query by summary, nearest first, (Q, m)."""
+    S = data.summary
+    cheap = data.summary_sq[q, None] + data.summary_sq[None, :] - 2.0 * (S[q] @ S.T)
+    if m < cheap.shape[1]:
+        part = np.argpartition(cheap, m - 1, axis=1)[:, :m]
+    else:
+        part = np.broadcast_to(np.arange(cheap.shape[1]), cheap.shape)
+    near = np.take_along_axis(cheap, part, axis=1)
+    return np.ascontiguousarray(
+        np.take_along_axis(part, np.argsort(near, axis=1, kind="stable"), axis=1)
+    ).astype(np.int64)
 
 
 def ssd_neighbours(
-    seqs: Sequence,
+    seqs: Sequence | NeighbourData,
     k: int,
     *,
     rows: Sequence[int] | None = None,
@@ -205,8 +424,8 @@ def ssd_neighbours(
 
     Parameters
     ----------
-    seqs : sequence of array_like, each shape (T_n, D)
-        The fragments (as for ``ssd_matrix``).
+    seqs : sequence of array_like, each shape (T_n, D), or NeighbourData
+        The fragments (as for ``ssd_matrix``), or their `prepare_neighbours`.
     k : int
         Neighbours per fragment, 1 <= k <= N - 1.
     rows : sequence of int, optional
@@ -217,8 +436,7 @@ def ssd_neighbours(
     progress : callable, optional
         ``progress(done_rows, total_rows)`` after each chunk of ``QUERY_CHUNK`` rows.
     return_stats : bool, default False
-        Also return an (R, 3) int64 array: per row the candidates bounded, the DPs started
-        and the DPs run to the end.
+        Also return an (R, len(STAT_COLUMNS)) int64 array of per-row counters.
 
     Returns
     -------
@@ -233,30 +451,26 @@ def ssd_neighbours(
     ShapeError
         As ``ssd_matrix``; also for k or rows out of range.
     """
-    arrays = _as_sequences(seqs, at_least=2)
-    N = len(arrays)
+    data = seqs if isinstance(seqs, NeighbourData) else prepare_neighbours(seqs)
+    N = data.n
     if int(k) != k or not 1 <= k <= N - 1:
         raise ShapeError(f"k must be an integer in [1, {N - 1}], got {k!r}")
     k = int(k)
     queries = np.arange(N, dtype=np.int64) if rows is None else np.asarray(rows, dtype=np.int64)
     if queries.ndim != 1 or (queries.size and (queries.min() < 0 or queries.max() >= N)):
         raise ShapeError(f"rows must be fragment indices in [0, {N - 1}]")
-    lengths, offsets, Xall, sq = _stacked(arrays)
-    lo, hi = _segment_boxes(Xall, offsets, lengths, BOX_SEGMENTS)
-    summ = summaries([Xall[offsets[n] : offsets[n + 1]] for n in range(N)], SUMMARY_FRAMES)
-    s2 = np.einsum("ij,ij->i", summ, summ)
     R = queries.size
     idx = np.empty((R, k), dtype=np.int64)
     dist = np.empty((R, k))
-    stats = np.zeros((R, 3), dtype=np.int64)
+    stats = np.zeros((R, len(STAT_COLUMNS)), dtype=np.int64)
+    m = min(N, max(FIRST, 2 * k + 1))
     with _single_threaded_blas():
         for a in range(0, R, QUERY_CHUNK):
             b = min(a + QUERY_CHUNK, R)
             q = queries[a:b]
-            cheap = s2[q, None] + s2[None, :] - 2.0 * (summ[q] @ summ.T)
-            order = np.argsort(cheap, axis=1, kind="stable").astype(np.int64)
-            _knn_rows(Xall, sq, offsets, lengths, lo, hi, q, order, k, normalise,
-                      idx[a:b], dist[a:b], stats[a:b])
+            _knn_rows(data.X, data.sq, data.Z, data.offsets, data.lengths, data.lo, data.hi,
+                      data.glo, data.ghi, data.count, q, _first_candidates(data, q, m), k,
+                      normalise, idx[a:b], dist[a:b], stats[a:b])
             if progress is not None:
                 progress(b, R)
     if return_stats:

@@ -13,6 +13,14 @@ Results: one ``content_matches`` row per unordered pair, and ``fragments.cluster
 Large fragment sets are split into row blocks of the SSD matrix run as child jobs
 (``matching.ssd_rows``), each writing its pairs; the parent then reads the matrix back and
 clusters. A re-run rewrites the same rows.
+
+Above ``Settings.matching_graph_above`` fragments on one skeleton, the N x N matrix gives way
+to the neighbour graph: each fragment's exact `NEIGHBOURS_K` nearest fragments
+(:func:`app.motion.dtw_neighbours.ssd_neighbours`, rows in blocks of `GRAPH_CHUNK_ROWS` run
+as the same child jobs, which return their neighbours to the parent); the parent stores the
+symmetrised graph's edges as ``content_matches`` rows (O(N K)), groups the fragments by
+:func:`app.motion.clustering.graph_content_groups` and marks as matched the edges inside a
+group, so blend pairs are graph neighbours of the same content.
 """
 
 from __future__ import annotations
@@ -28,7 +36,7 @@ from sqlalchemy.orm import Session
 
 from app.errors import Conflict
 from app.models import ContentMatch, Fragment, Job, Take
-from app.motion import clustering, dtw, pose
+from app.motion import clustering, dtw, dtw_neighbours, pose
 from app.motion.skeleton import Motion
 from app.schemas.tasks import MatchingPayload, SsdRowsPayload
 from app.services.job_types import WAIT_FOR_CHILDREN, TaskContext
@@ -37,6 +45,8 @@ from app.services.takes import load_take_motion
 
 __all__ = [
     "CHUNK_ROWS",
+    "GRAPH_CHUNK_ROWS",
+    "NEIGHBOURS_K",
     "SPLIT_ABOVE_FRAGMENTS",
     "UNNAMED_ACTION",
     "MATCHING_TASK",
@@ -44,6 +54,7 @@ __all__ = [
     "enqueue_matching",
     "content_name",
     "fragment_content",
+    "graph_blocks",
     "list_clusters",
     "run_matching",
     "run_ssd_rows",
@@ -58,6 +69,10 @@ SPLIT_ABOVE_FRAGMENTS = 150
 #: Average rows of the SSD matrix per child job (blocks are balanced by pair count).
 CHUNK_ROWS = 48
 INSERT_BATCH = 5000
+#: Nearest neighbours kept per fragment when matching works from the neighbour graph.
+NEIGHBOURS_K = 10
+#: Rows of the neighbour graph per child job (every row costs about the same).
+GRAPH_CHUNK_ROWS = 1000
 #: The action stored for a fragment that came without one (dataset import without
 #: ``fragments.csv``): not a content name, so such fragments are clustered by SSD.
 UNNAMED_ACTION = "imported"
@@ -219,6 +234,13 @@ def run_ssd_rows(ctx: TaskContext, payload: SsdRowsPayload) -> dict:
     if len(frags) != len(ids):
         raise Conflict("a fragment was deleted while matching ran; run matching again")
     seqs = matching_content(ctx.session, frags)
+    if _uses_graph(ctx, len(ids)):
+        idx, dist = _neighbours(ctx, seqs, range(r0, r1))
+        out: dict[str, Any] = {"rows": [r0, r1], "skeleton_id": payload.skeleton_id,
+                               "neighbours": idx.tolist(), "ssd": dist.tolist()}
+        if r0 == 0:
+            out["ids"] = ids
+        return out
     D = np.zeros((r1 - r0, len(ids)))
     for k, r in enumerate(range(r0, r1)):
         ctx.check_cancelled()
@@ -226,7 +248,7 @@ def run_ssd_rows(ctx: TaskContext, payload: SsdRowsPayload) -> dict:
             D[k, c] = dtw.ssd(seqs[r], seqs[c])
         ctx.progress((k + 1) / max(r1 - r0, 1), f"row {r + 1} of {len(ids)}")
     written = _write_pairs(ctx.session, ids, range(r0, r1), D)
-    out: dict[str, Any] = {"rows": [r0, r1], "pairs": written}
+    out = {"rows": [r0, r1], "pairs": written}
     if r0 == 0:  # the first block tells the parent which fragments the matrix covers
         out.update(ids=ids, skeleton_id=payload.skeleton_id)
     return out
@@ -277,50 +299,136 @@ def _cluster_group(
     return len(uniq)
 
 
+def _uses_graph(ctx: TaskContext, n: int) -> bool:
+    """Whether a skeleton's ``n`` fragments are matched by their neighbour graph."""
+    return n > ctx.settings.matching_graph_above
+
+
+def _neighbours(ctx: TaskContext, seqs: list[np.ndarray], rows: range):
+    """The exact nearest neighbours (positions in ``seqs``) and SSDs of ``rows``."""
+
+    def _progress(done: int, total: int) -> None:
+        ctx.check_cancelled()
+        ctx.progress(0.9 * done / max(total, 1), f"{done} of {total} rows")
+
+    k = min(NEIGHBOURS_K, len(seqs) - 1)
+    return dtw_neighbours.ssd_neighbours(seqs, k, rows=list(rows), progress=_progress)
+
+
+def graph_blocks(n: int) -> list[tuple[int, int]]:
+    """Rows of an n-fragment neighbour graph in child-job blocks of `GRAPH_CHUNK_ROWS`."""
+    return [(a, min(a + GRAPH_CHUNK_ROWS, n)) for a in range(0, n, GRAPH_CHUNK_ROWS)]
+
+
+def _graph_from_results(parts: list[dict]) -> dict[int, tuple[list[int], np.ndarray, np.ndarray]]:
+    """Each graph-matched skeleton's ids and (N, K) neighbours and SSDs from its children."""
+    ids = {int(p["skeleton_id"]): [int(i) for i in p["ids"]] for p in parts
+           if "neighbours" in p and "ids" in p}
+    out = {}
+    for sid, group in ids.items():
+        mine = sorted((p for p in parts if "neighbours" in p and int(p["skeleton_id"]) == sid),
+                      key=lambda p: p["rows"][0])
+        idx = np.array([row for p in mine for row in p["neighbours"]], dtype=np.int64)
+        dist = np.array([row for p in mine for row in p["ssd"]], dtype=np.float64)
+        if idx.shape[0] != len(group):
+            raise Conflict("a block of the neighbour graph is missing; run matching again")
+        out[sid] = (group, idx, dist)
+    return out
+
+
+def _store_graph(session: Session, ids: list[int], idx: np.ndarray, dist: np.ndarray,
+                 n_clusters: int | None, offset: int) -> int:
+    """Write one skeleton's neighbour graph as content matches, its groups and medoids."""
+    action = dict(session.execute(select(Fragment.id, Fragment.action).where(
+        Fragment.id.in_(ids))).all()) if len(ids) <= INSERT_BATCH else {
+        int(f): a for f, a in session.execute(select(Fragment.id, Fragment.action))}
+    labels = clustering.graph_content_groups(
+        [content_name(action[f]) for f in ids], idx, dist, n_clusters=n_clusters)
+    medoid_rows = {int(m) for m in clustering.graph_medoids(idx, dist, labels)}
+    uniq = sorted(set(labels.tolist()))
+    renum = {old: offset + n for n, old in enumerate(uniq)}
+    for a in range(0, len(ids), INSERT_BATCH):  # every pair of a skeleton starts in it
+        session.execute(delete(ContentMatch).where(
+            ContentMatch.fragment_i_id.in_(ids[a : a + INSERT_BATCH])))
+    ea, eb, ew = clustering.graph_edges(idx, dist)
+    rows = [{"fragment_i_id": ids[x], "fragment_j_id": ids[y], "ssd": float(w),
+             "matched": bool(labels[x] == labels[y])}
+            for x, y, w in zip(ea.tolist(), eb.tolist(), ew.tolist(), strict=True)]
+    for a in range(0, len(rows), INSERT_BATCH):
+        session.execute(insert(ContentMatch), rows[a : a + INSERT_BATCH])
+    session.execute(update(Fragment), [
+        {"id": fid, "cluster": renum[int(labels[r])], "is_medoid": r in medoid_rows}
+        for r, fid in enumerate(ids)])
+    return len(uniq)
+
+
+def _spawn_blocks(ctx: TaskContext, groups: dict[int, list[int]]) -> None:
+    chunks = [
+        SsdRowsPayload.build(ids=ids, rows=(r0, r1), skeleton_id=sid)
+        for sid, ids in groups.items()
+        for r0, r1 in (graph_blocks(len(ids)) if _uses_graph(ctx, len(ids))
+                       else row_blocks(len(ids), -(-len(ids) // CHUNK_ROWS)))
+    ]
+    # progress before the first write: on SQLite a later side write would wait
+    ctx.progress(0.05, f"queueing {len(chunks)} SSD blocks")
+    ctx.spawn_children(ROWS_TASK, chunks)
+
+
+def _compute_in_process(ctx: TaskContext, groups: dict[int, list[int]]):
+    """Every skeleton's matrix (or neighbour graph) before the first write (SQLite: short
+    write lock); then the matrices' pairs are written."""
+    session = ctx.session
+    matrices, graphs = {}, {}
+    for sid, ids in groups.items():
+        seqs = matching_content(session, _fragments_by_id(session, ids))
+        ctx.check_cancelled()
+        if _uses_graph(ctx, len(ids)):
+            idx, dist = _neighbours(ctx, seqs, range(len(ids)))
+            graphs[sid] = (ids, idx, dist)
+            continue
+
+        def _progress(done: int, total: int) -> None:
+            ctx.progress(0.9 * done / max(total, 1), f"{done} of {total} pairs")
+
+        matrices[sid] = (
+            dtw.ssd_matrix(seqs, progress=_progress) if len(ids) > 1 else np.zeros((1, 1))
+        )
+    for sid, D in matrices.items():
+        _write_pairs(session, groups[sid], range(len(groups[sid])), D)
+        logger.info("skeleton %s: %d fragments matched", sid, len(groups[sid]))
+    return matrices, graphs
+
+
 def run_matching(ctx: TaskContext, payload: MatchingPayload) -> dict:
-    """Task ``matching.run``: all-pairs SSD + clustering of every fragment."""
+    """Task ``matching.run``: all-pairs SSD (or the neighbour graph) + clustering."""
     session = ctx.session
     n_clusters = payload.n_clusters
     if ctx.resumed:  # the children wrote the matrices of the fragments they were given
+        parts = ctx.children_results()
+        graphs = _graph_from_results(parts)
         groups = {
             int(part["skeleton_id"]): [int(i) for i in part["ids"]]
-            for part in ctx.children_results()
+            for part in parts
             if "ids" in part
         }
-        matrices = {sid: _read_matrix(session, ids) for sid, ids in groups.items()}
+        matrices = {sid: _read_matrix(session, ids) for sid, ids in groups.items()
+                    if sid not in graphs}
     else:
         groups = _groups(session)
         if sum(len(v) for v in groups.values()) < 2:
             raise Conflict("content matching needs at least 2 fragments")
         if any(len(ids) > SPLIT_ABOVE_FRAGMENTS for ids in groups.values()):
-            chunks = [
-                SsdRowsPayload.build(ids=ids, rows=(r0, r1), skeleton_id=sid)
-                for sid, ids in groups.items()
-                for r0, r1 in row_blocks(len(ids), -(-len(ids) // CHUNK_ROWS))
-            ]
-            # progress before the first write: on SQLite a later side write would wait
-            ctx.progress(0.05, f"queueing {len(chunks)} SSD blocks")
-            ctx.spawn_children(ROWS_TASK, chunks)
+            _spawn_blocks(ctx, groups)
             return WAIT_FOR_CHILDREN
-        # compute every matrix before the first write (SQLite: short write lock)
-        matrices = {}
-        for sid, ids in groups.items():
-            seqs = matching_content(session, _fragments_by_id(session, ids))
-            ctx.check_cancelled()
-
-            def _progress(done: int, total: int) -> None:
-                ctx.progress(0.9 * done / max(total, 1), f"{done} of {total} pairs")
-
-            matrices[sid] = (
-                dtw.ssd_matrix(seqs, progress=_progress) if len(ids) > 1 else np.zeros((1, 1))
-            )
-        for sid, ids in groups.items():
-            _write_pairs(session, ids, range(len(ids)), matrices[sid])
-            logger.info("skeleton %s: %d fragments matched", sid, len(ids))
+        matrices, graphs = _compute_in_process(ctx, groups)
     offset = 0
     for sid, ids in sorted(groups.items()):
         ctx.check_cancelled()
-        offset += _cluster_group(session, ids, matrices[sid], n_clusters, offset)
+        if sid in graphs:
+            _, idx, dist = graphs[sid]
+            offset += _store_graph(session, ids, idx, dist, n_clusters, offset)
+        else:
+            offset += _cluster_group(session, ids, matrices[sid], n_clusters, offset)
     session.flush()
     sizes = {
         str(cluster): int(n)
@@ -332,6 +440,7 @@ def run_matching(ctx: TaskContext, payload: MatchingPayload) -> dict:
         "n_fragments": sum(len(v) for v in groups.values()),
         "n_clusters": offset,
         "cluster_sizes": sizes,
+        "neighbour_graph": sorted(graphs),
     }
 
 

@@ -44,7 +44,7 @@ def test_same_neighbours_as_exhaustive(k, normalise):
 def test_pruning_skips_most_pairs_and_is_deterministic():
     seqs = _fragments(12, 60)
     idx, dist, stats = dtw_neighbours.ssd_neighbours(seqs, 3, return_stats=True)
-    assert stats[:, 1].mean() < 0.5 * (len(seqs) - 1)  # DPs started per row
+    assert stats[:, 5].mean() < 0.5 * (len(seqs) - 1)  # exact DPs started per row
     idx2, dist2 = dtw_neighbours.ssd_neighbours(seqs, 3)
     np.testing.assert_array_equal(idx, idx2)
     np.testing.assert_array_equal(dist, dist2)

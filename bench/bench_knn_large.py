@@ -1,0 +1,133 @@
+"""Exact K nearest content neighbours at library scale: ``dtw_neighbours.ssd_neighbours`` on
+20,000 generated fragments, with its exactness checked on a 1,000-fragment subset.
+
+Database: the generator of ``bench.bench_segment_large`` (Bandai takes less 20 held out,
+content features cut into windows of 60-180 frames, time-warped 0.8-1.25x by a random
+monotone warp, Gaussian noise 0.02), ``--fragments`` of them (default 20,000).
+
+Tables:
+
+1. exactness on the first ``--check`` fragments (default 1,000): the neighbours read off
+   the exhaustive ``ssd_matrix`` (ties by index) against ``ssd_neighbours``, both timed in
+   the same run (the matrix is the peer);
+2. the K-NN of every fragment of the database (K = ``-k``, default 10), rows in blocks;
+   ``--max-minutes`` (default 10) stops after the block that passes it and the time of all
+   rows is extrapolated from the rows done (the rows are in generation order, which is
+   random). Per row: candidates skipped by the box bounds and by the frame bound, reduced
+   DPs started and abandoned, exact DPs started and abandoned, and the exact DP cells as a
+   share of the all-pairs cells. CPU time over wall time says how many cores worked.
+
+Run: ``.venv/bin/python -m bench.bench_knn_large [--fragments 20000] [--check 1000]
+[-k 10] [--max-minutes 10]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+import numpy as np
+
+from bench.bench_knn import BANDAI, make_fragments
+from bench.bench_segment_large import _features
+from bench.common import fmt_time, print_table
+
+BLOCK_ROWS = 512
+
+
+def database(n: int, seed: int) -> list[np.ndarray]:
+    """The fragments of ``bench.bench_segment_large``'s database (same seed, same draws)."""
+    rng = np.random.default_rng(seed)
+    files = sorted(BANDAI.glob("*.bvh"))
+    order = rng.permutation(len(files))
+    return make_fragments(_features([files[k] for k in order[20:]]), n, rng)
+
+
+def exactness(frags: list[np.ndarray], k: int) -> list[str]:
+    from app.motion import dtw, dtw_neighbours
+
+    t0 = time.perf_counter()
+    M = dtw.ssd_matrix(frags)
+    t_matrix = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    idx, dist = dtw_neighbours.ssd_neighbours(frags, k)
+    t_knn = time.perf_counter() - t0
+    np.fill_diagonal(M, np.inf)
+    n = len(frags)
+    ref = np.array([np.lexsort((np.arange(n), M[i]))[:k] for i in range(n)])
+    same = np.array_equal(ref, idx)
+    rel = float(np.max(np.abs(np.take_along_axis(M, ref, 1) - dist) / np.maximum(dist, 1e-300)))
+    return [f"N={n:,}, K={k}", fmt_time(t_matrix), fmt_time(t_knn), f"{t_matrix / t_knn:.1f}x",
+            "yes" if same else "NO", f"{rel:.1e}"]
+
+
+def large(frags: list[np.ndarray], k: int, max_minutes: float):
+    from app.motion import dtw_neighbours
+
+    t0, c0 = time.perf_counter(), time.process_time()
+    data = dtw_neighbours.prepare_neighbours(frags)
+    t_prep = time.perf_counter() - t0
+    N = data.n
+    stats, done = [], 0
+    while done < N and time.perf_counter() - t0 < 60 * max_minutes:
+        rows = np.arange(done, min(done + BLOCK_ROWS, N))
+        _, _, st = dtw_neighbours.ssd_neighbours(data, k, rows=rows, return_stats=True)
+        stats.append(st)
+        done = int(rows[-1]) + 1
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    st = np.concatenate(stats)
+    per = st.mean(axis=0)
+    L = data.lengths.astype(np.float64)
+    all_cells = float(L[:done].sum() * (L.sum()) - (L[:done] ** 2).sum()) / done
+    total = t_prep + (wall - t_prep) * N / done
+    return {
+        "rows": done, "N": N, "wall": wall, "prep": t_prep, "cpu/wall": cpu / wall,
+        "total": total, "per": per, "cells share": per[7] / all_cells,
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--fragments", type=int, default=20_000)
+    ap.add_argument("--check", type=int, default=1000)
+    ap.add_argument("-k", type=int, default=10)
+    ap.add_argument("--max-minutes", type=float, default=10.0)
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args(argv)
+    import numba
+
+    from app.motion import dtw, dtw_neighbours
+
+    t0 = time.perf_counter()
+    frags = database(max(args.fragments, args.check), args.seed)
+    print(f"database: {len(frags):,} fragments, {sum(len(f) for f in frags):,} frames of "
+          f"{frags[0].shape[1]} values (generated in {time.perf_counter() - t0:.1f} s); "
+          f"numba threads {numba.get_num_threads()}, load average "
+          f"{' '.join(f'{v:.1f}' for v in os.getloadavg())}")
+    dtw_neighbours.ssd_neighbours(frags[:50], 3)  # compile
+    dtw.ssd_matrix(frags[:10])
+    if args.check:
+        print_table(["case", "exhaustive ssd_matrix", "ssd_neighbours", "speed-up",
+                     "same neighbours", "max rel. diff"], [exactness(frags[: args.check], args.k)],
+                    title="\nexactness against the full matrix (same run)")
+    r = large(frags[: args.fragments], args.k, args.max_minutes)
+    per = r["per"]
+    cand = per[0]
+    print_table(
+        ["N", "rows done", "time", "all rows", "rows/s", "cpu/wall", "boxes skip", "frame skip",
+         "reduced DPs (abandoned)", "exact DPs (abandoned)", "cells vs all pairs"],
+        [[f"{r['N']:,}", f"{r['rows']:,}", fmt_time(r["wall"]),
+          fmt_time(r["total"]) + ("" if r["rows"] == r["N"] else " (extrapolated)"),
+          f"{r['rows'] / (r['wall'] - r['prep']):.1f}", f"{r['cpu/wall']:.2f}",
+          f"{per[1] / cand:.2%}", f"{per[2] / cand:.2%}", f"{per[3]:.1f} ({per[4]:.1f})",
+          f"{per[5]:.1f} ({per[6]:.1f})", f"{r['cells share']:.3%}"]],
+        title=f"\nK={args.k} nearest neighbours of every fragment (prepare {fmt_time(r['prep'])};"
+        f" target < 10 min: {'met' if r['total'] < 600 else 'MISSED'})",
+    )
+    print(f"load average at the end: {' '.join(f'{v:.1f}' for v in os.getloadavg())}")
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())
