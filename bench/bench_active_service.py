@@ -90,6 +90,16 @@ figure swing by tens of labels with a few thousandths of MSE. Under the non-line
 both stay far above the floor (Flow alone 1.84 / 1.78 at 100 labels): the model's error
 there is not one that a choice of blends removes.
 
+A second set of seeds, same day (``--first-seed 10``, seeds 10-19, 20 min under the same
+load): 68 (simulated; leaving one seed out 62-72, the median active curve never reaches the
+median random one) and 68 (non-linear; 59-69, median curves 69); at 100 labels 0.165 /
+0.871 against 0.172 / 0.930 (non-linear p = 0.01). Over all 20 seeds: **54** (simulated;
+leaving one seed out 49-73) and **69** (non-linear; 68-71, median curves 74), active
+choice ahead at every budget from 20 to 80 labels under both raters (Wilcoxon p < 0.02
+except 40 labels non-linear, p = 0.08) and at 100 under the non-linear one (0.894 against
+0.931, p = 0.004). So with 20 seeds the simulated rater's figure is under 60, narrowly and
+not robustly, and the non-linear rater's is not: the acceptance (both raters) is not met.
+
 The largest posterior variance as the queue's criterion (``--criterion variance``, same
 seeds and run conditions): 40 (simulated; 84 without seed 6, median curves 84) and 76
 (non-linear; leaving one seed out 69-79, median curves 63); test MSE at 100 labels active

@@ -43,9 +43,10 @@ test MSE against the number of labels for active and random choice on a labelled
 Measured on Bandai, the labels active choice needs to reach random choice's mean test MSE
 at 100 labels (simulated / non-linear rater): on the core alone (``bench_active_curve``, 20
 seeds) ``"variance"`` 83 / 72, ``"variance_reduction"`` 83 / 93, ``"density_variance"``
-91 / 82; through the service (``bench_active_service``, 10 seeds, three experts)
-``"variance_reduction"`` 39 / 72 and ``"variance"`` 40 / 76, the 39 and 40 resting on one
-seed whose random-choice model ended far off (91 and 84 without it). Every criterion is
+91 / 82; through the service (``bench_active_service``, three experts)
+``"variance_reduction"`` 54 / 69 over 20 seeds (39 / 72 over the first 10) and
+``"variance"`` 40 / 76 over those 10, the 39 and 40 resting on one seed whose random-choice
+model ended far off (91 and 84 without it). Every criterion is
 well ahead of random choice up to about 60 labels, and the curves converge after it; the
 differences between criteria are within the noise of these figures.
 """
