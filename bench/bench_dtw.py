@@ -29,11 +29,12 @@ import os
 import subprocess
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 import numpy as np
 
-from bench.common import fmt_time, interleaved, matmul_gflops, median, print_table
+from bench.common import calls_for, fmt_time, interleaved, matmul_gflops, median, print_table
 
 D = 66
 REPO_ROOT = Path(__file__).resolve().parent.parent
@@ -63,8 +64,47 @@ def walks(rng: np.random.Generator, lengths, dims: int = D) -> list[np.ndarray]:
     return [np.cumsum(rng.normal(scale=0.1, size=(int(T), dims)), axis=0) for T in lengths]
 
 
-#: The machine's float64 matmul rate, measured at the start of the run.
+#: The machine's float64 matmul rate, measured at the start of the run, and one core's BLAS
+#: rate at the matrix kernel's block shape (CPU time of a single-threaded call).
 PEAK = [float("nan")]
+CORE = [float("nan")]
+
+
+def timed_rounds(fns, *, repeats: int, warmup: int = 1, inner: int | None = None):
+    """Like ``bench.common.interleaved``, but each sample is (wall seconds, CPU seconds).
+
+    CPU time is the process's (all threads): on a shared, oversubscribed machine it says how
+    much work a contender did, while the wall time also says how much of the machine it got.
+    """
+    for fn in fns.values():
+        for _ in range(warmup):
+            fn()
+    counts = {k: inner or calls_for(fn) for k, fn in fns.items()}
+    out = {k: ([], []) for k in fns}
+    for _ in range(repeats):
+        for k, fn in fns.items():
+            n = counts[k]
+            c0, t0 = time.process_time(), time.perf_counter()
+            for _ in range(n):
+                fn()
+            out[k][0].append((time.perf_counter() - t0) / n)
+            out[k][1].append((time.process_time() - c0) / n)
+    return {k: (median(w), median(c)) for k, (w, c) in out.items()}
+
+
+def core_blas_gflops(rows: int = 512, repeats: int = 20) -> float:
+    """One core's float64 product rate at (rows, D) x (D, rows), by CPU time, BLAS on 1 thread."""
+    from threadpoolctl import threadpool_limits
+
+    rng = np.random.default_rng(1)
+    A, B = rng.normal(size=(rows, D)), rng.normal(size=(rows, D))
+    C = np.empty((rows, rows))
+    with threadpool_limits(limits=1, user_api="blas"):
+        np.matmul(A, B.T, out=C)
+        c0 = time.thread_time()
+        for _ in range(repeats):
+            np.matmul(A, B.T, out=C)
+        return 2.0 * rows * rows * D * repeats / (time.thread_time() - c0) / 1e9
 
 
 def gflops(pair_cells: float, seconds: float) -> float:
@@ -81,14 +121,14 @@ def bench_pairs(rng, repeats: int) -> list[list[str]]:
         X, Y = walks(rng, (T, T))
         ours_cost = dtw.ssd(X, Y, normalise=False)
         peer_cost = dtw_ndim.distance(X, Y, use_c=True) ** 2
-        s = interleaved(
+        s = timed_rounds(
             {
                 "ours": lambda X=X, Y=Y: dtw.ssd_path(X, Y),
                 "peer": lambda X=X, Y=Y: dtw_ndim.distance(X, Y, use_c=True),
             },
             repeats=repeats,
         )
-        ours, peer = median(s["ours"]), median(s["peer"])
+        (ours, ours_cpu), (peer, peer_cpu) = s["ours"], s["peer"]
         rows.append(
             [
                 f"pair {T}x{T}",
@@ -96,8 +136,10 @@ def bench_pairs(rng, repeats: int) -> list[list[str]]:
                 fmt_time(peer),
                 f"{peer / ours:.1f}x",
                 ">= 5x " + ("ok" if peer / ours >= 5 else "MISSED"),
+                f"{peer_cpu / ours_cpu:.1f}x",
                 f"{gflops(T * T, ours):.1f}",
                 f"{gflops(T * T, ours) / PEAK[0]:.0%}",
+                f"{gflops(T * T, ours_cpu) / CORE[0]:.0%}",
                 f"{abs(ours_cost - peer_cost) / peer_cost:.1e}",
             ]
         )
@@ -115,7 +157,7 @@ def bench_matrices(rng, sizes, repeats: int) -> list[list[str]]:
         lengths = np.array([len(s) for s in seqs], dtype=float)
         cells = (np.outer(lengths, lengths).sum() - (lengths**2).sum()) / 2
         n_rep = repeats if N <= 100 else 1
-        s = interleaved(
+        s = timed_rounds(
             {
                 "ours": lambda seqs=seqs: dtw.ssd_matrix(seqs, normalise=False),
                 "peer": lambda seqs=seqs: dtw_ndim.distance_matrix(seqs, parallel=True, use_c=True),
@@ -132,7 +174,7 @@ def bench_matrices(rng, sizes, repeats: int) -> list[list[str]]:
         if peer_M is not None:
             iu = np.triu_indices(N, 1)
             agree = f"{np.max(np.abs(ours_M[iu] - peer_M[iu]) / peer_M[iu]):.1e}"
-        ours, peer = median(s["ours"]), median(s["peer"])
+        (ours, ours_cpu), (peer, peer_cpu) = s["ours"], s["peer"]
         rows.append(
             [
                 f"matrix {N} ({N * (N - 1) // 2} pairs)",
@@ -140,8 +182,10 @@ def bench_matrices(rng, sizes, repeats: int) -> list[list[str]]:
                 fmt_time(peer),
                 f"{peer / ours:.1f}x",
                 ">= 10x " + ("ok" if peer / ours >= 10 else "MISSED"),
+                f"{peer_cpu / ours_cpu:.1f}x",
                 f"{gflops(cells, ours):.1f}",
                 f"{gflops(cells, ours) / PEAK[0]:.0%}",
+                f"{gflops(cells, ours_cpu) / CORE[0]:.0%}",
                 agree,
             ]
         )
@@ -221,15 +265,24 @@ def main(argv: list[str] | None = None) -> int:
     repeats = 3 if args.quick else args.repeats
     peak = matmul_gflops()
     PEAK[0] = peak
-    print(f"numba threading layer: {dtw.threading_layer()}; float64 matmul: {peak:.1f} GFLOP/s\n")
+    CORE[0] = core_blas_gflops()
+    print(
+        f"numba threading layer: {dtw.threading_layer()}; float64 matmul: {peak:.1f} GFLOP/s; "
+        f"one core's BLAS at 512 x {D} x 512: {CORE[0]:.1f} GFLOP/s (CPU time); "
+        f"load average {os.getloadavg()[0]:.1f}\n"
+    )
     headers = [
-        "case", "ours", "dtaidistance", "speed-up", "target", "GFLOP/s", "of matmul", "rel. diff"
+        "case", "ours", "dtaidistance", "speed-up", "target", "CPU speed-up", "GFLOP/s",
+        "of matmul", "of core BLAS (CPU)", "rel. diff",
     ]
     print_table(headers, bench_pairs(rng, repeats), title="single pair (ours: cost + path)")
     sizes = (60,) if args.quick else (60, 300)
     print_table(headers, bench_matrices(rng, sizes, 3), title="all-pairs SSD matrix")
     print(
-        f"(GFLOP/s counts the 2 Ti Tj D flops of the local-cost products; matmul peak {peak:.1f})\n"
+        f"(GFLOP/s counts the 2 Ti Tj D flops of the local-cost products per wall second; "
+        f"matmul peak {peak:.1f}; 'of core BLAS (CPU)' is that count per CPU second of all "
+        f"threads against one core's BLAS rate {CORE[0]:.1f}: the share of the work done at "
+        f"the product rate)\n"
     )
     print_table(
         ["case", "median", "target"], bench_blend(rng, repeats * 3), title="space-time blend"
