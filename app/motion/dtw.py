@@ -53,19 +53,31 @@ keeps the cancellation error small), clipped at zero. The recurrence
 so the kernels advance four rows at once, skewed by one column, keeping four independent
 chains in flight, and form each local cost from its product in the same pass.
 
-``ssd`` and ``ssd_path`` (one pair) form the product with a 4 x 4 register-blocked numba
-micro-kernel rather than a BLAS call: a multi-threaded BLAS on a shared 2-core machine was
-measured up to 100x *slower* for fragment-sized products (its threads wait to be
-scheduled), and limiting it to one thread costs 30-130 us per call. ``ssd_path`` keeps the
-whole table for the backtrack.
+``ssd``, ``ssd_path`` and ``local_costs`` (one pair) run in one numba call each
+(``_pair_ssd``, ``_pair_path``, ``_pair_costs``): centring, the second fragment transposed,
+the products, the recurrence and (``ssd_path``) the backtrack over the whole table. The
+products come from ``_gram_cols``, which sweeps three rows of the table at a time along
+contiguous rows of the transposed fragment and sums each product in ascending column order
+with fused multiply-adds, the order of a BLAS dot product (so its products equal OpenBLAS's
+bit for bit). Measured single-threaded on 120 x 66 fragments: 28-33 GFLOP/s against 36-39
+for OpenBLAS and 19-21 for the 4 x 4 register-blocked ``_gram_rows`` of the K-NN search.
+BLAS itself is not called for one pair: a multi-threaded BLAS on a shared 2-core machine
+was measured up to 100x *slower* for fragment-sized products (its threads wait to be
+scheduled), limiting it through ``threadpoolctl`` costs 30-130 us per call, and OpenBLAS's
+``openblas_set_num_threads_local`` of numpy's bundled OpenBLAS was found process-wide.
 
 ``ssd_matrix`` runs on a small thread pool (``numba.get_num_threads()`` threads). Its
 fragments are cut into runs of about ``BLOCK_FRAMES`` frames; each task forms the
-products of two runs in one single-threaded BLAS call (numpy's ``matmul``, about 1.5x the
-micro-kernel's rate and near the machine's matmul rate at these sizes), then runs the
-recurrence of every pair of the two runs in a ``nogil`` numba kernel. BLAS is limited to
-one thread for the call (``threadpoolctl``); numba's own ``np.dot`` is not used because a
-kernel calling it cannot be cached.
+products of two runs in one single-threaded BLAS call (numpy's ``matmul``, near the
+machine's matmul rate at these sizes), then runs the recurrence of every pair of the two
+runs in a ``nogil`` numba kernel. BLAS is limited to one thread for the call
+(``threadpoolctl``); numba's own ``np.dot`` is not used because a kernel calling it cannot
+be cached. Measured by CPU time on 60 fragments of 100-140 frames: products 104 ms
+(35 GFLOP/s), recurrences 32 ms (1.25 ns per cell). Tried and dropped: one task per
+row of pairs with ``_gram_cols`` tables that stay in L2 (about 20 % more CPU time: its
+product rate is below BLAS's), per-fragment product strips on the diagonal runs (no gain: the
+8 % fewer flops are lost to narrower BLAS calls), runs of 128-768 frames (512 is as good as
+any).
 
 Threading layer: numba's default priority tries TBB first, whose parallel regions cost
 0.4-0.7 ms each on our machines against a few microseconds for OpenMP. Unless the

@@ -1,5 +1,11 @@
 """Numba kernels of the SSD (paper eq. 3-5): local costs, the accumulated-cost recurrence,
-the backtrack and the register-blocked product micro-kernel.
+the backtrack, two product micro-kernels and the one-call kernels of a single pair.
+
+Products: ``_gram_rows`` (4 x 4 register blocks over rows of both fragments; the K-NN
+search's) and ``_gram_cols`` (three rows at a time against the transposed second fragment,
+summed in BLAS order; the single pair's). One pair in one call: ``_pair_ssd``,
+``_pair_path`` and ``_pair_costs`` (centring by ``_centre_pair_t``). ``_centre_pair`` with
+``_gram_rows`` is the earlier one-pair path, kept as the tests' reference.
 
 These kernels assume clean arrays: C-contiguous, finite float64, matching widths. The
 public functions that validate their input and call them are in `app.motion.dtw`
@@ -179,18 +185,6 @@ def _accumulate_rows(G, p0, sx, sy):  # pragma: no cover - compiled
 
 
 @njit(cache=True, nogil=True)
-def _accumulate_gram(G, sx, sy):  # pragma: no cover - compiled
-    """Overwrite G (Ti, Tj) with the accumulated costs A of eq. 3-5; return A[-1, -1].
-
-    On entry ``G[p, q]`` is the product of centred frames, so the local cost is
-    ``d(p, q) = max(sx[p] + sy[q] - 2 G[p, q], 0)``; ``A(0, 0) = d(0, 0)`` and
-    ``A(p, q) = d(p, q) + min(A(p-1, q), A(p-1, q-1), A(p, q-1))`` over existing cells.
-    """
-    _accumulate_rows(G, 0, sx, sy)
-    return G[G.shape[0] - 1, G.shape[1] - 1]
-
-
-@njit(cache=True, nogil=True)
 def _backtrack(A):  # pragma: no cover - compiled
     """Optimal path through accumulated costs A, from (0, 0) to (Ti-1, Tj-1).
 
@@ -321,17 +315,6 @@ def _gram_rows(X, xr, n, Y, yr, m, out):  # pragma: no cover - compiled
                 s00 += x0[d] * y0[d]
             o[q] = s00
         k += 1
-
-
-@njit(cache=True, nogil=True)
-def _pair_table(Xc, Yc, sx, sy):  # pragma: no cover - compiled
-    """Accumulated-cost table A (Ti, Tj) of two centred fragments; see ``_accumulate_gram``."""
-    Ti = Xc.shape[0]
-    Tj = Yc.shape[0]
-    G = np.empty((Ti, Tj))
-    _gram_rows(Xc, 0, Ti, Yc, 0, Tj, G)
-    _accumulate_gram(G, sx, sy)
-    return G
 
 
 @njit(cache=True, nogil=True)
