@@ -164,7 +164,7 @@ export async function mount(root) {
     h("h1", {}, "Corpus"), errors.el,
     h("section", { class: "card" }, h("h2", {}, "Upload takes"), uploadForm),
     librarySection(errors, () => loadTakes()),
-    h("section", { class: "card" }, h("h2", {}, "Takes"), takesPager.el, takesBox),
+    h("section", { class: "card", id: "takes-section" }, h("h2", {}, "Takes"), takesPager.el, takesBox),
     h("section", { class: "card" }, takeTitle, stage, controls,
       h("p", { class: "muted" }, "Drag on the timeline above the slider to select the frames of a fragment."),
       fragmentForm, gait.el, fragmentsPager.el, fragmentsBox),

@@ -48,7 +48,7 @@ def test_the_corpus_page_shows_the_second_page(open_as, many_takes):
     assert page.locator(".corpus-page table tbody tr").first.is_visible()
     assert page.is_disabled("#takes-pager-prev")
     first_ids = page.eval_on_selector_all(
-        ".corpus-page section:nth-of-type(2) tbody tr td:first-child",
+        "#takes-section tbody tr td:first-child",
         "tds => tds.map(td => Number(td.textContent))")
     assert len(first_ids) == 500
     page.click("#takes-pager-next")
@@ -56,7 +56,7 @@ def test_the_corpus_page_shows_the_second_page(open_as, many_takes):
         "() => document.querySelector('#takes-pager').dataset.offset === '500'")
     assert page.inner_text("#takes-pager-range") == f"takes 501–{_fmt(total)} of {_fmt(total)}"
     second_ids = page.eval_on_selector_all(
-        ".corpus-page section:nth-of-type(2) tbody tr td:first-child",
+        "#takes-section tbody tr td:first-child",
         "tds => tds.map(td => Number(td.textContent))")
     assert len(second_ids) == total - 500
     assert not set(first_ids) & set(second_ids)
