@@ -19,6 +19,39 @@ Tables:
    and again with the cache the first process wrote.
 
 Run: ``.venv/bin/python -m bench.bench_dtw [--quick]`` (about a minute and a half).
+
+Measured 2026-12-18 on this 2-core machine shared with other work, two runs in a row
+(numba's OpenMP layer). Run A: load average 8.0 at the start, 5.2 at the end; float64
+matmul 23.5 GFLOP/s on both cores, one core's BLAS at 512 x 66 x 512 31.9 GFLOP/s by CPU
+time. Run B: load 2.2 to 3.6; matmul 37.7, one core's BLAS 33.5. "CPU" is the speed-up in
+process CPU time (all threads), the work each contender did; the wall speed-up also depends
+on how much of the shared machine each one got.
+
+========================  ===  ========  ============  ========  ===  ======
+case                      run  ours      dtaidistance  speed-up  CPU  target
+========================  ===  ========  ============  ========  ===  ======
+pair 120x120 (cost+path)  A    149 us    976 us        6.5x      6.7  5x ok
+pair 120x120 (cost+path)  B    96 us     627 us        6.5x      6.6  5x ok
+pair 240x240 (cost+path)  A    474 us    3.63 ms       7.7x      7.8  5x ok
+pair 240x240 (cost+path)  B    311 us    2.45 ms       7.9x      7.9  5x ok
+matrix 60 (1770 pairs)    A    232 ms    1.70 s        7.3x      7.6  MISSED
+matrix 60 (1770 pairs)    B    90 ms     1.11 s        12.3x     7.9  10x ok
+matrix 300 (44850 pairs)  A    2.94 s    30.1 s        10.2x     8.4  10x ok
+matrix 300 (44850 pairs)  B    2.92 s    41.0 s        14.0x     8.5  10x ok
+========================  ===  ========  ============  ========  ===  ======
+
+Before (same day, load 3-7, the earlier kernels): pair 4.1x / 4.7x, matrix 8.7x / 9.6x.
+The pair gained 1.4-1.6x from one numba call per pair and the ``_gram_cols`` products
+(28-33 GFLOP/s on one core against 19-21 for ``_gram_rows``). Share of the CPU time spent
+at one core's BLAS rate (the product flops over CPU seconds): pairs 59-63 % / 73-75 %,
+matrices 74-75 % / 80-83 %; the rest is the recurrence (about 1.25 ns per cell, a quarter
+of the matrix's CPU time), centring and calls. The matrix target is at the limit of this
+design: the peer spends about 42 ns of CPU per cell and the 66-dim float64 products alone
+take 3.4-3.8 ns per cell at BLAS's rate, so even a free recurrence would give about 11x in
+CPU time. The wall figure swings with the machine's load (7.3x to 12.3x for 60 fragments,
+10.2x to 14.0x for 300) while the CPU speed-up stays at 7.6-8.5x. Tried for the matrix and
+dropped (slower or no gain, by CPU time): per-row-of-pairs tasks with ``_gram_cols`` tables
+kept in L2, per-fragment BLAS strips on the diagonal runs, runs of 128-768 frames.
 """
 
 from __future__ import annotations
