@@ -33,7 +33,7 @@ from bench.bench_knn import BANDAI, make_fragments
 from bench.bench_segment_large import _features
 from bench.common import fmt_time, print_table
 
-BLOCK_ROWS = 512
+BLOCK_ROWS = 256
 
 
 def database(n: int, seed: int) -> list[np.ndarray]:

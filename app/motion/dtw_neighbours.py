@@ -161,9 +161,9 @@ def _box_bounds(lo, hi, glo, ghi, count, i, j, ends, thr, G):  # pragma: no cove
 
 
 @njit(cache=True, nogil=True)
-def _frame_bound(Z, oi, Ti, lo, hi, j, ends, thr):  # pragma: no cover - compiled
-    """``ends`` plus, for each middle frame of i, its squared distance to the nearest segment
-    box of j; stops once the sum exceeds ``thr``."""
+def _frame_bound(Z, oi, Ti, lo, hi, j, ends, thr, terms):  # pragma: no cover - compiled
+    """``ends`` plus, for each middle frame p of i, its squared distance ``terms[p]`` to the
+    nearest segment box of j; stops once the sum exceeds ``thr``."""
     s = ends
     S = lo.shape[1]
     for p in range(1, Ti - 1):
@@ -181,6 +181,7 @@ def _frame_bound(Z, oi, Ti, lo, hi, j, ends, thr):  # pragma: no cover - compile
                         b += u * u
             if b < best:
                 best = b
+        terms[p] = best
         s += best
         if s > thr:
             return s
@@ -188,9 +189,21 @@ def _frame_bound(Z, oi, Ti, lo, hi, j, ends, thr):  # pragma: no cover - compile
 
 
 @njit(cache=True, nogil=True)
-def _reduced_dp(Z, oi, Ti, oj, Tj, row, thr):  # pragma: no cover - compiled
+def _suffix(terms, Ti, last, suf):  # pragma: no cover - compiled
+    """``suf[p]``: a lower bound of the cost a path adds below row p: the middle rows'
+    ``terms`` and ``last``, the cost of the final cell."""
+    acc = 0.0
+    suf[Ti - 1] = 0.0
+    for p in range(Ti - 2, -1, -1):
+        acc += last if p == Ti - 2 else terms[p + 1]
+        suf[p] = acc
+
+
+@njit(cache=True, nogil=True)
+def _reduced_dp(Z, oi, Ti, oj, Tj, row, thr, suf):  # pragma: no cover - compiled
     """Raw SSD of the reduced frames (a lower bound of the exact one), or inf once a row
-    minimum exceeds ``thr``. Same recurrence as the exact DP; one rolling row."""
+    minimum plus ``suf`` of that row exceeds ``thr``. Same recurrence as the exact DP; one
+    rolling row."""
     D = Z.shape[1]
     acc = 0.0
     for q in range(Tj):
@@ -200,7 +213,7 @@ def _reduced_dp(Z, oi, Ti, oj, Tj, row, thr):  # pragma: no cover - compiled
             c += v * v
         acc += c
         row[q] = acc
-    if row[0] > thr:
+    if row[0] + suf[0] > thr:
         return np.inf
     for p in range(1, Ti):
         c = 0.0
@@ -224,7 +237,7 @@ def _reduced_dp(Z, oi, Ti, oj, Tj, row, thr):  # pragma: no cover - compiled
             row[q] = left
             if left < m:
                 m = left
-        if m > thr:
+        if m + suf[p] > thr:
             return np.inf
     return row[Tj - 1]
 
@@ -239,8 +252,9 @@ def _row_min(r):  # pragma: no cover - compiled
 
 
 @njit(cache=True, nogil=True)
-def _pair_abandon(X, sq, oi, Ti, oj, Tj, B, thr, done):  # pragma: no cover - compiled
-    """Raw SSD of X[oi:oi+Ti] against X[oj:oj+Tj], or inf once a row minimum exceeds thr.
+def _pair_abandon(X, sq, oi, Ti, oj, Tj, B, thr, suf, done):  # pragma: no cover - compiled
+    """Raw SSD of X[oi:oi+Ti] against X[oj:oj+Tj], or inf once a row minimum plus ``suf``
+    of that row exceeds thr.
 
     Five rolling rows in ``B`` (shape (5, >= Tj)); the products four rows at a time.
     ``done[0]`` gets the rows computed.
@@ -250,7 +264,7 @@ def _pair_abandon(X, sq, oi, Ti, oj, Tj, B, thr, done):  # pragma: no cover - co
     _gram_rows(X, oi, 1, X, oj, Tj, B)
     _first_row(r0, sq[oi], sy)
     done[0] = 1
-    if _row_min(r0) > thr:
+    if _row_min(r0) + suf[0] > thr:
         return np.inf
     p = 1
     while p < Ti:
@@ -264,7 +278,7 @@ def _pair_abandon(X, sq, oi, Ti, oj, Tj, B, thr, done):  # pragma: no cover - co
         r0[:] = B[n, :Tj]
         p += n
         done[0] = p
-        if _row_min(r0) > thr:
+        if _row_min(r0) + suf[p - 1] > thr:
             return np.inf
     return r0[Tj - 1]
 
@@ -286,7 +300,7 @@ def _insert(bv, bi, v, j):  # pragma: no cover - compiled
 
 @njit(cache=True, nogil=True)
 def _visit(X, sq, Z, offsets, lengths, lo, hi, glo, ghi, count, i, j, normalise, bv, bi,
-           B, G, st):  # pragma: no cover - compiled
+           B, G, terms, suf, st):  # pragma: no cover - compiled
     """Run the bound cascade and, if needed, the exact DP of candidate j for query i."""
     oi, Ti = offsets[i], lengths[i]
     oj, Tj = offsets[j], lengths[j]
@@ -297,23 +311,27 @@ def _visit(X, sq, Z, offsets, lengths, lo, hi, glo, ghi, count, i, j, normalise,
     # a candidate only enters with (value, index) below the K-th: raw <= kth / f,
     # widened so rounding never prunes an entrant
     thr = kth / f * (1.0 + 1e-12) if kth < np.inf else np.inf
+    suf[:Ti] = 0.0
     if thr < np.inf:
         bthr = thr * (1.0 + BOUND_SLACK)
         ends = _ends(X, oi, Ti, oj, Tj)
         if _box_bounds(lo, hi, glo, ghi, count, i, j, ends, bthr, G) > bthr:
             st[1] += 1
             return
-        if (_frame_bound(Z, oi, Ti, lo, hi, j, ends, bthr) > bthr
-                or _frame_bound(Z, oj, Tj, lo, hi, i, ends, bthr) > bthr):
+        if (_frame_bound(Z, oj, Tj, lo, hi, i, ends, bthr, terms) > bthr
+                or _frame_bound(Z, oi, Ti, lo, hi, j, ends, bthr, terms) > bthr):
             st[2] += 1
             return
+        # rows of i below each row: their frames' box distances, the last cell's cost
+        last = _sqdist(X, oi + Ti - 1, oj + Tj - 1) if Ti > 1 else 0.0
+        _suffix(terms, Ti, last, suf)
         st[3] += 1
-        if _reduced_dp(Z, oi, Ti, oj, Tj, B[0], bthr) > bthr:
+        if _reduced_dp(Z, oi, Ti, oj, Tj, B[0], bthr, suf) > bthr:
             st[4] += 1
             return
     st[5] += 1
     done = np.zeros(1, dtype=np.int64)
-    raw = _pair_abandon(X, sq, oi, Ti, oj, Tj, B, thr, done)
+    raw = _pair_abandon(X, sq, oi, Ti, oj, Tj, B, thr, suf, done)
     st[7] += done[0] * Tj
     if raw == np.inf:
         st[6] += 1
@@ -337,6 +355,8 @@ def _knn_rows(X, sq, Z, offsets, lengths, lo, hi, glo, ghi, count, queries, firs
         i = queries[r]
         B = np.empty((5, tmax))
         G = np.empty((S, S))
+        terms = np.zeros(tmax)
+        suf = np.zeros(tmax)
         bv = np.full(k, np.inf)
         bi = np.full(k, -1, dtype=np.int64)
         seen = np.zeros(N, dtype=np.bool_)
@@ -348,11 +368,11 @@ def _knn_rows(X, sq, Z, offsets, lengths, lo, hi, glo, ghi, count, queries, firs
                 continue
             seen[j] = True
             _visit(X, sq, Z, offsets, lengths, lo, hi, glo, ghi, count, i, j, normalise,
-                   bv, bi, B, G, st)
+                   bv, bi, B, G, terms, suf, st)
         for j in range(N):
             if not seen[j]:
                 _visit(X, sq, Z, offsets, lengths, lo, hi, glo, ghi, count, i, j, normalise,
-                       bv, bi, B, G, st)
+                       bv, bi, B, G, terms, suf, st)
         out_idx[r] = bi
         out_val[r] = bv
         stats[r] = st
