@@ -51,7 +51,10 @@ take 3.4-3.8 ns per cell at BLAS's rate, so even a free recurrence would give ab
 CPU time. The wall figure swings with the machine's load (7.3x to 12.3x for 60 fragments,
 10.2x to 14.0x for 300) while the CPU speed-up stays at 7.6-8.5x. Tried for the matrix and
 dropped (slower or no gain, by CPU time): per-row-of-pairs tasks with ``_gram_cols`` tables
-kept in L2, per-fragment BLAS strips on the diagonal runs, runs of 128-768 frames.
+kept in L2, per-fragment BLAS strips on the diagonal runs, runs of 128-768 frames, and a
+recurrence over four pairs at once (columns of four fragments interleaved in the product, so
+one row holds four tables side by side: same values bit for bit, but numba's LLVM kept it
+scalar, 1.1-1.25 against 1.25 ns per cell).
 """
 
 from __future__ import annotations

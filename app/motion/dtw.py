@@ -77,7 +77,8 @@ be cached. Measured by CPU time on 60 fragments of 100-140 frames: products 104 
 row of pairs with ``_gram_cols`` tables that stay in L2 (about 20 % more CPU time: its
 product rate is below BLAS's), per-fragment product strips on the diagonal runs (no gain: the
 8 % fewer flops are lost to narrower BLAS calls), runs of 128-768 frames (512 is as good as
-any).
+any), the recurrence of four pairs at once over interleaved columns (identical values, but
+left scalar by the compiler: no faster).
 
 Threading layer: numba's default priority tries TBB first, whose parallel regions cost
 0.4-0.7 ms each on our machines against a few microseconds for OpenMP. Unless the
