@@ -107,9 +107,12 @@ def _same_content(action_i: str, action_j: str) -> bool:
 def candidate_pairs(session: Session, pair: tuple[int, int] | None = None) -> list[tuple[int, int]]:
     """Content-matched fragment pairs ``(i, j)``, ``i < j``, sorted; or just ``pair``.
 
-    Two fragments named after different actions are never a candidate, also when a stored
-    match says so (matches written before matching grouped named fragments by action);
-    a ``pair`` of two such fragments is a :class:`Conflict`.
+    The stored matches are all pairs of a skeleton's fragments, or, above
+    ``Settings.matching_graph_above`` fragments, only the edges of its K-nearest-neighbour
+    graph (`app.services.matching`): there a candidate pair is two graph neighbours of the
+    same content group. Two fragments named after different actions are never a candidate,
+    also when a stored match says so (matches written before matching grouped named
+    fragments by action); a ``pair`` of two such fragments is a :class:`Conflict`.
     """
     if pair is not None:
         i, j = sorted(int(v) for v in pair)
