@@ -53,8 +53,9 @@ CPU time. The wall figure swings with the machine's load (7.3x to 12.3x for 60 f
 dropped (slower or no gain, by CPU time): per-row-of-pairs tasks with ``_gram_cols`` tables
 kept in L2, per-fragment BLAS strips on the diagonal runs, runs of 128-768 frames, and a
 recurrence over four pairs at once (columns of four fragments interleaved in the product, so
-one row holds four tables side by side: same values bit for bit, but numba's LLVM kept it
-scalar, 1.1-1.25 against 1.25 ns per cell).
+one row holds four tables side by side: same values bit for bit, 0.42 ns per cell
+vectorised, but the padded products and copying the tables out of the block cost more than
+it saved: 0.16 against 0.14 CPU seconds for 60 fragments; see the ``dtw`` module notes).
 """
 
 from __future__ import annotations

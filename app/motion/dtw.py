@@ -77,8 +77,12 @@ be cached. Measured by CPU time on 60 fragments of 100-140 frames: products 104 
 row of pairs with ``_gram_cols`` tables that stay in L2 (about 20 % more CPU time: its
 product rate is below BLAS's), per-fragment product strips on the diagonal runs (no gain: the
 8 % fewer flops are lost to narrower BLAS calls), runs of 128-768 frames (512 is as good as
-any), the recurrence of four pairs at once over interleaved columns (identical values, but
-left scalar by the compiler: no faster).
+any), and the recurrence of four pairs at once over interleaved columns: vectorised (with
+unsigned loop indices) it runs at 0.42 ns per cell on a contiguous table with the same
+values bit for bit, but the interleaved products need 6-15 % more cells (padding, diagonal
+runs) and the tables must be copied out of the block product (0.6 ns per cell; run in
+place on the strided block it took 1.2-1.4), so the whole matrix took 0.16 s of CPU against
+0.14 s.
 
 Threading layer: numba's default priority tries TBB first, whose parallel regions cost
 0.4-0.7 ms each on our machines against a few microseconds for OpenMP. Unless the
