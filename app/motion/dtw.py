@@ -106,7 +106,8 @@ import numba
 import numpy as np
 from numba import njit, prange
 
-from app.motion.dtw_kernels import _block_ssd, _pair_costs, _pair_path, _pair_ssd
+from app.motion.dtw_kernels import _pair_costs, _pair_path, _pair_ssd
+from app.motion.dtw_lanes import LANES, _lanes_pair, sorted_operands
 from app.motion.errors import ShapeError
 
 __all__ = ["local_costs", "ssd", "ssd_path", "ssd_matrix", "threading_layer"]
@@ -120,9 +121,6 @@ _NUMBA_DEFAULT_PRIORITY = ["tbb", "omp", "workqueue"]
 PROGRESS_STEPS = 10
 #: ... but at most once per this many pairs (and always when done).
 PAIRS_PER_REGION_MIN = 256
-#: ``ssd_matrix`` forms the local-cost products of runs of fragments of about this many
-#: frames against each other, one BLAS call per pair of runs.
-BLOCK_FRAMES = 512
 
 
 def _prefer_fast_threading_layer() -> None:
@@ -292,23 +290,6 @@ def local_costs(X, Y) -> np.ndarray:
     return _checked(_pair_costs(X, Y), X, Y)[0]
 
 
-def _block_pairs(rows: tuple[int, int], cols: tuple[int, int]) -> int:
-    """Pairs (i, j > i) of a block of ``_block_ssd``."""
-    return sum(max(0, cols[1] - max(cols[0], i + 1)) for i in range(*rows))
-
-
-def _fragment_blocks(lengths: np.ndarray, frames: int) -> list[tuple[int, int]]:
-    """Runs of consecutive fragments of about ``frames`` frames in all (at least one each)."""
-    blocks, start, acc = [], 0, 0
-    for k, T in enumerate(lengths.tolist()):
-        if acc and acc + T > frames:
-            blocks.append((start, k))
-            start, acc = k, 0
-        acc += T
-    blocks.append((start, len(lengths)))
-    return blocks
-
-
 # --------------------------------------------------------------------------- public API
 
 
@@ -417,30 +398,29 @@ def ssd_matrix(
     if total == 0:
         return out
     lengths, offsets, Xall, sq = _stacked(arrays)
-    blocks = _fragment_blocks(lengths, BLOCK_FRAMES)
-    tasks = [(a, b) for a in range(len(blocks)) for b in range(a, len(blocks))]
-    pairs = [_block_pairs(blocks[a], blocks[b]) for a, b in tasks]
+    order, Ls, so, Xs, sqs, Yi, syi, goff = sorted_operands(lengths, offsets, Xall, sq)
+    n_groups = len(goff) - 1
+    scratch = threading.local()  # one table buffer per thread (no page faults per pair)
+    largest = int(Ls[-1]) * int((goff[1:] - goff[:-1]).max())
 
-    scratch = threading.local()  # one product buffer per thread (no page faults per task)
-
-    def run(task: tuple[int, int]) -> None:
-        (r0, r1), (c0, c1) = blocks[task[0]], blocks[task[1]]
-        rows = Xall[offsets[r0] : offsets[r1]]
-        cols = Xall[offsets[c0] : offsets[c1]]
-        size = rows.shape[0] * cols.shape[0]
+    def run(a: int) -> None:
+        """Position ``a`` against every later one: one product and one kernel per group."""
         buf = getattr(scratch, "buf", None)
-        if buf is None or buf.size < size:
-            buf = scratch.buf = np.empty(size)
-        G = buf[:size].reshape(rows.shape[0], cols.shape[0])
-        np.matmul(rows, cols.T, out=G)
-        _block_ssd(G, sq, offsets, lengths, r0, r1, c0, c1, out)
+        if buf is None or buf.size < largest:
+            buf = scratch.buf = np.empty(largest)
+        rows = Xs[so[a] : so[a + 1]]
+        for g in range((a + 1) // LANES, n_groups):
+            T = buf[: rows.shape[0] * (goff[g + 1] - goff[g])].reshape(rows.shape[0], -1)
+            np.matmul(rows, Yi[goff[g] : goff[g + 1]].T, out=T)
+            _lanes_pair(T, sqs, so, syi, goff, Ls, a, g, order, out)
 
+    tasks = range(N - 1)  # the shortest fragments first: most later ones, so most work
     n_threads = max(1, min(numba.get_num_threads(), len(tasks)))
     step = max(PAIRS_PER_REGION_MIN, -(-total // PROGRESS_STEPS))
     done, reported = 0, 0
     with _single_threaded_blas(), ThreadPoolExecutor(n_threads) as pool:
-        for k, _ in enumerate(pool.map(run, tasks)):
-            done += pairs[k]
+        for a, _ in zip(tasks, pool.map(run, tasks), strict=True):
+            done += N - 1 - a
             due = done - reported >= step or done == total
             if progress is not None and done > reported and due:
                 progress(done, total)

@@ -317,27 +317,6 @@ def _gram_rows(X, xr, n, Y, yr, m, out):  # pragma: no cover - compiled
         k += 1
 
 
-@njit(cache=True, nogil=True)
-def _block_ssd(G, sq, offsets, lengths, r0, r1, c0, c1, out):  # pragma: no cover - compiled
-    """Raw SSD of fragments r0..r1-1 against c0..c1-1 (only j > i) into ``out[i, j]``.
-
-    ``G`` is the product of the frames of those row fragments with those of the column
-    fragments (one BLAS call by the caller); each pair's sub-block is turned into its
-    accumulated costs in place. ``sq`` holds the squared norms of all frames.
-    """
-    R = offsets[r0]
-    C = offsets[c0]
-    for i in range(r0, r1):
-        oi = offsets[i]
-        Ti = lengths[i]
-        for j in range(max(c0, i + 1), c1):
-            oj = offsets[j]
-            Tj = lengths[j]
-            sub = G[oi - R : oi - R + Ti, oj - C : oj - C + Tj]
-            _accumulate_rows(sub, 0, sq[oi : oi + Ti], sq[oj : oj + Tj])
-            out[i, j] = sub[Ti - 1, Tj - 1]
-
-
 @njit(cache=True, nogil=True, fastmath={"contract"})
 def _gram_cols(X, Yt, out):  # pragma: no cover - compiled
     """out[p, q] = sum_d X[p, d] Yt[d, q] for every p, q (``Yt`` is the transposed second factor).

@@ -146,20 +146,34 @@ def test_matrix_equals_loop(normalise):
     assert calls and calls[-1] == (36, 36)
 
 
-def test_matrix_in_many_blocks(monkeypatch):
-    """Many small product blocks (one fragment each) give the same matrix as one block."""
+def test_matrix_progress_per_row(monkeypatch):
+    """Progress after every row of pairs when allowed: increasing, ending at all pairs."""
     rng = np.random.default_rng(7)
     seqs = [rng.normal(size=(int(rng.integers(2, 30)), 3)) for _ in range(7)]
     whole = dtw.ssd_matrix(seqs)
-    monkeypatch.setattr(dtw, "BLOCK_FRAMES", 1)
     monkeypatch.setattr(dtw, "PAIRS_PER_REGION_MIN", 1)
     monkeypatch.setattr(dtw, "PROGRESS_STEPS", 1000)
     calls = []
-    np.testing.assert_allclose(
-        dtw.ssd_matrix(seqs, progress=lambda d, t: calls.append(d)), whole, rtol=1e-12
-    )
-    # 28 blocks (7 diagonal ones of no pairs), one call per block that completes pairs
-    assert calls == sorted(set(calls)) and calls[-1] == 21 and len(calls) == 21
+    M = dtw.ssd_matrix(seqs, progress=lambda d, t: calls.append(d))
+    np.testing.assert_array_equal(M, whole)
+    # one task per fragment but the longest (sorted by length), each completing its pairs
+    assert calls == [6, 11, 15, 18, 20, 21]
+
+
+def test_matrix_lanes_padding_and_partial_groups():
+    """Groups of four fragments of very different lengths (padding) and a last group of 1-3."""
+    rng = np.random.default_rng(11)
+    for n in (2, 3, 5, 6, 9):
+        lengths = rng.choice([1, 2, 7, 40, 131], size=n)
+        seqs = [np.cumsum(rng.normal(size=(int(T), 66)), axis=0) for T in lengths]
+        M = dtw.ssd_matrix(seqs, normalise=False)
+        for i in range(n):
+            for j in range(i + 1, n):
+                ref = brute_force(seqs[i], seqs[j])[0] if lengths[i] * lengths[j] < 400 else (
+                    dtw.ssd(seqs[i], seqs[j], normalise=False)
+                )
+                assert M[i, j] == pytest.approx(ref, rel=1e-12, abs=1e-9)
+                assert M[j, i] == M[i, j]
 
 
 def test_matrix_long_and_short_fragments_match_single_pairs():
