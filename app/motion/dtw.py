@@ -15,12 +15,12 @@ Public functions
 ``ssd_path(X, Y, *, normalise=True)``
     The SSD value and the optimal path, an (L, 2) int64 array of 0-based frame pairs.
 ``ssd_matrix(seqs, *, normalise=True, progress=None)``
-    The symmetric (N, N) SSD matrix of N fragments, parallel over blocks of pairs.
+    The symmetric (N, N) SSD matrix of N fragments, parallel over fragments.
 
 The exact K nearest neighbours of each fragment without all pairs are
 `app.motion.dtw_neighbours.ssd_neighbours`; the numba kernels that both modules call (local
-costs, the recurrence, the backtrack, the product micro-kernel) are in
-`app.motion.dtw_kernels`.
+costs, the recurrence, the backtrack, the product micro-kernels) are in
+`app.motion.dtw_kernels`, and those of the all-pairs matrix in `app.motion.dtw_lanes`.
 
 Normalisation
 -------------
@@ -47,7 +47,7 @@ builds those for content matching. Scale a column by ``sqrt(w)`` to give it weig
 Implementation
 --------------
 The local costs are a matrix product, ``||x||^2 + ||y||^2 - 2 x y^T``, after subtracting
-the common mean of both fragments (the costs are translation invariant and the centring
+the common mean of the fragments (the costs are translation invariant and the centring
 keeps the cancellation error small), clipped at zero. The recurrence
 ``A(p, q) = d(p, q) + min(A(p-1, q), A(p-1, q-1), A(p, q-1))`` is latency bound along a row,
 so the kernels advance four rows at once, skewed by one column, keeping four independent
@@ -59,30 +59,32 @@ the products, the recurrence and (``ssd_path``) the backtrack over the whole tab
 products come from ``_gram_cols``, which sweeps three rows of the table at a time along
 contiguous rows of the transposed fragment and sums each product in ascending column order
 with fused multiply-adds, the order of a BLAS dot product (so its products equal OpenBLAS's
-bit for bit). Measured single-threaded on 120 x 66 fragments: 28-33 GFLOP/s against 36-39
-for OpenBLAS and 19-21 for the 4 x 4 register-blocked ``_gram_rows`` of the K-NN search.
+bit for bit). Measured single-threaded on 120 x 66 and 240 x 66 fragments: 28-33 GFLOP/s
+against 36-39 for OpenBLAS and 19-21 for the 4 x 4 register-blocked ``_gram_rows`` of the
+K-NN search.
 BLAS itself is not called for one pair: a multi-threaded BLAS on a shared 2-core machine
 was measured up to 100x *slower* for fragment-sized products (its threads wait to be
-scheduled), limiting it through ``threadpoolctl`` costs 30-130 us per call, and OpenBLAS's
-``openblas_set_num_threads_local`` of numpy's bundled OpenBLAS was found process-wide.
+scheduled), limiting it through ``threadpoolctl`` costs 30-130 us per call, and
+``openblas_set_num_threads_local`` of numpy's bundled OpenBLAS was found to be process-wide.
 
-``ssd_matrix`` runs on a small thread pool (``numba.get_num_threads()`` threads). Its
-fragments are cut into runs of about ``BLOCK_FRAMES`` frames; each task forms the
-products of two runs in one single-threaded BLAS call (numpy's ``matmul``, near the
-machine's matmul rate at these sizes), then runs the recurrence of every pair of the two
-runs in a ``nogil`` numba kernel. BLAS is limited to one thread for the call
-(``threadpoolctl``); numba's own ``np.dot`` is not used because a kernel calling it cannot
-be cached. Measured by CPU time on 60 fragments of 100-140 frames: products 104 ms
-(35 GFLOP/s), recurrences 32 ms (1.25 ns per cell). Tried and dropped: one task per
-row of pairs with ``_gram_cols`` tables that stay in L2 (about 20 % more CPU time: its
-product rate is below BLAS's), per-fragment product strips on the diagonal runs (no gain: the
-8 % fewer flops are lost to narrower BLAS calls), runs of 128-768 frames (512 is as good as
-any), and the recurrence of four pairs at once over interleaved columns: vectorised (with
-unsigned loop indices) it runs at 0.42 ns per cell on a contiguous table with the same
-values bit for bit, but the interleaved products need 6-15 % more cells (padding, diagonal
-runs) and the tables must be copied out of the block product (0.6 ns per cell; run in
-place on the strided block it took 1.2-1.4), so the whole matrix took 0.16 s of CPU against
-0.14 s.
+``ssd_matrix`` runs on a small thread pool (``numba.get_num_threads()`` threads), one task
+per fragment against all later ones (`app.motion.dtw_lanes`): the fragments are sorted by
+length and taken in groups of four whose frames are interleaved, so one single-threaded BLAS
+product of a fragment with a group (numpy's ``matmul``, near one core's BLAS rate at these
+sizes) holds four pairs' tables side by side, and a ``nogil`` numba kernel runs their
+recurrences at once in SIMD lanes (0.42 ns per cell against 1.25 for the four-row kernel;
+the same operations in the same order, so each value equals the one-pair kernels' on the
+same products). BLAS is limited to one thread for the call (``threadpoolctl``); numba's own
+``np.dot`` is not used because a kernel calling it cannot be cached. Measured by CPU time
+on 60 / 300 fragments of 100-140 frames: 0.125 s / 2.95 s against 0.137 s / 3.18 s for the
+earlier design (runs of about 512 frames multiplied in one BLAS call per pair of runs, then
+the four-row recurrence: products 104 ms at 35 GFLOP/s, recurrences 32 ms for 60
+fragments). The products now take about 85 % of the CPU time. Tried and dropped: one task
+per row of pairs with ``_gram_cols`` tables in L2 (about 20 % more CPU time: its product
+rate is below BLAS's), per-fragment product strips on the diagonal runs (no gain), runs of
+128-768 frames, and the four-lane recurrence run in place inside a wider block product or on
+a copy of it (1.2-1.4 ns per cell in place, where the compiler kept the loop scalar; the
+copy costs 0.6 ns per cell).
 
 Threading layer: numba's default priority tries TBB first, whose parallel regions cost
 0.4-0.7 ms each on our machines against a few microseconds for OpenMP. Unless the

@@ -10,7 +10,8 @@ accumulated-cost table holds the four tables' rows interleaved. The recurrence
 once, one SIMD lane each, with the operations of the one-pair kernels in the same order,
 so every lane's value equals the one-pair kernel's on the same products bit for bit.
 Cells past a lane's own end never feed the cells before it (every step moves forward), so
-the zero padding changes nothing; each lane's SSD is read at its own last column.
+the zero padding changes nothing; each lane's SSD is read at its own last column. In
+each pair the earlier position (the shorter fragment) gives the table's rows.
 
 The loop indices are unsigned: with signed ones numba's negative-index handling kept LLVM
 from vectorising the loop (measured 1.2 ns per cell scalar, 0.42 ns vectorised).
