@@ -20,42 +20,47 @@ Tables:
 
 Run: ``.venv/bin/python -m bench.bench_dtw [--quick]`` (about a minute and a half).
 
-Measured 2026-12-18 on this 2-core machine shared with other work, two runs in a row
-(numba's OpenMP layer). Run A: load average 8.0 at the start, 5.2 at the end; float64
-matmul 23.5 GFLOP/s on both cores, one core's BLAS at 512 x 66 x 512 31.9 GFLOP/s by CPU
-time. Run B: load 2.2 to 3.6; matmul 37.7, one core's BLAS 33.5. "CPU" is the speed-up in
-process CPU time (all threads), the work each contender did; the wall speed-up also depends
-on how much of the shared machine each one got.
+Measured 2026-12-18 on this 2-core machine shared with other work (numba's OpenMP layer).
+"CPU" is the speed-up in process CPU time (all threads), the work each contender did; the
+wall speed-up also depends on how much of the shared machine each one got. Runs C and D
+(the current kernels, one after the other): load average 3.2 and 2.3 at their starts,
+float64 matmul 35.8 GFLOP/s on both cores, one core's BLAS at 512 x 66 x 512 35.7-35.8
+GFLOP/s by CPU time. Runs A and B (earlier the same day, the current single-pair kernels
+but the matrix in blocks of runs of fragments, one BLAS call per pair of runs and the
+four-row recurrence): load 8.0 and 2.2 at their starts, matmul 23.5 and 37.7, one core's
+BLAS 31.9 and 33.5.
 
 ========================  ===  ========  ============  ========  ===  ======
 case                      run  ours      dtaidistance  speed-up  CPU  target
 ========================  ===  ========  ============  ========  ===  ======
-pair 120x120 (cost+path)  A    149 us    976 us        6.5x      6.7  5x ok
-pair 120x120 (cost+path)  B    96 us     627 us        6.5x      6.6  5x ok
-pair 240x240 (cost+path)  A    474 us    3.63 ms       7.7x      7.8  5x ok
-pair 240x240 (cost+path)  B    311 us    2.45 ms       7.9x      7.9  5x ok
-matrix 60 (1770 pairs)    A    232 ms    1.70 s        7.3x      7.6  MISSED
-matrix 60 (1770 pairs)    B    90 ms     1.11 s        12.3x     7.9  10x ok
-matrix 300 (44850 pairs)  A    2.94 s    30.1 s        10.2x     8.4  10x ok
-matrix 300 (44850 pairs)  B    2.92 s    41.0 s        14.0x     8.5  10x ok
+pair 120x120 (cost+path)  C    95.9 us   630 us        6.6x      6.6  5x ok
+pair 120x120 (cost+path)  D    93.8 us   647 us        6.9x      7.0  5x ok
+pair 240x240 (cost+path)  C    312 us    2.44 ms       7.8x      7.8  5x ok
+pair 240x240 (cost+path)  D    309 us    2.46 ms       7.9x      7.9  5x ok
+matrix 60 (1770 pairs)    C    126 ms    1.53 s        12.1x     8.8  10x ok
+matrix 60 (1770 pairs)    D    123 ms    1.13 s        9.2x      9.2  MISSED
+matrix 300 (44850 pairs)  C    2.75 s    27.5 s        10.0x     9.4  10x ok
+matrix 300 (44850 pairs)  D    2.92 s    24.9 s        8.5x      9.5  MISSED
+matrix 60, blocks of runs  A   232 ms    1.70 s        7.3x      7.6  MISSED
+matrix 60, blocks of runs  B   90 ms     1.11 s        12.3x     7.9  10x ok
+matrix 300, blocks of runs A   2.94 s    30.1 s        10.2x     8.4  10x ok
+matrix 300, blocks of runs B   2.92 s    41.0 s        14.0x     8.5  10x ok
 ========================  ===  ========  ============  ========  ===  ======
 
 Before (same day, load 3-7, the earlier kernels): pair 4.1x / 4.7x, matrix 8.7x / 9.6x.
 The pair gained 1.4-1.6x from one numba call per pair and the ``_gram_cols`` products
-(28-33 GFLOP/s on one core against 19-21 for ``_gram_rows``). Share of the CPU time spent
-at one core's BLAS rate (the product flops over CPU seconds): pairs 59-63 % / 73-75 %,
-matrices 74-75 % / 80-83 %; the rest is the recurrence (about 1.25 ns per cell, a quarter
-of the matrix's CPU time), centring and calls. The matrix target is at the limit of this
-design: the peer spends about 42 ns of CPU per cell and the 66-dim float64 products alone
-take 3.4-3.8 ns per cell at BLAS's rate, so even a free recurrence would give about 11x in
-CPU time. The wall figure swings with the machine's load (7.3x to 12.3x for 60 fragments,
-10.2x to 14.0x for 300) while the CPU speed-up stays at 7.6-8.5x. Tried for the matrix and
-dropped (slower or no gain, by CPU time): per-row-of-pairs tasks with ``_gram_cols`` tables
-kept in L2, per-fragment BLAS strips on the diagonal runs, runs of 128-768 frames, and a
-recurrence over four pairs at once (columns of four fragments interleaved in the product, so
-one row holds four tables side by side: same values bit for bit, 0.42 ns per cell
-vectorised, but the padded products and copying the tables out of the block cost more than
-it saved: 0.16 against 0.14 CPU seconds for 60 fragments; see the ``dtw`` module notes).
+(28-33 GFLOP/s on one core against 19-21 for ``_gram_rows``). The matrix gained 7-9 % of
+CPU time from the four-lane recurrence (`app.motion.dtw_lanes`: 0.42 ns per cell against
+1.25), its CPU speed-up going from 7.6-8.5x to 8.8-9.5x. Share of the CPU time spent at one
+core's BLAS rate (the product flops over CPU seconds): pairs 56-57 % / 68-69 %, matrices
+77-80 % / 83-84 %. The matrix target is at the limit of exact float64 products: the peer
+spends about 42 ns of CPU per cell and the 66-dim products alone take 3.4-3.8 ns per cell
+at BLAS's rate, so even a free recurrence would give about 11x in CPU time, and the wall
+figure swings with the machine's load around the CPU figure (8.5x to 12.1x in two runs in
+a row). Tried for the matrix and dropped (slower or no gain, by CPU time): per-row-of-pairs
+tasks with ``_gram_cols`` tables kept in L2, per-fragment BLAS strips on the diagonal
+runs, runs of 128-768 frames, the four-lane recurrence in place inside a wider block
+product or on a copy of it (see the ``dtw`` module notes).
 """
 
 from __future__ import annotations
