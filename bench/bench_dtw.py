@@ -30,22 +30,22 @@ but the matrix in blocks of runs of fragments, one BLAS call per pair of runs an
 four-row recurrence): load 8.0 and 2.2 at their starts, matmul 23.5 and 37.7, one core's
 BLAS 31.9 and 33.5.
 
-========================  ===  ========  ============  ========  ===  ======
-case                      run  ours      dtaidistance  speed-up  CPU  target
-========================  ===  ========  ============  ========  ===  ======
-pair 120x120 (cost+path)  C    95.9 us   630 us        6.6x      6.6  5x ok
-pair 120x120 (cost+path)  D    93.8 us   647 us        6.9x      7.0  5x ok
-pair 240x240 (cost+path)  C    312 us    2.44 ms       7.8x      7.8  5x ok
-pair 240x240 (cost+path)  D    309 us    2.46 ms       7.9x      7.9  5x ok
-matrix 60 (1770 pairs)    C    126 ms    1.53 s        12.1x     8.8  10x ok
-matrix 60 (1770 pairs)    D    123 ms    1.13 s        9.2x      9.2  MISSED
-matrix 300 (44850 pairs)  C    2.75 s    27.5 s        10.0x     9.4  10x ok
-matrix 300 (44850 pairs)  D    2.92 s    24.9 s        8.5x      9.5  MISSED
-matrix 60, blocks of runs  A   232 ms    1.70 s        7.3x      7.6  MISSED
-matrix 60, blocks of runs  B   90 ms     1.11 s        12.3x     7.9  10x ok
-matrix 300, blocks of runs A   2.94 s    30.1 s        10.2x     8.4  10x ok
-matrix 300, blocks of runs B   2.92 s    41.0 s        14.0x     8.5  10x ok
-========================  ===  ========  ============  ========  ===  ======
+==========================  ===  =======  ============  ========  ===  ======
+case                        run  ours     dtaidistance  speed-up  CPU  target
+==========================  ===  =======  ============  ========  ===  ======
+pair 120x120 (cost+path)    C    95.9 us  630 us        6.6x      6.6  5x ok
+pair 120x120 (cost+path)    D    93.8 us  647 us        6.9x      7.0  5x ok
+pair 240x240 (cost+path)    C    312 us   2.44 ms       7.8x      7.8  5x ok
+pair 240x240 (cost+path)    D    309 us   2.46 ms       7.9x      7.9  5x ok
+matrix 60 (1770 pairs)      C    126 ms   1.53 s        12.1x     8.8  10x ok
+matrix 60 (1770 pairs)      D    123 ms   1.13 s        9.2x      9.2  MISSED
+matrix 300 (44850 pairs)    C    2.75 s   27.5 s        10.0x     9.4  10x ok
+matrix 300 (44850 pairs)    D    2.92 s   24.9 s        8.5x      9.5  MISSED
+matrix 60, blocks of runs   A    232 ms   1.70 s        7.3x      7.6  MISSED
+matrix 60, blocks of runs   B    90 ms    1.11 s        12.3x     7.9  10x ok
+matrix 300, blocks of runs  A    2.94 s   30.1 s        10.2x     8.4  10x ok
+matrix 300, blocks of runs  B    2.92 s   41.0 s        14.0x     8.5  10x ok
+==========================  ===  =======  ============  ========  ===  ======
 
 Before (same day, load 3-7, the earlier kernels): pair 4.1x / 4.7x, matrix 8.7x / 9.6x.
 The pair gained 1.4-1.6x from one numba call per pair and the ``_gram_cols`` products
