@@ -8,8 +8,11 @@ Tables:
 
 1. exactness on a subset: neighbours of every fragment against the exhaustive
    ``ssd_matrix`` (ties by index), with both timed in the same run;
-2. K-NN time at growing N, with pairs bounded / DPs started / finished per row, and the
-   extrapolation to the target N (the work per row grows about linearly with N).
+2. K-NN time at growing N, with the DPs on the reduced frames, the exact DPs started and
+   finished per row, and the extrapolation to the target N (x N^2).
+
+The 20,000-fragment case, with its pruning statistics and a time guard, is
+``bench.bench_knn_large``.
 
 Run: ``.venv/bin/python -m bench.bench_knn [--sizes 1000 2000 ...] [--check 1000]``.
 """
@@ -100,13 +103,13 @@ def main(argv: list[str] | None = None) -> int:
         t = time.perf_counter() - t0
         last = (N, t)
         per_row = stats.mean(axis=0)
-        rows.append([f"N={N}", fmt_time(t), f"{per_row[0]:.0f}", f"{per_row[1]:.1f}",
-                     f"{per_row[2]:.1f}", f"{t / N * 1e3:.2f} ms"])
+        rows.append([f"N={N}", fmt_time(t), f"{per_row[3]:.1f}", f"{per_row[5]:.1f}",
+                     f"{per_row[5] - per_row[6]:.1f}", f"{t / N * 1e3:.2f} ms"])
     N, t = last
     est = t * (args.target / N) ** 2
     rows.append([f"N={args.target} (extrapolated, x N^2 from N={N})", fmt_time(est),
                  "-", "-", "-", "< 10 min " + ("ok" if est < 600 else "MISSED")])
-    print_table(["case", "time", "bounded/row", "DPs/row", "finished/row", "per row"], rows,
+    print_table(["case", "time", "reduced DPs/row", "DPs/row", "finished/row", "per row"], rows,
                 title=f"K={args.k} nearest neighbours, Bandai-derived fragments")
     return 0
 

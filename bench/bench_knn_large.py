@@ -17,6 +17,32 @@ Tables:
    DPs started and abandoned, exact DPs started and abandoned, and the exact DP cells as a
    share of the all-pairs cells. CPU time over wall time says how many cores worked.
 
+Figures (2026-12-18; one machine with 2 cores shared with other engineers' runs, load
+average 2.6-4.3 during the run; numba threads 2):
+
+======================================  ===========================================
+exactness, N = 1,000, K = 10            ``ssd_matrix`` 29.5 s, ``ssd_neighbours`` 24.0 s
+                                        (1.2x); same neighbours: yes; max rel. diff 4.8e-14
+N = 20,000 (2.26 M frames, 66 values)   5,888 rows in 495 s (guard 8 min), 12.0 rows/s,
+                                        CPU / wall 1.20; all rows 1,672 s extrapolated:
+                                        **target (< 10 min) missed by 2.8x**
+per row of 20,000 candidates            90.9 % skipped by the box bounds, 6.6 % by the
+                                        frame bound; 486 reduced DPs (431 abandoned);
+                                        65 exact DPs (28 abandoned); exact DP cells 0.32 %
+                                        of the all-pairs cells
+======================================  ===========================================
+
+Earlier measurements (same database): with 8 principal coordinates instead of 16, 3,000
+fragments ran at 16.5 rows/s with 150 exact DPs a row (16: 21.9 rows/s, 38 exact DPs);
+8 box segments instead of 4 cost more than they pruned (18 against 28 rows per CPU
+second); bounding the rows below each DP row added about 10 %. The first 20,000 run
+(before that bound, load average 4-6) did 5.7 rows/s at CPU / wall 0.62, 3,537 s
+extrapolated. On 3,000 fragments, with the final K-th best known from the start, 202
+candidates a row would still pass the frame bound (218 did): the candidate order is close
+to ideal; what is left is the bounds' looseness against near-duplicate fragments (the
+isotropic noise of the generator is invisible to box and principal-coordinate bounds)
+and the reduced DPs, now most of the time.
+
 Run: ``.venv/bin/python -m bench.bench_knn_large [--fragments 20000] [--check 1000]
 [-k 10] [--max-minutes 10]``.
 """
