@@ -78,3 +78,66 @@ def test_bad_input():
         dtw_neighbours.ssd_neighbours(seqs, 1, rows=[2])
     with pytest.raises(ShapeError, match="at least two"):
         dtw_neighbours.ssd_neighbours(seqs[:1], 1)
+
+
+def _two_groups(seed: int, n: int):
+    """Warped, noisy copies of two different random walks, alternating."""
+    rng = np.random.default_rng(seed)
+    bases = [np.cumsum(rng.normal(size=(30, 4)), axis=0) + 40.0 * g for g in range(2)]
+    seqs = []
+    for m in range(n):
+        b = bases[m % 2]
+        L = int(rng.integers(22, 40))
+        w = np.linspace(0, b.shape[0] - 1, L)
+        Y = np.stack([np.interp(w, np.arange(b.shape[0]), b[:, d]) for d in range(4)], axis=1)
+        seqs.append(Y + rng.normal(scale=0.2, size=Y.shape))
+    return seqs
+
+
+def test_graph_edges_are_the_symmetrised_neighbours():
+    from app.motion.clustering import graph_edges
+
+    seqs = _fragments(14, 25)
+    idx, dist = dtw_neighbours.ssd_neighbours(seqs, 3)
+    a, b, w = graph_edges(idx, dist)
+    assert np.all(a < b)
+    assert len(set(zip(a.tolist(), b.tolist(), strict=True))) == a.size  # unique
+    assert np.all(np.diff(w) >= 0)  # shortest first
+    want = {tuple(sorted((r, int(c)))) for r in range(len(seqs)) for c in idx[r]}
+    assert set(zip(a.tolist(), b.tolist(), strict=True)) == want
+    M = dtw.ssd_matrix(seqs)
+    np.testing.assert_allclose(w, M[a, b], rtol=1e-9)
+
+
+def test_graph_clusters_find_separated_groups_and_their_medoids():
+    from app.motion.clustering import graph_clusters, graph_content_groups, graph_medoids
+
+    seqs = _two_groups(15, 24)
+    truth = np.arange(24) % 2
+    idx, dist = dtw_neighbours.ssd_neighbours(seqs, 4)
+    labels = graph_clusters(idx, dist, n_clusters=2)
+    assert labels.tolist() == truth.tolist()
+    mutual = graph_clusters(idx, dist)  # components of the mutual graph never mix groups
+    for c in np.unique(mutual):
+        assert np.unique(truth[mutual == c]).size == 1
+    med = graph_medoids(idx, dist, labels)
+    assert [labels[m] for m in med] == [0, 1]
+    # named fragments by name, unnamed ones on the graph among themselves
+    actions = ["walk" if r < 4 else None for r in range(24)]
+    groups = graph_content_groups(actions, idx, dist, n_clusters=2)
+    assert set(groups[:4].tolist()) == {0}
+    assert 0 not in groups[4:]
+    for c in np.unique(groups[4:]):
+        assert np.unique(truth[4:][groups[4:] == c]).size == 1
+    assert np.unique(groups[4:]).size == 2
+
+
+def test_graph_functions_reject_bad_input():
+    from app.motion.clustering import graph_clusters, graph_edges
+
+    with pytest.raises(ShapeError, match="shape"):
+        graph_edges(np.zeros((3, 2), dtype=int), np.zeros((3, 1)))
+    with pytest.raises(ShapeError, match="indices"):
+        graph_edges(np.array([[1], [3]]), np.ones((2, 1)))
+    with pytest.raises(ShapeError, match="n_clusters"):
+        graph_clusters(np.array([[1], [0]]), np.ones((2, 1)), n_clusters=3)
