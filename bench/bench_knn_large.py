@@ -35,7 +35,11 @@ per row of 20,000 candidates            90.9 % skipped by the box bounds, 6.6 % 
 Earlier measurements (same database): with 8 principal coordinates instead of 16, 3,000
 fragments ran at 16.5 rows/s with 150 exact DPs a row (16: 21.9 rows/s, 38 exact DPs);
 8 box segments instead of 4 cost more than they pruned (18 against 28 rows per CPU
-second); bounding the rows below each DP row added about 10 %. The first 20,000 run
+second); bounding the rows below each DP row added about 10 %. The frame bound against 16
+finer boxes halved the reduced DPs on 20,000 (461 to 254 a row) but ran 2.2x slower (10.1
+against 4.7 rows per CPU second, 128 rows twice, interleaved): the frame bound itself then
+dominates. At 10.1 rows per CPU second, 20,000 rows are about 2,000 CPU seconds: even two
+idle cores would miss the target (about 16 min). The first 20,000 run
 (before that bound, load average 4-6) did 5.7 rows/s at CPU / wall 0.62, 3,537 s
 extrapolated. On 3,000 fragments, with the final K-th best known from the start, 202
 candidates a row would still pass the frame bound (218 did): the candidate order is close
