@@ -114,14 +114,9 @@ def _ends(X, oi, Ti, oj, Tj):  # pragma: no cover - compiled
 def _gap(alo, ahi, blo, bhi):  # pragma: no cover - compiled
     """Squared distance between two boxes."""
     s = 0.0
-    for d in range(alo.shape[0]):
-        u = blo[d] - ahi[d]
-        if u > 0.0:
-            s += u * u
-        else:
-            u = alo[d] - bhi[d]
-            if u > 0.0:
-                s += u * u
+    for d in range(alo.shape[0]):  # branch-free, so the loop vectorises
+        u = max(blo[d] - ahi[d], alo[d] - bhi[d], 0.0)
+        s += u * u
     return s
 
 
@@ -170,15 +165,10 @@ def _frame_bound(Z, oi, Ti, lo, hi, j, ends, thr, terms):  # pragma: no cover - 
         best = np.inf
         for g in range(S):
             b = 0.0
-            for d in range(Z.shape[1]):
+            for d in range(Z.shape[1]):  # branch-free, so the loop vectorises
                 v = Z[oi + p, d]
-                u = lo[j, g, d] - v
-                if u > 0.0:
-                    b += u * u
-                else:
-                    u = v - hi[j, g, d]
-                    if u > 0.0:
-                        b += u * u
+                u = max(lo[j, g, d] - v, v - hi[j, g, d], 0.0)
+                b += u * u
             if b < best:
                 best = b
         terms[p] = best
