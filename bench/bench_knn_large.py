@@ -17,20 +17,26 @@ Tables:
    DPs started and abandoned, exact DPs started and abandoned, and the exact DP cells as a
    share of the all-pairs cells. CPU time over wall time says how many cores worked.
 
-Figures (2026-12-18; one machine with 2 cores shared with other engineers' runs, load
-average 2.6-4.3 during the run; numba threads 2):
+Figures (2026-12-18; one machine with 2 cores shared with other engineers' runs; numba
+threads 2). Latest run, load average 1.0-2.4:
 
 ======================================  ===========================================
-exactness, N = 1,000, K = 10            ``ssd_matrix`` 29.5 s, ``ssd_neighbours`` 24.0 s
-                                        (1.2x); same neighbours: yes; max rel. diff 4.8e-14
-N = 20,000 (2.26 M frames, 66 values)   5,888 rows in 495 s (guard 8 min), 12.0 rows/s,
-                                        CPU / wall 1.20; all rows 1,672 s extrapolated:
-                                        **target (< 10 min) missed by 2.8x**
-per row of 20,000 candidates            90.9 % skipped by the box bounds, 6.6 % by the
-                                        frame bound; 486 reduced DPs (431 abandoned);
+exactness, N = 1,000, K = 10            ``ssd_matrix`` 15.2 s, ``ssd_neighbours`` 10.1 s
+                                        (1.5x); same neighbours: yes; max rel. diff 4.8e-14
+N = 20,000 (2.26 M frames, 66 values)   14,848 rows in 485 s (guard 8 min), 30.8 rows/s,
+                                        CPU / wall 1.89; all rows 652 s extrapolated:
+                                        **target (< 10 min) missed by 9 %**
+per row of 20,000 candidates            91.0 % skipped by the box bounds, 6.6 % by the
+                                        frame bound; 485 reduced DPs (430 abandoned);
                                         65 exact DPs (28 abandoned); exact DP cells 0.32 %
                                         of the all-pairs cells
 ======================================  ===========================================
+
+The run before the branch-free box distances (load average 2.6-4.3): 1,000 fragments
+24.0 s against the matrix's 29.5 s (1.2x), same neighbours; 20,000: 12.0 rows/s at CPU /
+wall 1.20, 1,672 s extrapolated from 5,888 rows. Interleaved on the same 2 x 128 rows of
+20,000, the branch-free distances gave 16.1-16.4 rows per CPU second against 10.1 before
+(same counters, same neighbours).
 
 Earlier measurements (same database): with 8 principal coordinates instead of 16, 3,000
 fragments ran at 16.5 rows/s with 150 exact DPs a row (16: 21.9 rows/s, 38 exact DPs);
@@ -38,14 +44,15 @@ fragments ran at 16.5 rows/s with 150 exact DPs a row (16: 21.9 rows/s, 38 exact
 second); bounding the rows below each DP row added about 10 %. The frame bound against 16
 finer boxes halved the reduced DPs on 20,000 (461 to 254 a row) but ran 2.2x slower (10.1
 against 4.7 rows per CPU second, 128 rows twice, interleaved): the frame bound itself then
-dominates. At 10.1 rows per CPU second, 20,000 rows are about 2,000 CPU seconds: even two
-idle cores would miss the target (about 16 min). The first 20,000 run
+dominates; with the branch-free distances it was still slower (13.1-13.7 against
+14.9-15.7 rows per CPU second). At about 16 rows per CPU second, 20,000 rows take about
+1,250 CPU seconds: two idle cores are needed to come near 10 minutes. The first 20,000 run
 (before that bound, load average 4-6) did 5.7 rows/s at CPU / wall 0.62, 3,537 s
 extrapolated. On 3,000 fragments, with the final K-th best known from the start, 202
 candidates a row would still pass the frame bound (218 did): the candidate order is close
 to ideal; what is left is the bounds' looseness against near-duplicate fragments (the
 isotropic noise of the generator is invisible to box and principal-coordinate bounds)
-and the reduced DPs, now most of the time.
+and the bounds' own cost (the frame bound and the reduced DPs).
 
 Run: ``.venv/bin/python -m bench.bench_knn_large [--fragments 20000] [--check 1000]
 [-k 10] [--max-minutes 10]``.
