@@ -19,8 +19,8 @@ to the neighbour graph: each fragment's exact `NEIGHBOURS_K` nearest fragments
 (:func:`app.motion.dtw_neighbours.ssd_neighbours`, rows in blocks of `GRAPH_CHUNK_ROWS` run
 as the same child jobs, which return their neighbours to the parent); the parent stores the
 symmetrised graph's edges as ``content_matches`` rows (O(N K)), groups the fragments by
-:func:`app.motion.clustering.graph_content_groups` and marks as matched the edges inside a
-group, so blend pairs are graph neighbours of the same content.
+:func:`app.motion.graph_clustering.graph_content_groups` and marks as matched the edges
+inside a group, so blend pairs are graph neighbours of the same content.
 """
 
 from __future__ import annotations
@@ -36,7 +36,7 @@ from sqlalchemy.orm import Session
 
 from app.errors import Conflict
 from app.models import ContentMatch, Fragment, Job, Take
-from app.motion import clustering, dtw, dtw_neighbours, pose
+from app.motion import clustering, dtw, dtw_neighbours, graph_clustering, pose
 from app.motion.skeleton import Motion
 from app.schemas.tasks import MatchingPayload, SsdRowsPayload
 from app.services.job_types import WAIT_FOR_CHILDREN, TaskContext
@@ -342,15 +342,15 @@ def _store_graph(session: Session, ids: list[int], idx: np.ndarray, dist: np.nda
     action = dict(session.execute(select(Fragment.id, Fragment.action).where(
         Fragment.id.in_(ids))).all()) if len(ids) <= INSERT_BATCH else {
         int(f): a for f, a in session.execute(select(Fragment.id, Fragment.action))}
-    labels = clustering.graph_content_groups(
+    labels = graph_clustering.graph_content_groups(
         [content_name(action[f]) for f in ids], idx, dist, n_clusters=n_clusters)
-    medoid_rows = {int(m) for m in clustering.graph_medoids(idx, dist, labels)}
+    medoid_rows = {int(m) for m in graph_clustering.graph_medoids(idx, dist, labels)}
     uniq = sorted(set(labels.tolist()))
     renum = {old: offset + n for n, old in enumerate(uniq)}
     for a in range(0, len(ids), INSERT_BATCH):  # every pair of a skeleton starts in it
         session.execute(delete(ContentMatch).where(
             ContentMatch.fragment_i_id.in_(ids[a : a + INSERT_BATCH])))
-    ea, eb, ew = clustering.graph_edges(idx, dist)
+    ea, eb, ew = graph_clustering.graph_edges(idx, dist)
     rows = [{"fragment_i_id": ids[x], "fragment_j_id": ids[y], "ssd": float(w),
              "matched": bool(labels[x] == labels[y])}
             for x, y, w in zip(ea.tolist(), eb.tolist(), ew.tolist(), strict=True)]

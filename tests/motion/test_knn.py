@@ -95,7 +95,7 @@ def _two_groups(seed: int, n: int):
 
 
 def test_graph_edges_are_the_symmetrised_neighbours():
-    from app.motion.clustering import graph_edges
+    from app.motion.graph_clustering import graph_edges
 
     seqs = _fragments(14, 25)
     idx, dist = dtw_neighbours.ssd_neighbours(seqs, 3)
@@ -110,7 +110,7 @@ def test_graph_edges_are_the_symmetrised_neighbours():
 
 
 def test_graph_clusters_find_separated_groups_and_their_medoids():
-    from app.motion.clustering import graph_clusters, graph_content_groups, graph_medoids
+    from app.motion.graph_clustering import graph_clusters, graph_content_groups, graph_medoids
 
     seqs = _two_groups(15, 24)
     truth = np.arange(24) % 2
@@ -133,7 +133,7 @@ def test_graph_clusters_find_separated_groups_and_their_medoids():
 
 
 def test_graph_functions_reject_bad_input():
-    from app.motion.clustering import graph_clusters, graph_edges
+    from app.motion.graph_clustering import graph_clusters, graph_edges
 
     with pytest.raises(ShapeError, match="shape"):
         graph_edges(np.zeros((3, 2), dtype=int), np.zeros((3, 1)))
