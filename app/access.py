@@ -30,7 +30,7 @@ with rows of two clients, an expert and an admin.
 
 One rule for rows, used by every service:
 
-- **the caller** is the signed-in :class:`~app.models.users.User`, passed to the service as
+- **the caller** is the signed-in :class:`~app.tables.users.User`, passed to the service as
   ``user``; a service never takes a role flag (``is_admin``) and never assumes an admin.
   Work that runs for nobody in particular (worker tasks, the CLI) calls the unchecked
   functions (``get_take``, ``get_job``, ``load_item_motion``...), never a checked one with a
@@ -52,13 +52,13 @@ from sqlalchemy import ColumnElement, Integer, String, and_, bindparam, false, o
 from sqlalchemy.orm import Session
 
 from app.errors import NotFound
-from app.models.fragments import Fragment
-from app.models.jobs import Job
-from app.models.labels import LabelAssignment, item_key
-from app.models.project import PROJECT_ROW_ID, Anchor, ProjectSettings
-from app.models.takes import Take
-from app.models.transfers import Transfer
-from app.models.users import User
+from app.tables.fragments import Fragment
+from app.tables.jobs import Job
+from app.tables.labels import LabelAssignment, item_key
+from app.tables.project import PROJECT_ROW_ID, Anchor, ProjectSettings
+from app.tables.takes import Take
+from app.tables.transfers import Transfer
+from app.tables.users import User
 
 Scope = Literal["all", "owner", "self", "item"]
 

@@ -40,9 +40,9 @@ from app.api.routes import (
     labels,
     library,
     matching,
-    models,
     project,
     takes,
+    trained_models,
     transfers,
     users,
     workers,
@@ -56,7 +56,7 @@ access_logger = logging.getLogger("motionstyle.access")
 API_PREFIX = "/api/v1"
 #: The route modules whose ``router`` is served under ``API_PREFIX``, in inclusion order.
 API_ROUTES = (
-    auth, users, project, anchors, takes, fragments, labels, matching, blends, models,
+    auth, users, project, anchors, takes, fragments, labels, matching, blends, trained_models,
     evaluations, transfers, dataset, library, jobs, workers,
 )  # fmt: skip
 #: Their names under ``app.api.routes``, for tests that walk every route.

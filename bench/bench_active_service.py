@@ -207,8 +207,8 @@ def generate_pool(db: Database, count: int, seed: int) -> list[int]:
     estimates are deleted (see the module notes). Returns the unflagged blend ids."""
     import sqlalchemy as sa
 
-    from app.models import Blend, Label
     from app.services.blends import enqueue_blend_generation
+    from app.tables import Blend, Label
 
     with db.factory() as session:
         enqueue_blend_generation(session, count=count, seed=seed, strategy="random")
@@ -267,8 +267,8 @@ def experts_of(name: str, seed: int, noise: float, bias: float) -> list:
 
 def rate_fragments(db: Database, experts: list[int], raters: list, desc: dict) -> None:
     """Every expert rates every seed fragment once (not counted as labels)."""
-    from app.models import User
     from app.services.labels import submit_label
+    from app.tables import User
 
     with db.factory() as session:
         for uid, rater in zip(experts, raters, strict=True):
@@ -284,7 +284,7 @@ def _values(rater, key: str, d) -> dict[str, float]:
 
 def train(db: Database) -> int:
     """One training job through the worker path; returns the active model's id."""
-    from app.services.models import active_model
+    from app.services.trained_models import active_model
     from app.services.training import enqueue_training
 
     with db.factory() as session:
@@ -296,7 +296,7 @@ def train(db: Database) -> int:
 
 def test_mse(db: Database, test_pairs, test_alpha, E_test) -> np.ndarray:
     """Per-factor test MSE (3,) of the active model's artefact on the held-out blends."""
-    from app.services.models import active_model, load_model_artifact
+    from app.services.trained_models import active_model, load_model_artifact
     from app.style.features import build_z
 
     with db.factory() as session:
@@ -315,10 +315,10 @@ def labelling_loop(db: Database, experts: list[int], raters: list, desc: dict, *
     """
     import sqlalchemy as sa
 
-    from app.models import User
-    from app.models.labels import LabelQueueItem
     from app.services.handout import next_item
     from app.services.labels import submit_label
+    from app.tables import User
+    from app.tables.labels import LabelQueueItem
 
     out = {"n_labels": [], "mse_per_factor": [], "models": 0, "scored": []}
     n = 0
@@ -355,7 +355,7 @@ def run(args) -> dict:
     """Every curve: ``{rater: {"active": (S, B), "random": (S, B), "floor": (S,), ...}}``."""
     import sqlalchemy as sa
 
-    from app.models import Blend, Fragment
+    from app.tables import Blend, Fragment
 
     budgets = list(range(args.start, args.max_labels + 1, args.step))
     tmp = Path(tempfile.mkdtemp(prefix="bench_active_service_"))

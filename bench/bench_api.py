@@ -62,10 +62,10 @@ def _seed(url: str, n_experts: int, n_items: int) -> list[str]:
     """Migrate, add users and fragments; return the experts' tokens."""
     from app.db import build_engine, build_session_factory
     from app.migrate import migrate
-    from app.models import Fragment
     from app.services.project import get_project_settings
     from app.services.takes import create_take
     from app.services.users import create_user
+    from app.tables import Fragment
     from tests.factories import tiny_bvh
 
     migrate(url)

@@ -70,7 +70,7 @@ def _score_items(url: str) -> int:
     import sqlalchemy as sa
 
     from app.db import build_engine
-    from app.models.labels import LabelQueueItem
+    from app.tables.labels import LabelQueueItem
 
     engine = build_engine(url)
     try:

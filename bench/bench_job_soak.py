@@ -55,8 +55,8 @@ if str(REPO_ROOT) not in sys.path:  # run as a script from anywhere
     sys.path.insert(0, str(REPO_ROOT))
 
 from app.db import build_engine, build_session_factory  # noqa: E402
-from app.models.base import utcnow  # noqa: E402
 from app.services import jobs  # noqa: E402
+from app.tables.base import utcnow  # noqa: E402
 from bench.bench_queue import temporary_database  # noqa: E402
 from bench.common import print_table  # noqa: E402
 

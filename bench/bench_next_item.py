@@ -48,9 +48,9 @@ def _scan_choice():
     peer). Same rules without information scores; O(items)."""
     from sqlalchemy import BigInteger, and_, bindparam, case, func, select
 
-    from app.models import Label, LabelAssignment, LabelCount
     from app.services import handout
     from app.services.label_queue import _HELD_BY_OTHERS, _LABELS_PER_ITEM, _USER
+    from app.tables import Label, LabelAssignment, LabelCount
 
     items = handout._items_query(with_order=True).element.cte("items").prefix_with("MATERIALIZED")
     held = (
@@ -101,11 +101,11 @@ def _scan_choice():
 def _seed(session, n_items: int, share: float):
     import sqlalchemy as sa
 
-    from app.models import Fragment, Label
-    from app.models.labels import item_key
     from app.services.project import get_project_settings, update_project_settings
     from app.services.takes import create_take
     from app.services.users import create_user
+    from app.tables import Fragment, Label
+    from app.tables.labels import item_key
     from tests.factories import tiny_bvh
 
     get_project_settings(session)
@@ -139,10 +139,10 @@ def _measure(url: str, n_items: int, share: float, repeats: int, explain: bool) 
 
     from app.db import build_engine, build_session_factory
     from app.migrate import migrate
-    from app.models import LabelAssignment
-    from app.models.labels import LabelQueueItem
     from app.services import handout
     from app.services import label_queue as queue
+    from app.tables import LabelAssignment
+    from app.tables.labels import LabelQueueItem
 
     migrate(url)
     engine = build_engine(url)

@@ -53,11 +53,11 @@ def _targets(n: int) -> list[dict[str, float]]:
 def run(seconds: float, n_targets: int, repeat: int) -> dict:
     from app.db import build_engine, build_session_factory
     from app.migrate import migrate
-    from app.models import User
     from app.services.demo import seed_demo
     from app.services.previews import preview_cache, preview_transfer
     from app.services.takes import add_take_from_motion
     from app.settings import Settings
+    from app.tables import User
     from worker.loop import drain
 
     with tempfile.TemporaryDirectory() as tmp:

@@ -49,9 +49,9 @@ if str(REPO_ROOT) not in sys.path:  # run as a script from anywhere
 
 from app.db import build_engine, build_session_factory  # noqa: E402
 from app.migrate import migrate  # noqa: E402
-from app.models import Job, User, WorkerHeartbeat  # noqa: E402
 from app.services.jobs import claim_next  # noqa: E402
 from app.settings import Settings  # noqa: E402
+from app.tables import Job, User, WorkerHeartbeat  # noqa: E402
 from worker.loop import Worker  # noqa: E402
 from worker.pool import run_worker_process, settings_values  # noqa: E402
 
@@ -250,10 +250,10 @@ def _quantile(values: list[float], q: float) -> float:
 
 def stage_fragments(url: str, n_fragments: int, window: int) -> dict[str, Any]:
     """Store Bandai takes and cut ``n_fragments`` windows of ``window`` frames from them."""
-    from app.models import Fragment
     from app.motion import bvh
     from app.services.estimates import store_estimates
     from app.services.takes import add_take_from_motion
+    from app.tables import Fragment
 
     factory = build_session_factory(build_engine(url))
     files = sorted(p for p in BANDAI_DIR.glob("*.bvh") if p.name != TRANSFER_INPUT)
@@ -282,9 +282,9 @@ def stage_fragments(url: str, n_fragments: int, window: int) -> dict[str, Any]:
 def bench_chunked(url: str, settings: Settings, workers: list[int]) -> list[dict]:
     import numpy as np
 
-    from app.models import ContentMatch
     from app.motion import dtw
     from app.services.matching import enqueue_matching
+    from app.tables import ContentMatch
 
     dtw.ssd(np.zeros((3, 2)), np.zeros((4, 2)))  # compile (or load) the kernels once
     factory = build_session_factory(build_engine(url))

@@ -7,10 +7,10 @@ import logging
 from alembic import context
 from sqlalchemy import Connection
 
-import app.models  # noqa: F401 - registers every table on Base.metadata
+import app.tables  # noqa: F401 - registers every table on Base.metadata
 from app.db import build_engine
-from app.models.base import Base
 from app.settings import get_settings
+from app.tables.base import Base
 
 logger = logging.getLogger("alembic.env")
 config = context.config

@@ -27,8 +27,8 @@ from sqlalchemy.orm import Session, sessionmaker
 
 from app.db import build_engine, build_session_factory
 from app.migrate import migrate
-from app.models import Base
 from app.settings import Settings
+from app.tables import Base
 
 # The server secret of ``test_settings``: tokens made by ``make_user`` are keyed with it.
 TEST_SECRET_KEY = "test-secret-key-not-for-production-0123456789"

@@ -13,9 +13,9 @@ import factory
 import numpy as np
 from factory.alchemy import SQLAlchemyModelFactory
 
-from app.models import Blend, Fragment, Label, Take, User, item_key
 from app.motion import bvh
 from app.services.skeletons import get_or_create_skeleton, motion_to_npz
+from app.tables import Blend, Fragment, Label, Take, User, item_key
 
 _FACTORIES: list[type[SQLAlchemyModelFactory]] = []
 

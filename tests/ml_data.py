@@ -10,9 +10,9 @@ from __future__ import annotations
 import sqlalchemy as sa
 from sqlalchemy.orm import Session, sessionmaker
 
-from app.models import Base, Job
 from app.services.demo import seed_demo
 from app.settings import Settings
+from app.tables import Base, Job
 from worker.loop import drain
 
 N_PERFORMERS = 4  # 4 takes x 5 actions = 20 fragments

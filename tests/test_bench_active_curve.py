@@ -68,7 +68,7 @@ def service_db(tmp_path_factory):
     blend_ids = svc.generate_pool(base, 30, seed=3)
     import sqlalchemy as sa
 
-    from app.models import Fragment
+    from app.tables import Fragment
 
     with base.factory() as session:
         frag_ids = list(session.scalars(sa.select(Fragment.id).order_by(Fragment.id)))
@@ -82,7 +82,7 @@ def service_db(tmp_path_factory):
 
 def _loop(service_db, strategy: str, tmp_path):
     svc, base, experts, raters, desc, blend_ids = service_db
-    from app.models import Blend
+    from app.tables import Blend
 
     db = base.copy(tmp_path / f"{strategy}.db")
     with db.factory() as session:  # two test rows on the pair of a pool blend
@@ -102,8 +102,8 @@ def test_the_service_loop_labels_trains_and_scores_through_the_service(
 ):
     import sqlalchemy as sa
 
-    from app.models import Label, TrainedModel
-    from app.models.labels import LabelQueueItem
+    from app.tables import Label, TrainedModel
+    from app.tables.labels import LabelQueueItem
 
     svc, _, experts, _, _, blend_ids = service_db
     db, curve = _loop(service_db, strategy, tmp_path)

@@ -13,7 +13,7 @@ from alembic.script import ScriptDirectory
 
 from app.db import build_engine
 from app.migrate import alembic_config, current_revision, downgrade, migrate
-from app.models import Base
+from app.tables import Base
 from tests.dbfixtures import create_postgres_database, drop_postgres_database
 
 
@@ -77,9 +77,9 @@ def test_0004_replaces_stale_estimates_by_a_recompute_job(empty_db_url, tmp_path
     """Estimates stored before 0004 are deleted at upgrade, a recompute job is queued, and
     the worker stores estimates from the current descriptors for every item it can."""
     from app.db import build_session_factory
-    from app.models import Job, Label, item_key
     from app.services.estimates import RECOMPUTE_TASK, estimate_items
     from app.settings import Settings
+    from app.tables import Job, Label, item_key
     from tests import factories
     from worker.loop import drain
 

@@ -8,8 +8,8 @@ from typing import TYPE_CHECKING
 
 from sqlalchemy.exc import SQLAlchemyError
 
-from app.models.base import utcnow
 from app.services import jobs
+from app.tables.base import utcnow
 from worker.context import JobContext
 
 if TYPE_CHECKING:

@@ -31,12 +31,12 @@ from typing import Any
 from sqlalchemy.exc import SQLAlchemyError
 from sqlalchemy.orm import Session, sessionmaker
 
-from app.models.base import utcnow
 from app.schemas.tasks import parse_payload
 from app.services import jobs
 from app.services.job_types import ClaimedJob, JobCancelled, JobReleased, job_logger
 from app.services.workers import register_worker, write_worker_state
 from app.settings import Settings
+from app.tables.base import utcnow
 from worker.context import JobContext
 from worker.heartbeat import Heartbeat
 from worker.retry import RetryPolicy

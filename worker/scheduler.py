@@ -30,13 +30,13 @@ from croniter import CroniterBadDateError, CroniterError, croniter
 from sqlalchemy.orm import Session, sessionmaker
 
 from app.errors import InvalidInput
-from app.models.base import utcnow
 from app.services import jobs as jobs_service
 from app.services import retrain_schedule
 from app.settings import Settings
+from app.tables.base import utcnow
 
 if TYPE_CHECKING:
-    from app.models.jobs import Job
+    from app.tables.jobs import Job
 
 SCHEDULER_TICK_INTERVAL_S = 5.0
 PRUNE_INTERVAL_S = 60.0

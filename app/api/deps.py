@@ -12,9 +12,9 @@ from fastapi.security import APIKeyCookie, HTTPAuthorizationCredentials, HTTPBea
 from sqlalchemy.orm import Session
 
 from app.errors import Forbidden, Unauthorized
-from app.models.users import User
 from app.services import auth as auth_service
 from app.settings import Settings
+from app.tables.users import User
 
 SESSION_COOKIE = "motionstyle_session"
 

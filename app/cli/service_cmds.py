@@ -13,8 +13,8 @@ from datetime import UTC, datetime, timedelta
 from sqlalchemy.orm import Session
 
 from app.errors import AppError
-from app.models.users import ROLES
 from app.settings import get_settings
+from app.tables.users import ROLES
 
 logger = logging.getLogger(__name__)
 

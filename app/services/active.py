@@ -20,7 +20,7 @@ from sqlalchemy.orm import Session
 
 from app.errors import Conflict
 from app.services import label_queue
-from app.services.models import active_model, load_model_artifact
+from app.services.trained_models import active_model, load_model_artifact
 from app.style.active import propose_candidates
 from app.style.blend_plan import BlendPlan, plan_blends
 from app.style.kernel_ridge import TunedKernelRidge

@@ -26,10 +26,10 @@ import numpy as np
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
-from app.models.labels import Label
-from app.models.users import User
 from app.services.training import combined_efforts
 from app.style.vocabulary import FACTORS
+from app.tables.labels import Label
+from app.tables.users import User
 
 MIN_ITEMS = 2
 #: The calibration's ``min_shared`` default (:func:`app.style.experts.fit_calibration`).

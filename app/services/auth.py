@@ -26,8 +26,8 @@ from sqlalchemy import delete, select, update
 from sqlalchemy.orm import Session
 
 from app.errors import NotFound, Unauthorized
-from app.models.auth import ApiToken, LoginCode, UserSession
-from app.models.users import User
+from app.tables.auth import ApiToken, LoginCode, UserSession
+from app.tables.users import User
 
 SECRET_BYTES = 32
 LAST_SEEN_RESOLUTION_S = 300.0  # a session's last_seen is written at most this often

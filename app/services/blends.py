@@ -27,7 +27,6 @@ from sqlalchemy import func, or_, select
 from sqlalchemy.orm import Session, aliased
 
 from app.errors import Conflict, InvalidInput, NotFound
-from app.models import Blend, ContentMatch, Fragment, Job, Take, TrainedModel
 from app.motion import interpolation, quality
 from app.motion.skeleton import Motion
 from app.schemas.tasks import BlendChunkPayload, BlendGenerationPayload, parse_payload
@@ -39,6 +38,7 @@ from app.services.motion_views import load_item_motion
 from app.services.skeletons import motion_to_npz
 from app.style.blend_plan import plan_blends
 from app.style.vocabulary import ALPHA_RANGE
+from app.tables import Blend, ContentMatch, Fragment, Job, Take, TrainedModel
 
 __all__ = [
     "CHUNK_ITEMS",

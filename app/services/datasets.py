@@ -38,7 +38,6 @@ from sqlalchemy.orm import Session
 
 from app.errors import Conflict, InvalidInput, NotFound, PayloadTooLarge
 from app.folders import dataset as folder
-from app.models import Blend, DatasetExport, Fragment, Job, Label, Take, User, item_key
 from app.motion import bvh, quality
 from app.motion.errors import MotionError
 from app.schemas.dataset import DatasetImportResult
@@ -54,6 +53,7 @@ from app.services.skeletons import motion_to_npz
 from app.services.takes import add_take_from_motion
 from app.style import dataset as dataset_format
 from app.style.vocabulary import ALPHA_RANGE
+from app.tables import Blend, DatasetExport, Fragment, Job, Label, Take, User, item_key
 
 __all__ = [
     "ESTIMATE_ANNOTATOR",

@@ -24,7 +24,6 @@ from sqlalchemy import delete, func, or_, select, text
 from sqlalchemy.orm import Session, sessionmaker
 
 from app.demo.corpus import demo_corpus
-from app.models import Blend, Fragment, Take, TrainedModel, Transfer
 from app.schemas.tasks import BlendGenerationPayload, DemoPayload, MatchingPayload, TrainPayload
 from app.services.blends import GENERATE_TASK
 from app.services.estimates import estimate_motions, store_estimate_values
@@ -35,6 +34,7 @@ from app.services.takes import add_take_from_motion
 from app.services.training import TRAIN_TASK
 from app.settings import Settings
 from app.style.vocabulary import ALPHA_RANGE
+from app.tables import Blend, Fragment, Take, TrainedModel, Transfer
 
 __all__ = [
     "DEMO_BLENDS",

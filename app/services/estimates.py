@@ -22,8 +22,6 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from app import access
-from app.models import Blend, Fragment, Label, item_key
-from app.models.users import User
 from app.motion.errors import MotionError
 from app.motion.skeleton import Motion
 from app.schemas.common import EffortValues
@@ -32,6 +30,8 @@ from app.services.job_types import TaskContext
 from app.services.labels import upsert_estimate
 from app.services.motion_views import load_item_motion
 from app.style.effort import EffortEstimator, motion_descriptors
+from app.tables import Blend, Fragment, Label, item_key
+from app.tables.users import User
 
 __all__ = [
     "MIN_EXPERT_ITEMS",

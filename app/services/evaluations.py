@@ -29,7 +29,6 @@ from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
 from app.errors import Conflict, InvalidInput, NotFound
-from app.models import Evaluation, Job, Label
 from app.schemas.tasks import EvaluationPayload, EvaluationSplitsPayload
 from app.services.job_types import WAIT_FOR_CHILDREN, TaskContext
 from app.services.jobs import enqueue_job, find_job_result_row, scoped_key, status_from_job
@@ -39,6 +38,7 @@ from app.style.headroom import noise_floor
 from app.style.models import MODEL_LABELS
 from app.style.plots import table1_png
 from app.style.vocabulary import FACTORS, MODEL_KINDS
+from app.tables import Evaluation, Job, Label
 
 __all__ = [
     "CHUNK_SPLITS",

@@ -9,12 +9,12 @@ from sqlalchemy.orm import Session
 
 from app import access
 from app.errors import Conflict, InvalidInput, NotFound
-from app.models.blends import Blend
-from app.models.fragments import Fragment
-from app.models.users import User
 from app.motion.skeleton import Motion
 from app.services.skeletons import motion_from_npz
 from app.services.takes import get_take
+from app.tables.blends import Blend
+from app.tables.fragments import Fragment
+from app.tables.users import User
 
 
 def create_fragment(

@@ -18,13 +18,13 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from app.errors import Conflict, InvalidInput
-from app.models.fragments import Fragment
-from app.models.takes import Take
 from app.motion.errors import MotionError
 from app.motion.gait import GaitCycle, find_gait_cycles
 from app.services.fragments import create_fragments
 from app.services.skeletons import motion_from_npz
 from app.services.takes import get_take
+from app.tables.fragments import Fragment
+from app.tables.takes import Take
 
 #: Locomotion words looked for in a take's name (longest first), for the suggested action.
 GAIT_WORDS = ("walk-back", "walk-left", "walk-right", "walk", "run", "dash", "jog", "march")

@@ -60,21 +60,21 @@ from sqlalchemy import (
 from sqlalchemy.orm import Session
 
 from app.errors import Conflict
-from app.models.base import utcnow
-from app.models.blends import Blend
-from app.models.fragments import Fragment
-from app.models.labels import (
+from app.services.label_queue import choose_fresh, progress_rows
+from app.services.labels import check_item, get_estimate, item_columns
+from app.services.project import get_project_settings, motion_url
+from app.tables.base import utcnow
+from app.tables.blends import Blend
+from app.tables.fragments import Fragment
+from app.tables.labels import (
     Label,
     LabelAssignment,
     LabelProgress,
     item_key,
     parse_item_key,
 )
-from app.models.project import PROJECT_ROW_ID, ProjectSettings
-from app.models.users import User
-from app.services.label_queue import choose_fresh, progress_rows
-from app.services.labels import check_item, get_estimate, item_columns
-from app.services.project import get_project_settings, motion_url
+from app.tables.project import PROJECT_ROW_ID, ProjectSettings
+from app.tables.users import User
 
 RECENT_EXCLUDED_FROM_REPEATS = 3  # never repeat one of the expert's last N items
 ASSIGNMENT_HOLD_S = 1800.0  # an unsubmitted item counts as "being labelled" this long

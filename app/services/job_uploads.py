@@ -12,7 +12,7 @@ from __future__ import annotations
 from sqlalchemy import delete, select
 from sqlalchemy.orm import Session
 
-from app.models.jobs import JobUpload
+from app.tables.jobs import JobUpload
 
 __all__ = ["attach_upload", "discard_upload", "read_upload"]
 

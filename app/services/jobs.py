@@ -39,9 +39,6 @@ from sqlalchemy.orm import Session, aliased, sessionmaker
 
 from app import access
 from app.errors import Conflict, InvalidInput, NotFound
-from app.models.base import Base, utcnow
-from app.models.jobs import ACTIVE_STATUSES, FINISHED_STATUSES, JOB_STATUSES, Job
-from app.models.users import User
 from app.schemas.tasks import TaskPayload, parse_payload, payload_json
 from app.services.job_types import (
     WAIT_FOR_CHILDREN,
@@ -52,6 +49,9 @@ from app.services.job_types import (
     logger,
 )
 from app.settings import Settings
+from app.tables.base import Base, utcnow
+from app.tables.jobs import ACTIVE_STATUSES, FINISHED_STATUSES, JOB_STATUSES, Job
+from app.tables.users import User
 
 __all__ = [
     "NOTIFY_CHANNEL",

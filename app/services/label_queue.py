@@ -76,8 +76,8 @@ from sqlalchemy import (
 )
 from sqlalchemy.orm import Session
 
-from app.models.blends import Blend
-from app.models.labels import (
+from app.tables.blends import Blend
+from app.tables.labels import (
     Label,
     LabelAssignment,
     LabelProgress,
@@ -348,7 +348,7 @@ def information_scores(session: Session) -> tuple[dict[str, float], int | None]:
     see the module notes); ``({}, None)`` without an active model."""
     from app.errors import Conflict
     from app.services.active import _krr_of as uncertainty_model  # the blend planner's
-    from app.services.models import active_model, load_model_artifact
+    from app.services.trained_models import active_model, load_model_artifact
     from app.style.active import information_scores as score_rows
     from app.style.features import build_z
 

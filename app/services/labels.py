@@ -33,12 +33,12 @@ from sqlalchemy.orm import Session
 
 from app import access
 from app.errors import Conflict, InvalidInput, NotFound
-from app.models.base import utcnow
-from app.models.blends import Blend
-from app.models.fragments import Fragment
-from app.models.labels import Label, LabelAssignment, LabelEvent, item_key, parse_item_key
-from app.models.users import User
 from app.style.vocabulary import EFFORT_RANGE, FACTORS
+from app.tables.base import utcnow
+from app.tables.blends import Blend
+from app.tables.fragments import Fragment
+from app.tables.labels import Label, LabelAssignment, LabelEvent, item_key, parse_item_key
+from app.tables.users import User
 
 _USER = bindparam("user_id", type_=Integer)
 

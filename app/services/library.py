@@ -35,7 +35,6 @@ from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
 from app.errors import AppError, Conflict, InvalidInput
-from app.models import Fragment, Job, LibraryFile, SkeletonRow, Take
 from app.motion.errors import MotionError
 from app.motion.skeleton import Motion
 from app.schemas.library import (
@@ -50,6 +49,7 @@ from app.services.library_actions import ActionRule
 from app.services.skeletons import get_or_create_skeleton
 from app.services.takes import add_parsed_take, parse_take_bytes
 from app.settings import Settings
+from app.tables import Fragment, Job, LibraryFile, SkeletonRow, Take
 
 if TYPE_CHECKING:  # the protocol tasks are typed with
     from app.services.job_types import TaskContext

@@ -35,13 +35,13 @@ from sqlalchemy import delete, func, insert, select, update
 from sqlalchemy.orm import Session
 
 from app.errors import Conflict
-from app.models import ContentMatch, Fragment, Job, Take
 from app.motion import clustering, dtw, dtw_neighbours, graph_clustering, pose
 from app.motion.skeleton import Motion
 from app.schemas.tasks import MatchingPayload, SsdRowsPayload
 from app.services.job_types import WAIT_FOR_CHILDREN, TaskContext
 from app.services.jobs import enqueue_job, scoped_key
 from app.services.takes import load_take_motion
+from app.tables import ContentMatch, Fragment, Job, Take
 
 __all__ = [
     "CHUNK_ROWS",

@@ -14,14 +14,14 @@ from sqlalchemy.orm import Session
 
 from app import access
 from app.errors import InvalidInput, NotFound
-from app.models.blends import Blend
-from app.models.users import User
 from app.motion import bvh, quality
 from app.motion.ik import find_leg_chains
 from app.motion.kinematics import forward_kinematics
 from app.motion.skeleton import Motion
 from app.services.fragments import load_fragment_motion
 from app.services.skeletons import motion_from_npz
+from app.tables.blends import Blend
+from app.tables.users import User
 
 POSITION_DECIMALS = 3
 ITEM_TYPES = ("fragment", "blend")

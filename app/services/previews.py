@@ -24,16 +24,16 @@ from typing import Any
 from sqlalchemy.orm import Session
 
 from app.errors import InvalidInput
-from app.models import User
 from app.services.blends import json_ready
-from app.services.models import active_model, load_model_artifact
 from app.services.motion_views import motion_view
 from app.services.takes import get_readable_take, load_take_motion
+from app.services.trained_models import active_model, load_model_artifact
 from app.services.transfers import check_take_fits_model, model_fragment_table
 from app.settings import DEFAULT_PREVIEW_MAX_SECONDS
 from app.style.transfer.database import database_from_table
 from app.style.transfer.segmenting import Segmented, segment_input
 from app.style.transfer.synthesis import synthesize
+from app.tables import User
 
 __all__ = [
     "PREVIEW_CACHE_SIZE",

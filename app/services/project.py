@@ -10,11 +10,11 @@ from sqlalchemy.orm import Session
 
 from app import access
 from app.errors import InvalidInput, NotFound
-from app.models.blends import Blend
-from app.models.fragments import Fragment
-from app.models.labels import item_key
-from app.models.project import PROJECT_ROW_ID, Anchor, ProjectSettings
-from app.models.users import User
+from app.tables.blends import Blend
+from app.tables.fragments import Fragment
+from app.tables.labels import item_key
+from app.tables.project import PROJECT_ROW_ID, Anchor, ProjectSettings
+from app.tables.users import User
 
 POLES_BY_FACTOR = {
     "flow": ("bound", "free"),

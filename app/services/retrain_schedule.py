@@ -29,12 +29,12 @@ from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session, sessionmaker
 
 from app.errors import Conflict
-from app.models.jobs import Job, SchedulerLock
-from app.models.labels import Label, LabelEvent
-from app.models.trained_models import TrainedModel
 from app.services import jobs as jobs_service
 from app.services.jobs import scoped_key
 from app.services.training import enqueue_training
+from app.tables.jobs import Job, SchedulerLock
+from app.tables.labels import Label, LabelEvent
+from app.tables.trained_models import TrainedModel
 
 __all__ = [
     "RETRAIN_TASK",

@@ -23,8 +23,8 @@ from sqlalchemy import select
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
-from app.models.skeletons import SkeletonRow
 from app.motion.skeleton import Joint, Motion, Skeleton
+from app.tables.skeletons import SkeletonRow
 
 NPZ_KEYS = ("rotations", "translations", "frame_time", "skeleton")
 

@@ -10,11 +10,11 @@ from sqlalchemy.orm import Session
 
 from app import access
 from app.errors import InvalidInput, NotFound, PayloadTooLarge
-from app.models.takes import TAKE_SOURCES, Take
-from app.models.users import User
 from app.motion import bvh
 from app.motion.skeleton import Motion
 from app.services.skeletons import get_or_create_skeleton, motion_from_npz, motion_to_npz
+from app.tables.takes import TAKE_SOURCES, Take
+from app.tables.users import User
 
 MAX_NAME_CHARS = 255
 

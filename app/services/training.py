@@ -42,7 +42,6 @@ from sqlalchemy import func, select, update
 from sqlalchemy.orm import Session
 
 from app.errors import Conflict, InvalidInput
-from app.models import Blend, Fragment, Job, Label, Take, TrainedModel
 from app.schemas.tasks import TrainPayload
 from app.services.job_types import TaskContext
 from app.services.jobs import enqueue_job, scoped_key
@@ -54,6 +53,7 @@ from app.style.evaluation import compare_on_folds
 from app.style.experts import ExpertCalibration, combine_labels
 from app.style.features import build_z, fit_content_basis
 from app.style.vocabulary import MODEL_KINDS
+from app.tables import Blend, Fragment, Job, Label, Take, TrainedModel
 
 __all__ = [
     "MIN_TRAINING_ROWS",

@@ -22,18 +22,11 @@ from sqlalchemy.orm import Session
 
 from app import access
 from app.errors import Conflict, NotFound
-from app.models import ContentMatch, Fragment, Job, Take, TrainedModel, Transfer, User
 from app.schemas.tasks import TransferPayload
 from app.services.blends import json_ready
 from app.services.job_types import TaskContext
 from app.services.jobs import enqueue_job, find_job_result_row, scoped_key, status_from_job
 from app.services.matching import content_name
-from app.services.models import (
-    active_model,
-    get_model,
-    load_model_artifact,
-    model_skeleton_id,
-)
 from app.services.motion_views import load_item_motion
 from app.services.takes import (
     add_take_from_motion,
@@ -41,8 +34,15 @@ from app.services.takes import (
     get_take,
     load_take_motion,
 )
+from app.services.trained_models import (
+    active_model,
+    get_model,
+    load_model_artifact,
+    model_skeleton_id,
+)
 from app.style.transfer.database import FragmentTable
 from app.style.transfer.pipeline import restyle
+from app.tables import ContentMatch, Fragment, Job, Take, TrainedModel, Transfer, User
 
 __all__ = [
     "TRANSFER_TASK",

@@ -9,9 +9,9 @@ from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
 from app.errors import Conflict, InvalidInput, NotFound
-from app.models.auth import LoginCode
-from app.models.users import ROLES, User
 from app.services import auth
+from app.tables.auth import LoginCode
+from app.tables.users import ROLES, User
 
 logger = logging.getLogger(__name__)
 FIRST_ADMIN_NAME = "admin"

@@ -11,9 +11,9 @@ from typing import Any
 from sqlalchemy import func, select, update
 from sqlalchemy.orm import Session
 
-from app.models.base import utcnow
-from app.models.jobs import WorkerHeartbeat
 from app.settings import Settings
+from app.tables.base import utcnow
+from app.tables.jobs import WorkerHeartbeat
 
 __all__ = ["list_workers", "register_worker", "write_worker_state"]
 

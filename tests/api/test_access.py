@@ -10,7 +10,7 @@ from fastapi.routing import APIRoute
 
 from app.access import ACCESS
 from app.main import API_PREFIX, ROUTE_MODULES
-from app.models import Job, Label, Transfer
+from app.tables import Job, Label, Transfer
 from tests.dbfixtures import make_user
 from tests.factories import BlendFactory, FragmentFactory, LabelFactory, TakeFactory
 
@@ -237,7 +237,7 @@ def test_the_motion_check_of_the_labelling_hot_path_is_one_index_probe(session, 
 def test_a_client_reads_the_fragments_of_the_takes_it_may_read(
     client, admin, expert, client_user, owned, session
 ):
-    from app.models import Take
+    from app.tables import Take
 
     frags = {key: FragmentFactory(take=session.get(Take, owned[key]), action=key)
              for key in ("corpus", "demo", "mine", "theirs", "their_result")}
@@ -264,7 +264,7 @@ def test_a_client_reads_the_fragments_of_the_takes_it_may_read(
 
 def test_jobs_are_their_creators_and_the_admins(client, admin, expert, client_user, owned,
                                                session):
-    from app.models import Job
+    from app.tables import Job
 
     jobs = {}
     for key, user_id in (("mine", client_user.id), ("theirs", owned["other"].id),

@@ -10,9 +10,9 @@ import pytest
 import sqlalchemy as sa
 
 from app.errors import Unauthorized
-from app.models import ApiToken, LoginCode, User, UserSession
 from app.services import auth
 from app.settings import Settings
+from app.tables import ApiToken, LoginCode, User, UserSession
 from tests.dbfixtures import TEST_SECRET_KEY
 
 COOKIE = "motionstyle_session"

@@ -5,9 +5,9 @@ from __future__ import annotations
 import pytest
 import sqlalchemy as sa
 
-from app.models import Fragment, Job
 from app.motion import bvh
 from app.services import matching
+from app.tables import Fragment, Job
 from tests.factories import FragmentFactory
 from tests.ml_data import assert_succeeded, count, run_jobs, seed_small
 

@@ -23,7 +23,6 @@ from app.client import (
     WaitTimeout,
 )
 from app.demo.corpus import demo_corpus
-from app.models.base import utcnow
 from app.motion import bvh
 from app.schemas.jobs import JobRead
 from app.schemas.takes import TakeRead
@@ -32,6 +31,7 @@ from app.schemas.users import UserRead
 from app.services.jobs import enqueue_job
 from app.services.training import TRAIN_TASK, enqueue_training
 from app.settings import Settings
+from app.tables.base import utcnow
 
 WAIT_S = 120.0  # an upper bound only: every wait returns as soon as the job has finished
 

@@ -7,8 +7,8 @@ import zipfile
 
 import pytest
 
-from app.models import Blend, Fragment, Job, Label, Take
-from app.models.jobs import JobUpload
+from app.tables import Blend, Fragment, Job, Label, Take
+from app.tables.jobs import JobUpload
 from tests.dbfixtures import empty_all_tables, make_user
 from tests.ml_data import count, prepare_small
 

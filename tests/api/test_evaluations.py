@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from app.models import Evaluation, Job
+from app.tables import Evaluation, Job
 from tests.ml_data import assert_succeeded, count, prepare_small, run_jobs
 
 URL = "/api/v1/evaluations"

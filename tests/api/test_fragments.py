@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import sqlalchemy as sa
 
-from app.models import Fragment, Label
 from app.motion import bvh
+from app.tables import Fragment, Label
 from tests.factories import BlendFactory, FragmentFactory, LabelFactory, TakeFactory
 
 

@@ -5,8 +5,8 @@ from __future__ import annotations
 import pytest
 import sqlalchemy as sa
 
-from app.models import Fragment
 from app.motion import bvh
+from app.tables import Fragment
 from tests.factories import FragmentFactory, TakeFactory
 from tests.walker import walker
 

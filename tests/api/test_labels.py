@@ -8,8 +8,8 @@ import httpx
 import pytest
 import sqlalchemy as sa
 
-from app.models import Label, LabelAssignment, LabelEvent
 from app.services.labels import upsert_estimate
+from app.tables import Label, LabelAssignment, LabelEvent
 from tests.dbfixtures import make_user
 from tests.factories import BlendFactory, FragmentFactory, LabelFactory
 
@@ -259,7 +259,7 @@ def test_agreement_report(client, admin, expert, expert2, session):
 
 
 def _user(session, who):
-    from app.models import User
+    from app.tables import User
 
     return session.get(User, who.id)
 

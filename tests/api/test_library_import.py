@@ -8,7 +8,7 @@ import pytest
 from fastapi.testclient import TestClient
 from sqlalchemy import func, select
 
-from app.models import Fragment, Job, LibraryFile, Take
+from app.tables import Fragment, Job, LibraryFile, Take
 from tests.factories import tiny_bvh
 
 URL = "/api/v1/library/imports"

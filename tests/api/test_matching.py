@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from app.models import Job
+from app.tables import Job
 from tests.ml_data import assert_succeeded, count, run_jobs, seed_small
 
 URL = "/api/v1/matching"

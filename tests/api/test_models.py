@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import sqlalchemy as sa
 
-from app.models import Fragment, Job, TrainedModel
+from app.tables import Fragment, Job, TrainedModel
 from tests.ml_data import assert_succeeded, count, prepare_small, run_jobs, seed_small
 
 MODEL_KEYS = {"id", "kind", "version", "hyperparameters", "cv_scores", "n_labels", "active",

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sqlalchemy as sa
 
-from app.models import Anchor, ProjectSettings
+from app.tables import Anchor, ProjectSettings
 from tests.factories import BlendFactory, FragmentFactory
 
 DEFAULTS = {"show_estimates": False, "show_anchors": True, "labels_per_item": 2,

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import sqlalchemy as sa
 
-from app.models import SkeletonRow, Take
 from app.motion import bvh
 from app.motion.kinematics import forward_kinematics
+from app.tables import SkeletonRow, Take
 from tests.factories import TakeFactory, tiny_bvh
 
 

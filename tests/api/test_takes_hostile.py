@@ -5,9 +5,9 @@ from __future__ import annotations
 import pytest
 import sqlalchemy as sa
 
-from app.models import Take
 from app.motion import bvh
 from app.motion.errors import MotionError
+from app.tables import Take
 from tests.factories import tiny_bvh
 from tests.hostile_bvh import PARSE_LIMITS, mutation_cases, sibling_bomb, structural_cases
 

@@ -6,9 +6,9 @@ from datetime import UTC, datetime, timedelta, timezone
 
 import sqlalchemy as sa
 
-from app.models import Base
-from app.models.base import UTCDateTime
-from app.models.jobs import Job
+from app.tables import Base
+from app.tables.base import UTCDateTime
+from app.tables.jobs import Job
 from tests.factories import tiny_bvh
 
 

@@ -5,8 +5,8 @@ from __future__ import annotations
 import pytest
 import sqlalchemy as sa
 
-from app.models import Job, Take, Transfer
 from app.motion import bvh
+from app.tables import Job, Take, Transfer
 from tests.ml_data import assert_succeeded, count, prepare_small, run_jobs, seed_small
 
 URL = "/api/v1/transfers"

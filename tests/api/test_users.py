@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sqlalchemy as sa
 
-from app.models import User
+from app.tables import User
 
 
 def test_admin_creates_user_and_token_works(client, admin, session):
@@ -69,9 +69,9 @@ def test_list_limit_bounds(client, admin):
 def test_cli_users_tokens_and_login_codes(tmp_path, monkeypatch, capsys):
     from app.cli import main
     from app.db import build_engine, build_session_factory
-    from app.models import LoginCode
     from app.services.auth import authenticate_token, keyed_hash
     from app.settings import get_settings
+    from app.tables import LoginCode
 
     url = f"sqlite:///{tmp_path / 'cli.db'}"
     monkeypatch.setenv("MOTIONSTYLE_DATABASE_URL", url)

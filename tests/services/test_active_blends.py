@@ -6,10 +6,10 @@ import pytest
 import sqlalchemy as sa
 
 from app.errors import Conflict
-from app.models import Blend, Job
 from app.services import blends as blends_service
 from app.services.active import plan_active_blends
 from app.services.blends import candidate_pairs
+from app.tables import Blend, Job
 from tests.ml_data import assert_succeeded, prepare_small, run_jobs
 
 

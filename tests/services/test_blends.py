@@ -6,12 +6,12 @@ import pytest
 import sqlalchemy as sa
 
 from app.errors import Conflict, InvalidInput, NotFound
-from app.models import Blend, ContentMatch, Fragment, Job, Label
 from app.motion import bvh
 from app.motion.time_warp import blend_length
 from app.services import blends, matching
 from app.services.motion_views import load_item_motion
 from app.style.blend_plan import MIN_BLEND_FRAMES, plan_blends
+from app.tables import Blend, ContentMatch, Fragment, Job, Label
 from tests.factories import FragmentFactory, TakeFactory
 from tests.ml_data import assert_succeeded, count, run_jobs, seed_small
 

@@ -15,7 +15,6 @@ import numpy as np
 import pytest
 import sqlalchemy as sa
 
-from app.models import Blend, Fragment, Label, LabelEvent, User
 from app.services import labels as labels_service
 from app.services import training
 from app.services.motion_views import load_item_motion
@@ -26,6 +25,7 @@ from app.style.experts import combine_labels
 from app.style.models import make_model
 from app.style.simulated import SimulatedAnnotator, simulated_effort
 from app.style.vocabulary import FACTORS
+from app.tables import Blend, Fragment, Label, LabelEvent, User
 from tests.factories import UserFactory
 from tests.ml_data import prepare_small
 

@@ -6,12 +6,12 @@ import numpy as np
 import pytest
 import sqlalchemy as sa
 
-from app.models import Blend, TrainedModel
-from app.services import models as models_service
+from app.services import trained_models as models_service
 from app.services import training
 from app.style.active import predictive_variance
 from app.style.artifacts import load_artifact
 from app.style.vocabulary import FACTORS
+from app.tables import Blend, TrainedModel
 from tests.ml_data import assert_succeeded, prepare_small, run_jobs
 
 POINTS = 61  # alpha step 0.025

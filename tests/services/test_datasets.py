@@ -10,9 +10,9 @@ import sqlalchemy as sa
 
 from app.errors import InvalidInput, PayloadTooLarge
 from app.folders import dataset as folder
-from app.models import Blend, Fragment, Label, Take, User
 from app.services import datasets
 from app.style import dataset as dataset_format
+from app.tables import Blend, Fragment, Label, Take, User
 from tests.dbfixtures import empty_all_tables
 from tests.factories import LabelFactory, UserFactory
 from tests.ml_data import count, prepare_small

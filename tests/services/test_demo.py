@@ -84,7 +84,7 @@ def test_bad_style_is_refused():
 def _counts(session) -> tuple[int, int, int, int]:
     import sqlalchemy as sa
 
-    from app.models import Fragment, Job, Label, Take
+    from app.tables import Fragment, Job, Label, Take
 
     session.rollback()
     session.expire_all()
@@ -123,8 +123,8 @@ def test_seed_skips_takes_already_stored(session):
 def test_estimates_are_marked_as_such(session):
     import sqlalchemy as sa
 
-    from app.models import Label
     from app.services.demo import seed_demo
+    from app.tables import Label
 
     seed_demo(session, n_performers=2, enqueue=False)
     labels = list(session.scalars(sa.select(Label)))
@@ -143,8 +143,8 @@ def test_prepared_demo_is_ready_for_training_and_transfer(
 
     import sqlalchemy as sa
 
-    from app.models import Blend, Fragment, TrainedModel
     from app.services.demo import reset_demo, seed_demo
+    from app.tables import Blend, Fragment, TrainedModel
     from tests.ml_data import assert_succeeded, run_jobs
 
     seed_demo(session, blends=40)

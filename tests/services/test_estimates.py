@@ -9,12 +9,12 @@ import numpy as np
 import pytest
 import sqlalchemy as sa
 
-from app.models import Blend, Fragment, Label, Take
 from app.motion import bvh
 from app.services import blends, datasets, estimates, fragments, matching, takes
 from app.services.jobs import enqueue_job
 from app.services.motion_views import load_item_motion
 from app.style.effort import EffortEstimator, motion_descriptors
+from app.tables import Blend, Fragment, Label, Take
 from tests.factories import TakeFactory, UserFactory, tiny_bvh
 from tests.ml_data import assert_succeeded, run_jobs, seed_small
 from tests.style.rigid import move_joint

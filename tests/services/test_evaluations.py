@@ -6,10 +6,10 @@ import pytest
 import sqlalchemy as sa
 
 from app.errors import Conflict, NotFound
-from app.models import Blend, Evaluation, Job
 from app.services import evaluations
 from app.services.training import training_set
 from app.style.evaluation import evaluate_protocol
+from app.tables import Blend, Evaluation, Job
 from tests.factories import LabelFactory, UserFactory
 from tests.ml_data import assert_succeeded, count, prepare_small, run_jobs
 

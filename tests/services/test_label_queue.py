@@ -7,22 +7,22 @@ import numpy as np
 import pytest
 import sqlalchemy as sa
 
-from app.models import Blend, Fragment, Label, LabelAssignment, Take, TrainedModel, User
-from app.models.labels import (
+from app.services import handout
+from app.services import label_queue as queue
+from app.services import labels as svc
+from app.services.project import update_project_settings
+from app.services.trained_models import activate_model, active_model, load_model_artifact
+from app.services.training import enqueue_training
+from app.style.active import information_order, information_scores
+from app.style.features import build_z
+from app.tables import Blend, Fragment, Label, LabelAssignment, Take, TrainedModel, User
+from app.tables.labels import (
     LabelProgress,
     LabelQueueCluster,
     LabelQueueItem,
     item_key,
     parse_item_key,
 )
-from app.services import handout
-from app.services import label_queue as queue
-from app.services import labels as svc
-from app.services.models import activate_model, active_model, load_model_artifact
-from app.services.project import update_project_settings
-from app.services.training import enqueue_training
-from app.style.active import information_order, information_scores
-from app.style.features import build_z
 from tests.factories import BlendFactory, FragmentFactory, TakeFactory, UserFactory
 from tests.ml_data import assert_succeeded, prepare_small, run_jobs
 

@@ -8,10 +8,10 @@ import pytest
 import sqlalchemy as sa
 
 from app.errors import InvalidInput, NotFound
-from app.models import Blend, Label, LabelAssignment, LabelCount, LabelEvent, User
 from app.services import handout
 from app.services import labels as svc
 from app.services.project import update_project_settings
+from app.tables import Blend, Label, LabelAssignment, LabelCount, LabelEvent, User
 from tests.factories import BlendFactory, FragmentFactory, UserFactory
 
 V = {"flow": 0.5, "weight": -1.0, "time": 2.5}
@@ -240,7 +240,7 @@ def test_label_counts_follow_every_write(session):
 def test_stale_assignments_stop_holding_items(session):
     from datetime import timedelta
 
-    from app.models.base import utcnow
+    from app.tables.base import utcnow
 
     u1, u2 = UserFactory(), UserFactory()
     FragmentFactory(), FragmentFactory()

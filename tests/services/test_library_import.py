@@ -9,7 +9,6 @@ import pytest
 from sqlalchemy import func, select
 
 from app.errors import InvalidInput
-from app.models import Fragment, Label, LibraryFile, SkeletonRow, Take
 from app.services.library import (
     ActionRule,
     count_bvh_files,
@@ -18,6 +17,7 @@ from app.services.library import (
     parse_limits,
 )
 from app.settings import Settings
+from app.tables import Fragment, Label, LibraryFile, SkeletonRow, Take
 from tests.factories import tiny_bvh
 from tests.hostile_bvh import mutation_cases, structural_cases
 

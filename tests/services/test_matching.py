@@ -8,8 +8,8 @@ import pytest
 import sqlalchemy as sa
 
 from app.errors import Conflict
-from app.models import ContentMatch, Fragment, Job
 from app.services import matching
+from app.tables import ContentMatch, Fragment, Job
 from tests.factories import FragmentFactory, TakeFactory
 from tests.ml_data import assert_succeeded, count, run_jobs, seed_small
 

@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 import sqlalchemy as sa
 
-from app.models import ContentMatch, Fragment
 from app.motion import dtw
 from app.services import blends, matching
+from app.tables import ContentMatch, Fragment
 from tests.ml_data import assert_succeeded, count, run_jobs, seed_small
 
 K = 4

@@ -6,9 +6,9 @@ import pytest
 import sqlalchemy as sa
 
 from app.errors import InvalidInput, NotFound
-from app.models import Job, Take, TrainedModel, Transfer
 from app.motion import bvh
 from app.services import previews, transfers
+from app.tables import Job, Take, TrainedModel, Transfer
 from tests.factories import UserFactory
 from tests.ml_data import assert_succeeded, count, prepare_small, run_jobs
 

@@ -7,13 +7,13 @@ import pytest
 import sqlalchemy as sa
 
 from app.errors import Conflict, InvalidInput, NotFound
-from app.models import Blend, Fragment, Job, Label, TrainedModel
 from app.schemas.tasks import TrainPayload
-from app.services import models as models_service
+from app.services import trained_models as models_service
 from app.services import training
 from app.services.job_types import ClaimedJob
 from app.services.jobs import enqueue_job
 from app.style.artifacts import load_artifact
+from app.tables import Blend, Fragment, Job, Label, TrainedModel
 from tests.factories import FragmentFactory, LabelFactory, UserFactory
 from tests.ml_data import assert_succeeded, count, prepare_small, run_jobs, seed_small
 from worker.context import JobContext

@@ -6,9 +6,9 @@ import pytest
 import sqlalchemy as sa
 
 from app.errors import Conflict, NotFound
-from app.models import Job, Take, Transfer
 from app.motion import bvh
 from app.services import transfers
+from app.tables import Job, Take, Transfer
 from tests.factories import TakeFactory, UserFactory
 from tests.ml_data import assert_succeeded, count, prepare_small, run_jobs, seed_small
 

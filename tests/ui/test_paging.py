@@ -16,7 +16,7 @@ N_EXTRA = 520  # with the session's own takes: a second page of 500
 def many_takes(ui_server):
     """N_EXTRA copies of the first take's row, inserted in one statement; removed after."""
     from app.db import build_engine
-    from app.models import Take
+    from app.tables import Take
 
     engine = build_engine(ui_server.db_url)
     cols = [c for c in Take.__table__.columns if c.name != "id"]
@@ -96,7 +96,7 @@ def take_with_many_fragments(ui_server):
     """A copy of the first take's row with N_FRAGMENTS fragments, inserted directly; removed
     after (with whatever fragments the test added)."""
     from app.db import build_engine
-    from app.models import Fragment, Take
+    from app.tables import Fragment, Take
 
     engine = build_engine(ui_server.db_url)
     cols = [c for c in Take.__table__.columns if c.name != "id"]

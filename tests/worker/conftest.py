@@ -10,9 +10,9 @@ import pytest
 import sqlalchemy as sa
 from sqlalchemy.orm import Session, sessionmaker
 
-from app.models.jobs import Job
 from app.services.jobs import enqueue_job
 from app.settings import Settings
+from app.tables.jobs import Job
 from tests.worker.sample_tasks import META, SAMPLE_TASKS
 from worker.tasks import TaskRegistry
 

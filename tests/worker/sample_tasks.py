@@ -147,8 +147,8 @@ def bad_result(ctx: TaskContext, payload: dict) -> object:
 
 def fake_train(ctx: TaskContext, payload: TrainPayload) -> dict:
     """Stand-in for ``models.train``: record a model trained on the current expert labels."""
-    from app.models.labels import Label
-    from app.models.trained_models import TrainedModel
+    from app.tables.labels import Label
+    from app.tables.trained_models import TrainedModel
 
     ids = sorted(
         ctx.session.scalars(

@@ -6,8 +6,8 @@ from datetime import timedelta
 
 import sqlalchemy as sa
 
-from app.models.base import utcnow
-from app.models.jobs import Job, WorkerHeartbeat
+from app.tables.base import utcnow
+from app.tables.jobs import Job, WorkerHeartbeat
 from worker.loop import Worker, drain
 
 API = "/api/v1"

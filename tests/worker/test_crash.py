@@ -11,7 +11,7 @@ from collections import Counter
 import pytest
 import sqlalchemy as sa
 
-from app.models.jobs import Job
+from app.tables.jobs import Job
 from tests.worker.conftest import wait_until
 from tests.worker.sample_tasks import SAMPLE_TASKS, TASK_MARKS, TASK_RUNS
 from worker.loop import Worker
@@ -168,7 +168,7 @@ def test_python_m_worker_with_two_processes_runs_jobs_and_stops_on_sigterm(
     import subprocess
     import sys
 
-    from app.models.jobs import WorkerHeartbeat
+    from app.tables.jobs import WorkerHeartbeat
     from tests.conftest import REPO_ROOT
 
     ids = [enqueue("jobs.noop", {"echo": i}) for i in range(6)]

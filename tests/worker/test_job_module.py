@@ -14,10 +14,10 @@ import pytest
 import sqlalchemy as sa
 
 from app.errors import InvalidInput
-from app.models import DatasetExport, Evaluation, Job, TrainedModel, Transfer
-from app.models.base import utcnow
 from app.schemas.tasks import TASK_PAYLOADS, TransferPayload
 from app.services import jobs
+from app.tables import DatasetExport, Evaluation, Job, TrainedModel, Transfer
+from app.tables.base import utcnow
 from tests.factories import BlendFactory, TakeFactory
 from tests.worker.conftest import wait_until
 from worker.loop import Worker, drain
@@ -311,7 +311,7 @@ def test_no_module_but_the_job_module_issues_sql_on_the_jobs_table():
     for top in ("app", "worker"):
         for path in sorted((ROOT / top).rglob("*.py")):
             rel = path.relative_to(ROOT).as_posix()
-            if rel in ("app/services/jobs.py",) or rel.startswith("app/models/"):
+            if rel in ("app/services/jobs.py",) or rel.startswith("app/tables/"):
                 continue
             for n, line in enumerate(path.read_text(encoding="utf-8").splitlines(), 1):
                 if pattern.search(line):
@@ -333,7 +333,7 @@ def test_the_job_types_module_holds_no_sql():
             imported += [a.name for a in node.names]
     touching_db = [
         name for name in imported
-        if name.split(".")[0] == "sqlalchemy" or name.startswith("app.models")
+        if name.split(".")[0] == "sqlalchemy" or name.startswith("app.tables")
     ]
     assert touching_db == ["sqlalchemy.orm.Session"]
     assert re.findall(r"\.(execute|scalars?|add|delete|flush|commit)\(", text) == []
@@ -354,7 +354,7 @@ def test_services_do_not_import_the_worker():
 #: the engine it connects with, the settings, the errors and the clock (``models.base.utcnow``).
 WORKER_MAY_IMPORT = (
     "app.services", "app.schemas.tasks", "app.db", "app.settings", "app.errors",
-    "app.models.base",
+    "app.tables.base",
 )
 
 

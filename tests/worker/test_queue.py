@@ -10,8 +10,6 @@ import pytest
 import sqlalchemy as sa
 
 from app.errors import Conflict, NotFound
-from app.models.base import utcnow
-from app.models.jobs import Job, WorkerHeartbeat
 from app.services.jobs import (
     cancel_job,
     claim_next,
@@ -20,6 +18,8 @@ from app.services.jobs import (
     list_jobs,
     sweep_expired_leases,
 )
+from app.tables.base import utcnow
+from app.tables.jobs import Job, WorkerHeartbeat
 from tests.worker.conftest import wait_until
 from tests.worker.sample_tasks import TASK_MARKS, TASK_RUNS
 from worker.loop import Worker, drain

@@ -9,9 +9,9 @@ import pytest
 import sqlalchemy as sa
 
 from app.errors import InvalidInput
-from app.models.jobs import Job, SchedulerLock
-from app.models.labels import LabelEvent
 from app.services.retrain_schedule import labels_changed_since_model
+from app.tables.jobs import Job, SchedulerLock
+from app.tables.labels import LabelEvent
 from tests.factories import BlendFactory, LabelFactory
 from tests.worker.conftest import wait_until
 from worker.loop import Worker, drain

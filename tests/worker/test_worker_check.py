@@ -4,9 +4,9 @@ import socket
 
 from app.cli.worker_cmd import check_alive
 from app.db import build_engine, build_session_factory
-from app.models import WorkerHeartbeat
-from app.models.base import utcnow
 from app.settings import Settings
+from app.tables import WorkerHeartbeat
+from app.tables.base import utcnow
 
 
 def _settings(tmp_path):

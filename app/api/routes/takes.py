@@ -10,7 +10,6 @@ from app.api.deps import IdPath, PageDep, SessionDep, SettingsDep, require_roles
 from app.api.downloads import attachment_headers
 from app.api.routing import AppRoute
 from app.errors import PayloadTooLarge
-from app.models.users import User
 from app.schemas.common import ERROR_RESPONSES, DbId
 from app.schemas.fragments import FragmentCreate, FragmentList, FragmentRead
 from app.schemas.gait import (
@@ -25,6 +24,7 @@ from app.services import gait as gait_service
 from app.services import takes as takes_service
 from app.services.estimates import with_estimates
 from app.services.motion_views import motion_view
+from app.tables.users import User
 
 router = APIRouter(prefix="/takes", tags=["takes"], responses=ERROR_RESPONSES, route_class=AppRoute)
 Uploader = Annotated[User, Depends(require_roles("admin", "client"))]

@@ -11,7 +11,7 @@ from app.api.routing import AppRoute
 from app.schemas.common import ERROR_RESPONSES, DbId
 from app.schemas.jobs import JobRead
 from app.schemas.models import CurveRead, ModelKind, ModelList, ModelRead, TrainRequest
-from app.services import models as models_service
+from app.services import trained_models as models_service
 from app.services import training as training_service
 
 router = APIRouter(

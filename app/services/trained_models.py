@@ -7,7 +7,6 @@ from sqlalchemy import func, select, update
 from sqlalchemy.orm import Session
 
 from app.errors import Conflict, InvalidInput, NotFound
-from app.models import Fragment, Take, TrainedModel
 from app.services.blends import check_blendable
 from app.services.estimates import estimate_items
 from app.services.label_queue import refresh_scores
@@ -17,6 +16,7 @@ from app.style.active import has_predictive_variance, uncertainty_band
 from app.style.artifacts import StyleModelArtifact, load_artifact
 from app.style.features import build_z
 from app.style.vocabulary import ALPHA_RANGE, FACTORS
+from app.tables import Fragment, Take, TrainedModel
 
 __all__ = [
     "MAX_CURVE_POINTS",

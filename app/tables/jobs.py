@@ -15,7 +15,7 @@ from typing import Any
 from sqlalchemy import JSON, Float, ForeignKey, Index, Integer, LargeBinary, String, Text
 from sqlalchemy.orm import Mapped, mapped_column
 
-from app.models.base import Base, TimestampMixin, UTCDateTime, utcnow
+from app.tables.base import Base, TimestampMixin, UTCDateTime, utcnow
 
 JOB_STATUSES = ("queued", "running", "waiting", "succeeded", "failed", "cancelled")
 ACTIVE_STATUSES = ("queued", "running", "waiting")

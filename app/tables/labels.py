@@ -44,7 +44,7 @@ from sqlalchemy import (
 )
 from sqlalchemy.orm import Mapped, mapped_column
 
-from app.models.base import Base, TimestampMixin, UTCDateTime, utcnow
+from app.tables.base import Base, TimestampMixin, UTCDateTime, utcnow
 
 LABEL_SOURCES = ("expert", "estimate")
 ITEM_TYPES = ("fragment", "blend")

@@ -1,5 +1,5 @@
 """Accounts: one row per person or API client. Their credentials live in
-:mod:`app.models.auth` (API tokens, login codes, sessions)."""
+:mod:`app.tables.auth` (API tokens, login codes, sessions)."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ from datetime import datetime
 from sqlalchemy import CheckConstraint, String
 from sqlalchemy.orm import Mapped, mapped_column
 
-from app.models.base import Base, UTCDateTime, utcnow
+from app.tables.base import Base, UTCDateTime, utcnow
 
 ROLES = ("admin", "expert", "client")
 

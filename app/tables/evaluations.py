@@ -7,7 +7,7 @@ from typing import Any
 from sqlalchemy import JSON, ForeignKey, LargeBinary, String, Text
 from sqlalchemy.orm import Mapped, mapped_column
 
-from app.models.base import Base, TimestampMixin
+from app.tables.base import Base, TimestampMixin
 
 RUN_STATUSES = ("queued", "running", "succeeded", "failed", "cancelled")
 

@@ -18,8 +18,8 @@ from sqlalchemy import (
 )
 from sqlalchemy.orm import Mapped, mapped_column
 
-from app.models.base import Base, UTCDateTime, utcnow
 from app.style.vocabulary import ALPHA_RANGE
+from app.tables.base import Base, UTCDateTime, utcnow
 
 
 class Blend(Base):
