@@ -25,6 +25,7 @@ services:
       MOTIONSTYLE_HOST: 0.0.0.0
       MOTIONSTYLE_PORT: "8000"
       MOTIONSTYLE_IN_PROCESS_WORKER: "false"
+      MOTIONSTYLE_API_PROCESSES: "2"  # one web server process per core
     ports:
       - "127.0.0.1:8000:8000"
     depends_on:

@@ -219,6 +219,24 @@ def _seed_demo(factory: sessionmaker[Session], settings: Settings) -> None:
         logger.exception("seeding the demo corpus failed; the service starts without it")
 
 
+def start_once(settings: Settings) -> None:
+    """What a deployment does once before its web server processes start (``motionstyle
+    serve --processes N``): migrate, create and announce the first admin, seed the demo.
+    Each process's app is then built with ``bootstrap_admin=False`` and no demo seeding, so
+    the processes do not race each other for them."""
+    from app.migrate import migrate
+
+    migrate(settings.resolved_database_url)
+    engine = engine_from_settings(settings)
+    try:
+        factory = build_session_factory(engine)
+        _announce_first_admin(factory, settings)
+        if settings.seed_demo:
+            _seed_demo(factory, settings)
+    finally:
+        engine.dispose()
+
+
 def _start_worker(factory: sessionmaker[Session], settings: Settings) -> Any | None:
     from worker.inprocess import start_in_process_worker
 

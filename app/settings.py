@@ -34,6 +34,10 @@ class Settings(BaseSettings):
     var_dir: Path = Field(DEFAULT_VAR_DIR, description="where the embedded database lives")
     host: str = "127.0.0.1"
     port: int = 8000
+    api_processes: int = Field(
+        1, ge=1, description="web server processes of `motionstyle serve` (PostgreSQL only: "
+        "the embedded SQLite database is served from one process)"
+    )
     frontend_dir: Path = REPO_ROOT / "frontend"
 
     # Upload limits

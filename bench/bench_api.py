@@ -94,13 +94,14 @@ def _seed(url: str, n_experts: int, n_items: int) -> list[str]:
 
 def _start_server(
     url: str, port: int, var_dir: Path, *, keep_alive_s: float | None = None,
-    switch_interval_s: float | None = None,
+    switch_interval_s: float | None = None, processes: int = 1,
 ) -> subprocess.Popen:
     """``keep_alive_s``: uvicorn's idle keep-alive timeout (its default, 5 s, closes the
     connection of a client pausing longer; the client's next request may then meet the
     closed socket). ``switch_interval_s``: the server's ``sys.setswitchinterval`` (Python's
     default 5 ms is how long a thread back from a database round trip may wait for the GIL
-    while another request's thread runs Python code)."""
+    while another request's thread runs Python code). ``processes``: web server processes
+    (uvicorn ``--workers``, as ``motionstyle serve --processes``)."""
     env = {
         **os.environ,
         "MOTIONSTYLE_DATABASE_URL": url,
@@ -120,6 +121,8 @@ def _start_server(
     ]
     if keep_alive_s is not None:
         cmd += ["--timeout-keep-alive", f"{keep_alive_s:g}"]
+    if processes > 1:
+        cmd += ["--workers", str(processes)]
     proc = subprocess.Popen(cmd, cwd=REPO_ROOT, env=env)
     import httpx
 
@@ -190,12 +193,15 @@ async def _client_loop(base: str, token: str, stop_at: float, out: dict[str, lis
 
 
 def _process_cpu_s(pid: int) -> float:
-    """User + system CPU seconds of a process (Linux ``/proc``; 0 elsewhere)."""
+    """User + system CPU seconds of a process and its living children, e.g. the processes
+    of a multi-process server (Linux ``/proc``; 0 elsewhere)."""
     try:
         fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        children = Path(f"/proc/{pid}/task/{pid}/children").read_text().split()
     except OSError:
         return 0.0
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    own = (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    return own + sum(_process_cpu_s(int(child)) for child in children)
 
 
 def _percentiles(ms: list[float]) -> dict[str, float]:

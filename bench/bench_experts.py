@@ -6,9 +6,12 @@ p95 of *next item* and of *submit* under 25 ms.
 
 The script creates a temporary PostgreSQL database on ``--admin-url`` (dropped at the end),
 migrates it, adds an admin, ``--experts`` experts and ``--items`` fragments (every item
-scored, as after a model activation, unless ``--unscored``), starts ``uvicorn`` on
-127.0.0.1 on a free port (one process, no worker, no demo) and runs, in this process, one
-asyncio task per expert on its own keep-alive connection for ``--seconds``:
+scored, as after a model activation, unless ``--unscored``), then for each of ``--rounds``
+rounds and each web server process count of ``--processes`` in turn (default 1 and 2, so the
+single-process server is the peer of ``motionstyle serve --processes 2`` in the same run,
+interleaved) starts ``uvicorn`` on 127.0.0.1 on a free port (no job worker, no demo) and
+runs, in this process, one asyncio task per expert on its own keep-alive connection for
+``--seconds``:
 
     GET /labels/next (timed)  ->  pause ~ Exp(mean --think-s)  ->  POST /labels (timed)
 
@@ -28,7 +31,7 @@ The peer, measured in the same run with the same experts and pacing (``--floor-s
 every labelling request also makes). What they cost is what any request costs on the
 machine as loaded at that moment; the labelling requests cannot be faster.
 
-Run: ``.venv/bin/python -m bench.bench_experts [--seconds 75] [--experts 100]``.
+Run: ``.venv/bin/python -m bench.bench_experts [--seconds 60] [--processes 1,2] [--rounds 2]``.
 """
 
 from __future__ import annotations
@@ -45,6 +48,8 @@ import tempfile
 import time
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 if str(REPO_ROOT) not in sys.path:  # run as a script from anywhere
@@ -208,21 +213,113 @@ def _run(port: int, tokens: list[str], seconds: float, think_s: float,
     }
 
 
+def _measure(url: str, tokens: list[str], args: argparse.Namespace,
+             processes: int) -> dict[str, Any]:
+    """One server with ``processes`` web server processes: warm-up, the paced experts, the
+    floor, the closed loop; then the server is stopped."""
+    with tempfile.TemporaryDirectory(prefix="ms-bench-") as tmp:
+        port = _free_port()
+        # experts pause up to tens of seconds: keep their connections open meanwhile
+        proc = _start_server(url, port, Path(tmp), keep_alive_s=120,
+                             switch_interval_s=args.switch_interval_s, processes=processes)
+        try:
+            # warm-up: open the server's pool connections and get each to prepare the
+            # labelling statements (psycopg prepares a statement on its fifth use on a
+            # connection; until then PostgreSQL plans it on every call)
+            _run(port, tokens[:20], 8.0, 0.0, proc.pid, connection=args.client)
+            print(f"{processes} process(es): {args.experts} experts, mean pause "
+                  f"{args.think_s:g} s, {args.seconds:g} s ...", flush=True)
+            paced = _run(port, tokens[:args.experts], args.seconds, args.think_s, proc.pid,
+                         connection=args.client)
+            floor = None
+            if args.floor_seconds > 0:
+                floor = _run(port, tokens[:args.experts], args.floor_seconds, args.think_s,
+                             proc.pid, client=_floor_expert, connection=args.client)
+            closed = _run(port, tokens[-args.closed_clients:], args.closed_seconds, 0.0,
+                          proc.pid, connection=args.client)
+        finally:
+            proc.terminate()
+            try:
+                proc.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+    return {"processes": processes, "paced": paced, "floor": floor, "closed": closed}
+
+
+def _ms(p: dict, k: str) -> str:
+    return f"{p.get(k, 0):.1f}"
+
+
+def _print_results(runs: list[dict[str, Any]], args: argparse.Namespace) -> None:
+    rows = []
+    for run in runs:
+        tag = f"{run['round']}/{run['processes']}"
+        loads = [("paced", run["paced"]), ("closed loop", run["closed"])]
+        for name, r in loads:
+            for ep in ("next", "submit"):
+                p = r[ep]
+                rows.append([tag, name, ep, f"{p.get('n', 0)}", _ms(p, "p50"), _ms(p, "p95"),
+                             _ms(p, "p99")])
+        if run["floor"] is not None:  # the peer: what any request costs under the same load
+            for ep, label in (("next", "GET /healthz"), ("submit", "GET /auth/me")):
+                p = run["floor"][ep]
+                rows.append([tag, "paced floor", label, f"{p.get('n', 0)}", _ms(p, "p50"),
+                             _ms(p, "p95"), _ms(p, "p99")])
+    print_table(["round/processes", "load", "request", "n", "p50 ms", "p95 ms", "p99 ms"],
+                rows, title=(f"labelling through HTTP, PostgreSQL, {args.items:,} items, "
+                             f"{'unscored' if args.unscored else 'scored'}; runs in the "
+                             "order made"))
+    cores = os.cpu_count() or 1
+    print_table(
+        ["round/processes", "run", "experts", "req/s", "labels/s", "server CPU ms/req",
+         "client CPU ms/req", "errors", "load avg before", "after"],
+        [[f"{run['round']}/{run['processes']}", name, r["experts"],
+          f"{r['requests_per_s']:.1f}", f"{r['labels'] / r['seconds']:.1f}",
+          f"{r['server_cpu_ms_per_request']:.2f}", f"{r['client_cpu_ms_per_request']:.2f}",
+          r["errors"], " ".join(f"{x:.1f}" for x in r["load_before"]),
+          " ".join(f"{x:.1f}" for x in r["load_after"])]
+         for run in runs
+         for name, r in (("paced", run["paced"]), ("paced floor", run["floor"]),
+                         ("closed loop", run["closed"]))
+         if r is not None],
+        title="rates and costs",
+    )
+    for processes in args.processes:
+        mine = [run for run in runs if run["processes"] == processes]
+        closed = [run["closed"] for run in mine]
+        rate = np.mean([c["requests_per_s"] for c in closed])
+        per_core = np.mean([1000.0 / max(c["server_cpu_ms_per_request"], 1e-9)
+                            for c in closed])
+        worst = [max(run["paced"]["next"].get("p95", 0), run["paced"]["submit"].get("p95", 0))
+                 for run in mine]
+        verdict = "meets" if max(worst) < TARGET_P95_MS else "misses"
+        print(f"{processes} process(es): paced p95 (worse of next and submit) "
+              f"{', '.join(f'{w:.1f}' for w in worst)} ms in {len(mine)} round(s): {verdict} "
+              f"the {TARGET_P95_MS:g} ms target; closed-loop throughput (not a target) "
+              f"{rate:.0f} req/s on {cores} shared cores = {rate / cores:.0f} per machine "
+              f"core, {per_core:.0f} per core of server CPU")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="bench.bench_experts",
                                      description=__doc__.splitlines()[0])
     parser.add_argument("--experts", type=int, default=100)
     parser.add_argument("--think-s", type=float, default=3.0, help="mean pause per clip")
-    parser.add_argument("--seconds", type=float, default=75.0, help="paced run length")
+    parser.add_argument("--seconds", type=float, default=60.0, help="paced run length")
     parser.add_argument("--items", type=int, default=20_000, help="fragments to label")
     parser.add_argument("--unscored", action="store_true",
                         help="leave every information score at 0 (no active model)")
-    parser.add_argument("--floor-seconds", type=float, default=30.0,
+    parser.add_argument("--floor-seconds", type=float, default=20.0,
                         help="paced run on /healthz and /auth/me, the peer (0: skip)")
     parser.add_argument("--switch-interval-s", type=float, default=None,
                         help="the server's sys.setswitchinterval (default: Python's 5 ms)")
     parser.add_argument("--closed-clients", type=int, default=10)
     parser.add_argument("--closed-seconds", type=float, default=15.0)
+    parser.add_argument("--processes", type=lambda v: [int(x) for x in v.split(",")],
+                        default=[1, 2], help="web server processes to compare, interleaved "
+                        "(comma-separated; default 1,2: the peer and `serve --processes 2`)")
+    parser.add_argument("--rounds", type=int, default=2,
+                        help="rounds of the interleaved comparison")
     parser.add_argument("--admin-url", default=DEFAULT_ADMIN_URL)
     parser.add_argument("--client", choices=sorted(CLIENTS), default="raw",
                         help="the experts' HTTP client (raw: bench.raw_http; httpx: a general "
@@ -232,85 +329,22 @@ def main(argv: list[str] | None = None) -> int:
     from tests.dbfixtures import create_postgres_database, drop_postgres_database
 
     url = create_postgres_database(args.admin_url)
-    proc: subprocess.Popen | None = None
+    runs: list[dict[str, Any]] = []
     try:
         tokens = _seed(url, max(args.experts, args.closed_clients), args.items)
         if not args.unscored:
             _score_items(url)
-        with tempfile.TemporaryDirectory(prefix="ms-bench-") as tmp:
-            port = _free_port()
-            # experts pause up to tens of seconds: keep their connections open meanwhile
-            proc = _start_server(url, port, Path(tmp), keep_alive_s=120,
-                                 switch_interval_s=args.switch_interval_s)
-            # warm-up: open the server's pool connections and get each to prepare the
-            # labelling statements (psycopg prepares a statement on its fifth use on a
-            # connection; until then PostgreSQL plans it on every call)
-            _run(port, tokens[:20], 8.0, 0.0, proc.pid, connection=args.client)
-            print(f"paced: {args.experts} experts, mean pause {args.think_s:g} s, "
-                  f"{args.seconds:g} s ...", flush=True)
-            paced = _run(port, tokens[:args.experts], args.seconds, args.think_s, proc.pid,
-                         connection=args.client)
-            floor = None
-            if args.floor_seconds > 0:
-                print(f"floor: the same pacing on /healthz and /auth/me, {args.floor_seconds:g}"
-                      " s ...", flush=True)
-                floor = _run(port, tokens[:args.experts], args.floor_seconds, args.think_s,
-                             proc.pid, client=_floor_expert, connection=args.client)
-            print(f"closed loop: {args.closed_clients} experts, {args.closed_seconds:g} s ...",
-                  flush=True)
-            closed = _run(port, tokens[-args.closed_clients:], args.closed_seconds, 0.0,
-                          proc.pid, connection=args.client)
+        for round_ in range(1, args.rounds + 1):
+            for processes in args.processes:
+                runs.append({"round": round_, **_measure(url, tokens, args, processes)})
     finally:
-        if proc is not None:
-            proc.terminate()
-            try:
-                proc.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                proc.kill()
         drop_postgres_database(args.admin_url, url)
-
-    def ms(p: dict, k: str) -> str:
-        return f"{p.get(k, 0):.1f}"
-
-    rows = []
-    for name, r in (("paced", paced), ("closed loop", closed)):
-        for ep in ("next", "submit"):
-            p = r[ep]
-            rows.append([name, ep, f"{p.get('n', 0)}", ms(p, "p50"), ms(p, "p95"), ms(p, "p99")])
-    if floor is not None:  # the peer: what any request costs under the same load
-        for ep, label in (("next", "GET /healthz"), ("submit", "GET /auth/me")):
-            p = floor[ep]
-            rows.append(["paced floor", label, f"{p.get('n', 0)}", ms(p, "p50"), ms(p, "p95"),
-                         ms(p, "p99")])
-    print_table(["load", "request", "n", "p50 ms", "p95 ms", "p99 ms"], rows,
-                title=(f"labelling through HTTP, PostgreSQL, {args.items:,} items, "
-                       f"{'unscored' if args.unscored else 'scored'}"))
-    cores = os.cpu_count() or 1
-    per_core = 1000.0 / max(closed["server_cpu_ms_per_request"], 1e-9)
-    print_table(
-        ["run", "experts", "req/s", "labels/s", "server CPU ms/req", "client CPU ms/req",
-         "errors", "load avg before", "after"],
-        [[name, r["experts"], f"{r['requests_per_s']:.1f}", f"{r['labels'] / r['seconds']:.1f}",
-          f"{r['server_cpu_ms_per_request']:.2f}", f"{r['client_cpu_ms_per_request']:.2f}",
-          r["errors"], " ".join(f"{x:.1f}" for x in r["load_before"]),
-          " ".join(f"{x:.1f}" for x in r["load_after"])]
-         for name, r in (("paced", paced), ("paced floor", floor), ("closed loop", closed))
-         if r is not None],
-        title="rates and costs",
-    )
-    print(f"closed-loop throughput (not a target): {closed['requests_per_s']:.0f} req/s on "
-          f"{cores} shared cores = {closed['requests_per_s'] / cores:.0f} req/s per machine "
-          f"core; {per_core:.0f} req/s per core of server CPU")
-    worst = max(paced["next"].get("p95", 0), paced["submit"].get("p95", 0))
-    verdict = "meets" if worst < TARGET_P95_MS else "misses"
-    print(f"paced p95 (worse of next and submit) {worst:.1f} ms {verdict} the "
-          f"{TARGET_P95_MS:g} ms target")
+    _print_results(runs, args)
     OUT_DIR.mkdir(parents=True, exist_ok=True)
     (OUT_DIR / "bench_experts.json").write_text(
-        json.dumps({"paced": paced, "floor": floor, "closed": closed, "items": args.items},
-                   indent=2)
+        json.dumps({"runs": runs, "items": args.items}, indent=2)
     )
-    return 0 if not (paced["errors"] or closed["errors"]) else 1
+    return 0 if not any(run[k]["errors"] for run in runs for k in ("paced", "closed")) else 1
 
 
 if __name__ == "__main__":  # pragma: no cover

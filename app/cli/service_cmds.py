@@ -12,6 +12,7 @@ from datetime import UTC, datetime, timedelta
 
 from sqlalchemy.orm import Session
 
+from app.cli.errors import UsageError
 from app.errors import AppError
 from app.settings import get_settings
 from app.tables.users import ROLES
@@ -31,34 +32,62 @@ def _log_request_ids() -> None:
         handler.setFormatter(logging.Formatter(LOG_FORMAT))
 
 
+def serving_app():
+    """The application of one ``motionstyle serve --processes N`` process (uvicorn starts
+    each from this import path), with the same logging as a single-process server. The
+    parent did the one-time start-up (:func:`app.main.start_once`)."""
+    from app.main import create_app
+
+    logging.basicConfig(level=logging.INFO)
+    _log_request_ids()
+    settings = get_settings().model_copy(update={"seed_demo": False})
+    return create_app(settings, bootstrap_admin=False)
+
+
 def _serve(args: argparse.Namespace) -> int:
+    import os
+
     import uvicorn
 
-    from app.main import create_app
+    from app.main import create_app, start_once
     from app.migrate import migrate
 
     _log_request_ids()
     settings = get_settings()
-    if args.host:
-        settings = settings.model_copy(update={"host": args.host})
-    if args.port:
-        settings = settings.model_copy(update={"port": args.port})
+    updates = {key: value for key, value in (
+        ("host", args.host), ("port", args.port), ("api_processes", args.processes)
+    ) if value is not None}
+    settings = settings.model_copy(update=updates)
+    if settings.api_processes < 1:
+        raise UsageError(f"--processes must be at least 1, got {settings.api_processes}")
+    if settings.api_processes > 1 and settings.is_sqlite:
+        raise UsageError(
+            f"--processes {settings.api_processes} needs PostgreSQL: the embedded SQLite "
+            "database is served from one process (set MOTIONSTYLE_DATABASE_URL)"
+        )
     if settings.is_sqlite:
         settings.var_dir.mkdir(parents=True, exist_ok=True)
-    migrate(settings.resolved_database_url)
     logger.info(
-        "serving on http://%s:%d (database %s)",
+        "serving on http://%s:%d (database %s, %d process%s)",
         settings.host,
         settings.port,
         "SQLite" if settings.is_sqlite else "PostgreSQL",
+        settings.api_processes,
+        "" if settings.api_processes == 1 else "es",
     )
-    uvicorn.run(
-        create_app(settings),
-        host=settings.host,
-        port=settings.port,
-        log_level="info",
-        access_log=False,  # the app writes its own access lines with request ids
-    )
+    options = {"host": settings.host, "port": settings.port, "log_level": "info",
+               "access_log": False}  # the app writes its own access lines with request ids
+    if settings.api_processes == 1:
+        migrate(settings.resolved_database_url)
+        uvicorn.run(create_app(settings), **options)
+        return 0
+    start_once(settings)  # migrations, the first admin and the demo: once, not per process
+    # each process builds its app from the environment: give them the one resolved secret
+    # (a generated one would differ per process) and database
+    os.environ["MOTIONSTYLE_SECRET_KEY"] = settings.secret
+    os.environ["MOTIONSTYLE_DATABASE_URL"] = settings.resolved_database_url
+    uvicorn.run("app.cli.service_cmds:serving_app", factory=True,
+                workers=settings.api_processes, **options)
     return 0
 
 
@@ -182,6 +211,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     serve = subparsers.add_parser("serve", help="run the web service (UI + API)")
     serve.add_argument("--host", help="bind address (default from settings: 127.0.0.1)")
     serve.add_argument("--port", type=int, help="port (default from settings: 8000)")
+    serve.add_argument(
+        "--processes", type=int, metavar="N",
+        help="web server processes, PostgreSQL only (default from settings "
+        "MOTIONSTYLE_API_PROCESSES: 1); one per core keeps labelling fast with many experts",
+    )
     serve.set_defaults(func=_serve)
 
     db = subparsers.add_parser("db", help="database migrations")
