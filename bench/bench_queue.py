@@ -20,7 +20,8 @@ dropped at the end. Stages:
 4. **Transfer**: blends with estimated Effort and a ridge model are built on those fragments,
    then a 20-second input (the first 600 frames of a 30 fps take) is restyled; the time from
    ``create_transfer`` to the job's success with one idle worker process, polling only and
-   woken by NOTIFY, interleaved; each worker first runs one untimed transfer (kernels, model).
+   woken by NOTIFY, interleaved; each new worker's first transfer (kernels, model, and the
+   transfer database it then keeps) is reported beside the timed one.
 
 Bounded: every wait has a timeout. Figures depend on the machine's load; report them as
 measured.
@@ -515,7 +516,9 @@ def bench_transfer(url: str, settings: Settings, n_blends: int, repeats: int) ->
     for i, wake in enumerate(_abba(repeats)):
         mode = settings.model_copy(update={"worker_wakeup": wake})
         with worker_processes(url, mode, 1, factory):
-            one_transfer()  # untimed: the worker loads kernels and the model
+            # the new worker's first transfer: it loads the kernels and the model, and builds
+            # the model's transfer database, which it keeps for the next one
+            first_s, _, _ = one_transfer()
             time.sleep(rng.uniform(0.0, settings.worker_poll_interval_s))
             elapsed, run_s, claim_s = one_transfer()
         rows.append(
@@ -523,6 +526,7 @@ def bench_transfer(url: str, settings: Settings, n_blends: int, repeats: int) ->
                 "run": i + 1,
                 "mode": "LISTEN/NOTIFY" if wake else "polling",
                 "input_s": n_frames / motion.fps,
+                "first_s": first_s,
                 "request_to_result_s": elapsed,
                 "job_run_s": run_s,
                 "claim_ms": 1e3 * claim_s,
@@ -618,6 +622,7 @@ def main(argv: list[str] | None = None) -> int:
                 "Transfer: request to result, 1 idle worker process (warm), interleaved",
                 rows,
                 [("run", "run", "d"), ("mode", "mode", "s"), ("input s", "input_s", ".1f"),
+                 ("first (cold) s", "first_s", ".2f"),
                  ("request->result s", "request_to_result_s", ".2f"),
                  ("job run s", "job_run_s", ".2f"), ("claim ms", "claim_ms", ".0f"),
                  ("model prep s", "prepare_s", ".1f")],

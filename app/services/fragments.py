@@ -14,6 +14,7 @@ from app.services.skeletons import motion_from_npz
 from app.services.takes import get_take
 from app.tables.blends import Blend
 from app.tables.fragments import Fragment
+from app.tables.takes import Take
 from app.tables.users import User
 
 
@@ -139,3 +140,27 @@ def load_fragment_motion(session: Session, fragment_id: int) -> Motion:
     fragment = get_fragment(session, fragment_id)
     take = get_take(session, fragment.take_id)
     return motion_from_npz(take.motion_npz).slice(fragment.start, fragment.end)
+
+
+def load_fragment_motions(session: Session, fragment_ids: Sequence[int]) -> list[Motion]:
+    """The frames of each of ``fragment_ids`` (in that order), as :func:`load_fragment_motion`
+    gives them, each take read and decoded once however many of the fragments it holds;
+    :class:`NotFound` for a missing one."""
+    ids = [int(i) for i in fragment_ids]
+    rows = {
+        r.id: r for r in session.execute(
+            select(Fragment.id, Fragment.take_id, Fragment.start, Fragment.end)
+            .where(Fragment.id.in_(ids))
+        )
+    }
+    missing = [i for i in ids if i not in rows]
+    if missing:
+        raise NotFound(f"fragment {missing[0]} does not exist")
+    take_ids = sorted({r.take_id for r in rows.values()})
+    takes = {
+        take_id: motion_from_npz(data) for take_id, data in session.execute(
+            select(Take.id, Take.motion_npz).where(Take.id.in_(take_ids))
+        )
+    }
+    # copies: a fragment holds its own frames, not a view keeping its whole take alive
+    return [takes[rows[i].take_id].slice(rows[i].start, rows[i].end).copy() for i in ids]

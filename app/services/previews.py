@@ -28,9 +28,9 @@ from app.services.blends import json_ready
 from app.services.motion_views import motion_view
 from app.services.takes import get_readable_take, load_take_motion
 from app.services.trained_models import active_model, load_model_artifact
-from app.services.transfers import check_take_fits_model, model_fragment_table
+from app.services.transfer_databases import model_database
+from app.services.transfers import check_take_fits_model
 from app.settings import DEFAULT_PREVIEW_MAX_SECONDS
-from app.style.transfer.database import database_from_table
 from app.style.transfer.segmenting import Segmented, segment_input
 from app.style.transfer.synthesis import synthesize
 from app.tables import User
@@ -138,7 +138,7 @@ def preview_transfer(
     if entry is None:
         check_take_fits_model(session, take, model)
         artifact = load_model_artifact(model)
-        database = database_from_table(model_fragment_table(session, model, artifact))
+        database = model_database(session, model, artifact)
         Y = load_take_motion(session, take.id)
         goal = (target["flow"], target["weight"], target["time"])
         entry = _Entry(segment_input(Y, database, target=goal), artifact.model)

@@ -2,13 +2,13 @@
 
 ``create_transfer`` checks the request against the active model (which it pins in the job
 payload, so a retry uses the same model), inserts the ``Transfer`` row and its job in one
-transaction. ``run_transfer`` builds the transfer database from the model's labelled seed
+transaction. ``run_transfer`` takes the transfer database of the model's labelled seed
 fragments (Effort = expert mean, else estimate; content coefficients in the model's PCA
-basis; SSDs from the stored content matches when complete) as a
-:class:`app.style.transfer.database.FragmentTable`, calls
-:func:`app.style.transfer.pipeline.restyle` (the same call as the offline
-``motionstyle transfer``), stores the output as a new take (``source = "transfer"``) and
-the report on the transfer row.
+basis; SSDs from the stored content matches when complete) from
+:func:`app.services.transfer_databases.model_database` (built once per process and model),
+calls :func:`app.style.transfer.pipeline.transfer_style` on it (the offline
+``motionstyle transfer`` makes the same two calls through ``restyle``), stores the output as
+a new take (``source = "transfer"``) and the report on the transfer row.
 """
 
 from __future__ import annotations
@@ -16,7 +16,6 @@ from __future__ import annotations
 import logging
 from typing import Any
 
-import numpy as np
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
@@ -26,8 +25,6 @@ from app.schemas.tasks import TransferPayload
 from app.services.blends import json_ready
 from app.services.job_types import TaskContext
 from app.services.jobs import enqueue_job, find_job_result_row, scoped_key, status_from_job
-from app.services.matching import content_name
-from app.services.motion_views import load_item_motion
 from app.services.takes import (
     add_take_from_motion,
     get_readable_take,
@@ -40,9 +37,9 @@ from app.services.trained_models import (
     load_model_artifact,
     model_skeleton_id,
 )
-from app.style.transfer.database import FragmentTable
-from app.style.transfer.pipeline import restyle
-from app.tables import ContentMatch, Fragment, Job, Take, TrainedModel, Transfer, User
+from app.services.transfer_databases import model_database
+from app.style.transfer.pipeline import transfer_style
+from app.tables import Fragment, Job, Take, TrainedModel, Transfer, User
 
 __all__ = [
     "TRANSFER_TASK",
@@ -50,7 +47,6 @@ __all__ = [
     "create_transfer",
     "get_transfer",
     "list_transfers",
-    "model_fragment_table",
     "run_transfer",
     "transfer_bvh",
 ]
@@ -133,57 +129,6 @@ def create_transfer(
     return row, job
 
 
-def _ssd_from_matches(session: Session, ids: list[int]) -> np.ndarray | None:
-    """The stored matching SSD matrix of ``ids`` (content-neighbour choice) when complete."""
-    n = len(ids)
-    have = session.scalar(
-        select(func.count()).select_from(ContentMatch).where(
-            ContentMatch.fragment_i_id.in_(ids), ContentMatch.fragment_j_id.in_(ids)
-        )
-    )
-    if have != n * (n - 1) // 2:
-        return None
-    pos = {fid: k for k, fid in enumerate(ids)}
-    S = np.zeros((n, n))
-    for i, j, d in session.execute(
-        select(ContentMatch.fragment_i_id, ContentMatch.fragment_j_id, ContentMatch.ssd).where(
-            ContentMatch.fragment_i_id.in_(ids), ContentMatch.fragment_j_id.in_(ids)
-        )
-    ):
-        S[pos[i], pos[j]] = S[pos[j], pos[i]] = d
-    return S
-
-
-def model_fragment_table(
-    session: Session, model: TrainedModel, artifact: Any, progress: Any = None
-) -> FragmentTable:
-    """The transfer database's fragments: ``model``'s labelled seed fragments, with the
-    coefficients and Effort it was trained with (``artifact`` is its loaded artefact).
-
-    :class:`Conflict` when fewer than two of them are left.
-    """
-    # the model's seed fragments, with the coefficients and Effort it was trained with
-    all_ids = [int(i) for i in artifact.fragment_ids]
-    frags = {f.id: f for f in session.scalars(select(Fragment).where(Fragment.id.in_(all_ids)))}
-    keep = [k for k, i in enumerate(all_ids) if i in frags]
-    ids = [all_ids[k] for k in keep]
-    if len(ids) < 2:
-        raise Conflict(f"model {model.id}'s fragments were deleted; train a new model")
-    if progress is not None:
-        progress(0.05, f"loading {len(ids)} database fragments")
-    motions = [load_item_motion(session, "fragment", i) for i in ids]
-    fragments = FragmentTable(
-        motions,
-        artifact.fragment_efforts[keep],
-        artifact.fragment_coefficients[keep],
-        ids,
-        actions=[content_name(frags[i].action) for i in ids],
-        neighbour_ssd=_ssd_from_matches(session, ids),
-        medoids=[k for k, i in enumerate(ids) if frags[i].is_medoid],
-    )
-    return fragments
-
-
 def run_transfer(ctx: TaskContext, payload: TransferPayload) -> dict:
     """Task ``transfers.run``. A re-run after success returns the stored result."""
     session = ctx.session
@@ -195,7 +140,7 @@ def run_transfer(ctx: TaskContext, payload: TransferPayload) -> dict:
     row.status = "running"
     model = get_model(session, payload.model_id)
     artifact = load_model_artifact(model)
-    fragments = model_fragment_table(session, model, artifact, progress=ctx.progress)
+    database = model_database(session, model, artifact, progress=ctx.progress)
     ctx.check_cancelled()
     Y = load_take_motion(session, row.input_take_id)
     keyframes = None
@@ -209,8 +154,8 @@ def run_transfer(ctx: TaskContext, payload: TransferPayload) -> dict:
         ctx.check_cancelled()
         ctx.progress(0.1 + 0.8 * fraction, message)
 
-    result = restyle(
-        Y, fragments, artifact.model, target, keyframes=keyframes,
+    result = transfer_style(
+        Y, database, artifact.model, target, keyframes=keyframes,
         clip_to_reach=payload.clip_to_reach, progress=_progress,
     )
     unreachable = list(result.report.unreachable_snippets)
