@@ -44,6 +44,28 @@ bursts and peak contrast of the time-warped blend) depends on how the two source
 line up, which z (three PCA content coefficients per source, the sources' ratings and
 alpha) barely describes, so a floor far below linear's MSE is not by itself learnable
 headroom. The models were not changed or tuned for this rater.
+
+That reason was then tested by giving the same models more blends to learn from
+(2026-12-18, machine otherwise idle, the same code and seed; ``--blends 400 --splits 40
+--test-size 50`` and ``--blends 800 --splits 40 --test-size 100``). The headroom is
+learnable; it takes several hundred labelled blends:
+
+    blends (train)  rater  factor  floor  linear  krr (share)   svr (share)
+    400 (350)       nonl.  flow    0.101  2.383   1.712 (29 %)  1.809 (25 %)
+                    nonl.  weight  0.074  0.742   0.538 (31 %)  0.540 (30 %)
+                    nonl.  time    0.124  0.488   0.323 (45 %)  0.403 (23 %)
+    800 (700)       nonl.  flow    0.102  2.039   1.329 (37 %)  1.494 (28 %)
+                    nonl.  weight  0.094  0.561   0.321 (51 %)  0.418 (31 %)
+                    nonl.  time    0.104  0.499   0.265 (59 %)  0.386 (28 %)
+    800 (700)       sim.   flow    0.086  0.184   0.129 (56 %)  0.127 (58 %)
+                    sim.   weight  0.105  0.242   0.145 (71 %)  0.171 (52 %)
+                    sim.   time    0.083  0.202   0.152 (42 %)  0.154 (40 %)
+
+Every kernel ridge and SVR share there has p < 1e-8 (Wilcoxon over 40 splits). So the
+acceptance holds under the non-linear rater with 800 blends (kernel ridge on Weight and
+Time), not with 400 (Time only) nor with the default 100. Linear ridge stays worse than
+linear interpolation on Weight and Time at every size. 400 blends took 1 min 20 s in all,
+800 blends 2 min 10 s.
 """
 
 from __future__ import annotations
