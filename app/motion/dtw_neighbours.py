@@ -15,7 +15,9 @@ result.
   nearest time-segment bounding box of the other (`BOX_SEGMENTS` boxes), and at least as
   far as its own segment's box is from that box; both directions are bounded. The cascade:
   segment boxes against the other's whole box, segment boxes against segment boxes, frames
-  against segment boxes, then the DP on the reduced frames, then the exact DP.
+  against segment boxes, then the DP on the reduced frames, then the exact DP. The two box
+  bounds take the end cells' cost on the principal coordinates of the first and last frames
+  (kept apart, a few MB), so the candidates they skip (most of them) never touch the frames.
 * Both DPs run row by row and are abandoned as soon as a row's minimum exceeds the K-th
   best: the costs are non-negative, so the final SSD is at least every row minimum.
 
@@ -84,6 +86,7 @@ class NeighbourData:
     glo: np.ndarray  # (N, d) whole-fragment boxes
     ghi: np.ndarray
     count: np.ndarray  # (N, S) middle frames (rows 1 .. T - 2) in each segment
+    ends: np.ndarray  # (N, 2, d) principal coordinates of the first and the last frame
     summary: np.ndarray  # (N, SUMMARY_FRAMES d)
     summary_sq: np.ndarray  # (N,)
 
@@ -107,6 +110,21 @@ def _ends(X, oi, Ti, oj, Tj):  # pragma: no cover - compiled
     s = _sqdist(X, oi, oj)
     if Ti > 1 or Tj > 1:
         s += _sqdist(X, oi + Ti - 1, oj + Tj - 1)
+    return s
+
+
+@njit(cache=True, nogil=True)
+def _reduced_ends(E, i, Ti, j, Tj):  # pragma: no cover - compiled
+    """A lower bound of `_ends` from the first and last frames' principal coordinates
+    (``E`` is small enough to stay in cache, unlike the frames)."""
+    s = 0.0
+    for d in range(E.shape[2]):
+        v = E[i, 0, d] - E[j, 0, d]
+        s += v * v
+    if Ti > 1 or Tj > 1:
+        for d in range(E.shape[2]):
+            v = E[i, 1, d] - E[j, 1, d]
+            s += v * v
     return s
 
 
@@ -289,7 +307,7 @@ def _insert(bv, bi, v, j):  # pragma: no cover - compiled
 
 
 @njit(cache=True, nogil=True)
-def _visit(X, sq, Z, offsets, lengths, lo, hi, glo, ghi, count, i, j, normalise, bv, bi,
+def _visit(X, sq, Z, offsets, lengths, lo, hi, glo, ghi, count, E, i, j, normalise, bv, bi,
            B, G, terms, suf, st):  # pragma: no cover - compiled
     """Run the bound cascade and, if needed, the exact DP of candidate j for query i."""
     oi, Ti = offsets[i], lengths[i]
@@ -301,13 +319,15 @@ def _visit(X, sq, Z, offsets, lengths, lo, hi, glo, ghi, count, i, j, normalise,
     # a candidate only enters with (value, index) below the K-th: raw <= kth / f,
     # widened so rounding never prunes an entrant
     thr = kth / f * (1.0 + 1e-12) if kth < np.inf else np.inf
-    suf[:Ti] = 0.0
     if thr < np.inf:
         bthr = thr * (1.0 + BOUND_SLACK)
-        ends = _ends(X, oi, Ti, oj, Tj)
-        if _box_bounds(lo, hi, glo, ghi, count, i, j, ends, bthr, G) > bthr:
+        # the end cells' cost on the principal coordinates for the box bounds (most
+        # candidates stop there); on the frames themselves from the frame bound on
+        if _box_bounds(lo, hi, glo, ghi, count, i, j, _reduced_ends(E, i, Ti, j, Tj), bthr,
+                       G) > bthr:
             st[1] += 1
             return
+        ends = _ends(X, oi, Ti, oj, Tj)
         if (_frame_bound(Z, oj, Tj, lo, hi, i, ends, bthr, terms) > bthr
                 or _frame_bound(Z, oi, Ti, lo, hi, j, ends, bthr, terms) > bthr):
             st[2] += 1
@@ -319,6 +339,8 @@ def _visit(X, sq, Z, offsets, lengths, lo, hi, glo, ghi, count, i, j, normalise,
         if _reduced_dp(Z, oi, Ti, oj, Tj, B[0], bthr, suf) > bthr:
             st[4] += 1
             return
+    else:  # no bound below the rows yet
+        suf[:Ti] = 0.0
     st[5] += 1
     done = np.zeros(1, dtype=np.int64)
     raw = _pair_abandon(X, sq, oi, Ti, oj, Tj, B, thr, suf, done)
@@ -330,7 +352,7 @@ def _visit(X, sq, Z, offsets, lengths, lo, hi, glo, ghi, count, i, j, normalise,
 
 
 @njit(parallel=True, cache=True)
-def _knn_rows(X, sq, Z, offsets, lengths, lo, hi, glo, ghi, count, queries, first, k,
+def _knn_rows(X, sq, Z, offsets, lengths, lo, hi, glo, ghi, count, E, queries, first, k,
               normalise, out_idx, out_val, stats):  # pragma: no cover - compiled
     """K nearest neighbours of each query: candidates ``first[r]`` in order, then the rest
     in index order. ``out_idx[r], out_val[r]`` sorted by (SSD, index); ``stats[r]`` the
@@ -357,12 +379,12 @@ def _knn_rows(X, sq, Z, offsets, lengths, lo, hi, glo, ghi, count, queries, firs
             if seen[j]:
                 continue
             seen[j] = True
-            _visit(X, sq, Z, offsets, lengths, lo, hi, glo, ghi, count, i, j, normalise,
+            _visit(X, sq, Z, offsets, lengths, lo, hi, glo, ghi, count, E, i, j, normalise,
                    bv, bi, B, G, terms, suf, st)
         for j in range(N):
             if not seen[j]:
-                _visit(X, sq, Z, offsets, lengths, lo, hi, glo, ghi, count, i, j, normalise,
-                       bv, bi, B, G, terms, suf, st)
+                _visit(X, sq, Z, offsets, lengths, lo, hi, glo, ghi, count, E, i, j,
+                       normalise, bv, bi, B, G, terms, suf, st)
         out_idx[r] = bi
         out_val[r] = bv
         stats[r] = st
@@ -403,7 +425,8 @@ def prepare_neighbours(seqs: Sequence) -> NeighbourData:
     lo, hi, glo, ghi, count = _boxes(Z, offsets, lengths, BOX_SEGMENTS)
     summ = summaries([Z[offsets[n] : offsets[n + 1]] for n in range(len(arrays))],
                      SUMMARY_FRAMES)
-    return NeighbourData(X, sq, Z, offsets, lengths, lo, hi, glo, ghi, count, summ,
+    ends = np.ascontiguousarray(np.stack([Z[offsets[:-1]], Z[offsets[1:] - 1]], axis=1))
+    return NeighbourData(X, sq, Z, offsets, lengths, lo, hi, glo, ghi, count, ends, summ,
                          np.einsum("ij,ij->i", summ, summ))
 
 
@@ -479,7 +502,8 @@ def ssd_neighbours(
             b = min(a + QUERY_CHUNK, R)
             q = queries[a:b]
             _knn_rows(data.X, data.sq, data.Z, data.offsets, data.lengths, data.lo, data.hi,
-                      data.glo, data.ghi, data.count, q, _first_candidates(data, q, m), k,
+                      data.glo, data.ghi, data.count, data.ends, q,
+                      _first_candidates(data, q, m), k,
                       normalise, idx[a:b], dist[a:b], stats[a:b])
             if progress is not None:
                 progress(b, R)

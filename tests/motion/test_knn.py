@@ -41,6 +41,17 @@ def test_same_neighbours_as_exhaustive(k, normalise):
     np.testing.assert_allclose(dist, ref_dist, rtol=1e-9)
 
 
+def test_same_neighbours_when_the_bounds_keep_fewer_dimensions_than_the_frames():
+    # 24 values a frame: the bounds use the first REDUCED_DIMS principal coordinates only
+    assert dtw_neighbours.REDUCED_DIMS < 24
+    seqs = _fragments(14, 50, dims=24)
+    idx, dist, stats = dtw_neighbours.ssd_neighbours(seqs, 3, return_stats=True)
+    ref_idx, ref_dist = _exhaustive(seqs, 3)
+    np.testing.assert_array_equal(idx, ref_idx)
+    np.testing.assert_allclose(dist, ref_dist, rtol=1e-9)
+    assert stats[:, 1].sum() > 0  # the box bounds did skip candidates
+
+
 def test_pruning_skips_most_pairs_and_is_deterministic():
     seqs = _fragments(12, 60)
     idx, dist, stats = dtw_neighbours.ssd_neighbours(seqs, 3, return_stats=True)
