@@ -3,8 +3,8 @@
 For each database (SQLite in a temporary directory; PostgreSQL in a temporary database on
 ``--admin-url``, dropped at the end) and each project size (``--items`` fragments generated
 here, nine other experts who each rated ``--share`` of them, inserted through the ``labels``
-triggers), the script times in one process and one session, interleaved, medians of
-``--repeats`` calls:
+triggers), the script times in one process and one session, interleaved, medians and 95th
+percentiles of ``--repeats`` calls:
 
 - *choose*: the choice of the next fresh item (:func:`app.services.label_queue.choose_fresh`,
   one statement walking the ``label_queue`` indexes), for an expert who has rated nothing
@@ -31,6 +31,8 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+
+import numpy as np
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 if str(REPO_ROOT) not in sys.path:  # run as a script from anywhere
@@ -196,13 +198,24 @@ def _measure(url: str, n_items: int, share: float, repeats: int, explain: bool) 
         engine.dispose()
     m = {k: median(v) for k, v in unscored.items()}
     s = {k: median(v) for k, v in scored.items()}
-    return [
+    medians = [
         f"{n_items:,}", f"{n_labels:,}", fmt_time(m["fresh"]), fmt_time(m["busy"]),
         fmt_time(s["fresh"]), fmt_time(s["busy"]), fmt_time(m["scan"]),
         fmt_time(m["progress"]), fmt_time(m["progress busy"]), fmt_time(m["next"]),
         f"{refresh_s:.2f} s",
         f"{seeded_s:.0f} s",
     ]
+    p95 = [
+        f"{n_items:,}", f"{n_labels:,}", *(fmt_time(_p95(v)) for v in (
+            unscored["fresh"], unscored["busy"], scored["fresh"], scored["busy"],
+            unscored["scan"], unscored["next"],
+        )),
+    ]
+    return medians, p95
+
+
+def _p95(samples) -> float:
+    return float(np.percentile(np.asarray(samples), 95))
 
 
 def _analyze(engine) -> None:
@@ -272,29 +285,31 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--items", type=int, nargs="+", default=[5000, 20000, 100000])
     parser.add_argument("--share", type=float, default=0.6,
                         help="share of the items each other expert (and the busy one) rated")
-    parser.add_argument("--repeats", type=int, default=20)
+    parser.add_argument("--repeats", type=int, default=100)
     parser.add_argument("--databases", nargs="+", default=["sqlite", "postgres"],
                         choices=["sqlite", "postgres"])
     parser.add_argument("--admin-url", default=DEFAULT_ADMIN_URL)
     parser.add_argument("--explain", action="store_true",
                         help="print the PostgreSQL plan of the choice at the largest size")
     args = parser.parse_args(argv)
-    table = []
+    table, tails = [], []
     for db in args.databases:
         for n in args.items:
             explain = args.explain and n == max(args.items)
             if db == "sqlite":
                 with tempfile.TemporaryDirectory(prefix="ms-bench-") as tmp:
-                    row = _measure(f"sqlite:///{tmp}/b.db", n, args.share, args.repeats, False)
+                    row, tail = _measure(f"sqlite:///{tmp}/b.db", n, args.share, args.repeats,
+                                         False)
             else:
                 from tests.dbfixtures import create_postgres_database, drop_postgres_database
 
                 url = create_postgres_database(args.admin_url)
                 try:
-                    row = _measure(url, n, args.share, args.repeats, explain)
+                    row, tail = _measure(url, n, args.share, args.repeats, explain)
                 finally:
                     drop_postgres_database(args.admin_url, url)
             table.append([db, *row])
+            tails.append([db, *tail])
             print(f"  {db} {n} items done", flush=True)
     print_table(
         ["database", "items", "labels", "choose: fresh", "busy", "scored: fresh", "busy",
@@ -303,6 +318,12 @@ def main(argv: list[str] | None = None) -> int:
         table,
         title=(f"next item, medians; {OTHER_EXPERTS} other experts and the busy one rated "
                f"{args.share:.0%} each, labels_per_item {LABELS_PER_ITEM}"),
+    )
+    print_table(
+        ["database", "items", "labels", "choose: fresh", "busy", "scored: fresh", "busy",
+         "scan (before)", "next_item (all)"],
+        tails,
+        title=f"the same calls, 95th percentiles of {args.repeats} (target: choice < 5 ms)",
     )
     return 0
 
