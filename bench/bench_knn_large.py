@@ -17,8 +17,23 @@ Tables:
    DPs started and abandoned, exact DPs started and abandoned, and the exact DP cells as a
    share of the all-pairs cells. CPU time over wall time says how many cores worked.
 
-Figures (2026-12-18; one machine with 2 cores shared with other engineers' runs; numba
-threads 2). Latest run, load average 1.0-2.4:
+Figures (2026-12-18; one machine with 2 cores; numba threads 2). Latest run, every row
+done (``--max-minutes 12``), the machine otherwise quiet (load average 0.4-1.9), with the
+end cells' bound from the principal coordinates (4-6 % less time per row on 8,000
+fragments in an A/B of the two modules in one process):
+
+======================================  ===========================================
+exactness, N = 1,000, K = 10            ``ssd_matrix`` 16.1 s, ``ssd_neighbours`` 10.3 s
+                                        (1.6x); same neighbours: yes; max rel. diff 4.8e-14
+N = 20,000 (2.26 M frames, 66 values)   all 20,000 rows in **661 s** (prepare 3.7 s),
+                                        30.4 rows/s, CPU / wall 1.87: **target (< 10 min)
+                                        missed by 10 %**
+per row of 20,000 candidates            90.6 % skipped by the box bounds, 6.9 % by the
+                                        frame bound; 486 reduced DPs (431 abandoned);
+                                        65 exact DPs (28 abandoned); exact DP cells 0.32 %
+======================================  ===========================================
+
+The run before (load average 1.0-2.4):
 
 ======================================  ===========================================
 exactness, N = 1,000, K = 10            ``ssd_matrix`` 15.2 s, ``ssd_neighbours`` 10.1 s
