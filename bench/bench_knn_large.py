@@ -53,6 +53,12 @@ wall 1.20, 1,672 s extrapolated from 5,888 rows. Interleaved on the same 2 x 128
 20,000, the branch-free distances gave 16.1-16.4 rows per CPU second against 10.1 before
 (same counters, same neighbours).
 
+Tried on 8,000 fragments (A/B of two module versions in one process, 256 rows, 3 rounds
+each, same neighbours) and not kept: the reduced DP's frame distances in product form,
+(1 - 1e-12)(|a|^2 + |b|^2) - 2 a.b, 40 % slower than the difference form, which vectorises
+better; a first reduced DP on 8 of the 16 coordinates before the full one, 19 % slower
+(too few candidates stop at the cheaper pass to pay for it).
+
 Earlier measurements (same database): with 8 principal coordinates instead of 16, 3,000
 fragments ran at 16.5 rows/s with 150 exact DPs a row (16: 21.9 rows/s, 38 exact DPs);
 8 box segments instead of 4 cost more than they pruned (18 against 28 rows per CPU
