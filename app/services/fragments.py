@@ -162,5 +162,4 @@ def load_fragment_motions(session: Session, fragment_ids: Sequence[int]) -> list
             select(Take.id, Take.motion_npz).where(Take.id.in_(take_ids))
         )
     }
-    # copies: a fragment holds its own frames, not a view keeping its whole take alive
-    return [takes[rows[i].take_id].slice(rows[i].start, rows[i].end).copy() for i in ids]
+    return [takes[rows[i].take_id].slice(rows[i].start, rows[i].end) for i in ids]

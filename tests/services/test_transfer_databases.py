@@ -41,7 +41,7 @@ def test_fragment_motions_are_read_per_take_and_equal_one_by_one(prepared):
         assert motion.n_frames == alone.n_frames
         np.testing.assert_array_equal(motion.rotations, alone.rotations)
         np.testing.assert_array_equal(motion.translations, alone.translations)
-        assert motion.rotations.base is None  # its own frames, not a view of the take
+        assert motion.rotations.base is None  # its own frames: the take is not kept alive
     with pytest.raises(NotFound, match="fragment 999999 does not exist"):
         load_fragment_motions(prepared, [ids[0], 999999])
 
