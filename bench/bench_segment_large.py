@@ -16,8 +16,14 @@ result over the full one (1 when it finds the same optimum, > 1 when it misses t
 fragment somewhere). The index (summaries of every fragment, built once per database)
 is timed on its own.
 
-Figures (one machine with 2 shared cores, loaded by other test runs at the time; load
-average 7-12, matmul 12-28 GFLOP/s):
+Figures on the machine otherwise quiet (2026-12-18, ``--cases 2``, load average 2-3 from
+the run's own start, matmul 78 GFLOP/s): 20,000 fragments, index 0.44 s; candidates
+987-1,162 per input; prefiltered **2.55-2.90 s** against 64-65 s for every fragment
+(22-26x), so the time target holds there; the same result in 0 of 2 cases: 65-75 % of the
+input frames on the same fragment, total cost 0.9-2.2 % above the optimum.
+
+Earlier figures (one machine with 2 shared cores, loaded by other test runs at the time;
+load average 7-12, matmul 12-28 GFLOP/s):
 
 * 20,000 fragments (2.26 M frames), index 0.8 s: candidates 900-1,190 per input;
   prefiltered 3.4-24 s against 99-513 s for every fragment (16-59x); the same result in
