@@ -112,6 +112,9 @@ def _start_server(
         "MOTIONSTYLE_SECRET_KEY": BENCH_SECRET_KEY,
     }
     launcher = ["-m", "uvicorn"]
+    if switch_interval_s is not None and processes > 1:
+        # the launcher sets it in uvicorn's parent only; spawned processes start afresh
+        raise ValueError("switch_interval_s applies to a single-process server only")
     if switch_interval_s is not None:
         launcher = ["-c", f"import sys; sys.setswitchinterval({switch_interval_s!r}); "
                     "from uvicorn.main import main; main()"]

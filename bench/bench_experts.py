@@ -312,7 +312,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--floor-seconds", type=float, default=20.0,
                         help="paced run on /healthz and /auth/me, the peer (0: skip)")
     parser.add_argument("--switch-interval-s", type=float, default=None,
-                        help="the server's sys.setswitchinterval (default: Python's 5 ms)")
+                        help="the server's sys.setswitchinterval (default: Python's 5 ms); "
+                        "single-process servers only")
     parser.add_argument("--closed-clients", type=int, default=10)
     parser.add_argument("--closed-seconds", type=float, default=15.0)
     parser.add_argument("--processes", type=lambda v: [int(x) for x in v.split(",")],
