@@ -4,8 +4,8 @@ the backtrack, two product micro-kernels and the one-call kernels of a single pa
 Products: ``_gram_rows`` (4 x 4 register blocks over rows of both fragments; the K-NN
 search's) and ``_gram_cols`` (three rows at a time against the transposed second fragment,
 summed in BLAS order; the single pair's). One pair in one call: ``_pair_ssd``,
-``_pair_path`` and ``_pair_costs`` (centring by ``_centre_pair_t``). ``_centre_pair`` with
-``_gram_rows`` is the earlier one-pair path, kept as the tests' reference.
+``_pair_path`` and ``_pair_costs`` (centring by ``_centre_pair_t``); the tests' reference
+for them is numpy centring with ``_gram_rows`` and ``_accumulate_rows``.
 
 These kernels assume clean arrays: C-contiguous, finite float64, matching widths. The
 public functions that validate their input and call them are in `app.motion.dtw`
@@ -23,36 +23,6 @@ from __future__ import annotations
 
 import numpy as np
 from numba import njit
-
-
-@njit(cache=True, nogil=True)
-def _centre_pair(X, Y, Xc, Yc, sx, sy):  # pragma: no cover - compiled
-    """Write X and Y minus their common mean into Xc, Yc and the squared row norms into sx, sy."""
-    Ti, D = X.shape
-    Tj = Y.shape[0]
-    mean = np.zeros(D)
-    for p in range(Ti):
-        for d in range(D):
-            mean[d] += X[p, d]
-    for q in range(Tj):
-        for d in range(D):
-            mean[d] += Y[q, d]
-    mean /= Ti + Tj
-    for p in range(Ti):
-        s = 0.0
-        for d in range(D):
-            v = X[p, d] - mean[d]
-            Xc[p, d] = v
-            s += v * v
-        sx[p] = s
-    for q in range(Tj):
-        s = 0.0
-        for d in range(D):
-            v = Y[q, d] - mean[d]
-            Yc[q, d] = v
-            s += v * v
-        sy[q] = s
-
 
 
 @njit(cache=True, nogil=True)
@@ -398,8 +368,7 @@ def _centre_pair_t(X, Y):  # pragma: no cover - compiled
     """X and Y minus their common mean, the second one transposed, and their row norms.
 
     Returns ``Xc`` (Ti, D), ``Yt`` (D, Tj), ``sx``, ``sy`` and ``sum(sx) + sum(sy)`` (not
-    finite iff an input value is not finite or too large to square). The values are those
-    of ``_centre_pair``.
+    finite iff an input value is not finite or too large to square).
     """
     Ti, D = X.shape
     Tj = Y.shape[0]

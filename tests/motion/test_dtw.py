@@ -240,7 +240,7 @@ def test_overflowing_values_are_reported():
 # --------------------------------------------------------------------------- one-pair kernels
 # ``ssd``, ``ssd_path`` and ``local_costs`` run in one numba call each (``_pair_ssd``,
 # ``_pair_path``, ``_pair_costs``) with the products of ``_gram_cols``; the earlier kernels
-# (``_centre_pair``, ``_gram_rows``, ``_accumulate_rows``, ``_backtrack``) are the reference.
+# (numpy centring, ``_gram_rows``, ``_accumulate_rows``, ``_backtrack``) are the reference.
 # Tolerance: the two products sum the same D terms in different orders, so they differ by a
 # few units in the last place of |x| |y| (measured <= 4e-16 |x| |y|, asserted 1e-13); the
 # accumulated costs then agree to 1e-12 relative and the paths exactly.
@@ -250,9 +250,9 @@ def old_kernels_ssd_path(X, Y):
     from app.motion import dtw_kernels as k
 
     X, Y = np.ascontiguousarray(X, dtype=float), np.ascontiguousarray(Y, dtype=float)
-    Xc, Yc = np.empty_like(X), np.empty_like(Y)
-    sx, sy = np.empty(len(X)), np.empty(len(Y))
-    k._centre_pair(X, Y, Xc, Yc, sx, sy)
+    mean = np.concatenate([X, Y]).mean(axis=0)  # centred on the pair's common mean
+    Xc, Yc = np.ascontiguousarray(X - mean), np.ascontiguousarray(Y - mean)
+    sx, sy = (Xc**2).sum(axis=1), (Yc**2).sum(axis=1)
     A = np.empty((len(X), len(Y)))
     k._gram_rows(Xc, 0, len(X), Yc, 0, len(Y), A)
     k._accumulate_rows(A, 0, sx, sy)
