@@ -195,6 +195,15 @@ async def _client_loop(base: str, token: str, stop_at: float, out: dict[str, lis
                 await asyncio.sleep(rng.expovariate(1.0 / think_s))
 
 
+def _stop_server(proc: subprocess.Popen) -> None:
+    """Stop a server of :func:`_start_server` (killed after 20 s)."""
+    proc.terminate()
+    try:
+        proc.wait(timeout=20)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+
+
 def _process_cpu_s(pid: int) -> float:
     """User + system CPU seconds of a process and its living children, e.g. the processes
     of a multi-process server (Linux ``/proc``; 0 elsewhere)."""
@@ -274,11 +283,7 @@ def _bench_backend(name: str, url: str, args, var_dir: Path) -> list[dict[str, A
             results.append(res)
             print(_format_row(res), flush=True)
     finally:
-        proc.terminate()
-        try:
-            proc.wait(timeout=20)
-        except subprocess.TimeoutExpired:
-            proc.kill()
+        _stop_server(proc)
     return results
 
 

@@ -42,7 +42,6 @@ import gc
 import json
 import os
 import random
-import subprocess
 import sys
 import tempfile
 import time
@@ -61,6 +60,7 @@ from bench.bench_api import (  # noqa: E402
     _process_cpu_s,
     _seed,
     _start_server,
+    _stop_server,
 )
 from bench.common import print_table  # noqa: E402
 from bench.raw_http import RawConnection, RawHTTPError  # noqa: E402
@@ -238,11 +238,7 @@ def _measure(url: str, tokens: list[str], args: argparse.Namespace,
             closed = _run(port, tokens[-args.closed_clients:], args.closed_seconds, 0.0,
                           proc.pid, connection=args.client)
         finally:
-            proc.terminate()
-            try:
-                proc.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                proc.kill()
+            _stop_server(proc)
     return {"processes": processes, "paced": paced, "floor": floor, "closed": closed}
 
 
