@@ -18,8 +18,13 @@ result.
   against segment boxes, then the DP on the reduced frames, then the exact DP. The two box
   bounds take the end cells' cost on the principal coordinates of the first and last frames
   (kept apart, a few MB), so the candidates they skip (most of them) never touch the frames.
-* Both DPs run row by row and are abandoned as soon as a row's minimum exceeds the K-th
-  best: the costs are non-negative, so the final SSD is at least every row minimum.
+* Both DPs are the same kernel (`_pair_abandon`: products in 4 x 4 register blocks, four
+  rows of the recurrence at once) and are abandoned as soon as a row's minimum exceeds the
+  K-th best: the costs are non-negative, so the final SSD is at least every row minimum.
+  The reduced DP forms its costs from the principal coordinates' products with both
+  squared norms shrunk by `REDUCED_SHRINK`, which keeps every cost at or below the true
+  one despite rounding (measured 1.4-1.7x the rows per CPU second of a one-row DP on the
+  coordinate differences, same neighbours).
 
 The exact SSD, its normalisation and its recurrence kernels are those of `app.motion.dtw`
 and `app.motion.dtw_kernels`; `ssd_neighbours` equals the neighbours read off
@@ -70,6 +75,10 @@ STAT_COLUMNS = (
 #: Bounds are compared with the threshold widened by this relative margin, so that rounding
 #: in the rotation never prunes a candidate whose SSD ties the K-th best.
 BOUND_SLACK = 1e-9
+#: The reduced DP forms its costs as |a|^2 + |b|^2 - 2 a.b with both norms shrunk by this
+#: relative amount, so that rounding (at most some 1e-15 of the norms) keeps each cost at
+#: or below the true one.
+REDUCED_SHRINK = 1e-12
 
 
 @dataclass(frozen=True)
@@ -79,6 +88,7 @@ class NeighbourData:
     X: np.ndarray  # (sum T, D) centred frames
     sq: np.ndarray  # (sum T,) their squared norms
     Z: np.ndarray  # (sum T, d) principal coordinates kept for the bounds
+    sqz: np.ndarray  # (sum T,) their squared norms, shrunk by REDUCED_SHRINK
     offsets: np.ndarray  # (N + 1,)
     lengths: np.ndarray  # (N,)
     lo: np.ndarray  # (N, S, d) segment boxes
@@ -208,49 +218,6 @@ def _suffix(terms, Ti, last, suf):  # pragma: no cover - compiled
 
 
 @njit(cache=True, nogil=True)
-def _reduced_dp(Z, oi, Ti, oj, Tj, row, thr, suf):  # pragma: no cover - compiled
-    """Raw SSD of the reduced frames (a lower bound of the exact one), or inf once a row
-    minimum plus ``suf`` of that row exceeds ``thr``. Same recurrence as the exact DP; one
-    rolling row."""
-    D = Z.shape[1]
-    acc = 0.0
-    for q in range(Tj):
-        c = 0.0
-        for d in range(D):
-            v = Z[oi, d] - Z[oj + q, d]
-            c += v * v
-        acc += c
-        row[q] = acc
-    if row[0] + suf[0] > thr:
-        return np.inf
-    for p in range(1, Ti):
-        c = 0.0
-        for d in range(D):
-            v = Z[oi + p, d] - Z[oj, d]
-            c += v * v
-        diag = row[0]
-        left = diag + c
-        row[0] = left
-        m = left
-        for q in range(1, Tj):
-            c = 0.0
-            for d in range(D):
-                v = Z[oi + p, d] - Z[oj + q, d]
-                c += v * v
-            up = row[q]
-            best = up if up < diag else diag
-            best = best if best < left else left
-            diag = up
-            left = best + c
-            row[q] = left
-            if left < m:
-                m = left
-        if m + suf[p] > thr:
-            return np.inf
-    return row[Tj - 1]
-
-
-@njit(cache=True, nogil=True)
 def _row_min(r):  # pragma: no cover - compiled
     m = r[0]
     for q in range(1, r.shape[0]):
@@ -262,10 +229,12 @@ def _row_min(r):  # pragma: no cover - compiled
 @njit(cache=True, nogil=True)
 def _pair_abandon(X, sq, oi, Ti, oj, Tj, B, thr, suf, done):  # pragma: no cover - compiled
     """Raw SSD of X[oi:oi+Ti] against X[oj:oj+Tj], or inf once a row minimum plus ``suf``
-    of that row exceeds thr.
+    of that row exceeds thr (checked every four rows).
 
-    Five rolling rows in ``B`` (shape (5, >= Tj)); the products four rows at a time.
-    ``done[0]`` gets the rows computed.
+    ``sq`` are the rows' squared norms: the exact DP runs it on the frames, the reduced DP
+    on their principal coordinates with the norms shrunk by ``REDUCED_SHRINK``. Five
+    rolling rows in ``B`` (shape (5, >= Tj)); the products four rows at a time, and the
+    recurrence four rows at once (``_four_rows``). ``done[0]`` gets the rows computed.
     """
     sy = sq[oj : oj + Tj]
     r0 = B[0, :Tj]
@@ -307,7 +276,7 @@ def _insert(bv, bi, v, j):  # pragma: no cover - compiled
 
 
 @njit(cache=True, nogil=True)
-def _visit(X, sq, Z, offsets, lengths, lo, hi, glo, ghi, count, E, i, j, normalise, bv, bi,
+def _visit(X, sq, Z, sqz, offsets, lengths, lo, hi, glo, ghi, count, E, i, j, normalise, bv, bi,
            B, G, terms, suf, st):  # pragma: no cover - compiled
     """Run the bound cascade and, if needed, the exact DP of candidate j for query i."""
     oi, Ti = offsets[i], lengths[i]
@@ -336,7 +305,8 @@ def _visit(X, sq, Z, offsets, lengths, lo, hi, glo, ghi, count, E, i, j, normali
         last = _sqdist(X, oi + Ti - 1, oj + Tj - 1) if Ti > 1 else 0.0
         _suffix(terms, Ti, last, suf)
         st[3] += 1
-        if _reduced_dp(Z, oi, Ti, oj, Tj, B[0], bthr, suf) > bthr:
+        done = np.zeros(1, dtype=np.int64)
+        if _pair_abandon(Z, sqz, oi, Ti, oj, Tj, B, bthr, suf, done) > bthr:
             st[4] += 1
             return
     else:  # no bound below the rows yet
@@ -352,7 +322,7 @@ def _visit(X, sq, Z, offsets, lengths, lo, hi, glo, ghi, count, E, i, j, normali
 
 
 @njit(parallel=True, cache=True)
-def _knn_rows(X, sq, Z, offsets, lengths, lo, hi, glo, ghi, count, E, queries, first, k,
+def _knn_rows(X, sq, Z, sqz, offsets, lengths, lo, hi, glo, ghi, count, E, queries, first, k,
               normalise, out_idx, out_val, stats):  # pragma: no cover - compiled
     """K nearest neighbours of each query: candidates ``first[r]`` in order, then the rest
     in index order. ``out_idx[r], out_val[r]`` sorted by (SSD, index); ``stats[r]`` the
@@ -379,11 +349,11 @@ def _knn_rows(X, sq, Z, offsets, lengths, lo, hi, glo, ghi, count, E, queries, f
             if seen[j]:
                 continue
             seen[j] = True
-            _visit(X, sq, Z, offsets, lengths, lo, hi, glo, ghi, count, E, i, j, normalise,
+            _visit(X, sq, Z, sqz, offsets, lengths, lo, hi, glo, ghi, count, E, i, j, normalise,
                    bv, bi, B, G, terms, suf, st)
         for j in range(N):
             if not seen[j]:
-                _visit(X, sq, Z, offsets, lengths, lo, hi, glo, ghi, count, E, i, j,
+                _visit(X, sq, Z, sqz, offsets, lengths, lo, hi, glo, ghi, count, E, i, j,
                        normalise, bv, bi, B, G, terms, suf, st)
         out_idx[r] = bi
         out_val[r] = bv
@@ -426,7 +396,8 @@ def prepare_neighbours(seqs: Sequence) -> NeighbourData:
     summ = summaries([Z[offsets[n] : offsets[n + 1]] for n in range(len(arrays))],
                      SUMMARY_FRAMES)
     ends = np.ascontiguousarray(np.stack([Z[offsets[:-1]], Z[offsets[1:] - 1]], axis=1))
-    return NeighbourData(X, sq, Z, offsets, lengths, lo, hi, glo, ghi, count, ends, summ,
+    sqz = np.einsum("ij,ij->i", Z, Z) * (1.0 - REDUCED_SHRINK)
+    return NeighbourData(X, sq, Z, sqz, offsets, lengths, lo, hi, glo, ghi, count, ends, summ,
                          np.einsum("ij,ij->i", summ, summ))
 
 
@@ -501,8 +472,8 @@ def ssd_neighbours(
         for a in range(0, R, QUERY_CHUNK):
             b = min(a + QUERY_CHUNK, R)
             q = queries[a:b]
-            _knn_rows(data.X, data.sq, data.Z, data.offsets, data.lengths, data.lo, data.hi,
-                      data.glo, data.ghi, data.count, data.ends, q,
+            _knn_rows(data.X, data.sq, data.Z, data.sqz, data.offsets, data.lengths, data.lo,
+                      data.hi, data.glo, data.ghi, data.count, data.ends, q,
                       _first_candidates(data, q, m), k,
                       normalise, idx[a:b], dist[a:b], stats[a:b])
             if progress is not None:

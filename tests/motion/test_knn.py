@@ -52,6 +52,20 @@ def test_same_neighbours_when_the_bounds_keep_fewer_dimensions_than_the_frames()
     assert stats[:, 1].sum() > 0  # the box bounds did skip candidates
 
 
+def test_same_neighbours_for_near_duplicates_far_from_the_mean():
+    # the reduced DP forms its costs as |a|^2 + |b|^2 - 2 a.b: two groups of near-copies far
+    # from the common mean make that form round the most (costs small against the norms)
+    rng = np.random.default_rng(15)
+    base = np.cumsum(rng.normal(size=(20, 24)), axis=0)
+    seqs = [base + sign * 30.0 + rng.normal(scale=1e-3, size=base.shape)
+            for sign in (1.0, -1.0) for _ in range(12)]
+    idx, dist, stats = dtw_neighbours.ssd_neighbours(seqs, 3, return_stats=True)
+    ref_idx, ref_dist = _exhaustive(seqs, 3)
+    np.testing.assert_array_equal(idx, ref_idx)
+    # both products round by about 1e-16 of the norms, here some 1e-7 of the SSDs
+    np.testing.assert_allclose(dist, ref_dist, rtol=1e-6)
+    assert stats[:, 3].sum() > 0  # reduced DPs ran
+
 def test_pruning_skips_most_pairs_and_is_deterministic():
     seqs = _fragments(12, 60)
     idx, dist, stats = dtw_neighbours.ssd_neighbours(seqs, 3, return_stats=True)
