@@ -12,9 +12,14 @@ length-normalised summary (each sequence linearly resampled to `SUMMARY_FRAMES` 
 is nearest the window's. The segmentation then runs on their union.
 
 It is a heuristic, not a bound: a fragment whose summary is far from every window can
-still be the DP's choice when time warping matters more than shape. The bench
-(``bench.bench_segmentation --large``) measures how often the result differs from the
-segmentation against every fragment.
+still be the DP's choice when time warping matters more than shape. Where it misses, it
+mostly takes a near-copy of the best fragment (the summary cannot tell which of two
+near-copies the DP prefers), and a near-copy is a content neighbour by SSD.
+`segment_prefiltered` therefore segments against the window candidates, then again against
+the fragments the result used and their nearest neighbours by SSD (the K-NN graph of
+`app.motion.dtw_neighbours`), until the result uses no fragment outside the set it was
+refined from. The bench (``bench.bench_segment_large``) measures how often the result
+differs from the segmentation against every fragment.
 """
 
 from __future__ import annotations
@@ -24,13 +29,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from app.motion.errors import ShapeError
+from app.motion.errors import MotionError, ShapeError
+from app.motion.segmentation import Segmentation, segment
 
 __all__ = [
     "DEFAULT_PER_WINDOW",
     "SUMMARY_FRAMES",
     "TemplateIndex",
+    "REFINE_ROUNDS",
     "build_index",
+    "segment_prefiltered",
     "summaries",
     "window_candidates",
 ]
@@ -39,6 +47,8 @@ __all__ = [
 SUMMARY_FRAMES = 8
 #: Fragments kept per input window.
 DEFAULT_PER_WINDOW = 8
+#: At most this many segmentations against the used fragments and their neighbours.
+REFINE_ROUNDS = 4
 #: Window-by-fragment distances are ranked in blocks of about this many values (16 MB).
 WINDOW_BLOCK_VALUES = 2**21
 
@@ -131,3 +141,55 @@ def window_candidates(
         d = index.norms[None, :] - 2.0 * (W[r : r + rows] @ index.summaries.T)
         near.append(np.argpartition(d, k - 1, axis=1)[:, :k].ravel())
     return np.unique(np.concatenate(near))
+
+
+def segment_prefiltered(
+    Y: np.ndarray,
+    fragments: Sequence[np.ndarray],
+    index: TemplateIndex,
+    neighbours: np.ndarray | None = None,
+    *,
+    per_window: int = DEFAULT_PER_WINDOW,
+    rounds: int = REFINE_ROUNDS,
+    **options,
+) -> Segmentation:
+    """`app.motion.segmentation.segment` of ``Y`` against the prefilter's fragments.
+
+    First against `window_candidates`; then, with ``neighbours`` (N, K): each fragment's
+    nearest fragments by SSD on the same features, e.g. ``ssd_neighbours(fragments, K)[0]``),
+    up to ``rounds`` times against the fragments the result used and their neighbours. A
+    round's result is kept when it costs no more than the one before (``total_cost``), and
+    the rounds stop when it uses only fragments of the set it was refined from (their
+    neighbours are then in the candidates already) or is not kept. ``options`` are
+    `segment`'s (not ``candidates``). The result's ``candidates`` are those of the kept
+    segmentation.
+
+    Raises as `segment` does on the first segmentation; also `ShapeError` if
+    ``neighbours`` is not an (N, K) array of fragment indices or ``rounds < 0``.
+    """
+    if "candidates" in options:
+        raise ShapeError("segment_prefiltered chooses the candidates; do not pass them")
+    if int(rounds) != rounds or rounds < 0:
+        raise ShapeError(f"rounds must be an integer >= 0, got {rounds!r}")
+    N = index.n_fragments
+    if neighbours is not None:
+        neighbours = np.asarray(neighbours)
+        if (neighbours.ndim != 2 or neighbours.shape[0] != N
+                or not np.issubdtype(neighbours.dtype, np.integer)
+                or (neighbours.size and (neighbours.min() < 0 or neighbours.max() >= N))):
+            raise ShapeError(f"neighbours must be an ({N}, K) array of fragment indices")
+    seg = segment(Y, fragments, candidates=window_candidates(Y, index, per_window=per_window),
+                  **options)
+    for _ in range(int(rounds) if neighbours is not None else 0):
+        used = np.unique([s.fragment for s in seg.snippets])
+        around = np.union1d(used, neighbours[used].ravel())
+        try:
+            again = segment(Y, fragments, candidates=around, **options)
+        except MotionError:  # the length bounds' heuristic found nothing in the smaller set
+            break
+        if again.total_cost > seg.total_cost:
+            break
+        seg = again
+        if np.isin([s.fragment for s in again.snippets], used).all():
+            break
+    return seg

@@ -5,11 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from app.motion.dtw_neighbours import ssd_neighbours
 from app.motion.errors import ShapeError
 from app.motion.segmentation import segment
 from app.motion.template_filter import (
     SUMMARY_FRAMES,
     build_index,
+    segment_prefiltered,
     summaries,
     window_candidates,
 )
@@ -70,6 +72,54 @@ def test_segmenting_against_the_candidates_gives_the_full_result(database):
     assert [s.fragment for s in full.snippets] == used.tolist()
 
 
+def _key(seg):
+    return [(s.input_start, s.input_end, s.fragment) for s in seg.snippets]
+
+
+def _near_copies(seed: int):
+    """40 curves with two warped, offset near-copies each; an input of 8 of the 120."""
+    rng = np.random.default_rng(seed)
+    bases = [_curve(rng, int(rng.integers(40, 80))) for _ in range(40)]
+    db = [b if c == 0 else _warped(b, rng.uniform(0.9, 1.1)) + rng.normal(scale=0.05, size=(1, 6))
+          for b in bases for c in range(3)]
+    used = rng.choice(len(db), size=8, replace=False)
+    Y = np.concatenate([_warped(db[j], rng.uniform(0.8, 1.25)) for j in used])
+    return db, Y + rng.normal(scale=0.05, size=(1, 6))
+
+
+@pytest.mark.parametrize("seed", [1, 3, 4])
+def test_refining_through_the_neighbours_finds_the_near_copy_the_windows_missed(seed):
+    db, Y = _near_copies(seed)
+    index, near = build_index(db), ssd_neighbours(db, 4)[0]
+    full = segment(Y, db, max_ratio=3.0)
+    windows_only = segment_prefiltered(Y, db, index, near, per_window=1, rounds=0, max_ratio=3.0)
+    assert _key(windows_only) != _key(full)  # one window candidate each misses a copy
+    assert _key(windows_only) == _key(
+        segment(Y, db, max_ratio=3.0, candidates=window_candidates(Y, index, per_window=1))
+    )
+    refined = segment_prefiltered(Y, db, index, near, per_window=1, max_ratio=3.0)
+    assert _key(refined) == _key(full)
+    assert refined.total_cost <= windows_only.total_cost
+    assert len(refined.candidates) < len(db) / 2
+    # without neighbours there is nothing to refine with
+    assert _key(segment_prefiltered(Y, db, index, per_window=1, max_ratio=3.0)) == _key(
+        windows_only
+    )
+
+
+def test_segment_prefiltered_rejects_bad_arguments(database):
+    index = build_index(database)
+    Y = database[0]
+    with pytest.raises(ShapeError, match="candidates"):
+        segment_prefiltered(Y, database, index, candidates=[0])
+    with pytest.raises(ShapeError, match="rounds"):
+        segment_prefiltered(Y, database, index, rounds=-1)
+    for bad in (np.zeros((3, 2), dtype=np.int64), np.full((len(database), 2), len(database)),
+                np.zeros((len(database), 2))):
+        with pytest.raises(ShapeError, match="neighbours"):
+            segment_prefiltered(Y, database, index, bad)
+
+
 def test_small_databases_and_bad_arguments(database):
     index = build_index(database[:5])
     Y = database[0]
@@ -99,9 +149,9 @@ def test_the_transfer_segments_large_databases_through_the_prefilter(bandai_dir,
     db = build_database(motions, np.zeros((n, 3)), np.zeros((n, 3)), ids=list(range(n)))
     Y = bvh.parse((bandai_dir / "dataset-1_bow_proud_001.bvh").read_text())
     seen = []
-    real = segmenting.window_candidates
+    real = segmenting.segment_prefiltered
     monkeypatch.setattr(
-        segmenting, "window_candidates", lambda *a, **k: seen.append(1) or real(*a, **k)
+        segmenting, "segment_prefiltered", lambda *a, **k: seen.append(1) or real(*a, **k)
     )
     full = segmenting.segment_input(Y, db, prefilter=False).seg
     assert not seen

@@ -45,6 +45,9 @@ THRESHOLD_FACTOR = 2.0
 #: (c)): K = 5 left the target style's own fragment out of most candidate sets (output
 #: closer than the input in 79 %, 0.57 x its distance); all 12 of the content, 94 %, 0.20 x.
 MIN_CANDIDATES = 5
+#: Content neighbours per fragment that the segmentation prefilter refines with
+#: (`TransferDatabase.segment_neighbours`).
+SEGMENT_NEIGHBOURS = 10
 MAX_CANDIDATES = 16
 
 
@@ -112,6 +115,15 @@ class TransferDatabase:
         """Summaries of the fragments' features for the segmentation prefilter
         (`app.motion.template_filter`), built on first use."""
         return build_index(self.features)
+
+    @cached_property
+    def segment_neighbours(self) -> np.ndarray:
+        """(N, K) each fragment's `SEGMENT_NEIGHBOURS` nearest others by ``ssd`` (ties by
+        index), with which the segmentation prefilter refines its candidates."""
+        n = self.n_fragments
+        k = max(1, min(SEGMENT_NEIGHBOURS, n - 1))
+        S = np.asarray(self.ssd, dtype=np.float64) + np.diag(np.full(n, np.inf))
+        return np.argsort(S, axis=1, kind="stable")[:, :k]
 
     def neighbours(self, i: int, k: int) -> np.ndarray:
         """The ``k`` content-neighbours of fragment ``i`` by SSD (eq. 3), ``i`` first.

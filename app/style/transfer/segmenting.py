@@ -23,7 +23,7 @@ from app.motion.charts import to_chart
 from app.motion.errors import MotionError, ShapeError, SkeletonMismatch
 from app.motion.segmentation import DEFAULT_MIN_RATIO, segment
 from app.motion.skeleton import Motion
-from app.motion.template_filter import window_candidates
+from app.motion.template_filter import segment_prefiltered
 from app.style.transfer.database import TransferDatabase
 from app.style.transfer.targets import snippet_targets
 
@@ -120,8 +120,10 @@ def segment_input(
         neighbour search then starts from the representative). Takes precedence over
         ``prefilter``.
     prefilter : bool, optional
-        Segment against the fragments whose summary is near some window of the input
-        (`app.motion.template_filter`); default from `PREFILTER_MIN_FRAGMENTS` fragments.
+        Segment against the fragments whose summary is near some window of the input,
+        then against the used ones and their content neighbours
+        (`app.motion.template_filter.segment_prefiltered`); default from
+        `PREFILTER_MIN_FRAGMENTS` fragments.
     progress : callable(fraction, message), optional
 
     Raises
@@ -140,23 +142,18 @@ def segment_input(
     report_progress(progress, 0.02, "segmenting")
     t0 = time.perf_counter()
     warnings: list[str] = []
-    candidates = _candidates(feats_in, database, use_medoids, prefilter)
-    seg_options = dict(transition_penalty=transition_penalty, candidates=candidates)
+    if prefilter is None:
+        prefilter = database.n_fragments >= PREFILTER_MIN_FRAGMENTS
+    how = dict(use_medoids=use_medoids, prefilter=prefilter, transition_penalty=transition_penalty)
     try:
-        seg = segment(
-            feats_in,
-            database.features,
-            min_ratio=min_ratio,
-            max_ratio=max_ratio,
-            **seg_options,
-        )
+        seg = _segment(feats_in, database, min_ratio=min_ratio, max_ratio=max_ratio, **how)
     except MotionError as exc:
         if min_ratio is None and max_ratio is None:
             raise
         msg = f"{exc}; segmented without length bounds instead"
         warnings.append(msg)
         log.warning(msg)
-        seg = segment(feats_in, database.features, min_ratio=None, max_ratio=None, **seg_options)
+        seg = _segment(feats_in, database, min_ratio=None, max_ratio=None, **how)
     seconds = time.perf_counter() - t0
     report_progress(progress, 0.2, f"segmented into {len(seg.snippets)} snippets")
     return Segmented(Y, database, feats_in, seg, tuple(warnings), seconds)
@@ -195,18 +192,16 @@ def input_features(Y: Motion, database: TransferDatabase) -> np.ndarray:
     return feats_in
 
 
-def _candidates(feats_in, database: TransferDatabase, use_medoids: bool, prefilter):
-    """The fragments to segment against: the medoids, the prefilter's, or all (None)."""
-    if prefilter is None:
-        prefilter = database.n_fragments >= PREFILTER_MIN_FRAGMENTS
+def _segment(feats_in, database: TransferDatabase, *, use_medoids: bool, prefilter: bool,
+             **options):
+    """The segmentation against the medoids, the prefilter's fragments (refined through the
+    content neighbours, `app.motion.template_filter.segment_prefiltered`), or all."""
     if use_medoids:
-        return database.medoids
+        return segment(feats_in, database.features, candidates=database.medoids, **options)
     if prefilter:
-        candidates = window_candidates(feats_in, database.template_index)
-        log.info(
-            "segmenting against %d of %d fragments (template prefilter)",
-            len(candidates), database.n_fragments,
-        )
-        return candidates
-    return None
-
+        seg = segment_prefiltered(feats_in, database.features, database.template_index,
+                                  database.segment_neighbours, **options)
+        log.info("segmented against %d of %d fragments (template prefilter)",
+                 len(seg.candidates), database.n_fragments)
+        return seg
+    return segment(feats_in, database.features, **options)
