@@ -8,19 +8,46 @@ frames, time-warped 0.8-1.25x by a random monotone warp, Gaussian noise 0.02). I
 of 90-240 frames of takes no fragment was cut from, concatenated, then warped and
 perturbed the same way. Length bounds are the transfer's (0.5-3 times the fragment).
 
-Per case: the segmentation against every fragment and against the prefilter's
-candidates, timed in the same run (the prefilter's time includes choosing the
-candidates); whether the two results are the same (snippets, fragments and boundaries);
-the share of input frames matched to the same fragment; the total cost of the prefiltered
-result over the full one (1 when it finds the same optimum, > 1 when it misses the best
-fragment somewhere). The index (summaries of every fragment, built once per database)
-is timed on its own.
+Per case, timed in the same run: the segmentation against the window candidates only
+(`app.motion.template_filter.segment_prefiltered` without neighbours), against them refined
+through the database's K-NN graph by SSD (``-k``, default 10; the used fragments and their
+neighbours, until nothing new is used), and against every fragment; whether each
+prefiltered result is the same as the full one (snippets, fragments and boundaries); the
+share of input frames the refined result matches to the same fragment; the total cost of
+each prefiltered result over the full one (1 when it finds the same optimum, > 1 when it
+misses the best fragment somewhere). The index (summaries of every fragment) is timed on
+its own; the graph (``dtw_neighbours.ssd_neighbours``, what the matching job computes once
+per database) is built, or read from ``--graph`` FILE when a run before wrote it there.
 
-Figures on the machine otherwise quiet (2026-12-18, ``--cases 2``, load average 2-3 from
-the run's own start, matmul 78 GFLOP/s): 20,000 fragments, index 0.44 s; candidates
-987-1,162 per input; prefiltered **2.55-2.90 s** against 64-65 s for every fragment
-(22-26x), so the time target holds there; the same result in 0 of 2 cases: 65-75 % of the
-input frames on the same fragment, total cost 0.9-2.2 % above the optimum.
+Figures with the refinement (2026-12-18, machine otherwise quiet, load average 0.3-1.9,
+but slower than in the runs below: matmul 36 GFLOP/s against 78), ``--cases 3``, the graph
+read from a file that the same ``ssd_neighbours`` call built in 765 s:
+
+* 20,000 fragments: window candidates 987-1,162, segmentation against them 4.5-5.8 s
+  (cost 0.9-2.2 % above the optimum); refined, 147-162 final candidates, **5.5-6.4 s** in
+  all, cost 0.09-1.1 % above the optimum, 71-86 % of the input frames on the same
+  fragment; every fragment 116-124 s. The same result in **0 of 3** cases: the target
+  (< 5 s, same result) is not met, on this slower machine not even in time.
+  The fragments the optimum uses but the refined result misses are not among the
+  neighbours of what it used (two hops of the graph, 342-398 candidates, found none of
+  them either: cost 0.09-0.18 % above); 4, 16 or 32 window candidates per window instead
+  of 8 gave 0.49-1.6 %, 0-1.1 % and 0-0.04 % above the optimum (the same result in 1 of 2
+  cases with 16 and 32, at 8.5-17 s). Window candidates in float32 products, refined in
+  float64, gave the same refined results in 4.6-5.6 s in all.
+* 5,000 fragments (3 cases, same generator, two runs): window candidates only 1.4-3.5 s,
+  the same result in 0 of 3 (0.4-0.7 % above); refined the same result in **3 of 3**,
+  adding 0.4-0.7 s; every fragment 27-36 s.
+* 2,000 fragments (1 case): windows only 2.4 s, 0.06 % above; refined 3.2 s, the same
+  result; every fragment 15.9 s.
+
+The two-hop, per-window and float32 figures and the 5,000 runs came from scripts around
+the same generator and functions, not from this bench's table.
+
+Before the refinement, on the machine otherwise quiet and fast (2026-12-18, ``--cases 2``,
+load average 2-3, matmul 78 GFLOP/s): 20,000 fragments, index 0.44 s; candidates
+987-1,162 per input; prefiltered 2.55-2.90 s against 64-65 s for every fragment (22-26x);
+the same result in 0 of 2 cases: 65-75 % of the input frames on the same fragment, total
+cost 0.9-2.2 % above the optimum.
 
 Earlier figures (one machine with 2 shared cores, loaded by other test runs at the time;
 load average 7-12, matmul 12-28 GFLOP/s):
@@ -37,7 +64,9 @@ load average 7-12, matmul 12-28 GFLOP/s):
 The misses are near-duplicates: generated fragments cut from the same takes differ by
 their warp and noise, and the summary cannot tell which of them the DP prefers.
 
-Run: ``.venv/bin/python -m bench.bench_segment_large [--fragments 20000] [--cases 4]``.
+Run: ``.venv/bin/python -m bench.bench_segment_large [--fragments 20000] [--cases 4]
+[--graph /tmp/graph-20000.npz]`` (without a stored graph a 20,000 run first spends 10-13
+minutes on it).
 """
 
 from __future__ import annotations
@@ -47,8 +76,9 @@ import time
 
 import numpy as np
 
+from app.motion.dtw_neighbours import ssd_neighbours
 from app.motion.segmentation import segment
-from app.motion.template_filter import DEFAULT_PER_WINDOW, build_index, window_candidates
+from app.motion.template_filter import DEFAULT_PER_WINDOW, build_index, segment_prefiltered
 from bench.bench_knn import BANDAI, make_fragments, warp_and_perturb
 from bench.common import fmt_time, matmul_gflops, print_table
 
@@ -89,6 +119,28 @@ def total(seg) -> float:
     return float(sum(s.cost for s in seg.snippets))
 
 
+def _key(seg) -> list[tuple[int, int, int]]:
+    return [(s.input_start, s.input_end, s.fragment) for s in seg.snippets]
+
+
+def _graph(frags, args) -> tuple[np.ndarray, bool]:
+    """The database's K-NN graph by SSD (``ssd_neighbours``; what the matching job stores),
+    read from ``--graph`` when that file exists (it names the database), else computed and
+    written there; and whether it was computed."""
+    from pathlib import Path
+
+    path = Path(args.graph) if args.graph else None
+    tag = np.array([len(frags), args.seed, args.k, sum(len(f) for f in frags)])
+    if path is not None and path.exists():
+        with np.load(path) as z:
+            if np.array_equal(z["tag"], tag):
+                return z["near"], False
+    near = ssd_neighbours(frags, args.k)[0]
+    if path is not None:
+        np.savez(path, near=near, tag=tag)
+    return near, True
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--fragments", type=int, default=20_000)
@@ -96,6 +148,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seconds", type=float, default=60.0)
     ap.add_argument("--per-window", type=int, default=DEFAULT_PER_WINDOW)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("-k", type=int, default=10, help="neighbours a fragment in the graph")
+    ap.add_argument("--graph", help="a .npz file to keep the neighbour graph in between runs")
     args = ap.parse_args(argv)
 
     rng = np.random.default_rng(args.seed)
@@ -115,35 +169,47 @@ def main(argv: list[str] | None = None) -> int:
     index = build_index(frags)
     print(f"index (summaries of every fragment): {fmt_time(time.perf_counter() - t0)}")
 
+    t0 = time.perf_counter()
+    near, computed = _graph(frags, args)
+    t_graph = time.perf_counter() - t0
+    graph = f"built in {fmt_time(t_graph)}" if computed else f"read from {args.graph}"
     T = int(round(args.seconds * 30))
-    rows, same = [], 0
+    rows, same = [], [0, 0]
+    options = dict(min_ratio=MIN_RATIO, max_ratio=MAX_RATIO)
     for case in range(args.cases):
         Y = make_input(inputs, T, rng)
-        segment(Y[:60], frags[:50], min_ratio=MIN_RATIO, max_ratio=MAX_RATIO)  # compiled
+        segment(Y[:60], frags[:50], **options)  # compiled
         t0 = time.perf_counter()
-        cand = window_candidates(Y, index, per_window=args.per_window)
-        pre = segment(Y, frags, min_ratio=MIN_RATIO, max_ratio=MAX_RATIO, candidates=cand)
-        t_pre = time.perf_counter() - t0
+        windows = segment_prefiltered(Y, frags, index, per_window=args.per_window, **options)
+        t_windows = time.perf_counter() - t0
         t0 = time.perf_counter()
-        full = segment(Y, frags, min_ratio=MIN_RATIO, max_ratio=MAX_RATIO)
+        refined = segment_prefiltered(Y, frags, index, near, per_window=args.per_window,
+                                      **options)
+        t_refined = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        full = segment(Y, frags, **options)
         t_full = time.perf_counter() - t0
-        identical = [(s.input_start, s.input_end, s.fragment) for s in pre.snippets] == [
-            (s.input_start, s.input_end, s.fragment) for s in full.snippets
-        ]
-        same += identical
+        identical = [_key(windows) == _key(full), _key(refined) == _key(full)]
+        same = [a + b for a, b in zip(same, identical, strict=True)]
         rows.append([
-            str(case), f"{len(cand):,}", fmt_time(t_pre), fmt_time(t_full),
-            f"{t_full / t_pre:.0f}x", str(len(full.snippets)), "yes" if identical else "no",
-            f"{same_fragment_share(pre, full, T):.0%}", f"{total(pre) / total(full):.4f}",
+            str(case), f"{len(windows.candidates):,}", fmt_time(t_windows),
+            f"{total(windows) / total(full):.4f}", "yes" if identical[0] else "no",
+            f"{len(refined.candidates):,}", fmt_time(t_refined),
+            f"{total(refined) / total(full):.4f}", "yes" if identical[1] else "no",
+            f"{same_fragment_share(refined, full, T):.0%}", fmt_time(t_full),
+            f"{t_full / t_refined:.0f}x", str(len(full.snippets)),
         ])  # fmt: skip
     print_table(
-        ["case", "candidates", "prefiltered", "all fragments", "speed-up", "snippets",
-         "same result", "same fragment", "cost ratio"],
+        ["case", "window cand.", "windows only", "cost ratio", "same", "final cand.",
+         "refined", "cost ratio", "same", "same fragment", "all fragments", "speed-up",
+         "snippets"],
         rows,
-        title=f"\n{args.seconds:g} s input against {len(frags):,} fragments "
-        f"(per window {args.per_window}; target: prefiltered < 5 s, same result)",
+        title=f"\n{args.seconds:g} s input against {len(frags):,} fragments (per window "
+        f"{args.per_window}, graph K = {args.k} {graph}; target: "
+        "prefiltered < 5 s, same result)",
     )  # fmt: skip
-    print(f"same result in {same} of {args.cases} cases")
+    print(f"same result in {same[1]} of {args.cases} cases refined, {same[0]} with the "
+          "window candidates only")
     return 0
 
 
