@@ -17,10 +17,32 @@ Tables:
    DPs started and abandoned, exact DPs started and abandoned, and the exact DP cells as a
    share of the all-pairs cells. CPU time over wall time says how many cores worked.
 
-Figures (2026-12-18; one machine with 2 cores; numba threads 2). Latest run, every row
-done (``--max-minutes 12``), the machine otherwise quiet (load average 0.4-1.9), with the
-end cells' bound from the principal coordinates (4-6 % less time per row on 8,000
-fragments in an A/B of the two modules in one process):
+Figures (one machine with 2 cores; numba threads 2). Latest run (2026-12-18), with the
+reduced DP on the exact DP's kernel (products in register blocks, four rows of the
+recurrence at once, norms shrunk by ``REDUCED_SHRINK``): 1.4-1.7x the rows per CPU second
+of the one-row difference-form DP on 8,000 fragments (A/B of the two modules in one
+process, 2 x 256 rows, same neighbours). The machine was otherwise quiet (load average
+0.6-1.9) but slower than a few hours before: a 1,024^2 matmul
+(``bench.common.matmul_gflops``) ran at 33 GFLOP/s against 78, and the peer matrix on the
+same 1,000 fragments took 33.8 s against 16.1 s:
+
+======================================  ===========================================
+exactness, N = 1,000, K = 10            ``ssd_matrix`` 33.8 s, ``ssd_neighbours`` 12.2 s
+                                        (2.8x; before 1.6x); same neighbours:
+                                        yes; max rel. diff 4.8e-14
+N = 20,000 (2.26 M frames, 66 values)   19,200 rows in 728 s (guard 12 min), 26.6 rows/s,
+                                        CPU / wall 1.84; all rows 758 s extrapolated:
+                                        **target (< 10 min) missed by 26 % on this
+                                        slower machine**
+per row of 20,000 candidates            90.7 % skipped by the box bounds, 6.9 % by the
+                                        frame bound; 484 reduced DPs (429 abandoned);
+                                        65 exact DPs (28 abandoned); exact DP cells 0.32 %
+======================================  ===========================================
+
+A few hours before, every row done (``--max-minutes 12``), the machine otherwise quiet (load
+average 0.4-1.9), with the end cells' bound from the principal coordinates (4-6 % less
+time per row on 8,000 fragments in an A/B of the two modules in one process) and the
+one-row reduced DP:
 
 ======================================  ===========================================
 exactness, N = 1,000, K = 10            ``ssd_matrix`` 16.1 s, ``ssd_neighbours`` 10.3 s
