@@ -12,9 +12,9 @@ length-normalised summary (each sequence linearly resampled to `SUMMARY_FRAMES` 
 is nearest the window's. The segmentation then runs on their union.
 
 It is a heuristic, not a bound: a fragment whose summary is far from every window can
-still be the DP's choice when time warping matters more than shape. Where it misses, it
-mostly takes a near-copy of the best fragment (the summary cannot tell which of two
-near-copies the DP prefers), and a near-copy is a content neighbour by SSD.
+still be the DP's choice when time warping matters more than shape. Many of its misses
+take a near-copy of the best fragment (the summary cannot tell which of two near-copies
+the DP prefers), and a near-copy is a content neighbour by SSD.
 `segment_prefiltered` therefore segments against the window candidates, then again against
 the fragments the result used and their nearest neighbours by SSD (the K-NN graph of
 `app.motion.dtw_neighbours`), until the result uses no fragment outside the set it was
@@ -34,9 +34,9 @@ from app.motion.segmentation import Segmentation, segment
 
 __all__ = [
     "DEFAULT_PER_WINDOW",
+    "REFINE_ROUNDS",
     "SUMMARY_FRAMES",
     "TemplateIndex",
-    "REFINE_ROUNDS",
     "build_index",
     "segment_prefiltered",
     "summaries",
@@ -155,7 +155,7 @@ def segment_prefiltered(
 ) -> Segmentation:
     """`app.motion.segmentation.segment` of ``Y`` against the prefilter's fragments.
 
-    First against `window_candidates`; then, with ``neighbours`` (N, K): each fragment's
+    First against `window_candidates`; then, given ``neighbours`` ((N, K), each fragment's
     nearest fragments by SSD on the same features, e.g. ``ssd_neighbours(fragments, K)[0]``),
     up to ``rounds`` times against the fragments the result used and their neighbours. A
     round's result is kept when it costs no more than the one before (``total_cost``), and

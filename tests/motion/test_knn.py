@@ -66,6 +66,7 @@ def test_same_neighbours_for_near_duplicates_far_from_the_mean():
     np.testing.assert_allclose(dist, ref_dist, rtol=1e-6)
     assert stats[:, 3].sum() > 0  # reduced DPs ran
 
+
 def test_pruning_skips_most_pairs_and_is_deterministic():
     seqs = _fragments(12, 60)
     idx, dist, stats = dtw_neighbours.ssd_neighbours(seqs, 3, return_stats=True)

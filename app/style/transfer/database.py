@@ -45,10 +45,10 @@ THRESHOLD_FACTOR = 2.0
 #: (c)): K = 5 left the target style's own fragment out of most candidate sets (output
 #: closer than the input in 79 %, 0.57 x its distance); all 12 of the content, 94 %, 0.20 x.
 MIN_CANDIDATES = 5
+MAX_CANDIDATES = 16
 #: Content neighbours per fragment that the segmentation prefilter refines with
 #: (`TransferDatabase.segment_neighbours`).
 SEGMENT_NEIGHBOURS = 10
-MAX_CANDIDATES = 16
 
 
 @dataclass
