@@ -20,6 +20,23 @@ Tables:
 
 Run: ``.venv/bin/python -m bench.bench_dtw [--quick]`` (about a minute and a half).
 
+Latest runs (2026-12-18, two in a row, machine otherwise quiet, load average 0.4-0.9) on
+another host of the same 2-vCPU kind: LLVM names its CPU ``znver1`` (first-generation Zen,
+which runs each 256-bit AVX2 operation as two 128-bit halves) and the matmul rate is
+34.5-34.8 GFLOP/s. The kernels reach 68-73 % of it on the matrices, but the scalar C peer
+loses less on this CPU, so **every ratio target but the 240 x 240 pair is missed there**:
+
+==========================  =================  =================  ===========
+case                        ours               dtaidistance       speed-up
+==========================  =================  =================  ===========
+pair 120x120 (cost+path)    192-204 us         858-898 us         4.4-4.5x
+pair 240x240 (cost+path)    642-699 us         3.25-3.62 ms       5.1-5.2x
+matrix 60 (1770 pairs)      144-148 ms         1.12-1.14 s        7.6-7.9x
+matrix 300 (44850 pairs)    3.40-3.46 s        27.7-28.8 s        8.0-8.5x
+==========================  =================  =================  ===========
+
+The figures below came from the hosts before.
+
 Measured 2026-12-18 on this 2-core machine shared with other work (numba's OpenMP layer).
 "CPU" is the speed-up in process CPU time (all threads), the work each contender did; the
 wall speed-up also depends on how much of the shared machine each one got. Runs C and D
