@@ -104,12 +104,18 @@ def _pid(conn) -> int:
 
 
 def _terminate(admin_url: str, pid: int) -> None:
-    """End backend ``pid`` and wait until the server has let it go."""
-    admin = sa.create_engine(admin_url)
+    """End backend ``pid`` and wait until the server has let it go.
+
+    Each check runs in a transaction of its own: PostgreSQL takes one snapshot of
+    ``pg_stat_activity`` per transaction, so polling inside one would watch a backend
+    that has long gone. The server's own wait (``pg_terminate_backend`` with a timeout)
+    does the waiting; the deadline only bounds a test that would otherwise hang."""
+    admin = sa.create_engine(admin_url, isolation_level="AUTOCOMMIT")
     try:
         with admin.connect() as conn:
-            conn.execute(sa.text("SELECT pg_terminate_backend(:p)"), {"p": pid})
-            for _ in range(500):
+            conn.execute(sa.text("SELECT pg_terminate_backend(:p, 60000)"), {"p": pid})
+            deadline = time.monotonic() + 60.0
+            while time.monotonic() < deadline:
                 gone = conn.execute(
                     sa.text("SELECT count(*) = 0 FROM pg_stat_activity WHERE pid = :p"),
                     {"p": pid},
@@ -117,7 +123,7 @@ def _terminate(admin_url: str, pid: int) -> None:
                 if gone:
                     return
                 time.sleep(0.01)
-        raise AssertionError(f"backend {pid} still there")
+        raise AssertionError(f"backend {pid} still there after 60 s")
     finally:
         admin.dispose()
 
