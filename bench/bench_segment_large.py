@@ -76,9 +76,14 @@ import time
 
 import numpy as np
 
-from app.motion.dtw_neighbours import ssd_neighbours
+from app.motion.dtw_neighbours import prepare_neighbours, ssd_neighbours
 from app.motion.segmentation import segment
-from app.motion.template_filter import DEFAULT_PER_WINDOW, build_index, segment_prefiltered
+from app.motion.template_filter import (
+    DEFAULT_PER_WINDOW,
+    SNIPPET_K,
+    build_index,
+    segment_prefiltered,
+)
 from bench.bench_knn import BANDAI, make_fragments, warp_and_perturb
 from bench.common import fmt_time, matmul_gflops, print_table
 
@@ -168,48 +173,52 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.perf_counter()
     index = build_index(frags)
     print(f"index (summaries of every fragment): {fmt_time(time.perf_counter() - t0)}")
+    t0 = time.perf_counter()
+    search = prepare_neighbours(frags)
+    print(f"search data (bounds of every fragment): {fmt_time(time.perf_counter() - t0)}")
 
     t0 = time.perf_counter()
     near, computed = _graph(frags, args)
     t_graph = time.perf_counter() - t0
     graph = f"built in {fmt_time(t_graph)}" if computed else f"read from {args.graph}"
     T = int(round(args.seconds * 30))
-    rows, same = [], [0, 0]
+    rows, same = [], {}
     options = dict(min_ratio=MIN_RATIO, max_ratio=MAX_RATIO)
     for case in range(args.cases):
         Y = make_input(inputs, T, rng)
         segment(Y[:60], frags[:50], **options)  # compiled
-        t0 = time.perf_counter()
-        windows = segment_prefiltered(Y, frags, index, per_window=args.per_window, **options)
-        t_windows = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        refined = segment_prefiltered(Y, frags, index, near, per_window=args.per_window,
-                                      **options)
-        t_refined = time.perf_counter() - t0
+        segment_prefiltered(Y[:60], frags[:50], build_index(frags[:50]),
+                            search=prepare_neighbours(frags[:50]), **options)
+        runs = {}
+        for name, kwargs in (("windows", {}), ("graph", {"neighbours": near}),
+                             ("graph + snippets", {"neighbours": near, "search": search})):
+            t0 = time.perf_counter()
+            runs[name] = (segment_prefiltered(Y, frags, index, per_window=args.per_window,
+                                              **kwargs, **options), time.perf_counter() - t0)
         t0 = time.perf_counter()
         full = segment(Y, frags, **options)
         t_full = time.perf_counter() - t0
-        identical = [_key(windows) == _key(full), _key(refined) == _key(full)]
-        same = [a + b for a, b in zip(same, identical, strict=True)]
-        rows.append([
-            str(case), f"{len(windows.candidates):,}", fmt_time(t_windows),
-            f"{total(windows) / total(full):.4f}", "yes" if identical[0] else "no",
-            f"{len(refined.candidates):,}", fmt_time(t_refined),
-            f"{total(refined) / total(full):.4f}", "yes" if identical[1] else "no",
-            f"{same_fragment_share(refined, full, T):.0%}", fmt_time(t_full),
-            f"{t_full / t_refined:.0f}x", str(len(full.snippets)),
-        ])  # fmt: skip
+        row = [str(case)]
+        for name, (seg, t) in runs.items():
+            identical = _key(seg) == _key(full)
+            same[name] = same.get(name, 0) + identical
+            row += [f"{len(seg.candidates):,}", fmt_time(t), f"{total(seg) / total(full):.4f}",
+                    "yes" if identical else "no"]
+        product, t_product = runs["graph + snippets"]  # what the transfer runs
+        row += [f"{same_fragment_share(product, full, T):.0%}", fmt_time(t_full),
+                f"{t_full / t_product:.0f}x", str(len(full.snippets))]
+        rows.append(row)
+    headers = ["case"]
+    for name in runs:
+        headers += [f"{name}: cand.", "time", "cost ratio", "same"]
     print_table(
-        ["case", "window cand.", "windows only", "cost ratio", "same", "final cand.",
-         "refined", "cost ratio", "same", "same fragment", "all fragments", "speed-up",
-         "snippets"],
+        headers + ["same fragment", "all fragments", "speed-up", "snippets"],
         rows,
         title=f"\n{args.seconds:g} s input against {len(frags):,} fragments (per window "
-        f"{args.per_window}, graph K = {args.k} {graph}; target: "
-        "prefiltered < 5 s, same result)",
+        f"{args.per_window}, graph K = {args.k} {graph}, {SNIPPET_K} fragments a snippet; "
+        "target: prefiltered < 5 s, same result)",
     )  # fmt: skip
-    print(f"same result in {same[1]} of {args.cases} cases refined, {same[0]} with the "
-          "window candidates only")
+    print("same result: " + ", ".join(f"{name} {n} of {args.cases}" for name, n in same.items()))
     return 0
 
 

@@ -43,7 +43,7 @@ from numba import njit, prange
 from app.motion.dtw import _as_sequences, _single_threaded_blas, _stacked
 from app.motion.dtw_kernels import _first_row, _four_rows, _gram_rows, _one_row
 from app.motion.errors import ShapeError
-from app.motion.template_filter import summaries
+from app.motion.resampling import summaries
 
 __all__ = [
     "BOX_SEGMENTS",
@@ -53,7 +53,9 @@ __all__ = [
     "REDUCED_DIMS",
     "STAT_COLUMNS",
     "SUMMARY_FRAMES",
+    "nearest_fragments",
     "prepare_neighbours",
+    "prepare_queries",
     "ssd_neighbours",
 ]
 
@@ -99,6 +101,8 @@ class NeighbourData:
     ends: np.ndarray  # (N, 2, d) principal coordinates of the first and the last frame
     summary: np.ndarray  # (N, SUMMARY_FRAMES d)
     summary_sq: np.ndarray  # (N,)
+    mean: np.ndarray  # (D,) the mean taken out of the frames (queries are centred by it)
+    axes: np.ndarray | None  # (D, d) the principal axes of Z, None when Z is X
 
     @property
     def n(self) -> int:
@@ -106,34 +110,34 @@ class NeighbourData:
 
 
 @njit(cache=True, nogil=True)
-def _sqdist(X, a, b):  # pragma: no cover - compiled
+def _sqdist(XA, a, XB, b):  # pragma: no cover - compiled
     s = 0.0
-    for d in range(X.shape[1]):
-        v = X[a, d] - X[b, d]
+    for d in range(XA.shape[1]):
+        v = XA[a, d] - XB[b, d]
         s += v * v
     return s
 
 
 @njit(cache=True, nogil=True)
-def _ends(X, oi, Ti, oj, Tj):  # pragma: no cover - compiled
+def _ends(XA, oi, Ti, XB, oj, Tj):  # pragma: no cover - compiled
     """Costs of the path's first and last cells (one cell when both have one frame)."""
-    s = _sqdist(X, oi, oj)
+    s = _sqdist(XA, oi, XB, oj)
     if Ti > 1 or Tj > 1:
-        s += _sqdist(X, oi + Ti - 1, oj + Tj - 1)
+        s += _sqdist(XA, oi + Ti - 1, XB, oj + Tj - 1)
     return s
 
 
 @njit(cache=True, nogil=True)
-def _reduced_ends(E, i, Ti, j, Tj):  # pragma: no cover - compiled
+def _reduced_ends(EA, i, Ti, EB, j, Tj):  # pragma: no cover - compiled
     """A lower bound of `_ends` from the first and last frames' principal coordinates
     (``E`` is small enough to stay in cache, unlike the frames)."""
     s = 0.0
-    for d in range(E.shape[2]):
-        v = E[i, 0, d] - E[j, 0, d]
+    for d in range(EA.shape[2]):
+        v = EA[i, 0, d] - EB[j, 0, d]
         s += v * v
     if Ti > 1 or Tj > 1:
-        for d in range(E.shape[2]):
-            v = E[i, 1, d] - E[j, 1, d]
+        for d in range(EA.shape[2]):
+            v = EA[i, 1, d] - EB[j, 1, d]
             s += v * v
     return s
 
@@ -149,23 +153,25 @@ def _gap(alo, ahi, blo, bhi):  # pragma: no cover - compiled
 
 
 @njit(cache=True, nogil=True)
-def _box_bounds(lo, hi, glo, ghi, count, i, j, ends, thr, G):  # pragma: no cover - compiled
-    """Box lower bounds of the raw SSD of i and j; ``inf`` as soon as one exceeds ``thr``.
+def _box_bounds(loA, hiA, gloA, ghiA, countA, i, loB, hiB, gloB, ghiB, countB, j, ends, thr,
+                G):  # pragma: no cover - compiled
+    """Box lower bounds of the raw SSD of i (of side A) and j (of side B); ``inf`` as soon
+    as one exceeds ``thr``.
 
     First each segment box against the other fragment's whole box, then segment against
     segment (``G`` (S, S) scratch), both directions; else returns the largest bound.
     """
-    S = lo.shape[1]
+    S = loA.shape[1]
     a = ends
     b = ends
     for s in range(S):
-        a += count[i, s] * _gap(lo[i, s], hi[i, s], glo[j], ghi[j])
-        b += count[j, s] * _gap(lo[j, s], hi[j, s], glo[i], ghi[i])
+        a += countA[i, s] * _gap(loA[i, s], hiA[i, s], gloB[j], ghiB[j])
+        b += countB[j, s] * _gap(loB[j, s], hiB[j, s], gloA[i], ghiA[i])
     if a > thr or b > thr:
         return np.inf
     for s in range(S):
         for g in range(S):
-            G[s, g] = _gap(lo[i, s], hi[i, s], lo[j, g], hi[j, g])
+            G[s, g] = _gap(loA[i, s], hiA[i, s], loB[j, g], hiB[j, g])
     a = ends
     b = ends
     for s in range(S):
@@ -176,8 +182,8 @@ def _box_bounds(lo, hi, glo, ghi, count, i, j, ends, thr, G):  # pragma: no cove
                 ma = G[s, g]
             if G[g, s] < mb:
                 mb = G[g, s]
-        a += count[i, s] * ma
-        b += count[j, s] * mb
+        a += countA[i, s] * ma
+        b += countB[j, s] * mb
     if a > thr or b > thr:
         return np.inf
     return a if a > b else b
@@ -227,8 +233,9 @@ def _row_min(r):  # pragma: no cover - compiled
 
 
 @njit(cache=True, nogil=True)
-def _pair_abandon(X, sq, oi, Ti, oj, Tj, B, thr, suf, done):  # pragma: no cover - compiled
-    """Raw SSD of X[oi:oi+Ti] against X[oj:oj+Tj], or inf once a row minimum plus ``suf``
+def _pair_abandon(XA, sqA, oi, Ti, XB, sqB, oj, Tj, B, thr, suf,
+                  done):  # pragma: no cover - compiled
+    """Raw SSD of XA[oi:oi+Ti] against XB[oj:oj+Tj], or inf once a row minimum plus ``suf``
     of that row exceeds thr (checked every four rows).
 
     ``sq`` are the rows' squared norms: the exact DP runs it on the frames, the reduced DP
@@ -236,22 +243,22 @@ def _pair_abandon(X, sq, oi, Ti, oj, Tj, B, thr, suf, done):  # pragma: no cover
     rolling rows in ``B`` (shape (5, >= Tj)); the products four rows at a time, and the
     recurrence four rows at once (``_four_rows``). ``done[0]`` gets the rows computed.
     """
-    sy = sq[oj : oj + Tj]
+    sy = sqB[oj : oj + Tj]
     r0 = B[0, :Tj]
-    _gram_rows(X, oi, 1, X, oj, Tj, B)
-    _first_row(r0, sq[oi], sy)
+    _gram_rows(XA, oi, 1, XB, oj, Tj, B)
+    _first_row(r0, sqA[oi], sy)
     done[0] = 1
     if _row_min(r0) + suf[0] > thr:
         return np.inf
     p = 1
     while p < Ti:
         n = 4 if p + 4 <= Ti else 1
-        _gram_rows(X, oi + p, n, X, oj, Tj, B[1:])
+        _gram_rows(XA, oi + p, n, XB, oj, Tj, B[1:])
         if n == 4:
             _four_rows(r0, B[1, :Tj], B[2, :Tj], B[3, :Tj], B[4, :Tj],
-                       sq[oi + p], sq[oi + p + 1], sq[oi + p + 2], sq[oi + p + 3], sy)
+                       sqA[oi + p], sqA[oi + p + 1], sqA[oi + p + 2], sqA[oi + p + 3], sy)
         else:
-            _one_row(r0, B[1, :Tj], sq[oi + p], sy)
+            _one_row(r0, B[1, :Tj], sqA[oi + p], sy)
         r0[:] = B[n, :Tj]
         p += n
         done[0] = p
@@ -276,11 +283,13 @@ def _insert(bv, bi, v, j):  # pragma: no cover - compiled
 
 
 @njit(cache=True, nogil=True)
-def _visit(X, sq, Z, sqz, offsets, lengths, lo, hi, glo, ghi, count, E, i, j, normalise, bv, bi,
-           B, G, terms, suf, st):  # pragma: no cover - compiled
-    """Run the bound cascade and, if needed, the exact DP of candidate j for query i."""
-    oi, Ti = offsets[i], lengths[i]
-    oj, Tj = offsets[j], lengths[j]
+def _visit(A, B, i, j, normalise, bv, bi, buf, G, terms, suf, st):  # pragma: no cover - compiled
+    """Run the bound cascade and, if needed, the exact DP of candidate j (of side B) for
+    query i (of side A); a side is the tuple of `_side_arrays`."""
+    XA, sqA, ZA, sqzA, offA, lenA, loA, hiA, gloA, ghiA, countA, EA = A
+    XB, sqB, ZB, sqzB, offB, lenB, loB, hiB, gloB, ghiB, countB, EB = B
+    oi, Ti = offA[i], lenA[i]
+    oj, Tj = offB[j], lenB[j]
     f = 2.0 / (Ti + Tj) if normalise else 1.0
     k = bv.shape[0]
     kth = bv[k - 1]
@@ -292,28 +301,28 @@ def _visit(X, sq, Z, sqz, offsets, lengths, lo, hi, glo, ghi, count, E, i, j, no
         bthr = thr * (1.0 + BOUND_SLACK)
         # the end cells' cost on the principal coordinates for the box bounds (most
         # candidates stop there); on the frames themselves from the frame bound on
-        if _box_bounds(lo, hi, glo, ghi, count, i, j, _reduced_ends(E, i, Ti, j, Tj), bthr,
-                       G) > bthr:
+        if _box_bounds(loA, hiA, gloA, ghiA, countA, i, loB, hiB, gloB, ghiB, countB, j,
+                       _reduced_ends(EA, i, Ti, EB, j, Tj), bthr, G) > bthr:
             st[1] += 1
             return
-        ends = _ends(X, oi, Ti, oj, Tj)
-        if (_frame_bound(Z, oj, Tj, lo, hi, i, ends, bthr, terms) > bthr
-                or _frame_bound(Z, oi, Ti, lo, hi, j, ends, bthr, terms) > bthr):
+        ends = _ends(XA, oi, Ti, XB, oj, Tj)
+        if (_frame_bound(ZB, oj, Tj, loA, hiA, i, ends, bthr, terms) > bthr
+                or _frame_bound(ZA, oi, Ti, loB, hiB, j, ends, bthr, terms) > bthr):
             st[2] += 1
             return
         # rows of i below each row: their frames' box distances, the last cell's cost
-        last = _sqdist(X, oi + Ti - 1, oj + Tj - 1) if Ti > 1 else 0.0
+        last = _sqdist(XA, oi + Ti - 1, XB, oj + Tj - 1) if Ti > 1 else 0.0
         _suffix(terms, Ti, last, suf)
         st[3] += 1
         done = np.zeros(1, dtype=np.int64)
-        if _pair_abandon(Z, sqz, oi, Ti, oj, Tj, B, bthr, suf, done) > bthr:
+        if _pair_abandon(ZA, sqzA, oi, Ti, ZB, sqzB, oj, Tj, buf, bthr, suf, done) > bthr:
             st[4] += 1
             return
     else:  # no bound below the rows yet
         suf[:Ti] = 0.0
     st[5] += 1
     done = np.zeros(1, dtype=np.int64)
-    raw = _pair_abandon(X, sq, oi, Ti, oj, Tj, B, thr, suf, done)
+    raw = _pair_abandon(XA, sqA, oi, Ti, XB, sqB, oj, Tj, buf, thr, suf, done)
     st[7] += done[0] * Tj
     if raw == np.inf:
         st[6] += 1
@@ -321,53 +330,62 @@ def _visit(X, sq, Z, sqz, offsets, lengths, lo, hi, glo, ghi, count, E, i, j, no
     _insert(bv, bi, raw * f, j)
 
 
-@njit(parallel=True, cache=True)
-def _knn_rows(X, sq, Z, sqz, offsets, lengths, lo, hi, glo, ghi, count, E, queries, first, k,
-              normalise, out_idx, out_val, stats):  # pragma: no cover - compiled
-    """K nearest neighbours of each query: candidates ``first[r]`` in order, then the rest
-    in index order. ``out_idx[r], out_val[r]`` sorted by (SSD, index); ``stats[r]`` the
-    counters of `STAT_COLUMNS`."""
-    N = lengths.shape[0]
+@njit(cache=True, nogil=True)
+def _longest(lengths):  # pragma: no cover - compiled
     tmax = 0
-    for t in range(N):
+    for t in range(lengths.shape[0]):
         if lengths[t] > tmax:
             tmax = lengths[t]
-    S = lo.shape[1]
+    return tmax
+
+
+@njit(parallel=True, cache=True)
+def _knn_rows(A, B, queries, first, k, normalise, own, below, out_idx, out_val,
+              stats):  # pragma: no cover - compiled
+    """K nearest fragments of side B to each query (a fragment of side A): candidates
+    ``first[r]`` in order, then the rest in index order; with ``own`` (A is B) a query is
+    not its own candidate; only SSDs below ``below[r]`` enter (index -1 and value
+    ``below[r]`` fill the rest). ``out_idx[r], out_val[r]`` sorted by (SSD, index);
+    ``stats[r]`` the counters of `STAT_COLUMNS`."""
+    N = B[5].shape[0]
+    ta = _longest(A[5])
+    tb = _longest(B[5])
+    S = A[6].shape[1]
     for r in prange(queries.shape[0]):
         i = queries[r]
-        B = np.empty((5, tmax))
+        buf = np.empty((5, tb))
         G = np.empty((S, S))
-        terms = np.zeros(tmax)
-        suf = np.zeros(tmax)
-        bv = np.full(k, np.inf)
+        terms = np.zeros(max(ta, tb))
+        suf = np.zeros(ta)
+        bv = np.full(k, below[r])
         bi = np.full(k, -1, dtype=np.int64)
         seen = np.zeros(N, dtype=np.bool_)
-        seen[i] = True
+        if own:
+            seen[i] = True
         st = np.zeros(stats.shape[1], dtype=np.int64)
         for c in range(first.shape[1]):
             j = first[r, c]
             if seen[j]:
                 continue
             seen[j] = True
-            _visit(X, sq, Z, sqz, offsets, lengths, lo, hi, glo, ghi, count, E, i, j, normalise,
-                   bv, bi, B, G, terms, suf, st)
+            _visit(A, B, i, j, normalise, bv, bi, buf, G, terms, suf, st)
         for j in range(N):
             if not seen[j]:
-                _visit(X, sq, Z, sqz, offsets, lengths, lo, hi, glo, ghi, count, E, i, j,
-                       normalise, bv, bi, B, G, terms, suf, st)
+                _visit(A, B, i, j, normalise, bv, bi, buf, G, terms, suf, st)
         out_idx[r] = bi
         out_val[r] = bv
         stats[r] = st
 
 
-def _principal(X: np.ndarray, dims: int) -> np.ndarray:
-    """X's coordinates on its first ``dims`` principal axes (X is centred), the axes
-    estimated from every 8th frame (any orthonormal axes keep the bounds exact)."""
+def _axes(X: np.ndarray, dims: int) -> np.ndarray | None:
+    """The first ``dims`` principal axes of X (centred), (D, dims), estimated from every
+    8th frame (any orthonormal axes keep the bounds exact); None when X has at most
+    ``dims`` columns (the frames are their own coordinates)."""
     if dims >= X.shape[1]:
-        return np.ascontiguousarray(X)
+        return None
     S = X[::8]
     _, V = np.linalg.eigh(S.T @ S)
-    return np.ascontiguousarray(X @ V[:, ::-1][:, :dims])
+    return np.ascontiguousarray(V[:, ::-1][:, :dims])
 
 
 def _boxes(Z: np.ndarray, offsets, lengths, segments: int):
@@ -387,24 +405,61 @@ def _boxes(Z: np.ndarray, offsets, lengths, segments: int):
     return lo, hi, lo.min(axis=1), hi.max(axis=1), count
 
 
-def prepare_neighbours(seqs: Sequence) -> NeighbourData:
-    """Stacked frames and bound data of ``seqs`` for `ssd_neighbours` (validated as there)."""
-    arrays = _as_sequences(seqs, at_least=2)
-    lengths, offsets, X, sq = _stacked(arrays)
-    Z = _principal(X, REDUCED_DIMS)
+def _with_bounds(X, sq, offsets, lengths, mean, axes) -> NeighbourData:
+    """The bound data of centred frames ``X`` on ``axes`` (see `_axes`)."""
+    Z = np.ascontiguousarray(X) if axes is None else np.ascontiguousarray(X @ axes)
     lo, hi, glo, ghi, count = _boxes(Z, offsets, lengths, BOX_SEGMENTS)
-    summ = summaries([Z[offsets[n] : offsets[n + 1]] for n in range(len(arrays))],
+    summ = summaries([Z[offsets[n] : offsets[n + 1]] for n in range(len(lengths))],
                      SUMMARY_FRAMES)
     ends = np.ascontiguousarray(np.stack([Z[offsets[:-1]], Z[offsets[1:] - 1]], axis=1))
     sqz = np.einsum("ij,ij->i", Z, Z) * (1.0 - REDUCED_SHRINK)
     return NeighbourData(X, sq, Z, sqz, offsets, lengths, lo, hi, glo, ghi, count, ends, summ,
-                         np.einsum("ij,ij->i", summ, summ))
+                         np.einsum("ij,ij->i", summ, summ), mean, axes)
 
 
-def _first_candidates(data: NeighbourData, q: np.ndarray, m: int) -> np.ndarray:
-    """The ``m`` fragments nearest each query by summary, nearest first, (Q, m)."""
+def prepare_neighbours(seqs: Sequence) -> NeighbourData:
+    """Stacked frames and bound data of ``seqs`` for `ssd_neighbours` (validated as there)."""
+    arrays = _as_sequences(seqs, at_least=2)
+    lengths, offsets, X, sq = _stacked(arrays)
+    # the mean `_stacked` took out, for queries (`prepare_queries`); the costs do not
+    # depend on it, only their rounding does
+    mean = sum(A.sum(axis=0) for A in arrays) / X.shape[0]
+    return _with_bounds(X, sq, offsets, lengths, mean, _axes(X, REDUCED_DIMS))
+
+
+def prepare_queries(data: NeighbourData, seqs: Sequence) -> NeighbourData:
+    """Bound data of query sequences ``seqs`` on ``data``'s centre and principal axes, for
+    `nearest_fragments`.
+
+    Raises `ShapeError` as ``ssd_matrix`` does for bad sequences, and when their width is
+    not the database's.
+    """
+    arrays = _as_sequences(seqs, at_least=1)
+    if arrays[0].shape[1] != data.X.shape[1]:
+        raise ShapeError(
+            f"queries have {arrays[0].shape[1]} columns but the fragments have {data.X.shape[1]}"
+        )
+    lengths = np.array([A.shape[0] for A in arrays], dtype=np.int64)
+    offsets = np.zeros(len(arrays) + 1, dtype=np.int64)
+    np.cumsum(lengths, out=offsets[1:])
+    X = np.concatenate(arrays, axis=0) - data.mean
+    return _with_bounds(X, np.einsum("ij,ij->i", X, X), offsets, lengths, data.mean,
+                        data.axes)
+
+
+def _side_arrays(data: NeighbourData) -> tuple:
+    """The arrays `_visit` reads of one side, in its order."""
+    return (data.X, data.sq, data.Z, data.sqz, data.offsets, data.lengths, data.lo, data.hi,
+            data.glo, data.ghi, data.count, data.ends)
+
+
+def _first_candidates(queries: NeighbourData, q: np.ndarray, data: NeighbourData,
+                      m: int) -> np.ndarray:
+    """The ``m`` fragments of ``data`` nearest each query ``q`` of ``queries`` by summary,
+    nearest first, (Q, m)."""
     S = data.summary
-    cheap = data.summary_sq[q, None] + data.summary_sq[None, :] - 2.0 * (S[q] @ S.T)
+    cheap = (queries.summary_sq[q, None] + data.summary_sq[None, :]
+             - 2.0 * (queries.summary[q] @ S.T))
     if m < cheap.shape[1]:
         part = np.argpartition(cheap, m - 1, axis=1)[:, :m]
     else:
@@ -413,6 +468,28 @@ def _first_candidates(data: NeighbourData, q: np.ndarray, m: int) -> np.ndarray:
     return np.ascontiguousarray(
         np.take_along_axis(part, np.argsort(near, axis=1, kind="stable"), axis=1)
     ).astype(np.int64)
+
+
+def _search(queries: NeighbourData, rows: np.ndarray, data: NeighbourData, k: int,
+            normalise: bool, progress, own: bool, below: np.ndarray | None = None):
+    """`_knn_rows` over ``rows`` of ``queries`` in chunks of `QUERY_CHUNK`: idx, dist, stats."""
+    R = rows.size
+    if below is None:
+        below = np.full(R, np.inf)
+    idx = np.empty((R, k), dtype=np.int64)
+    dist = np.empty((R, k))
+    stats = np.zeros((R, len(STAT_COLUMNS)), dtype=np.int64)
+    m = min(data.n, max(FIRST, 2 * k + 1))
+    A, B = _side_arrays(queries), _side_arrays(data)
+    with _single_threaded_blas():
+        for a in range(0, R, QUERY_CHUNK):
+            b = min(a + QUERY_CHUNK, R)
+            q = rows[a:b]
+            _knn_rows(A, B, q, _first_candidates(queries, q, data, m), k, normalise, own,
+                      below[a:b], idx[a:b], dist[a:b], stats[a:b])
+            if progress is not None:
+                progress(b, R)
+    return idx, dist, stats
 
 
 def ssd_neighbours(
@@ -463,21 +540,63 @@ def ssd_neighbours(
     queries = np.arange(N, dtype=np.int64) if rows is None else np.asarray(rows, dtype=np.int64)
     if queries.ndim != 1 or (queries.size and (queries.min() < 0 or queries.max() >= N)):
         raise ShapeError(f"rows must be fragment indices in [0, {N - 1}]")
-    R = queries.size
-    idx = np.empty((R, k), dtype=np.int64)
-    dist = np.empty((R, k))
-    stats = np.zeros((R, len(STAT_COLUMNS)), dtype=np.int64)
-    m = min(N, max(FIRST, 2 * k + 1))
-    with _single_threaded_blas():
-        for a in range(0, R, QUERY_CHUNK):
-            b = min(a + QUERY_CHUNK, R)
-            q = queries[a:b]
-            _knn_rows(data.X, data.sq, data.Z, data.sqz, data.offsets, data.lengths, data.lo,
-                      data.hi, data.glo, data.ghi, data.count, data.ends, q,
-                      _first_candidates(data, q, m), k,
-                      normalise, idx[a:b], dist[a:b], stats[a:b])
-            if progress is not None:
-                progress(b, R)
+    idx, dist, stats = _search(data, queries, data, k, normalise, progress, own=True)
+    if return_stats:
+        return idx, dist, stats
+    return idx, dist
+
+
+def nearest_fragments(
+    data: NeighbourData,
+    seqs: Sequence | NeighbourData,
+    k: int,
+    *,
+    normalise: bool = True,
+    below: Sequence[float] | np.ndarray | None = None,
+    return_stats: bool = False,
+):
+    """Exact ``k`` nearest fragments of ``data`` by SSD to each of some other sequences.
+
+    The same search as `ssd_neighbours`, for queries that are not fragments of ``data``
+    (e.g. the snippets of an input being segmented), with the same bounds on ``data``'s
+    principal axes.
+
+    Parameters
+    ----------
+    data : NeighbourData
+        The fragments (`prepare_neighbours`).
+    seqs : sequence of array_like, each shape (T_q, D), or NeighbourData
+        The queries, or their `prepare_queries` on ``data``.
+    k : int
+        Fragments per query, 1 <= k <= N.
+    normalise, return_stats : bool
+        As in `ssd_neighbours`; ``normalise=False`` ranks by the raw SSD, the cost the
+        segmentation adds for a snippet matched to a fragment (paper eq. 8).
+    below : sequence of float, optional
+        Per query, only fragments with an SSD below this value (default no limit); the
+        limit prunes from the first candidate on. A row with fewer such fragments ends
+        in index -1 and SSD ``below``.
+
+    Returns
+    -------
+    idx, dist : numpy.ndarray, shape (Q, k)
+        Fragment indices of each query, nearest first, ties by index, and their SSDs.
+
+    Raises
+    ------
+    ShapeError
+        As `prepare_queries`; also for k out of range and a ``below`` that is not one
+        number (not NaN) per query.
+    """
+    queries = seqs if isinstance(seqs, NeighbourData) else prepare_queries(data, seqs)
+    if int(k) != k or not 1 <= k <= data.n:
+        raise ShapeError(f"k must be an integer in [1, {data.n}], got {k!r}")
+    if below is not None:
+        below = np.asarray(below, dtype=np.float64)
+        if below.shape != (queries.n,) or np.isnan(below).any():
+            raise ShapeError(f"below must hold one number per query ({queries.n}), not NaN")
+    idx, dist, stats = _search(queries, np.arange(queries.n, dtype=np.int64), data, int(k),
+                               normalise, None, own=False, below=below)
     if return_stats:
         return idx, dist, stats
     return idx, dist

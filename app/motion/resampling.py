@@ -16,12 +16,14 @@ warped times like any pose column and differentiated again; row 0 copies row 1, 
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
 from app.motion import pose
 from app.motion.errors import ShapeError
 
-__all__ = ["resample", "sample_frames", "flat_pose_vector"]
+__all__ = ["resample", "sample_frames", "flat_pose_vector", "summaries"]
 
 
 def _as_frames(X, name: str) -> np.ndarray:
@@ -163,3 +165,24 @@ def flat_pose_vector(P, n_frames: int, *, columns: str = "all") -> np.ndarray:
     J3 = D - len(pose.ROOT_FEATURES)
     rates = [J3 + pose.ROOT_DX, J3 + pose.ROOT_DZ, J3 + pose.ROOT_DYAW]
     return pose.flatten_pose(resample(P, n_frames, rate_columns=rates), columns=columns)
+
+
+def summaries(arrays: Sequence[np.ndarray], frames: int) -> np.ndarray:
+    """Each (T, D) sequence linearly resampled to ``frames`` frames, flattened: (N, frames D):
+    length-normalised summaries, which compare sequences of any lengths by their shape."""
+    if not len(arrays):
+        raise ShapeError("summaries of no sequences")
+    D = np.asarray(arrays[0]).shape[1]
+    out = np.empty((len(arrays), frames * D))
+    u = np.linspace(0.0, 1.0, frames)
+    for n, A in enumerate(arrays):
+        A = np.asarray(A, dtype=np.float64)
+        if A.ndim != 2 or A.shape[0] == 0 or A.shape[1] != D:
+            raise ShapeError(f"sequence {n} must have shape (T >= 1, {D}), got {A.shape}")
+        T = A.shape[0]
+        t = u * (T - 1)
+        k0 = np.minimum(np.floor(t).astype(np.int64), max(T - 2, 0))
+        k1 = np.minimum(k0 + 1, T - 1)
+        w = (t - k0)[:, None]
+        out[n] = ((1.0 - w) * A[k0] + w * A[k1]).ravel()
+    return out

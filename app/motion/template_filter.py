@@ -15,11 +15,16 @@ It is a heuristic, not a bound: a fragment whose summary is far from every windo
 still be the DP's choice when time warping matters more than shape. Many of its misses
 take a near-copy of the best fragment (the summary cannot tell which of two near-copies
 the DP prefers), and a near-copy is a content neighbour by SSD.
-`segment_prefiltered` therefore segments against the window candidates, then again against
-the fragments the result used and their nearest neighbours by SSD (the K-NN graph of
-`app.motion.dtw_neighbours`), until the result uses no fragment outside the set it was
-refined from. The bench (``bench.bench_segment_large``) measures how often the result
-differs from the segmentation against every fragment.
+`segment_prefiltered` therefore segments against the window candidates, then refines: it
+segments again against the fragments the result used, their nearest neighbours by SSD (the
+K-NN graph of `app.motion.dtw_neighbours`) and, with the database's search data, the
+`SNIPPET_K` fragments of least SSD to each snippet of the result
+(`app.motion.dtw_neighbours.nearest_fragments`, an exact search with the K-NN bounds). A
+snippet's cost in the segmentation is exactly that SSD (eq. 8), so for fixed boundaries
+those fragments are the best it can be matched to; the rounds go on until a result uses no
+new fragment and no new snippet. It is still a heuristic: the optimum may place its
+boundaries where no result before did. The bench (``bench.bench_segment_large``) measures
+how often the result differs from the segmentation against every fragment.
 """
 
 from __future__ import annotations
@@ -29,17 +34,19 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from app.motion.dtw_neighbours import NeighbourData, nearest_fragments
 from app.motion.errors import MotionError, ShapeError
+from app.motion.resampling import summaries
 from app.motion.segmentation import Segmentation, segment
 
 __all__ = [
     "DEFAULT_PER_WINDOW",
     "REFINE_ROUNDS",
+    "SNIPPET_K",
     "SUMMARY_FRAMES",
     "TemplateIndex",
     "build_index",
     "segment_prefiltered",
-    "summaries",
     "window_candidates",
 ]
 
@@ -49,28 +56,13 @@ SUMMARY_FRAMES = 8
 DEFAULT_PER_WINDOW = 8
 #: At most this many segmentations against the used fragments and their neighbours.
 REFINE_ROUNDS = 4
+#: Fragments of least SSD asked for each snippet of a result. 10 missed a pair of
+#: fragments that the optimum uses where the result had placed its boundary 15 frames
+#: away (60 s input, 20,000 generated fragments, ``bench.bench_segment_large``); 20 found
+#: it.
+SNIPPET_K = 20
 #: Window-by-fragment distances are ranked in blocks of about this many values (16 MB).
 WINDOW_BLOCK_VALUES = 2**21
-
-
-def summaries(arrays: Sequence[np.ndarray], frames: int = SUMMARY_FRAMES) -> np.ndarray:
-    """Each (T, D) sequence linearly resampled to ``frames`` frames, flattened: (N, frames D)."""
-    if not len(arrays):
-        raise ShapeError("summaries of no sequences")
-    D = np.asarray(arrays[0]).shape[1]
-    out = np.empty((len(arrays), frames * D))
-    u = np.linspace(0.0, 1.0, frames)
-    for n, A in enumerate(arrays):
-        A = np.asarray(A, dtype=np.float64)
-        if A.ndim != 2 or A.shape[0] == 0 or A.shape[1] != D:
-            raise ShapeError(f"sequence {n} must have shape (T >= 1, {D}), got {A.shape}")
-        T = A.shape[0]
-        t = u * (T - 1)
-        k0 = np.minimum(np.floor(t).astype(np.int64), max(T - 2, 0))
-        k1 = np.minimum(k0 + 1, T - 1)
-        w = (t - k0)[:, None]
-        out[n] = ((1.0 - w) * A[k0] + w * A[k1]).ravel()
-    return out
 
 
 @dataclass(frozen=True)
@@ -97,7 +89,7 @@ class TemplateIndex:
 
 def build_index(fragments: Sequence[np.ndarray]) -> TemplateIndex:
     """The `TemplateIndex` of ``fragments`` (each (T_j, D)); O(N D) memory."""
-    S = summaries(fragments)
+    S = summaries(fragments, SUMMARY_FRAMES)
     lengths = np.array([len(f) for f in fragments], dtype=np.int64)
     return TemplateIndex(S, np.einsum("nd,nd->n", S, S), lengths)
 
@@ -133,7 +125,7 @@ def window_candidates(
     wins = _windows(Y.shape[0], index.lengths)
     if k == index.n_fragments:
         return np.arange(k, dtype=np.int64)
-    W = summaries([Y[a:b] for a, b in wins])
+    W = summaries([Y[a:b] for a, b in wins], SUMMARY_FRAMES)
     rows = max(1, WINDOW_BLOCK_VALUES // index.n_fragments)
     near = []
     for r in range(0, len(W), rows):
@@ -149,28 +141,37 @@ def segment_prefiltered(
     index: TemplateIndex,
     neighbours: np.ndarray | None = None,
     *,
+    search: NeighbourData | None = None,
     per_window: int = DEFAULT_PER_WINDOW,
     rounds: int = REFINE_ROUNDS,
+    snippet_k: int = SNIPPET_K,
     **options,
 ) -> Segmentation:
     """`app.motion.segmentation.segment` of ``Y`` against the prefilter's fragments.
 
-    First against `window_candidates`; then, given ``neighbours`` ((N, K), each fragment's
-    nearest fragments by SSD on the same features, e.g. ``ssd_neighbours(fragments, K)[0]``),
-    up to ``rounds`` times against the fragments the result used and their neighbours. A
-    round's result is kept when it costs no more than the one before (``total_cost``), and
-    the rounds stop when it uses only fragments of the set it was refined from (their
-    neighbours are then in the candidates already) or is not kept. ``options`` are
-    `segment`'s (not ``candidates``). The result's ``candidates`` are those of the kept
-    segmentation.
+    First against `window_candidates`; then up to ``rounds`` times against the fragments
+    the result used together with
+
+    * their ``neighbours`` when given ((N, K), each fragment's nearest fragments by SSD on
+      the same features, e.g. ``ssd_neighbours(fragments, K)[0]``);
+    * with ``search`` (``dtw_neighbours.prepare_neighbours(fragments)``), the
+      ``snippet_k`` fragments of least raw SSD to each snippet of every result so far.
+
+    A round's result is kept when it costs no more than the one before (``total_cost``),
+    and the rounds stop when it uses no fragment outside the set it was refined from and
+    no snippet that was not asked about, or is not kept. ``options`` are `segment`'s (not
+    ``candidates``). The result's ``candidates`` are those of the kept segmentation.
 
     Raises as `segment` does on the first segmentation; also `ShapeError` if
-    ``neighbours`` is not an (N, K) array of fragment indices or ``rounds < 0``.
+    ``neighbours`` is not an (N, K) array of fragment indices, ``search`` holds another
+    number of fragments, ``rounds < 0`` or ``snippet_k < 1``.
     """
     if "candidates" in options:
         raise ShapeError("segment_prefiltered chooses the candidates; do not pass them")
     if int(rounds) != rounds or rounds < 0:
         raise ShapeError(f"rounds must be an integer >= 0, got {rounds!r}")
+    if int(snippet_k) != snippet_k or snippet_k < 1:
+        raise ShapeError(f"snippet_k must be an integer >= 1, got {snippet_k!r}")
     N = index.n_fragments
     if neighbours is not None:
         neighbours = np.asarray(neighbours)
@@ -178,11 +179,22 @@ def segment_prefiltered(
                 or not np.issubdtype(neighbours.dtype, np.integer)
                 or (neighbours.size and (neighbours.min() < 0 or neighbours.max() >= N))):
             raise ShapeError(f"neighbours must be an ({N}, K) array of fragment indices")
+    if search is not None and search.n != N:
+        raise ShapeError(f"search holds {search.n} fragments, the index {N}")
     seg = segment(Y, fragments, candidates=window_candidates(Y, index, per_window=per_window),
                   **options)
-    for _ in range(int(rounds) if neighbours is not None else 0):
-        used = np.unique([s.fragment for s in seg.snippets])
-        around = np.union1d(used, neighbours[used].ravel())
+    Y = np.asarray(Y, dtype=np.float64)
+    asked: dict[tuple[int, int], np.ndarray] = {}  # snippet -> its fragments of least SSD
+    refine = neighbours is not None or search is not None
+    for _ in range(int(rounds) if refine else 0):
+        used = np.unique(seg.fragments)
+        if search is not None:
+            _ask(Y, seg, search, min(int(snippet_k), N), asked)
+        around = np.unique(np.concatenate(
+            [used]
+            + ([neighbours[used].ravel()] if neighbours is not None else [])
+            + list(asked.values())
+        ))
         try:
             again = segment(Y, fragments, candidates=around, **options)
         except MotionError:  # the length bounds' heuristic found nothing in the smaller set
@@ -190,6 +202,23 @@ def segment_prefiltered(
         if again.total_cost > seg.total_cost:
             break
         seg = again
-        if np.isin([s.fragment for s in again.snippets], used).all():
+        if np.isin(again.fragments, used).all() and (
+            search is None or all(_span(s) in asked for s in again.snippets)
+        ):
             break
     return seg
+
+
+def _span(snippet) -> tuple[int, int]:
+    return snippet.input_start, snippet.input_end
+
+
+def _ask(Y: np.ndarray, seg: Segmentation, search: NeighbourData, k: int,
+         asked: dict[tuple[int, int], np.ndarray]) -> None:
+    """Add to ``asked`` the ``k`` fragments of least raw SSD to each snippet of ``seg`` not
+    asked about before."""
+    new = list(dict.fromkeys(_span(s) for s in seg.snippets if _span(s) not in asked))
+    if not new:
+        return
+    idx, _ = nearest_fragments(search, [Y[a:b] for a, b in new], k, normalise=False)
+    asked.update(zip(new, idx, strict=True))

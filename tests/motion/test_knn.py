@@ -120,6 +120,57 @@ def _two_groups(seed: int, n: int):
     return seqs
 
 
+def _exhaustive_to(data_seqs, queries, k, normalise):
+    """The k fragments of least SSD to each query, ties by index, from every pair."""
+    M = np.array([[dtw.ssd(q, s, normalise=normalise) for s in data_seqs] for q in queries])
+    idx = np.array([np.lexsort((np.arange(len(data_seqs)), row))[:k] for row in M])
+    return idx, np.take_along_axis(M, idx, axis=1)
+
+
+@pytest.mark.parametrize("normalise", [True, False])
+@pytest.mark.parametrize("dims", [6, 24])  # 24: the bounds keep fewer dimensions
+def test_nearest_fragments_to_other_sequences_are_the_exhaustive_ones(normalise, dims):
+    seqs = _fragments(5, 36, dims)
+    queries = _fragments(6, 14, dims)  # warped copies of other walks, and 1-2 frames
+    data = dtw_neighbours.prepare_neighbours(seqs)
+    idx, dist = dtw_neighbours.nearest_fragments(data, queries, 5, normalise=normalise)
+    ref_idx, ref_dist = _exhaustive_to(seqs, queries, 5, normalise)
+    np.testing.assert_array_equal(idx, ref_idx)
+    np.testing.assert_allclose(dist, ref_dist, rtol=1e-9)
+    # the same search through the prepared queries, and all of the fragments
+    queried = dtw_neighbours.prepare_queries(data, queries)
+    every = dtw_neighbours.nearest_fragments(data, queried, len(seqs), normalise=normalise)[0]
+    np.testing.assert_array_equal(every, _exhaustive_to(seqs, queries, len(seqs), normalise)[0])
+
+
+def test_nearest_fragments_below_a_limit_keep_only_those_under_it():
+    seqs, queries = _fragments(5, 36), _fragments(6, 8)
+    data = dtw_neighbours.prepare_neighbours(seqs)
+    ref_idx, ref_dist = _exhaustive_to(seqs, queries, 6, False)
+    below = (ref_dist[:, 1] + ref_dist[:, 2]) / 2  # two fragments below it
+    assert (ref_dist[:, 1] < below).all() and (below < ref_dist[:, 2]).all()
+    below[0] = np.inf
+    idx, dist = dtw_neighbours.nearest_fragments(data, queries, 6, normalise=False, below=below)
+    np.testing.assert_array_equal(idx[0], ref_idx[0])
+    np.testing.assert_array_equal(idx[1:, :2], ref_idx[1:, :2])
+    assert (idx[1:, 2:] == -1).all() and (dist[1:, 2:] == below[1:, None]).all()
+
+
+def test_nearest_fragments_reject_bad_input():
+    seqs = _fragments(5, 12)
+    data = dtw_neighbours.prepare_neighbours(seqs)
+    with pytest.raises(ShapeError, match="columns"):
+        dtw_neighbours.nearest_fragments(data, [np.zeros((4, 5))], 2)
+    with pytest.raises(ShapeError, match="k must be"):
+        dtw_neighbours.nearest_fragments(data, [seqs[0]], len(seqs) + 1)
+    with pytest.raises(ShapeError, match="below"):
+        dtw_neighbours.nearest_fragments(data, [seqs[0]], 2, below=[1.0, 2.0])
+    with pytest.raises(ShapeError, match="below"):
+        dtw_neighbours.nearest_fragments(data, [seqs[0]], 2, below=[np.nan])
+    with pytest.raises(ShapeError):
+        dtw_neighbours.nearest_fragments(data, [np.full((3, 6), np.nan)], 2)
+
+
 def test_graph_edges_are_the_symmetrised_neighbours():
     from app.motion.graph_clustering import graph_edges
 

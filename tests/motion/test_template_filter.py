@@ -5,14 +5,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from app.motion.dtw_neighbours import ssd_neighbours
+from app.motion.dtw_neighbours import prepare_neighbours, ssd_neighbours
 from app.motion.errors import ShapeError
+from app.motion.resampling import summaries
 from app.motion.segmentation import segment
 from app.motion.template_filter import (
     SUMMARY_FRAMES,
     build_index,
     segment_prefiltered,
-    summaries,
     window_candidates,
 )
 
@@ -38,13 +38,13 @@ def database():
 
 def test_summaries_resample_each_sequence_to_the_same_frames():
     ramp = np.linspace(0.0, 1.0, 37)[:, None] * np.array([[1.0, -2.0]])
-    S = summaries([ramp, ramp[::3]])
+    S = summaries([ramp, ramp[::3]], SUMMARY_FRAMES)
     assert S.shape == (2, SUMMARY_FRAMES * 2)
     expected = np.linspace(0.0, 1.0, SUMMARY_FRAMES)[:, None] * np.array([[1.0, -2.0]])
     np.testing.assert_allclose(S[0], expected.ravel(), atol=1e-12)
     np.testing.assert_allclose(S[1], expected.ravel(), atol=1e-12)
     with pytest.raises(ShapeError, match="sequence 1"):
-        summaries([ramp, np.zeros((3, 3))])
+        summaries([ramp, np.zeros((3, 3))], SUMMARY_FRAMES)
 
 
 def test_candidates_hold_the_fragments_an_input_is_made_of(database):
@@ -107,6 +107,20 @@ def test_refining_through_the_neighbours_finds_the_near_copy_the_windows_missed(
     )
 
 
+@pytest.mark.parametrize("seed", [1, 3, 4])
+def test_refining_by_the_snippets_least_ssd_fragments_finds_the_full_result(seed):
+    db, Y = _near_copies(seed)
+    index, search = build_index(db), prepare_neighbours(db)
+    full = segment(Y, db, max_ratio=3.0)
+    windows_only = segment_prefiltered(Y, db, index, per_window=1, max_ratio=3.0)
+    assert _key(windows_only) != _key(full)
+    refined = segment_prefiltered(Y, db, index, search=search, per_window=1, snippet_k=4,
+                                  max_ratio=3.0)
+    assert _key(refined) == _key(full)
+    assert refined.total_cost <= windows_only.total_cost
+    assert len(refined.candidates) < len(db) / 2
+
+
 def test_segment_prefiltered_rejects_bad_arguments(database):
     index = build_index(database)
     Y = database[0]
@@ -114,6 +128,10 @@ def test_segment_prefiltered_rejects_bad_arguments(database):
         segment_prefiltered(Y, database, index, candidates=[0])
     with pytest.raises(ShapeError, match="rounds"):
         segment_prefiltered(Y, database, index, rounds=-1)
+    with pytest.raises(ShapeError, match="snippet_k"):
+        segment_prefiltered(Y, database, index, snippet_k=0)
+    with pytest.raises(ShapeError, match="search holds 5"):
+        segment_prefiltered(Y, database, index, search=prepare_neighbours(database[:5]))
     for bad in (np.zeros((3, 2), dtype=np.int64), np.full((len(database), 2), len(database)),
                 np.zeros((len(database), 2))):
         with pytest.raises(ShapeError, match="neighbours"):

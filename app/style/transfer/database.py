@@ -20,6 +20,7 @@ import numpy as np
 from app.motion import pose as pose_mod
 from app.motion.content_metric import can_learn, learn_content_metric
 from app.motion.dtw import ssd_matrix, ssd_path
+from app.motion.dtw_neighbours import NeighbourData, prepare_neighbours
 from app.motion.errors import ShapeError, SkeletonMismatch
 from app.motion.skeleton import Motion
 from app.motion.template_filter import TemplateIndex, build_index
@@ -124,6 +125,12 @@ class TransferDatabase:
         k = max(1, min(SEGMENT_NEIGHBOURS, n - 1))
         S = np.asarray(self.ssd, dtype=np.float64) + np.diag(np.full(n, np.inf))
         return np.argsort(S, axis=1, kind="stable")[:, :k]
+
+    @cached_property
+    def segment_search(self) -> NeighbourData:
+        """The fragments' features prepared for the exact SSD search with which the
+        segmentation prefilter asks for the best fragments of each snippet."""
+        return prepare_neighbours(self.features)
 
     def neighbours(self, i: int, k: int) -> np.ndarray:
         """The ``k`` content-neighbours of fragment ``i`` by SSD (eq. 3), ``i`` first.

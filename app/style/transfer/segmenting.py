@@ -196,12 +196,14 @@ def input_features(Y: Motion, database: TransferDatabase) -> np.ndarray:
 def _segment(feats_in, database: TransferDatabase, *, use_medoids: bool, prefilter: bool,
              **options):
     """The segmentation against the medoids, the prefilter's fragments (refined through the
-    content neighbours, `app.motion.template_filter.segment_prefiltered`), or all."""
+    content neighbours and the snippets' fragments of least SSD,
+    `app.motion.template_filter.segment_prefiltered`), or all."""
     if use_medoids:
         return segment(feats_in, database.features, candidates=database.medoids, **options)
     if prefilter:
         seg = segment_prefiltered(feats_in, database.features, database.template_index,
-                                  database.segment_neighbours, **options)
+                                  database.segment_neighbours, search=database.segment_search,
+                                  **options)
         log.info("segmented against %d of %d fragments (template prefilter)",
                  len(seg.candidates), database.n_fragments)
         return seg
