@@ -20,7 +20,23 @@ Tables:
 
 Run: ``.venv/bin/python -m bench.bench_dtw [--quick]`` (about a minute and a half).
 
-Latest runs (2026-12-18, two in a row, machine otherwise quiet, load average 0.4-0.9) on
+Latest runs (2026-12-18, two about an hour apart) on a host LLVM names ``znver3``:
+
+==========================  =======================  =======================
+case                        run 1 (matmul 54 GFLOP/  run 2 (matmul 67 GFLOP/
+                            s, load average 1.5)     s, load average 0.1)
+==========================  =======================  =======================
+pair 120x120 (cost+path)    111 us, 6.6x             116 us, 7.3x
+pair 240x240 (cost+path)    355 us, 7.9x             384 us, 8.1x
+matrix 60 (1770 pairs)      88.7 ms, 10.8x           94.8 ms, 11.3x
+matrix 300 (44850 pairs)    3.05 s, **7.7x** (5.4x   1.89 s, 14.7x (10.1x
+                            in CPU time)             in CPU time)
+==========================  =======================  =======================
+
+So every target is met in the quiet run; in the first the 300-fragment matrix missed its
+10x while the machine was busier.
+
+Runs before (2026-12-18, two in a row, machine otherwise quiet, load average 0.4-0.9) on
 another host of the same 2-vCPU kind: LLVM names its CPU ``znver1`` (first-generation Zen,
 which runs each 256-bit AVX2 operation as two 128-bit halves) and the matmul rate is
 34.5-34.8 GFLOP/s. The kernels reach 68-73 % of it on the matrices, but the scalar C peer

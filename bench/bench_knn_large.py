@@ -17,7 +17,30 @@ Tables:
    DPs started and abandoned, exact DPs started and abandoned, and the exact DP cells as a
    share of the all-pairs cells. CPU time over wall time says how many cores worked.
 
-Figures (one machine with 2 cores; numba threads 2). Latest run (2026-12-18), with the
+Figures (one machine with 2 cores; numba threads 2). Latest runs (2026-12-18, on a host
+LLVM names ``znver3``, machine otherwise quiet, load average 0.3-2.1), before and after the
+cascade kernels took the query and the candidate side apart (for
+``nearest_fragments``); per-row counters identical in both:
+
+======================================  ===========================================
+                                        kernels before / after the split
+======================================  ===========================================
+exactness, N = 1,000, K = 10            ``ssd_matrix`` 19.7 s / 22.2 s,
+                                        ``ssd_neighbours`` 8.0 s / 10.2 s (2.5x /
+                                        2.2x); same neighbours: yes / yes
+N = 20,000 (2.26 M frames, 66 values)   all rows in **566 s / 560 s** (35.6 / 36.1
+                                        rows/s, CPU / wall 1.83 / 1.84): **target
+                                        (< 10 min) met**, by 6-7 %
+per row of 20,000 candidates            90.6 % skipped by the box bounds, 6.9 % by the
+                                        frame bound; 486 reduced DPs (431 abandoned);
+                                        65 exact DPs (28 abandoned); exact DP cells 0.32 %
+======================================  ===========================================
+
+An A/B of the two kernels in one process (8,000 fragments, 8 x 256 rows, interleaved, the
+same neighbours): 25.5-39.7 rows per CPU second after, 32.8-39.7 before, median ratio
+0.96, within the spread of the rounds.
+
+The run before (2026-12-18), with the
 reduced DP on the exact DP's kernel (products in register blocks, four rows of the
 recurrence at once, norms shrunk by ``REDUCED_SHRINK``): 1.4-1.7x the rows per CPU second
 of the one-row difference-form DP on 8,000 fragments (A/B of the two modules in one

@@ -9,17 +9,44 @@ of 90-240 frames of takes no fragment was cut from, concatenated, then warped an
 perturbed the same way. Length bounds are the transfer's (0.5-3 times the fragment).
 
 Per case, timed in the same run: the segmentation against the window candidates only
-(`app.motion.template_filter.segment_prefiltered` without neighbours), against them refined
-through the database's K-NN graph by SSD (``-k``, default 10; the used fragments and their
-neighbours, until nothing new is used), and against every fragment; whether each
-prefiltered result is the same as the full one (snippets, fragments and boundaries); the
-share of input frames the refined result matches to the same fragment; the total cost of
-each prefiltered result over the full one (1 when it finds the same optimum, > 1 when it
-misses the best fragment somewhere). The index (summaries of every fragment) is timed on
-its own; the graph (``dtw_neighbours.ssd_neighbours``, what the matching job computes once
+(`app.motion.template_filter.segment_prefiltered` without refinement), refined through the
+database's K-NN graph by SSD (``-k``, default 10; the used fragments and their neighbours,
+until nothing new is used), and refined through the graph and through the ``SNIPPET_K``
+fragments of least SSD to each snippet of each result (what the transfer runs); against
+every fragment; whether each prefiltered result is the same as the full one (snippets,
+fragments and boundaries); the share of input frames the transfer's result matches to the
+same fragment; the total cost of each prefiltered result over the full one (1 when it
+finds the same optimum, > 1 when it misses the best fragment somewhere). The index
+(summaries of every fragment) and the search data (``prepare_neighbours``) are timed on
+their own; the graph (``dtw_neighbours.ssd_neighbours``, what the matching job computes once
 per database) is built, or read from ``--graph`` FILE when a run before wrote it there.
 
-Figures with the refinement (2026-12-18, machine otherwise quiet, load average 0.3-1.9,
+Latest run (2026-12-18, another host: LLVM ``znver3``, matmul 38 GFLOP/s at the start of
+the run, 61-75 earlier the same hour; load average 0.1-0.8), ``--cases 3``, the graph read
+from a file that the same ``ssd_neighbours`` call built in 552 s; index 0.77 s, search data
+6.45 s (once per database):
+
+==========================  ===========  =============  ==============  ===========
+20,000 fragments            candidates   time           cost / optimum  same result
+==========================  ===========  =============  ==============  ===========
+window candidates only      987-1,162    3.0-4.0 s      1.009-1.022     0 of 3
+refined through the graph   147-162      3.6-4.0 s      1.0009-1.0113   0 of 3
+graph + snippets            289-348      **7.0-8.6 s**  1.0000          **3 of 3**
+every fragment (peer)       20,000       69-92 s
+==========================  ===========  =============  ==============  ===========
+
+So the same result in every case, but the time target (< 5 s) is missed by 40-70 %. Most
+of the extra time is the exact searches for the snippets (18 a round, 3-4 s in all): a
+snippet of a held-out take is farther from its best fragments than a fragment from its
+neighbours, so the box bounds skip 51-64 % of the candidates (91 % between fragments) and
+about 6,000 reduced DPs run a query (486 a fragment). Tried, in scripts around the same
+generator (interleaved on the same 3 cases): 10 fragments a snippet missed case 2 (cost
+1.0005: the optimum splits two snippets 15 frames from where any result did); 4 or 2
+window candidates a window first, 4.9-6.7 s, missed case 0 (cost 1.0025); without the
+graph, 5.5-8.2 s, the same 3 of 3; an upper limit on each search (1.25 or 1.5 times the
+snippet's current cost, so that it prunes from the first candidate) saved nothing.
+
+Before, with the graph refinement only (2026-12-18, machine otherwise quiet, load average 0.3-1.9,
 but slower than in the runs below: matmul 36 GFLOP/s against 78), ``--cases 3``, the graph
 read from a file that the same ``ssd_neighbours`` call built in 765 s:
 

@@ -1,4 +1,5 @@
-"""Exact K nearest neighbours by SSD (paper eq. 3) without all pairs: ``ssd_neighbours``.
+"""Exact K nearest neighbours by SSD (paper eq. 3) without all pairs: ``ssd_neighbours``
+among a set of fragments, ``nearest_fragments`` of the set to other sequences.
 
 Every bound below is a lower bound of a candidate's raw SSD, so a candidate is skipped only
 when it cannot enter the K best; the order of the candidates changes the work, never the
@@ -8,7 +9,7 @@ result.
   frame distance unchanged) and only the first `REDUCED_DIMS` coordinates are kept for the
   bounds: a squared distance over some coordinates is at most the one over all of them.
 * Candidates are visited first in the order of a distance between length-normalised
-  summaries of the reduced frames (`app.motion.template_filter.summaries`), the `FIRST`
+  summaries of the reduced frames (`app.motion.resampling.summaries`), the `FIRST`
   nearest of them, then the others in index order; so the K-th best is small early.
 * Every warping path holds the cells (0, 0) and (T_i - 1, T_j - 1) and one cell of every row
   in between. A middle frame of one fragment is at least as far from its cell as from the
@@ -30,6 +31,11 @@ The exact SSD, its normalisation and its recurrence kernels are those of `app.mo
 and `app.motion.dtw_kernels`; `ssd_neighbours` equals the neighbours read off
 ``ssd_matrix`` (tests) at O(N K) memory. `prepare_neighbours` builds the bound data once
 when the rows are asked for in several calls.
+
+The cascade compares a query (side A) with a candidate (side B). For ``ssd_neighbours`` both
+sides are the fragment set; for ``nearest_fragments`` side A is the queries' bound data
+(`prepare_queries`), centred and rotated like the fragments, so every bound holds as it
+does between two fragments.
 """
 
 from __future__ import annotations
@@ -340,13 +346,12 @@ def _longest(lengths):  # pragma: no cover - compiled
 
 
 @njit(parallel=True, cache=True)
-def _knn_rows(A, B, queries, first, k, normalise, own, below, out_idx, out_val,
+def _knn_rows(A, B, queries, first, k, normalise, own, out_idx, out_val,
               stats):  # pragma: no cover - compiled
     """K nearest fragments of side B to each query (a fragment of side A): candidates
     ``first[r]`` in order, then the rest in index order; with ``own`` (A is B) a query is
-    not its own candidate; only SSDs below ``below[r]`` enter (index -1 and value
-    ``below[r]`` fill the rest). ``out_idx[r], out_val[r]`` sorted by (SSD, index);
-    ``stats[r]`` the counters of `STAT_COLUMNS`."""
+    not its own candidate. ``out_idx[r], out_val[r]`` sorted by (SSD, index); ``stats[r]``
+    the counters of `STAT_COLUMNS`."""
     N = B[5].shape[0]
     ta = _longest(A[5])
     tb = _longest(B[5])
@@ -357,7 +362,7 @@ def _knn_rows(A, B, queries, first, k, normalise, own, below, out_idx, out_val,
         G = np.empty((S, S))
         terms = np.zeros(max(ta, tb))
         suf = np.zeros(ta)
-        bv = np.full(k, below[r])
+        bv = np.full(k, np.inf)
         bi = np.full(k, -1, dtype=np.int64)
         seen = np.zeros(N, dtype=np.bool_)
         if own:
@@ -471,11 +476,9 @@ def _first_candidates(queries: NeighbourData, q: np.ndarray, data: NeighbourData
 
 
 def _search(queries: NeighbourData, rows: np.ndarray, data: NeighbourData, k: int,
-            normalise: bool, progress, own: bool, below: np.ndarray | None = None):
+            normalise: bool, progress, own: bool):
     """`_knn_rows` over ``rows`` of ``queries`` in chunks of `QUERY_CHUNK`: idx, dist, stats."""
     R = rows.size
-    if below is None:
-        below = np.full(R, np.inf)
     idx = np.empty((R, k), dtype=np.int64)
     dist = np.empty((R, k))
     stats = np.zeros((R, len(STAT_COLUMNS)), dtype=np.int64)
@@ -486,7 +489,7 @@ def _search(queries: NeighbourData, rows: np.ndarray, data: NeighbourData, k: in
             b = min(a + QUERY_CHUNK, R)
             q = rows[a:b]
             _knn_rows(A, B, q, _first_candidates(queries, q, data, m), k, normalise, own,
-                      below[a:b], idx[a:b], dist[a:b], stats[a:b])
+                      idx[a:b], dist[a:b], stats[a:b])
             if progress is not None:
                 progress(b, R)
     return idx, dist, stats
@@ -552,7 +555,6 @@ def nearest_fragments(
     k: int,
     *,
     normalise: bool = True,
-    below: Sequence[float] | np.ndarray | None = None,
     return_stats: bool = False,
 ):
     """Exact ``k`` nearest fragments of ``data`` by SSD to each of some other sequences.
@@ -572,10 +574,6 @@ def nearest_fragments(
     normalise, return_stats : bool
         As in `ssd_neighbours`; ``normalise=False`` ranks by the raw SSD, the cost the
         segmentation adds for a snippet matched to a fragment (paper eq. 8).
-    below : sequence of float, optional
-        Per query, only fragments with an SSD below this value (default no limit); the
-        limit prunes from the first candidate on. A row with fewer such fragments ends
-        in index -1 and SSD ``below``.
 
     Returns
     -------
@@ -585,18 +583,13 @@ def nearest_fragments(
     Raises
     ------
     ShapeError
-        As `prepare_queries`; also for k out of range and a ``below`` that is not one
-        number (not NaN) per query.
+        As `prepare_queries`; also for k out of range.
     """
     queries = seqs if isinstance(seqs, NeighbourData) else prepare_queries(data, seqs)
     if int(k) != k or not 1 <= k <= data.n:
         raise ShapeError(f"k must be an integer in [1, {data.n}], got {k!r}")
-    if below is not None:
-        below = np.asarray(below, dtype=np.float64)
-        if below.shape != (queries.n,) or np.isnan(below).any():
-            raise ShapeError(f"below must hold one number per query ({queries.n}), not NaN")
     idx, dist, stats = _search(queries, np.arange(queries.n, dtype=np.int64), data, int(k),
-                               normalise, None, own=False, below=below)
+                               normalise, None, own=False)
     if return_stats:
         return idx, dist, stats
     return idx, dist

@@ -143,19 +143,6 @@ def test_nearest_fragments_to_other_sequences_are_the_exhaustive_ones(normalise,
     np.testing.assert_array_equal(every, _exhaustive_to(seqs, queries, len(seqs), normalise)[0])
 
 
-def test_nearest_fragments_below_a_limit_keep_only_those_under_it():
-    seqs, queries = _fragments(5, 36), _fragments(6, 8)
-    data = dtw_neighbours.prepare_neighbours(seqs)
-    ref_idx, ref_dist = _exhaustive_to(seqs, queries, 6, False)
-    below = (ref_dist[:, 1] + ref_dist[:, 2]) / 2  # two fragments below it
-    assert (ref_dist[:, 1] < below).all() and (below < ref_dist[:, 2]).all()
-    below[0] = np.inf
-    idx, dist = dtw_neighbours.nearest_fragments(data, queries, 6, normalise=False, below=below)
-    np.testing.assert_array_equal(idx[0], ref_idx[0])
-    np.testing.assert_array_equal(idx[1:, :2], ref_idx[1:, :2])
-    assert (idx[1:, 2:] == -1).all() and (dist[1:, 2:] == below[1:, None]).all()
-
-
 def test_nearest_fragments_reject_bad_input():
     seqs = _fragments(5, 12)
     data = dtw_neighbours.prepare_neighbours(seqs)
@@ -163,10 +150,6 @@ def test_nearest_fragments_reject_bad_input():
         dtw_neighbours.nearest_fragments(data, [np.zeros((4, 5))], 2)
     with pytest.raises(ShapeError, match="k must be"):
         dtw_neighbours.nearest_fragments(data, [seqs[0]], len(seqs) + 1)
-    with pytest.raises(ShapeError, match="below"):
-        dtw_neighbours.nearest_fragments(data, [seqs[0]], 2, below=[1.0, 2.0])
-    with pytest.raises(ShapeError, match="below"):
-        dtw_neighbours.nearest_fragments(data, [seqs[0]], 2, below=[np.nan])
     with pytest.raises(ShapeError):
         dtw_neighbours.nearest_fragments(data, [np.full((3, 6), np.nan)], 2)
 

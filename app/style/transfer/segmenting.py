@@ -48,10 +48,11 @@ __all__ = [
 #: segmentation default of 2.0 12 and 4; 4.0 or no bound gives the same as 3.0.
 DEFAULT_MAX_RATIO = 3.0
 #: Databases with at least this many fragments are segmented against the template
-#: prefilter's candidates, refined through the content neighbours
-#: (`app.motion.template_filter.segment_prefiltered`): on 2,000 generated Bandai fragments
-#: a 60 s input took 3.2 s instead of 15.9 s with the same result; on 5,000, the same result
-#: in 3 of 3 cases (``bench.bench_segment_large``).
+#: prefilter's candidates, refined through the content neighbours and the snippets'
+#: fragments of least SSD (`app.motion.template_filter.segment_prefiltered`): on 2,000
+#: generated Bandai fragments a 60 s input took 3.2 s instead of 15.9 s with the same
+#: result (neighbours only); on 20,000, 7.0-8.6 s instead of 69-92 s, the same result in 3
+#: of 3 cases (``bench.bench_segment_large``).
 PREFILTER_MIN_FRAGMENTS = 1000
 
 #: ``progress(fraction, message)``, called as a transfer advances (fraction in [0, 1]).
