@@ -225,21 +225,24 @@ def _as_sequences(seqs: Sequence, *, at_least: int) -> list[np.ndarray]:
     return arrays
 
 
-def _stacked(arrays: list[np.ndarray]):
+def _stacked(arrays: list[np.ndarray], mean: np.ndarray | None = None):
     """All fragments' frames in one centred array, with their lengths, offsets and norms.
 
     Returns ``lengths`` (N,) int64, ``offsets`` (N + 1,) int64 (fragment ``k`` is rows
-    ``offsets[k]:offsets[k + 1]``), ``X`` (sum of lengths, D) minus its mean over all
-    frames, and ``sq`` the squared norm of every row of ``X``.
+    ``offsets[k]:offsets[k + 1]``), ``X`` (sum of lengths, D) minus ``mean`` (default: its
+    mean over all frames), ``sq`` the squared norm of every row of ``X``, and the mean
+    taken out.
     """
     N = len(arrays)
     lengths = np.array([A.shape[0] for A in arrays], dtype=np.int64)
     offsets = np.zeros(N + 1, dtype=np.int64)
     np.cumsum(lengths, out=offsets[1:])
     Xall = np.concatenate(arrays, axis=0)
-    Xall -= Xall.mean(axis=0)
+    if mean is None:
+        mean = Xall.mean(axis=0)
+    Xall -= mean
     sq = np.einsum("ij,ij->i", Xall, Xall)
-    return lengths, offsets, Xall, sq
+    return lengths, offsets, Xall, sq, mean
 
 
 def _norm_factor(Ti: int, Tj: int, normalise: bool) -> float:
@@ -399,7 +402,7 @@ def ssd_matrix(
     total = N * (N - 1) // 2
     if total == 0:
         return out
-    lengths, offsets, Xall, sq = _stacked(arrays)
+    lengths, offsets, Xall, sq, _ = _stacked(arrays)
     order, Ls, so, Xs, sqs, Yi, syi, goff = sorted_operands(lengths, offsets, Xall, sq)
     n_groups = len(goff) - 1
     scratch = threading.local()  # one table buffer per thread (no page faults per pair)

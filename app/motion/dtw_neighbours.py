@@ -425,10 +425,7 @@ def _with_bounds(X, sq, offsets, lengths, mean, axes) -> NeighbourData:
 def prepare_neighbours(seqs: Sequence) -> NeighbourData:
     """Stacked frames and bound data of ``seqs`` for `ssd_neighbours` (validated as there)."""
     arrays = _as_sequences(seqs, at_least=2)
-    lengths, offsets, X, sq = _stacked(arrays)
-    # the mean `_stacked` took out, for queries (`prepare_queries`); the costs do not
-    # depend on it, only their rounding does
-    mean = sum(A.sum(axis=0) for A in arrays) / X.shape[0]
+    lengths, offsets, X, sq, mean = _stacked(arrays)
     return _with_bounds(X, sq, offsets, lengths, mean, _axes(X, REDUCED_DIMS))
 
 
@@ -444,12 +441,8 @@ def prepare_queries(data: NeighbourData, seqs: Sequence) -> NeighbourData:
         raise ShapeError(
             f"queries have {arrays[0].shape[1]} columns but the fragments have {data.X.shape[1]}"
         )
-    lengths = np.array([A.shape[0] for A in arrays], dtype=np.int64)
-    offsets = np.zeros(len(arrays) + 1, dtype=np.int64)
-    np.cumsum(lengths, out=offsets[1:])
-    X = np.concatenate(arrays, axis=0) - data.mean
-    return _with_bounds(X, np.einsum("ij,ij->i", X, X), offsets, lengths, data.mean,
-                        data.axes)
+    lengths, offsets, X, sq, _ = _stacked(arrays, data.mean)
+    return _with_bounds(X, sq, offsets, lengths, data.mean, data.axes)
 
 
 def _side_arrays(data: NeighbourData) -> tuple:
